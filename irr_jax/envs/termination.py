@@ -1,0 +1,57 @@
+"""Episode phases, termination causes and the operational success test (paper section 6.2)."""
+
+from __future__ import annotations
+
+import enum
+
+import jax
+import jax.numpy as jnp
+
+from irr_jax.envs.config import TABLE_HEIGHT, EnvConfig
+
+
+class Phase(enum.IntEnum):
+    ACTING = 0  # the policy commands the arm
+    RETREAT = 1  # after a release: automatic upward retreat (retreat_steps)
+    WINDOW = 2  # arm held still for window_steps frames (eq. 5's observation window)
+    DONE = 3
+
+
+class TerminationCause(enum.IntEnum):
+    RUNNING = 0  # episode not over yet
+    SUCCESS = 1  # cube released, resting inside the target container on every window frame
+    FAILURE = 2  # attempt ended by a release, cube not (stably) inside any container
+    WRONG_CONTAINER = 3  # cube inside the container the task id does not name
+    TIMEOUT = 4  # deadline (episode_time) reached without a release
+    ABORT_SINGULARITY = 5  # low manipulability: near a singular arm configuration
+    ABORT_JOINT_LIMIT = 6  # a joint reached its hard limit
+    ABORT_FORCE = 7  # excessive gripper-wrist contact force
+    ABORT_TABLE_COLLISION = 8  # an arm link or the gripper housing reached the table
+    INVALID = 9  # NaN action or state, or unstable physics
+
+
+SAFETY_ABORTS = (TerminationCause.ABORT_SINGULARITY, TerminationCause.ABORT_JOINT_LIMIT,
+                 TerminationCause.ABORT_FORCE, TerminationCause.ABORT_TABLE_COLLISION)
+CUBE_HALF = 0.015  # m, half edge of the cube (scene.xml)
+
+
+def inside_container(cube_pos: jax.Array, cube_vel: jax.Array, container_xyyaw: jax.Array,
+                     released: jax.Array, config: EnvConfig) -> jax.Array:
+    """Whether the cube rests inside one container, released (bool).
+
+    cube_pos [3] m, cube_vel [3] m/s, container_xyyaw [3] (m, m, rad), released bool.
+    """
+    s = config.success
+    c, sn = jnp.cos(container_xyyaw[2]), jnp.sin(container_xyyaw[2])
+    dx, dy = cube_pos[0] - container_xyyaw[0], cube_pos[1] - container_xyyaw[1]
+    local = jnp.stack([c * dx + sn * dy, -sn * dx + c * dy])
+    inside = jnp.all(jnp.abs(local) <= s.inner_half_extent - s.margin)
+    resting = (cube_pos[2] <= TABLE_HEIGHT + s.max_cube_height) & (jnp.linalg.norm(cube_vel) <= s.max_cube_speed)
+    return inside & resting & released
+
+
+def is_released(width: jax.Array, tcp_pos: jax.Array, cube_pos: jax.Array) -> jax.Array:
+    """No finger can touch the cube: fingers open wider than the cube, or the TCP well away from it."""
+    open_wide = width >= 2 * CUBE_HALF + 0.004
+    far = jnp.linalg.norm(tcp_pos - cube_pos) > 0.045
+    return open_wide | far
