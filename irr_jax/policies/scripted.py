@@ -48,13 +48,15 @@ class ScriptConfig:
 class ImperfectConfig:
     """Error model of the VLA stand-in (defaults tuned to the seed's 56 % profile)."""
 
-    script: ScriptConfig = ScriptConfig(max_step=0.009, max_rot_step=0.05)
-    cube_bias: float = 0.0095  # m, amplitude of the scene-dependent cube position error
-    container_bias: float = 0.012  # m, amplitude of the container position error
-    noise: float = 0.002  # m, per-query perception noise
+    script: ScriptConfig = ScriptConfig(max_step=0.006, max_rot_step=0.05)
+    cube_bias: float = 0.006  # m, amplitude of the scene-dependent cube position error
+    container_bias: float = 0.006  # m, amplitude of the container position error
+    noise: float = 0.0015  # m, per-query perception noise on ordinary scenes
+    hard_fraction: float = 0.4  # fraction of scenes the policy is unsure about (it fails to centre)
+    hard_noise: float = 0.009  # m, per-query perception noise on those scenes
     pause_probability: float = 0.30  # chance a query returns a motionless chunk (hesitation)
     glitch_fraction: float = 0.04  # fraction of scenes with orientation drift (toward a wrist singularity)
-    glitch_rate: float = 0.06  # rad per step of wrist tilt on those scenes
+    glitch_rate: float = 0.08  # rad per step of outward tool tilt while carrying on those scenes
     seed: int = 7  # fixes the scene -> error field
 
 
@@ -71,27 +73,29 @@ def _grasp_yaw(cube_quat: jax.Array) -> jax.Array:
 
 def _law(tcp, mat, width, cube, yaw, box, cfg: ScriptConfig):
     """One action [7] from the TCP pose, the gripper width and the perceived cube / container."""
+    hover_z, grasp_z = TABLE_HEIGHT + cfg.hover_height, TABLE_HEIGHT + cfg.grasp_height
+    transport_z, release_z = TABLE_HEIGHT + cfg.transport_height, TABLE_HEIGHT + cfg.release_height
     rel = cube - tcp
-    in_hand = (jnp.linalg.norm(rel[:2]) < 0.015) & (jnp.abs(rel[2] - 0.009) < 0.015) & (
-        width < 2 * CUBE_HALF + 0.004) & (width > 2 * CUBE_HALF - 0.008)
+    # Holding is judged from the fingers alone (what a gripper reports): stopped at about the cube's width.
+    in_hand = (width < 2 * CUBE_HALF + 0.004) & (width > 2 * CUBE_HALF - 0.008)
     at_xy = jnp.linalg.norm(rel[:2]) < cfg.xy_tolerance
-    low = tcp[2] < (TABLE_HEIGHT + cfg.grasp_height) + cfg.z_tolerance
-    missed = low & at_xy & (width < 2 * CUBE_HALF - 0.012)  # closed on nothing: open and rise
+    low = tcp[2] < grasp_z + cfg.z_tolerance
+    missed = low & (width < 2 * CUBE_HALF - 0.012)  # closed on nothing: open and rise
 
     # Approach / descend / grasp.
     far = jnp.linalg.norm(rel[:2]) > 0.02
-    z_app = jnp.where(far, jnp.maximum((TABLE_HEIGHT + cfg.hover_height), tcp[2]), jnp.where(at_xy, (TABLE_HEIGHT + cfg.grasp_height), tcp[2]))
-    z_app = jnp.where(missed, (TABLE_HEIGHT + cfg.hover_height), z_app)
+    z_app = jnp.where(far, jnp.maximum(hover_z, tcp[2]), jnp.where(at_xy, grasp_z, tcp[2]))
+    z_app = jnp.where(missed, hover_z, z_app)
     goal_app = jnp.array([cube[0], cube[1], 0.0]).at[2].set(z_app)
     close_app = at_xy & low & ~missed
 
     # Transport / descend / release.
     above = jnp.linalg.norm(box[:2] - tcp[:2]) < cfg.release_tolerance
-    z_tr = jnp.where(above, (TABLE_HEIGHT + cfg.release_height), (TABLE_HEIGHT + cfg.transport_height))
-    lifted = tcp[2] > (TABLE_HEIGHT + cfg.transport_height) - 0.02
+    z_tr = jnp.where(above, release_z, transport_z)
+    lifted = tcp[2] > transport_z - 0.02
     goal_xy = jnp.where(lifted | above, box[:2], tcp[:2])  # lift first, then move
     goal_tr = jnp.array([goal_xy[0], goal_xy[1], z_tr])
-    release = above & (tcp[2] < (TABLE_HEIGHT + cfg.release_height) + cfg.z_tolerance)
+    release = above & (tcp[2] < release_z + cfg.z_tolerance)
 
     goal = jnp.where(in_hand, goal_tr, goal_app)
     grip = jnp.where(in_hand, jnp.where(release, -1.0, 1.0), jnp.where(close_app, 1.0, -1.0))
@@ -107,7 +111,7 @@ def _chunk(tcp, mat, width, cube, yaw, box, cfg: ScriptConfig, tilt: jax.Array |
     def body(carry, _):
         tcp, mat, cube = carry
         a, in_hand = _law(tcp, mat, width, cube, yaw, box, cfg)
-        a = a.at[4].add(tilt)
+        a = a.at[4].add(jnp.where(in_hand, tilt, 0.0))
         cube = jnp.where(in_hand, cube + a[:3], cube)
         return (tcp + a[:3], kin.so3_exp(a[3:6]) @ mat, cube), a
 
@@ -135,12 +139,16 @@ def imperfect_policy(obs: dict[str, jax.Array], rng: jax.Array, cfg: ImperfectCo
     """VLA stand-in with biased, noisy perception, hesitation and rare orientation drift: chunk [H, 7]."""
     tcp, mat, width, cube, cube_quat, box = _unpack(obs)
     k_noise, k_pause = jax.random.split(rng)
-    field = _scene_field(box, cfg.seed, 5)
-    noise = cfg.noise * jax.random.normal(k_noise, (4,))
+    field = _scene_field(box, cfg.seed, 6)
+    unit = (field + 1.0) / 2.0  # in [0, 1]
+    sigma = jnp.where(unit[5] < cfg.hard_fraction, cfg.hard_noise, cfg.noise)
+    noise = sigma * jax.random.normal(k_noise, (4,))
     cube_est = cube.at[:2].add(cfg.cube_bias * field[0:2] + noise[0:2])
-    box_est = box.at[:2].add(cfg.container_bias * field[2:4] + noise[2:4])
-    glitch = (field[4] + 1.0) / 2.0 < cfg.glitch_fraction
-    tilt = jnp.where(glitch & (tcp[2] < (TABLE_HEIGHT + cfg.script.hover_height) + 0.03), -cfg.glitch_rate, 0.0)
+    box_est = box.at[:2].add(cfg.container_bias * field[2:4] + noise[2:4] * (cfg.noise / sigma))
+    glitch = unit[4] < cfg.glitch_fraction
+    # Tool axis tilts outward while carrying, once lifted clear of the table: drives J5 toward 0.
+    lifted = tcp[2] > TABLE_HEIGHT + cfg.script.transport_height - 0.03
+    tilt = jnp.where(glitch & lifted, -cfg.glitch_rate, 0.0)
     actions = _chunk(tcp, mat, width, cube_est, _grasp_yaw(cube_quat), box_est, cfg.script, tilt)
     pause = jax.random.bernoulli(k_pause, cfg.pause_probability)
     return jnp.where(pause, actions.at[:, :6].set(0.0), actions)

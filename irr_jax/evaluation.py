@@ -1,0 +1,119 @@
+"""The evaluation protocol: N fixed layouts, success with a 95 % Wilson interval, termination-cause counts.
+
+    python -m irr_jax.evaluation --policy imperfect            # the 50-layout protocol, JSON + table
+
+This is the README's main job until the learner lands: it reproduces the seed's imitation baseline table
+(section 3: 28/50 success, 20/50 time limit, 2/50 singularity / emergency stop) for the simulated cell.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from collections.abc import Callable
+
+import jax
+import numpy as np
+
+from irr_jax.envs import make
+from irr_jax.envs.assets import load_eval_layouts
+from irr_jax.envs.layouts import validate_layouts
+from irr_jax.envs.rollout import EpisodeResult, rollout_episodes
+from irr_jax.envs.termination import TerminationCause
+from irr_jax.policies import POLICIES
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion (default 95 %). Returns (low, high) in [0, 1]."""
+    if n <= 0:
+        raise ValueError(f"n must be > 0, got {n}")
+    if not 0 <= successes <= n:
+        raise ValueError(f"successes must be in [0, {n}], got {successes}")
+    p = successes / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def summarize(result: EpisodeResult) -> dict:
+    """Success rate, Wilson interval, cause counts and completion time among successes (s)."""
+    success = np.asarray(result.success)
+    cause = np.asarray(result.cause)
+    times = np.asarray(result.completion_time)[success]
+    n, k = int(success.size), int(success.sum())
+    lo, hi = wilson_interval(k, n)
+    return {
+        "episodes": n,
+        "successes": k,
+        "success_rate": k / n,
+        "wilson95": [lo, hi],
+        "causes": {c.name.lower(): int((cause == c).sum()) for c in TerminationCause if c != 0},
+        "completion_time_s": {"mean": float(times.mean()) if k else None,
+                              "std": float(times.std(ddof=1)) if k > 1 else None},
+        "clipped_fraction": float(np.asarray(result.clipped_fraction).mean()),
+    }
+
+
+def evaluate(policy: Callable, task: str = "cube_to_container", backend: str = "mujoco", seed: int = 0,
+             layouts: np.ndarray | None = None, execute: int = 2, **env_overrides) -> dict:
+    """Run the protocol (the fixed evaluation layouts unless `layouts` is given) and summarize it."""
+    env = make(task, backend=backend, **env_overrides)
+    layouts = load_eval_layouts(task) if layouts is None else np.asarray(layouts, np.float32)
+    validate_layouts(layouts, env.config)
+    start = time.perf_counter()
+    result = rollout_episodes(env, policy, jax.numpy.asarray(layouts), jax.random.PRNGKey(seed), execute=execute)
+    jax.block_until_ready(result.cause)
+    summary = summarize(result)
+    summary.update({"task": task, "backend": backend, "seed": seed, "execute": execute,
+                    "wall_s": time.perf_counter() - start})
+    return summary
+
+
+def _print_table(summary: dict) -> None:
+    try:
+        from rich.console import Console
+        from rich.table import Table
+    except ImportError:  # rich is a dependency, but keep the JSON path alive without it
+        return
+    t = Table(title=f"{summary['policy']} on {summary['task']} ({summary['episodes']} layouts, "
+                    f"{summary['backend']} backend)")
+    t.add_column("measure")
+    t.add_column("value", justify="right")
+    lo, hi = summary["wilson95"]
+    t.add_row("success", f"{summary['successes']}/{summary['episodes']} = {summary['success_rate']:.0%}")
+    t.add_row("95 % Wilson interval", f"{lo:.1%} .. {hi:.1%}")
+    for name, count in summary["causes"].items():
+        if count:
+            t.add_row(f"  {name}", str(count))
+    ct = summary["completion_time_s"]
+    if ct["mean"] is not None:
+        t.add_row("completion time (successes)", f"{ct['mean']:.2f} ± {ct['std'] or 0:.2f} s")
+    Console(stderr=True).print(t)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--policy", default="imperfect", choices=sorted(POLICIES))
+    ap.add_argument("--task", default="cube_to_container")
+    ap.add_argument("--backend", default="mujoco", choices=["mujoco", "mjx"])
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--execute", type=int, default=2, help="actions executed per chunk (OFT: 2 of 5)")
+    ap.add_argument("--out", help="also write the JSON summary here")
+    args = ap.parse_args(argv)
+    summary = evaluate(POLICIES[args.policy], args.task, args.backend, args.seed, execute=args.execute)
+    summary["policy"] = args.policy
+    _print_table(summary)
+    text = json.dumps(summary, indent=2)
+    print(text)
+    if args.out:
+        with open(args.out, "w") as f:
+            f.write(text + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
