@@ -68,6 +68,7 @@ def _add_home(model: mujoco.MjModel, config: EnvConfig) -> None:
 class ModelIds:
     """Indices into the model's arrays for the parts the env uses (plain ints / tuples, hashable)."""
 
+    arm_joints: tuple[int, ...]
     arm_qpos: tuple[int, ...]
     arm_dof: tuple[int, ...]
     finger_qpos: tuple[int, ...]
@@ -112,6 +113,7 @@ def model_ids(model: mujoco.MjModel, check_sites: tuple[str, ...] = ("elbow", "w
     cube_j = jid("cube")
     force = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, "flange_force")
     return ModelIds(
+        arm_joints=tuple(jid(n) for n in ARM_JOINTS),
         arm_qpos=tuple(int(model.jnt_qposadr[jid(n)]) for n in ARM_JOINTS),
         arm_dof=tuple(int(model.jnt_dofadr[jid(n)]) for n in ARM_JOINTS),
         finger_qpos=tuple(int(model.jnt_qposadr[jid(n)]) for n in FINGER_JOINTS),

@@ -111,6 +111,7 @@ class EnvConfig:
     retreat_steps: int = 3  # control steps of automatic upward retreat after a release
     retreat_speed: float = 0.02  # m per control step
     release_min_width: float = 0.008  # m: opening a gripper that held something at least this wide = release
+    ramp_fraction: float = 0.6  # joint targets move over this fraction of a control step, then hold
     finger_speed: float = 0.15  # m/s per finger (Hand-E)
     gripper_closed_threshold: float = 0.0  # gripper command above this means "closed"
     finger_container_contacts: bool = False  # let finger pads collide with container rims (slower in MJX)

@@ -1,4 +1,4 @@
-"""Rotation helpers and arm kinematics on `mjx.Data` (pure JAX; work on both physics backends).
+"""Rotation helpers and arm kinematics on `Frames` (pure JAX; the same on both physics backends).
 
 Conventions: quaternions are (w, x, y, z) with w >= 0; rotation vectors are axis * angle in rad; all frames are
 the robot base frame (= world frame: the base sits at the origin).
@@ -9,10 +9,10 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
-from mujoco import mjx
-from mujoco.mjx._src import support
+import mujoco
 
 from irr_jax.envs.assets import ModelIds
+from irr_jax.envs.fk import FrameModel, Frames
 
 
 def skew(v: jax.Array) -> jax.Array:
@@ -79,22 +79,14 @@ def quat_yaw(q: jax.Array) -> jax.Array:
     return jnp.arctan2(r[1, 0], r[0, 0])
 
 
-def refresh_kinematics(m: mjx.Model, d: mjx.Data) -> mjx.Data:
-    """Recompute position-dependent quantities (frames, com, cdof) for the current qpos."""
-    d = mjx.kinematics(m, d)
-    return mjx.com_pos(m, d)
-
-
-def tcp_pose(d: mjx.Data, ids: ModelIds) -> tuple[jax.Array, jax.Array]:
+def tcp_pose(frames: Frames, ids: ModelIds) -> tuple[jax.Array, jax.Array]:
     """TCP position [3] (m) and orientation matrix [3, 3] in the base frame."""
-    return d.site_xpos[ids.tcp_site], d.site_xmat[ids.tcp_site]
+    return frames.site_xpos[ids.tcp_site], frames.site_xmat[ids.tcp_site]
 
 
-def tcp_jacobian(m: mjx.Model, d: mjx.Data, ids: ModelIds) -> jax.Array:
+def tcp_jacobian(fm: FrameModel, frames: Frames, ids: ModelIds) -> jax.Array:
     """Geometric Jacobian [6, 6] of the TCP w.r.t. the arm joints: rows (v_x, v_y, v_z, w_x, w_y, w_z)."""
-    jacp, jacr = support.jac(m, d, d.site_xpos[ids.tcp_site], ids.tcp_body)
-    dof = jnp.asarray(ids.arm_dof)
-    return jnp.concatenate([jacp[dof].T, jacr[dof].T], axis=0)
+    return fm.site_jacobian(frames, ids.tcp_site, ids.arm_joints)
 
 
 def manipulability(jac: jax.Array) -> jax.Array:
@@ -102,25 +94,28 @@ def manipulability(jac: jax.Array) -> jax.Array:
     return jnp.sqrt(jnp.maximum(jnp.linalg.det(jac @ jac.T), 0.0))
 
 
-def gripper_width(d: mjx.Data, ids: ModelIds) -> jax.Array:
+def gripper_width(qpos: jax.Array, ids: ModelIds) -> jax.Array:
     """Distance between the finger pads' inner faces (m): left + right finger opening."""
-    return d.qpos[ids.finger_qpos[0]] + d.qpos[ids.finger_qpos[1]]
+    return qpos[ids.finger_qpos[0]] + qpos[ids.finger_qpos[1]]
 
 
-def geom_lowest_z(d: mjx.Data, m: mjx.Model, geoms: tuple[int, ...]) -> jax.Array:
-    """Lowest world z (m) of capsule / cylinder / box / sphere geoms `geoms` (static ids, G) -> [G]."""
+def geom_lowest_z(frames: Frames, geom_type: np.ndarray, geom_size: np.ndarray, geoms: tuple[int, ...]
+                  ) -> jax.Array:
+    """Lowest world z (m) of capsule / cylinder / box / sphere geoms `geoms` (static ids, G) -> [G].
+
+    geom_type, geom_size: the MjModel's arrays (numpy, static).
+    """
     geoms = np.asarray(geoms, np.int32)
-    size = jnp.asarray(m.geom_size)[geoms]
-    mat = d.geom_xmat[geoms]  # [G, 3, 3]
-    center_z = d.geom_xpos[geoms, 2]
-    gtype = np.asarray(m.geom_type)[geoms]
+    size = jnp.asarray(geom_size[geoms], jnp.float32)
+    mat = frames.geom_xmat[geoms]  # [G, 3, 3]
+    center_z = frames.geom_xpos[geoms, 2]
+    gtype = geom_type[geoms]
     axis_z = jnp.abs(mat[:, 2, 2])  # |z component of the geom's local z axis|
     # Capsule: radius + half-length along the axis; cylinder: radius * sin + half-length * cos.
     capsule = size[:, 0] + size[:, 1] * axis_z
     cylinder = size[:, 0] * jnp.sqrt(jnp.maximum(1 - axis_z**2, 0.0)) + size[:, 1] * axis_z
     box = jnp.sum(jnp.abs(mat[:, 2, :]) * size, axis=-1)
     sphere = size[:, 0]
-    extent = jnp.select(
-        [jnp.asarray(gtype == int(t)) for t in (mjx.GeomType.CAPSULE, mjx.GeomType.CYLINDER, mjx.GeomType.BOX)],
-        [capsule, cylinder, box], sphere)
+    kinds = (mujoco.mjtGeom.mjGEOM_CAPSULE, mujoco.mjtGeom.mjGEOM_CYLINDER, mujoco.mjtGeom.mjGEOM_BOX)
+    extent = jnp.select([jnp.asarray(gtype == int(t)) for t in kinds], [capsule, cylinder, box], sphere)
     return center_z - extent

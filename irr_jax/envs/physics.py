@@ -5,8 +5,9 @@
 - `mujoco`: MuJoCo C through a host callback into `mujoco.rollout` (one thread per core). On a CPU it is two
   orders of magnitude faster than MJX's jax implementation, so tests, CI and the CPU quickstart use it.
 
-Both return an `mjx.Data` whose qpos, qvel, act, time and sensordata are those after the last substep, with
-frames recomputed by MJX kinematics, and the peak gripper-wrist force (N) over the substeps.
+Both return an `mjx.Data` whose qpos, qvel, act, time and sensordata are those after the last substep, and
+the peak gripper-wrist force (N) over the substeps. Frames (body, site and geom poses) are not refreshed
+here: the env computes them from qpos with `irr_jax.envs.fk.FrameModel`, identically for both backends.
 """
 
 from __future__ import annotations
@@ -22,7 +23,6 @@ import mujoco.rollout
 import numpy as np
 from mujoco import mjx
 
-from irr_jax.envs.kinematics import refresh_kinematics
 
 _STATE_SPEC = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
 _CONTROL_SPEC = int(
@@ -55,7 +55,7 @@ class MjxPhysics:
             return (d, jnp.maximum(peak, _force_magnitude(d.sensordata, self.force_adr))), None
 
         (d, peak), _ = jax.lax.scan(substep, (d, jnp.zeros((), jnp.float32)), ctrl_seq)
-        return refresh_kinematics(m, d), peak
+        return d, peak
 
 
 class MujocoPhysics:
@@ -118,9 +118,8 @@ class MujocoPhysics:
         qpos, qvel, act, time, sensordata, peak = jax.pure_callback(
             self._host, shapes, d.qpos, d.qvel, d.act, d.time, d.mocap_pos, d.mocap_quat, ctrl_seq,
             vmap_method="broadcast_all")
-        d = d.replace(qpos=qpos, qvel=qvel, act=act, time=time, sensordata=sensordata,
-                      ctrl=ctrl_seq[-1])
-        return refresh_kinematics(self.mjx_model, d), peak
+        d = d.replace(qpos=qpos, qvel=qvel, act=act, time=time, sensordata=sensordata, ctrl=ctrl_seq[-1])
+        return d, peak
 
 
 def make_physics(backend: str, mj_model: mujoco.MjModel, mjx_model: mjx.Model, force_adr: int,

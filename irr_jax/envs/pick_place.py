@@ -29,6 +29,7 @@ from mujoco import mjx
 from irr_jax.envs import kinematics as kin
 from irr_jax.envs.assets import load_model, model_ids
 from irr_jax.envs.config import JOINT_RANGE, NUM_TASK_IDS, TABLE_HEIGHT, EnvConfig
+from irr_jax.envs.fk import FrameModel, Frames
 from irr_jax.envs.constraints import ACTION_SIZE, FINGER_OPEN, execution_constraints, finger_target
 from irr_jax.envs.layouts import LAYOUT_SIZE, layout_task_id, sample_layout
 from irr_jax.envs.physics import make_physics
@@ -72,7 +73,7 @@ class Racer3PickPlace(Env):
         self.mj_model = load_model(config)
         self.ids = model_ids(self.mj_model, config.safety.arm_check_sites)
         self.mjx_model = mjx.put_model(self.mj_model, impl=config.mjx_impl if config.backend == "mjx" else "jax")
-        self._kin_model = self.mjx_model if config.backend == "mjx" else mjx.put_model(self.mj_model, impl="jax")
+        self.frame_model = FrameModel(self.mj_model)
         self.physics = make_physics(config.backend, self.mj_model, self.mjx_model, self.ids.force_sensor_adr,
                                     config.mujoco_threads)
         self._data0 = mjx.make_data(self.mjx_model)
@@ -116,11 +117,11 @@ class Racer3PickPlace(Env):
             mocap_quat = mocap_quat.at[mocap].set(kin.yaw_quat(xy_yaw[2]))
         ctrl = jnp.concatenate([q_arm, jnp.full((2,), FINGER_OPEN)])
         d = self._data0.replace(qpos=qpos, mocap_pos=mocap_pos, mocap_quat=mocap_quat, ctrl=ctrl)
-        d = kin.refresh_kinematics(self._kin_model, d)
-        jac = kin.tcp_jacobian(self._kin_model, d, ids)
+        fr = self.frames(d)
+        jac = kin.tcp_jacobian(self.frame_model, fr, ids)
         i32 = lambda v: jnp.asarray(v, jnp.int32)
         cs = CellState(
-            data=d, q_target=q_arm, target_pos=kin.tcp_pose(d, ids)[0], target_mat=kin.tcp_pose(d, ids)[1],
+            data=d, q_target=q_arm, target_pos=kin.tcp_pose(fr, ids)[0], target_mat=kin.tcp_pose(fr, ids)[1],
             gripper_cmd=jnp.float32(-1.0), finger_target=jnp.float32(FINGER_OPEN), phase=i32(Phase.ACTING), phase_steps=i32(0),
             step=i32(0), pending=i32(TerminationCause.RUNNING), cause=i32(TerminationCause.RUNNING),
             attempt_steps=i32(0), window_ok=i32(0), window_wrong=i32(0), layout=layout,
@@ -147,9 +148,10 @@ class Racer3PickPlace(Env):
         hold_action = jnp.zeros(ACTION_SIZE).at[6].set(cs.gripper_cmd)
         cmd = jnp.where(acting, action, jnp.where(retreat, retreat_action, hold_action))
 
-        tcp_pos, tcp_mat = kin.tcp_pose(d0, ids)
+        fr0 = self.frames(d0)
+        tcp_pos, tcp_mat = kin.tcp_pose(fr0, ids)
         q = d0.qpos[jnp.asarray(ids.arm_qpos)]
-        jac = kin.tcp_jacobian(self._kin_model, d0, ids)
+        jac = kin.tcp_jacobian(self.frame_model, fr0, ids)
         a_exec, q_new, t_pos, t_mat, report = execution_constraints(
             cmd, cs.target_pos, cs.target_mat, tcp_pos, tcp_mat, q, jac, c)
         q_target = jnp.where(holding, cs.q_target, q_new)
@@ -158,7 +160,8 @@ class Racer3PickPlace(Env):
         a_exec = jnp.where(holding, hold_action, a_exec)
 
         n = c.n_substeps
-        frac = (jnp.arange(1, n + 1, dtype=jnp.float32) / n)[:, None]
+        # Joint targets ramp over the first `ramp_fraction` of the step, then hold so the servos settle.
+        frac = jnp.minimum(1.0, jnp.arange(1, n + 1, dtype=jnp.float32) / (c.ramp_fraction * n))[:, None]
         arm_seq = cs.q_target[None] + frac * (q_target - cs.q_target)[None]
         # Hand-E finger speed limit: the finger target moves at most finger_speed * sim_dt per substep.
         f_goal = finger_target(a_exec[6])
@@ -173,17 +176,18 @@ class Racer3PickPlace(Env):
         d = jax.tree.map(lambda new, old: jnp.where(unstable, old, new), d1, d0)
 
         # Measurements after the step.
-        tcp_pos, _ = kin.tcp_pose(d, ids)
+        fr = self.frames(d)
+        tcp_pos, _ = kin.tcp_pose(fr, ids)
         q = d.qpos[jnp.asarray(ids.arm_qpos)]
-        jac = kin.tcp_jacobian(self._kin_model, d, ids)
+        jac = kin.tcp_jacobian(self.frame_model, fr, ids)
         manip = kin.manipulability(jac)
-        width = kin.gripper_width(d, ids)
+        width = kin.gripper_width(d.qpos, ids)
         cube_pos = d.qpos[ids.cube_qpos:ids.cube_qpos + 3]
         cube_vel = d.qvel[ids.cube_dof:ids.cube_dof + 3]
 
         s = c.safety
         jr = jnp.asarray(JOINT_RANGE)
-        lowest = jnp.min(kin.geom_lowest_z(d, self._kin_model, ids.arm_geoms))
+        lowest = jnp.min(kin.geom_lowest_z(fr, self.mj_model.geom_type, self.mj_model.geom_size, ids.arm_geoms))
         checks = jnp.stack([
             manip < s.min_manipulability,
             jnp.any((q <= jr[:, 0] + s.joint_limit_tolerance) | (q >= jr[:, 1] - s.joint_limit_tolerance)),
@@ -196,7 +200,7 @@ class Racer3PickPlace(Env):
         abort_cause = abort_causes[jnp.argmax(checks)]
 
         closed = lambda g: g > c.gripper_closed_threshold
-        width_before = kin.gripper_width(d0, ids)
+        width_before = kin.gripper_width(d0.qpos, ids)
         release = acting & closed(cs.gripper_cmd) & ~closed(a_exec[6]) & (width_before >= c.release_min_width)
         deadline = acting & (cs.step + 1 >= c.max_attempt_steps)
 
@@ -254,13 +258,17 @@ class Racer3PickPlace(Env):
                              metrics=metrics, info=info)
 
     # --- observations --------------------------------------------------------------------------------
+    def frames(self, d: mjx.Data) -> Frames:
+        """World poses of bodies, sites and geoms for the current qpos and mocap poses."""
+        return self.frame_model(d.qpos, d.mocap_pos, d.mocap_quat)
+
     def proprio(self, cs: CellState) -> jax.Array:
         """p_t [20]: q (rad), qdot (rad/s), TCP position (m), TCP quaternion (wxyz), gripper width (m)."""
         d, ids = cs.data, self.ids
-        pos, mat = kin.tcp_pose(d, ids)
+        pos, mat = kin.tcp_pose(self.frames(d), ids)
         return jnp.concatenate([
             d.qpos[jnp.asarray(ids.arm_qpos)], d.qvel[jnp.asarray(ids.arm_dof)], pos, kin.mat_to_quat(mat),
-            kin.gripper_width(d, ids)[None]]).astype(jnp.float32)
+            kin.gripper_width(d.qpos, ids)[None]]).astype(jnp.float32)
 
     def _obs(self, cs: CellState) -> jax.Array:
         return jnp.concatenate([self.proprio(cs), jax.nn.one_hot(cs.task_id, NUM_TASK_IDS)])
