@@ -58,7 +58,8 @@ def test_controller_tracks_rotation(env, env_step, env_reset, eval_layouts):
     np.testing.assert_allclose(np.asarray(kin.so3_log(r1 @ r0.T)), [0, 0, 0.1], atol=3e-3)
 
 
-def _S(action, config=EnvConfig(), tcp=(0.4, 0.0, 0.35), q=None):
+def _S(action, config=None, tcp=(0.4, 0.0, 0.35), q=None):
+    config = config or EnvConfig()
     q = jnp.asarray(config.home_qpos if q is None else q)
     eye = jnp.eye(3)
     jac = jnp.eye(6)

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 import mujoco
+import numpy as np
 
 from irr_jax.envs.assets import ModelIds
 from irr_jax.envs.fk import FrameModel, Frames

@@ -29,8 +29,8 @@ from mujoco import mjx
 from irr_jax.envs import kinematics as kin
 from irr_jax.envs.assets import load_model, model_ids
 from irr_jax.envs.config import JOINT_RANGE, NUM_TASK_IDS, TABLE_HEIGHT, EnvConfig
-from irr_jax.envs.fk import FrameModel, Frames
 from irr_jax.envs.constraints import ACTION_SIZE, FINGER_OPEN, execution_constraints, finger_target
+from irr_jax.envs.fk import FrameModel, Frames
 from irr_jax.envs.layouts import LAYOUT_SIZE, layout_task_id, sample_layout
 from irr_jax.envs.physics import make_physics
 from irr_jax.envs.termination import CUBE_HALF, Phase, TerminationCause, inside_container, is_released
@@ -122,7 +122,8 @@ class Racer3PickPlace(Env):
         i32 = lambda v: jnp.asarray(v, jnp.int32)
         cs = CellState(
             data=d, q_target=q_arm, target_pos=kin.tcp_pose(fr, ids)[0], target_mat=kin.tcp_pose(fr, ids)[1],
-            gripper_cmd=jnp.float32(-1.0), finger_target=jnp.float32(FINGER_OPEN), phase=i32(Phase.ACTING), phase_steps=i32(0),
+            gripper_cmd=jnp.float32(-1.0), finger_target=jnp.float32(FINGER_OPEN), phase=i32(Phase.ACTING),
+            phase_steps=i32(0),
             step=i32(0), pending=i32(TerminationCause.RUNNING), cause=i32(TerminationCause.RUNNING),
             attempt_steps=i32(0), window_ok=i32(0), window_wrong=i32(0), layout=layout,
             task_id=layout_task_id(layout, c), a_exec=jnp.zeros(ACTION_SIZE), clipped=jnp.bool_(False),
@@ -243,7 +244,8 @@ class Racer3PickPlace(Env):
         phase_steps = jnp.where(phase != cs.phase, 0, cs.phase_steps + 1)
 
         new = CellState(
-            data=d, q_target=q_target, target_pos=t_pos, target_mat=t_mat, gripper_cmd=a_exec[6], finger_target=f_seq[-1], phase=phase.astype(jnp.int32),
+            data=d, q_target=q_target, target_pos=t_pos, target_mat=t_mat, gripper_cmd=a_exec[6],
+            finger_target=f_seq[-1], phase=phase.astype(jnp.int32),
             phase_steps=phase_steps.astype(jnp.int32), step=cs.step + 1, pending=pending.astype(jnp.int32),
             cause=cause, attempt_steps=attempt_steps.astype(jnp.int32), window_ok=window_ok,
             window_wrong=window_wrong, layout=cs.layout, task_id=cs.task_id, a_exec=a_exec,
