@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import time
 from collections.abc import Callable
@@ -24,19 +23,9 @@ from irr_jax.envs.layouts import validate_layouts
 from irr_jax.envs.rollout import EpisodeResult, rollout_episodes
 from irr_jax.envs.termination import TerminationCause
 from irr_jax.policies import POLICIES
+from irr_jax.stats import wilson_interval
 
-
-def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
-    """Wilson score interval of a binomial proportion (default 95 %). Returns (low, high) in [0, 1]."""
-    if n <= 0:
-        raise ValueError(f"n must be > 0, got {n}")
-    if not 0 <= successes <= n:
-        raise ValueError(f"successes must be in [0, {n}], got {successes}")
-    p = successes / n
-    denom = 1 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return max(0.0, centre - half), min(1.0, centre + half)
+__all__ = ["evaluate", "main", "summarize", "wilson_interval"]
 
 
 def summarize(result: EpisodeResult) -> dict:

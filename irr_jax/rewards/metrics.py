@@ -1,0 +1,91 @@
+"""Detection metrics of the seed's table 2, in JAX (jittable, vmappable over reward configurations).
+
+Labels y: 1 = verified success. Predictions y-hat = (score >= eta). Scores with ties are handled exactly:
+AUC uses average ranks (the Mann-Whitney statistic, ties count one half).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from irr_jax.stats import bootstrap_interval, wilson_interval
+
+__all__ = ["auc", "bootstrap_interval", "confusion", "fpr_at_sensitivity", "per_category_fpr", "roc_curve",
+           "sensitivity_at_fpr", "wilson_interval"]
+
+
+def confusion(scores: jax.Array, labels: jax.Array, eta: jax.Array) -> dict[str, jax.Array]:
+    """False-positive rate Pr(y-hat=1 | y=0), sensitivity Pr(y-hat=1 | y=1), precision."""
+    y = labels.astype(bool)
+    pred = scores >= eta
+    tp = jnp.sum(pred & y)
+    fp = jnp.sum(pred & ~y)
+    return {"fpr": fp / jnp.maximum(jnp.sum(~y), 1), "sensitivity": tp / jnp.maximum(jnp.sum(y), 1),
+            "precision": jnp.where(tp + fp > 0, tp / jnp.maximum(tp + fp, 1), jnp.nan)}
+
+
+def auc(scores: jax.Array, labels: jax.Array) -> jax.Array:
+    """Area under the ROC curve = Pr(s_pos > s_neg) + 0.5 Pr(s_pos = s_neg), from average ranks."""
+    y = labels.astype(bool)
+    s = jnp.sort(scores)
+    lo = jnp.searchsorted(s, scores, side="left")
+    hi = jnp.searchsorted(s, scores, side="right")
+    rank = (lo + hi + 1) / 2.0  # 1-based average rank
+    n_pos = jnp.sum(y)
+    n_neg = y.shape[0] - n_pos
+    u = jnp.sum(jnp.where(y, rank, 0.0)) - n_pos * (n_pos + 1) / 2.0
+    return u / jnp.maximum(n_pos * n_neg, 1)
+
+
+def fpr_at_sensitivity(scores: jax.Array, labels: jax.Array, target: float) -> tuple[jax.Array, jax.Array]:
+    """(FPR, eta) at the highest eta whose sensitivity >= target."""
+    y = labels.astype(bool)
+    n_pos = jnp.sum(y)
+    pos_desc = jnp.sort(jnp.where(y, scores, -jnp.inf))[::-1]
+    need = jnp.clip(jnp.ceil(target * n_pos).astype(jnp.int32) - 1, 0, scores.shape[0] - 1)
+    eta = pos_desc[need]
+    return confusion(scores, labels, eta)["fpr"], eta
+
+
+def sensitivity_at_fpr(scores: jax.Array, labels: jax.Array, target: float) -> tuple[jax.Array, jax.Array]:
+    """(sensitivity, eta) at the lowest eta whose FPR <= target (strictly above the allowed negatives)."""
+    y = labels.astype(bool)
+    n_neg = jnp.sum(~y)
+    neg_desc = jnp.sort(jnp.where(y, -jnp.inf, scores))[::-1]
+    allowed = jnp.floor(target * n_neg).astype(jnp.int32)
+    bar = neg_desc[jnp.clip(allowed, 0, scores.shape[0] - 1)]  # the first negative that must be rejected
+    eta = jnp.nextafter(bar, jnp.inf)
+    return confusion(scores, labels, eta)["sensitivity"], eta
+
+
+def per_category_fpr(scores: jax.Array, categories: jax.Array, eta: jax.Array, num_categories: int) -> jax.Array:
+    """FPR per failure category [C]; categories int [W] with -1 for successes (NaN where a category is empty)."""
+    onehot = jax.nn.one_hot(categories, num_categories)  # -1 -> all zeros
+    accepted = (scores >= eta).astype(jnp.float32)
+    counts = jnp.sum(onehot, axis=0)
+    return jnp.where(counts > 0, accepted @ onehot / jnp.maximum(counts, 1), jnp.nan)
+
+
+def roc_curve(scores, labels) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(fpr, tpr, thresholds) over every distinct score, descending thresholds (host side, for plots)."""
+    s = np.asarray(scores, np.float64)
+    y = np.asarray(labels).astype(bool)
+    th = np.unique(s)[::-1]
+    tpr = np.array([np.mean(s[y] >= t) for t in th]) if y.any() else np.zeros(len(th))
+    fpr = np.array([np.mean(s[~y] >= t) for t in th]) if (~y).any() else np.zeros(len(th))
+    return np.r_[0.0, fpr], np.r_[0.0, tpr], np.r_[np.inf, th]
+
+
+def summary(scores, labels, eta: float) -> dict:
+    """Host-side report: FPR, sensitivity, precision with Wilson 95 % intervals, and AUC."""
+    s = np.asarray(scores, np.float64)
+    y = np.asarray(labels).astype(bool)
+    pred = s >= eta
+    out = {"eta": float(eta), "auc": float(auc(jnp.asarray(s), jnp.asarray(y)))}
+    for name, sel, hit in (("fpr", ~y, pred), ("sensitivity", y, pred), ("precision", pred, y)):
+        n, k = int(sel.sum()), int((sel & hit).sum())
+        out[name] = k / n if n else None
+        out[name + "_wilson95"] = list(wilson_interval(k, n)) if n else None
+    return out
