@@ -19,6 +19,7 @@ import time
 import jax
 import jax.numpy as jnp
 import numpy as np
+from _report import emit
 
 from irr_jax.envs import make
 from irr_jax.envs.layouts import sample_layout
@@ -150,11 +151,7 @@ def main() -> None:
         "mjx_fraction_of_floor": (best_mjx / cost["floor_physics_steps_per_s"]
                                   if cost["floor_physics_steps_per_s"] else None),
     }
-    text = json.dumps(report, indent=2)
-    print(text)
-    if args.out:
-        with open(args.out, "w") as f:
-            f.write(text + "\n")
+    emit(report, args.out)
 
 
 if __name__ == "__main__":

@@ -16,6 +16,7 @@ import time
 import jax
 import jax.numpy as jnp
 import numpy as np
+from _report import emit
 
 from irr_jax.rewards import AblationGrid, knn_distance, normalize, run_ablation
 
@@ -92,11 +93,7 @@ def main() -> None:
         report["knn"].append(r)
         print(json.dumps(r), flush=True)
     report["ablation"] = bench_ablation(*abl)
-    text = json.dumps(report, indent=2)
-    print(text)
-    if args.out:
-        with open(args.out, "w") as f:
-            f.write(text + "\n")
+    emit(report, args.out)
 
 
 if __name__ == "__main__":
