@@ -19,9 +19,10 @@
     <default class="cell_visual">
       <geom contype="0" conaffinity="0" group="2" density="0"/>
     </default>
-    <!-- Container rims: contact the cube only (finger pads skip them unless the env config asks). -->
+    <!-- Container walls, visible and colliding: they touch the cube only (finger pads skip them unless the env
+         config asks). -->
     <default class="container_wall">
-      <geom type="box" contype="0" conaffinity="4" group="3" condim="3" friction="0.6 0.005 0.0001"/>
+      <geom type="box" contype="0" conaffinity="4" group="0" condim="3" friction="0.6 0.005 0.0001"/>
     </default>
   </default>
 
