@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 
-os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false")
+os.environ.setdefault("MUJOCO_GL", "osmesa")  # MuJoCo's own renderer for the parity test (Debian libosmesa6)
 
 import jax
 import jax.numpy as jnp

@@ -10,6 +10,8 @@ import dataclasses
 import math
 from typing import Literal
 
+from irr_jax.envs.randomize_config import RandomizationConfig
+
 Backend = Literal["mjx", "mujoco"]
 TaskName = Literal["cube_to_container", "cube_to_target_container", "cube_to_fixture"]
 
@@ -118,6 +120,11 @@ class EnvConfig:
     home_qpos: tuple[float, ...] = (0.0, 0.1610, -0.1467, 0.0, 1.2631, 0.0)  # rad: TCP (0.40, 0, 0.35) m, gripper down
     home_noise: float = 0.0  # rad, uniform joint noise at reset (training only)
     mujoco_threads: int = 0  # threads for the MuJoCo C backend; 0 = all cores
+    render: bool = False  # put the camera image in the observation (obs becomes {"state", "image"})
+    render_camera: str = "third_person"
+    render_size: int = 224  # px, square images
+    render_shadows: bool = True
+    randomization: RandomizationConfig = RandomizationConfig()  # per-episode appearance randomization
     constraints: ConstraintConfig = ConstraintConfig()
     controller: ControllerConfig = ControllerConfig()
     safety: SafetyConfig = SafetyConfig()
@@ -158,6 +165,8 @@ class EnvConfig:
                 f"(ratio {ratio:.6g})")
         if self.window_steps < 1:
             raise ValueError(f"window_steps must be >= 1, got {self.window_steps}")
+        if self.render_size < 8:
+            raise ValueError(f"render_size must be >= 8 px, got {self.render_size}")
         if len(self.home_qpos) != 6:
             raise ValueError(f"home_qpos needs 6 joint angles, got {len(self.home_qpos)}")
         return self

@@ -33,6 +33,8 @@ from irr_jax.envs.constraints import ACTION_SIZE, FINGER_OPEN, execution_constra
 from irr_jax.envs.fk import FrameModel, Frames
 from irr_jax.envs.layouts import LAYOUT_SIZE, layout_task_id, sample_layout
 from irr_jax.envs.physics import make_physics
+from irr_jax.envs.randomize import geom_slots, sample_params
+from irr_jax.envs.render import SceneParams, make_renderer
 from irr_jax.envs.termination import CUBE_HALF, Phase, TerminationCause, inside_container, is_released
 
 PROPRIO_SIZE = 20
@@ -62,6 +64,7 @@ class CellState:
     a_exec: jax.Array  # [7] action executed after S in the last step
     clipped: jax.Array  # [] bool: S changed the last action
     manipulability: jax.Array  # [] after the last step
+    scene: SceneParams | None = None  # appearance of this episode (rendering on), fixed at reset
 
 
 class Racer3PickPlace(Env):
@@ -78,11 +81,20 @@ class Racer3PickPlace(Env):
                                     config.mujoco_threads)
         self._data0 = mjx.make_data(self.mjx_model)
         self._two = len(self.ids.containers) == 2
+        self.renderer = None
+        if config.render:
+            self.renderer = make_renderer(self.mj_model, config.render_camera, config.render_size,
+                                          config.render_size, shadows=config.render_shadows)
+            self._slots = geom_slots(self.renderer, self.mj_model)
 
     # --- brax Env contract -------------------------------------------------------------------------
     @property
-    def observation_size(self) -> int:
-        return PROPRIO_SIZE + NUM_TASK_IDS
+    def observation_size(self) -> int | dict[str, tuple[int, ...]]:
+        n = PROPRIO_SIZE + NUM_TASK_IDS
+        if self.renderer is None:
+            return n
+        s = self.config.render_size
+        return {"state": (n,), "image": (s, s, 3)}
 
     @property
     def action_size(self) -> int:
@@ -128,6 +140,9 @@ class Racer3PickPlace(Env):
             attempt_steps=i32(0), window_ok=i32(0), window_wrong=i32(0), layout=layout,
             task_id=layout_task_id(layout, c), a_exec=jnp.zeros(ACTION_SIZE), clipped=jnp.bool_(False),
             manipulability=kin.manipulability(jac))
+        if self.renderer is not None:
+            key = jax.random.PRNGKey(0) if rng is None else jax.random.fold_in(rng, 7)
+            cs = cs.replace(scene=sample_params(key, self.renderer.default_params(), c.randomization, self._slots))
         zero = jnp.float32(0.0)
         metrics = {"success": zero, "cause": zero, "clipped": zero, "manipulability": cs.manipulability,
                    "completion_time": zero}
@@ -249,7 +264,7 @@ class Racer3PickPlace(Env):
             phase_steps=phase_steps.astype(jnp.int32), step=cs.step + 1, pending=pending.astype(jnp.int32),
             cause=cause, attempt_steps=attempt_steps.astype(jnp.int32), window_ok=window_ok,
             window_wrong=window_wrong, layout=cs.layout, task_id=cs.task_id, a_exec=a_exec,
-            clipped=report.any & ~holding, manipulability=manip)
+            clipped=report.any & ~holding, manipulability=manip, scene=cs.scene)
         success = (cause == TC.SUCCESS).astype(jnp.float32)
         done = (phase == P.DONE).astype(jnp.float32)
         metrics = {**state.metrics, "success": success, "cause": cause.astype(jnp.float32),
@@ -272,8 +287,18 @@ class Racer3PickPlace(Env):
             d.qpos[jnp.asarray(ids.arm_qpos)], d.qvel[jnp.asarray(ids.arm_dof)], pos, kin.mat_to_quat(mat),
             kin.gripper_width(d.qpos, ids)[None]]).astype(jnp.float32)
 
-    def _obs(self, cs: CellState) -> jax.Array:
-        return jnp.concatenate([self.proprio(cs), jax.nn.one_hot(cs.task_id, NUM_TASK_IDS)])
+    def _obs(self, cs: CellState) -> jax.Array | dict[str, jax.Array]:
+        vec = jnp.concatenate([self.proprio(cs), jax.nn.one_hot(cs.task_id, NUM_TASK_IDS)])
+        if self.renderer is None:
+            return vec
+        return {"state": vec, "image": self.renderer(cs.data, cs.scene)["rgb"]}
+
+    def render(self, state: State) -> dict[str, jax.Array]:
+        """Camera frame of `state` (e.g. the post-attempt window): rgb uint8 [H, W, 3], depth, segmentation."""
+        if self.renderer is None:
+            raise ValueError("rendering is off: build the env with render=True")
+        cs = state.pipeline_state
+        return self.renderer(cs.data, cs.scene)
 
     def _privileged(self, cs: CellState) -> jax.Array:
         """[17]: cube position (3, m), quaternion (4), linear velocity (3, m/s), target container (x, y, yaw),
