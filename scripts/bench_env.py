@@ -69,16 +69,22 @@ def bench(backend: str, n: int, steps: int, **overrides) -> dict:
             "invalid_episodes": int((cause == 9).sum()), "overrides": overrides}
 
 
-def step_cost(n: int, **overrides) -> dict:
-    """XLA cost analysis of one batched MJX physics step (flops, bytes accessed) for n envs."""
+def step_cost(n: int, compiled: bool = True, **overrides) -> dict:
+    """XLA cost analysis of one batched MJX physics step (flops, bytes accessed) for n envs.
+
+    compiled=True analyses the optimized (fused) program: its bytes are what the kernels move. The lowered
+    program (compiled=False, no second compile: --quick) counts every intermediate and overstates bytes.
+    """
     from mujoco import mjx
 
     env = make("cube_to_container", backend="mjx", **overrides)
     state = _initial(env, n)
     f = jax.jit(jax.vmap(lambda d: mjx.step(env.mjx_model, d)))
-    cost = f.lower(state.pipeline_state.data).cost_analysis()  # of the lowered HLO: no second compile
+    lowered = f.lower(state.pipeline_state.data)
+    cost = lowered.compile().cost_analysis() if compiled else lowered.cost_analysis()
     cost = cost[0] if isinstance(cost, list) else cost
-    return {"envs": n, "flops": float(cost.get("flops", 0.0)), "bytes": float(cost.get("bytes accessed", 0.0))}
+    return {"envs": n, "flops": float(cost.get("flops", 0.0)), "bytes": float(cost.get("bytes accessed", 0.0)),
+            "analysis": "compiled" if compiled else "lowered"}
 
 
 def device_ceilings() -> dict:
@@ -138,7 +144,7 @@ def main() -> None:
             report["variants"].append(bench("mjx", 4096, steps, **ov))
             print(json.dumps(report["variants"][-1]), flush=True)
     n_cost = envs[-1]
-    cost = step_cost(n_cost)
+    cost = step_cost(n_cost, compiled=not args.quick)
     c = report["ceilings"]
     floor_s = max(cost["flops"] / c["fp32_matmul_flops_per_s"], cost["bytes"] / c["copy_bytes_per_s"])
     cost["floor_physics_steps_per_s"] = n_cost / floor_s if floor_s > 0 else None

@@ -175,3 +175,16 @@ def test_parity_with_mujoco_renderer(env, env_step, env_reset, eval_layouts):
             assert (ours["segmentation"] == ref).mean() >= 0.97
             both = (ref >= 0) & (ours["segmentation"] >= 0)
             assert np.quantile(np.abs(ours["depth"][both] - depth[both]), 0.95) < 2e-3
+
+
+def test_env_observation_carries_image():
+    from irr_jax.envs import make
+
+    env = make("cube_to_container", render=True, render_size=16)
+    s = jax.jit(env.reset)(jax.random.PRNGKey(0))
+    assert env.observation_size == {"state": (24,), "image": (16, 16, 3)}
+    assert s.obs["image"].shape == (16, 16, 3) and s.obs["image"].dtype == jnp.uint8
+    frame = env.render(s)
+    np.testing.assert_array_equal(np.asarray(frame["rgb"]), np.asarray(s.obs["image"]))
+    with pytest.raises(ValueError, match="rendering is off"):
+        make("cube_to_container").render(s)

@@ -127,13 +127,10 @@ class Renderer:
         origin, rot = self.camera_pose(fr, params)
         dirs = jnp.asarray(self.rays_cam) @ rot.T  # [P, 3] world, axial length 1
         pos, mat = fr.geom_xpos[self.geoms], fr.geom_xmat[self.geoms]
-        t, normal_l = _intersect_all(origin[None], dirs, pos, mat, self.types, self.sizes)  # [P, G]
-        best = jnp.argmin(t, axis=1)
-        t_best = jnp.take_along_axis(t, best[:, None], 1)[:, 0]
+        t_best, best, n_local = _intersect_all(origin[None], dirs, pos, mat, self.types, self.sizes)
         hit = t_best < _BIG
         seg = jnp.where(hit, jnp.asarray(self.geoms)[best], -1)
         depth = jnp.where(hit, t_best, self.far)
-        n_local = jnp.take_along_axis(normal_l, best[:, None, None], 1)[:, 0]  # [P, 3]
         normal = jnp.einsum("pij,pj->pi", mat[best], n_local)
         normal = normal / (jnp.linalg.norm(normal, axis=-1, keepdims=True) + 1e-9)
         normal = jnp.where(jnp.sum(normal * dirs, -1, keepdims=True) > 0, -normal, normal)  # face the camera
@@ -147,8 +144,9 @@ class Renderer:
             lambert = jnp.maximum(0.0, normal @ to_light)
             if self.shadows and self.light_shadow[i]:
                 o2 = point + normal * 1e-3
-                ts, _ = _intersect_all(o2, jnp.broadcast_to(to_light, o2.shape), pos, mat, self.types, self.sizes)
-                lambert = jnp.where(jnp.min(ts, axis=1) < _BIG, 0.0, lambert)
+                ts, _, _ = _intersect_all(o2, jnp.broadcast_to(to_light, o2.shape), pos, mat, self.types,
+                                          self.sizes)
+                lambert = jnp.where(ts < _BIG, 0.0, lambert)
             light = light + params.light_diffuse[i][None] * lambert[:, None]
         color = jnp.where(hit[:, None], base * light, jnp.zeros(3))
         rgb = jnp.clip(jnp.round(color * 255.0), 0, 255).astype(jnp.uint8)
@@ -175,16 +173,22 @@ def make_renderer(mj_model: mujoco.MjModel, camera: str | int = "third_person", 
 
 
 def _intersect_all(o, d, pos, mat, types, sizes):
-    """Hit parameter t [P, G] (BIG where missed) and local normals [P, G, 3] for rays o + t d."""
-    ol = jnp.einsum("gji,pgj->pgi", mat, o[:, None, :] - pos[None])  # R^T (o - p)
-    dl = jnp.einsum("gji,pj->pgi", mat, d)
-    ol = jnp.broadcast_to(ol, dl.shape)
-    ts, ns = [], []
+    """Nearest hit of rays o + t d over all geoms: t [P] (BIG where missed), geom slot [P], local normal [P, 3].
+
+    A running minimum over geoms: memory stays O(P), not O(P x G).
+    """
+    t_best = jnp.full(d.shape[:1], _BIG)
+    slot = jnp.zeros(d.shape[:1], jnp.int32)
+    n_best = jnp.zeros_like(d)
     for gi, (typ, size) in enumerate(zip(types, sizes, strict=True)):
-        t, n = _intersect(ol[:, gi], dl[:, gi], int(typ), size)
-        ts.append(t)
-        ns.append(n)
-    return jnp.stack(ts, 1), jnp.stack(ns, 1)
+        ol = (o - pos[gi]) @ mat[gi]  # R^T (o - p) for row vectors
+        dl = d @ mat[gi]
+        t, n = _intersect(jnp.broadcast_to(ol, dl.shape), dl, int(typ), size)
+        closer = t < t_best
+        t_best = jnp.where(closer, t, t_best)
+        slot = jnp.where(closer, gi, slot)
+        n_best = jnp.where(closer[:, None], n, n_best)
+    return t_best, slot, n_best
 
 
 def _first_positive(t0, t1, ok):
