@@ -2,7 +2,14 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
+
+# torch's triton must load its LLVM before MuJoCo's OSMesa (Mesa llvmpipe) loads another one, or the process
+# segfaults at the first triton import; preload it when torch is installed (the encoder tests use it).
+with contextlib.suppress(ImportError):
+    import torch  # noqa: F401
+    import triton.runtime.autotuner  # noqa: F401
 
 os.environ.setdefault("MUJOCO_GL", "osmesa")  # MuJoCo's own renderer for the parity test (Debian libosmesa6)
 

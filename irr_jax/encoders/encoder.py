@@ -1,0 +1,179 @@
+"""OpenVLA's frozen visual encoder phi: presets, preprocessing, patch features and the pooled embedding z (eq. 1).
+
+    enc = irr_jax.encoders.create("dinosiglip_224")
+    params = enc.load("/path/to/openvla-7b", naming="openvla")     # or enc.init(rng) for random weights
+    pixels = enc.preprocess(images_uint8)                           # [B, 224, 224, 6]
+    feats = enc.features(params, pixels)                            # [B, 256, 2176] (DINOv2 first)
+    z = enc.embed(params, pixels, pooling="mean")                   # [B, 2176], L2-normalized (eq. 1)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from irr_jax.encoders.vit import ViT, ViTConfig
+
+DINO_MEAN, DINO_STD = (0.485, 0.456, 0.406), (0.229, 0.224, 0.225)
+SIGLIP_MEAN, SIGLIP_STD = (0.5, 0.5, 0.5), (0.5, 0.5, 0.5)
+
+
+def _dino(width, depth, heads, mlp, image=224, patch=14):
+    return ViTConfig(width, depth, heads, mlp, patch=patch, image=image, num_cls=1, num_registers=4,
+                     layerscale=True)
+
+
+def _siglip(width, depth, heads, mlp, image=224, patch=14):
+    return ViTConfig(width, depth, heads, mlp, patch=patch, image=image, num_cls=0, map_head=True)
+
+
+# name -> branches (name, config, normalization); the fused preset concatenates its branches' channels.
+PRESETS: dict[str, tuple[tuple[str, ViTConfig, tuple, tuple], ...]] = {
+    "dinov2_vits14_reg4": (("dino", _dino(384, 12, 6, 1536), DINO_MEAN, DINO_STD),),
+    "dinov2_vitb14_reg4": (("dino", _dino(768, 12, 12, 3072), DINO_MEAN, DINO_STD),),
+    "dinov2_vitl14_reg4": (("dino", _dino(1024, 24, 16, 4096), DINO_MEAN, DINO_STD),),
+    "siglip_so400m14_224": (("siglip", _siglip(1152, 27, 16, 4304), SIGLIP_MEAN, SIGLIP_STD),),
+    "dinosiglip_224": (("dino", _dino(1024, 24, 16, 4096), DINO_MEAN, DINO_STD),
+                       ("siglip", _siglip(1152, 27, 16, 4304), SIGLIP_MEAN, SIGLIP_STD)),
+    # tiny configs of the same architectures, for tests
+    "tiny_dinov2": (("dino", _dino(32, 4, 2, 64, image=56), DINO_MEAN, DINO_STD),),
+    "tiny_siglip": (("siglip", _siglip(48, 4, 4, 96, image=56), SIGLIP_MEAN, SIGLIP_STD),),
+    "tiny_dinosiglip": (("dino", _dino(32, 4, 2, 64, image=56), DINO_MEAN, DINO_STD),
+                        ("siglip", _siglip(48, 4, 4, 96, image=56), SIGLIP_MEAN, SIGLIP_STD)),
+}
+POOLINGS = ("mean", "cls", "grid2x2", "grid4x4", "grid2x2+4x4")
+
+
+@dataclasses.dataclass(frozen=True)
+class Encoder:
+    name: str
+    branches: tuple[tuple[str, ViTConfig, tuple, tuple], ...]
+    dtype: jnp.dtype = jnp.float32
+
+    @property
+    def image_size(self) -> int:
+        return self.branches[0][1].image
+
+    @property
+    def channels(self) -> int:
+        return 3 * len(self.branches)
+
+    @property
+    def dim(self) -> int:
+        return sum(c.width for _, c, _, _ in self.branches)
+
+    @property
+    def tap(self) -> int:
+        """OpenVLA's feature block: the second-to-last (index depth - 2)."""
+        return self.branches[0][1].depth - 2
+
+    def _module(self, cfg: ViTConfig, stop_after: int | None = None) -> ViT:
+        return ViT(cfg, self.dtype, stop_after)
+
+    def init(self, rng: jax.Array) -> dict:
+        params = {}
+        for (name, cfg, _, _), key in zip(self.branches, jax.random.split(rng, len(self.branches)), strict=True):
+            x = jnp.zeros((1, cfg.image, cfg.image, cfg.channels))
+            params[name] = self._module(cfg).init(key, x)["params"]
+        return params
+
+    def _split(self, pixels: jax.Array):
+        want = (self.image_size, self.image_size, self.channels)
+        if pixels.ndim != 4 or pixels.shape[1:] != want:
+            raise ValueError(f"pixels must be [B, {want[0]}, {want[1]}, {want[2]}] for {self.name}, got {pixels.shape}")
+        return [pixels[..., 3 * i:3 * i + 3] for i in range(len(self.branches))]
+
+    def block_outputs(self, params: dict, pixels: jax.Array, block: int) -> list[jax.Array]:
+        """Each branch's output of block `block` (all tokens, no final norm): [B, T_branch, D_branch]."""
+        outs = []
+        for (name, cfg, _, _), x in zip(self.branches, self._split(pixels), strict=True):
+            if not 0 <= block < cfg.depth:
+                raise ValueError(f"block {block} out of range for {name} (depth {cfg.depth})")
+            _, inter = self._module(cfg, stop_after=block).apply({"params": params[name]}, x.astype(self.dtype))
+            outs.append(inter["blocks"][block])
+        return outs
+
+    def features(self, params: dict, pixels: jax.Array, block: int | None = None) -> jax.Array:
+        """Patch features [B, 256, D] by the OpenVLA definition: block depth-2 output, prefix tokens dropped,
+        branches concatenated along channels (DINOv2 first)."""
+        block = self.tap if block is None else block
+        outs = self.block_outputs(params, pixels, block)
+        feats = [o[:, cfg.num_prefix:] for o, (_, cfg, _, _) in zip(outs, self.branches, strict=True)]
+        return jnp.concatenate(feats, axis=-1).astype(jnp.float32)
+
+    def preprocess(self, images: jax.Array) -> jax.Array:
+        """uint8 [B, H, W, 3] -> normalized float32 [B, S, S, 3 x branches]: "resize-naive" bicubic resize with
+        antialias to S, / 255, then each branch's mean / std (stacked, DINOv2 first)."""
+        images = jnp.asarray(images)
+        if images.ndim != 4 or images.shape[-1] != 3:
+            raise ValueError(f"images must be [B, H, W, 3], got {images.shape}")
+        s = self.image_size
+        x = images.astype(jnp.float32)
+        if x.shape[1:3] != (s, s):
+            x = jax.image.resize(x, (x.shape[0], s, s, 3), "bicubic", antialias=True)
+        x = jnp.clip(x, 0.0, 255.0) / 255.0
+        return jnp.concatenate([(x - jnp.asarray(m)) / jnp.asarray(sd) for _, _, m, sd in self.branches], -1)
+
+    def embed(self, params: dict, pixels: jax.Array, pooling: str = "mean", eps: float = 1e-6) -> jax.Array:
+        """Eq. 1: z = P(phi(o)) / (||P(phi(o))|| + eps) with pooling P (see `pool`)."""
+        from irr_jax.rewards.knn import normalize
+
+        return normalize(pool(self, params, pixels, pooling), eps)
+
+    def load(self, source, naming: str = "openvla") -> dict:
+        """Params from a checkpoint (see `irr_jax.encoders.loading`); naming "openvla", "timm", "hf", "native"."""
+        from irr_jax.encoders.loading import load_params
+
+        return load_params(self, source, naming)
+
+    def save(self, params: dict, path) -> None:
+        """Native safetensors for fast reloads: `load(path, naming="native")`."""
+        from irr_jax.encoders.loading import save_native
+
+        save_native(params, path)
+
+
+def pool(enc: Encoder, params: dict, pixels: jax.Array, pooling: str) -> jax.Array:
+    """P of eq. 1 on the OpenVLA features: "mean" over patch tokens; "cls" (DINOv2 branches' CLS token at the
+    feature block); "gridNxN": mean over each cell of an N x N grid of the 16 x 16 patches, cells concatenated;
+    "grid2x2+4x4" both grids concatenated."""
+    if pooling not in POOLINGS:
+        raise ValueError(f"unknown pooling {pooling!r}; choose one of {POOLINGS}")
+    if pooling == "cls":
+        outs = enc.block_outputs(params, pixels, enc.tap)
+        if any(cfg.num_cls == 0 for _, cfg, _, _ in enc.branches):
+            raise ValueError(f"pooling 'cls' needs a CLS token in every branch; {enc.name} has a SigLIP branch")
+        return jnp.concatenate([o[:, 0] for o in outs], -1)
+    f = enc.features(params, pixels)
+    if pooling == "mean":
+        return f.mean(axis=1)
+    g = enc.branches[0][1].grid
+    grid = f.reshape(f.shape[0], g, g, f.shape[-1])
+    cells = []
+    for n in ((2,) if pooling == "grid2x2" else (4,) if pooling == "grid4x4" else (2, 4)):
+        if g % n:
+            raise ValueError(f"a {g} x {g} patch grid does not split into {n} x {n} cells")
+        c = grid.reshape(f.shape[0], n, g // n, n, g // n, f.shape[-1]).mean(axis=(2, 4))
+        cells.append(c.reshape(f.shape[0], -1))
+    return jnp.concatenate(cells, -1)
+
+
+def create(name: str, dtype=jnp.float32) -> Encoder:
+    if name not in PRESETS:
+        raise ValueError(f"unknown encoder {name!r}; presets: {', '.join(PRESETS)}")
+    return Encoder(name, PRESETS[name], dtype)
+
+
+def params_hash(params: Mapping) -> str:
+    """SHA-256 of all parameter bytes in key order: the `weights_hash` recorded with every embedding set."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for path, leaf in sorted(jax.tree_util.tree_flatten_with_path(params)[0], key=lambda kv: str(kv[0])):
+        h.update(str(path).encode())
+        h.update(np.asarray(leaf, np.float32).tobytes())
+    return h.hexdigest()[:16]

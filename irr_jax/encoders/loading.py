@@ -1,0 +1,272 @@
+"""Loading foreign checkpoints into the Flax encoder: OpenVLA HF directories, timm and HF transformers names.
+
+`load_params(encoder, source, naming)`:
+  source: a directory with `model.safetensors.index.json` + shards (OpenVLA / OpenVLA-OFT), one `.safetensors`
+          file, a torch `.pt`/`.bin` state dict, or a mapping name -> array.
+  naming: "openvla" (`vision_backbone.featurizer.*` = DINOv2, `vision_backbone.fused_featurizer.*` = SigLIP,
+          LayerScale `scale_factor`), "timm" (`gamma`; a DINOv2 position grid of another size is resampled
+          bicubically to the model's grid), "hf" (transformers `Dinov2Model` / `SiglipVisionModel`).
+Only the tensors the encoder needs are read (safetensors opens lazily); bf16 becomes float32. Missing keys,
+unexpected keys (within the branch's prefix) and shape mismatches are reported together in one error.
+"""
+
+from __future__ import annotations
+
+import json
+import pathlib
+from collections.abc import Callable, Mapping
+
+import jax
+import numpy as np
+
+OPENVLA_PREFIX = {"dino": "vision_backbone.featurizer.", "siglip": "vision_backbone.fused_featurizer."}
+
+
+class CheckpointError(ValueError):
+    pass
+
+
+class _Source:
+    """Lazy name -> float32 array access over the supported checkpoint forms."""
+
+    def __init__(self, source):
+        self._mapping: Mapping | None = None
+        self._files: dict[str, pathlib.Path] = {}
+        if isinstance(source, Mapping):
+            self._mapping = source
+            return
+        path = pathlib.Path(source)
+        if path.is_dir():
+            index = path / "model.safetensors.index.json"
+            if index.exists():
+                wm = json.loads(index.read_text())["weight_map"]
+                self._files = {k: path / v for k, v in wm.items()}
+            else:
+                for f in sorted(path.glob("*.safetensors")):
+                    self._add_file(f)
+            if not self._files:
+                raise CheckpointError(f"{path}: no model.safetensors.index.json and no .safetensors files")
+        elif path.suffix == ".safetensors":
+            self._add_file(path)
+        elif path.suffix in (".pt", ".pth", ".bin"):
+            import torch
+
+            sd = torch.load(str(path), map_location="cpu", weights_only=True)
+            self._mapping = {k: v.float().numpy() for k, v in sd.items()}
+        else:
+            raise CheckpointError(f"{path}: not a checkpoint directory, .safetensors or torch state dict")
+
+    def _add_file(self, f: pathlib.Path):
+        from safetensors import safe_open
+
+        with safe_open(str(f), "np") as h:
+            for k in h.keys():
+                self._files[k] = f
+
+    def keys(self) -> set[str]:
+        return set(self._mapping) if self._mapping is not None else set(self._files)
+
+    def get(self, key: str) -> np.ndarray:
+        if self._mapping is not None:
+            v = self._mapping[key]
+            return np.asarray(v.float().numpy() if hasattr(v, "float") else v, np.float32)
+        from safetensors import safe_open
+
+        try:
+            with safe_open(str(self._files[key]), "np") as h:
+                return np.asarray(h.get_tensor(key), np.float32)
+        except TypeError:  # bf16 tensors: numpy has no bfloat16, read through torch
+            from safetensors import safe_open as so
+
+            with so(str(self._files[key]), "pt") as h:
+                return h.get_tensor(key).float().numpy()
+
+
+def _resample_pos(pos: np.ndarray, grid: int) -> np.ndarray:
+    n = pos.shape[1]
+    g = int(round(n**0.5))
+    if g * g != n:
+        raise CheckpointError(f"position embedding with {n} tokens is not a square grid")
+    if g == grid:
+        return pos
+    x = pos.reshape(1, g, g, -1)
+    return np.asarray(jax.image.resize(x, (1, grid, grid, x.shape[-1]), "bicubic", antialias=True)).reshape(1, grid * grid, -1)
+
+
+def _timm_table(cfg, prefix: str, ls_name: str) -> dict[str, tuple[str, Callable]]:
+    """flax path -> (checkpoint key, transform) for one timm-layout branch."""
+    lin = lambda w: w.T
+    same = lambda w: w
+    t: dict[str, tuple[str, Callable]] = {
+        "patch_embed/kernel": (prefix + "patch_embed.proj.weight", lambda w: w.transpose(2, 3, 1, 0)),
+        "patch_embed/bias": (prefix + "patch_embed.proj.bias", same),
+        "pos_embed": (prefix + "pos_embed", lambda w: _resample_pos(w, cfg.grid)),
+        "norm/scale": (prefix + "norm.weight", same), "norm/bias": (prefix + "norm.bias", same),
+    }
+    if cfg.num_cls:
+        t["cls_token"] = (prefix + "cls_token", same)
+    if cfg.num_registers:
+        t["reg_token"] = (prefix + "reg_token", same)
+    for i in range(cfg.depth):
+        b, k = f"blocks_{i}/", f"{prefix}blocks.{i}."
+        for ours, theirs in (("norm1", "norm1"), ("norm2", "norm2")):
+            t[b + ours + "/scale"] = (k + theirs + ".weight", same)
+            t[b + ours + "/bias"] = (k + theirs + ".bias", same)
+        for ours, theirs in (("attn/qkv", "attn.qkv"), ("attn/proj", "attn.proj"), ("fc1", "mlp.fc1"),
+                             ("fc2", "mlp.fc2")):
+            t[b + ours + "/kernel"] = (k + theirs + ".weight", lin)
+            t[b + ours + "/bias"] = (k + theirs + ".bias", same)
+        if cfg.layerscale:
+            t[b + "ls1"] = (k + f"ls1.{ls_name}", same)
+            t[b + "ls2"] = (k + f"ls2.{ls_name}", same)
+    if cfg.map_head:
+        a = prefix + "attn_pool."
+        t["attn_pool/probe"] = (a + "latent", same)
+        for ours, theirs in (("q", "q"), ("kv", "kv"), ("proj", "proj"), ("fc1", "mlp.fc1"), ("fc2", "mlp.fc2")):
+            t[f"attn_pool/{ours}/kernel"] = (a + theirs + ".weight", lin)
+            t[f"attn_pool/{ours}/bias"] = (a + theirs + ".bias", same)
+        t["attn_pool/norm/scale"] = (a + "norm.weight", same)
+        t["attn_pool/norm/bias"] = (a + "norm.bias", same)
+    return t
+
+
+def _hf_table(cfg, src: _Source) -> dict[str, tuple[str | tuple[str, ...], Callable]]:
+    """transformers Dinov2(WithRegisters)Model / SiglipVisionModel names (q, k, v stored separately)."""
+    lin = lambda w: w.T
+    same = lambda w: w
+    qkv_w = lambda q, k, v: np.concatenate([q, k, v], 0).T
+    qkv_b = lambda q, k, v: np.concatenate([q, k, v], 0)
+    t: dict = {}
+    if cfg.num_cls:  # DINOv2: position embedding covers [cls, patches]; fold the cls part into the token
+        e = "embeddings."
+        t["patch_embed/kernel"] = (e + "patch_embeddings.projection.weight", lambda w: w.transpose(2, 3, 1, 0))
+        t["patch_embed/bias"] = (e + "patch_embeddings.projection.bias", same)
+        t["pos_embed"] = (e + "position_embeddings", lambda w: _resample_pos(w[:, 1:], cfg.grid))
+        t["cls_token"] = ((e + "cls_token", e + "position_embeddings"), lambda c, p: c + p[:, :1])
+        if cfg.num_registers:
+            t["reg_token"] = (e + "register_tokens", same)
+        t["norm/scale"], t["norm/bias"] = ("layernorm.weight", same), ("layernorm.bias", same)
+        for i in range(cfg.depth):
+            b, k = f"blocks_{i}/", f"encoder.layer.{i}."
+            att = k + "attention.attention."
+            t[b + "attn/qkv/kernel"] = (tuple(att + n + ".weight" for n in ("query", "key", "value")), qkv_w)
+            t[b + "attn/qkv/bias"] = (tuple(att + n + ".bias" for n in ("query", "key", "value")), qkv_b)
+            t[b + "attn/proj/kernel"] = (k + "attention.output.dense.weight", lin)
+            t[b + "attn/proj/bias"] = (k + "attention.output.dense.bias", same)
+            for ours, theirs in (("norm1", "norm1"), ("norm2", "norm2")):
+                t[b + ours + "/scale"], t[b + ours + "/bias"] = (k + theirs + ".weight", same), (k + theirs + ".bias", same)
+            for ours in ("fc1", "fc2"):
+                t[b + ours + "/kernel"], t[b + ours + "/bias"] = (k + f"mlp.{ours}.weight", lin), (k + f"mlp.{ours}.bias", same)
+            t[b + "ls1"], t[b + "ls2"] = (k + "layer_scale1.lambda1", same), (k + "layer_scale2.lambda1", same)
+        return t
+    v = "vision_model." if any(key.startswith("vision_model.") for key in src.keys()) else ""
+    e = v + "embeddings."
+    t["patch_embed/kernel"] = (e + "patch_embedding.weight", lambda w: w.transpose(2, 3, 1, 0))
+    t["patch_embed/bias"] = (e + "patch_embedding.bias", same)
+    t["pos_embed"] = (e + "position_embedding.weight", lambda w: _resample_pos(w[None], cfg.grid))
+    t["norm/scale"], t["norm/bias"] = (v + "post_layernorm.weight", same), (v + "post_layernorm.bias", same)
+    for i in range(cfg.depth):
+        b, k = f"blocks_{i}/", f"{v}encoder.layers.{i}."
+        att = k + "self_attn."
+        t[b + "attn/qkv/kernel"] = (tuple(att + n + "_proj.weight" for n in "qkv"), qkv_w)
+        t[b + "attn/qkv/bias"] = (tuple(att + n + "_proj.bias" for n in "qkv"), qkv_b)
+        t[b + "attn/proj/kernel"], t[b + "attn/proj/bias"] = (att + "out_proj.weight", lin), (att + "out_proj.bias", same)
+        for ours, theirs in (("norm1", "layer_norm1"), ("norm2", "layer_norm2")):
+            t[b + ours + "/scale"], t[b + ours + "/bias"] = (k + theirs + ".weight", same), (k + theirs + ".bias", same)
+        for ours in ("fc1", "fc2"):
+            t[b + ours + "/kernel"], t[b + ours + "/bias"] = (k + f"mlp.{ours}.weight", lin), (k + f"mlp.{ours}.bias", same)
+    if cfg.map_head:
+        h = v + "head."
+        t["attn_pool/probe"] = (h + "probe", same)
+        d = cfg.width
+        t["attn_pool/q/kernel"] = (h + "attention.in_proj_weight", lambda w: w[:d].T)
+        t["attn_pool/q/bias"] = (h + "attention.in_proj_bias", lambda w: w[:d])
+        t["attn_pool/kv/kernel"] = (h + "attention.in_proj_weight", lambda w: w[d:].T)
+        t["attn_pool/kv/bias"] = (h + "attention.in_proj_bias", lambda w: w[d:])
+        t["attn_pool/proj/kernel"] = (h + "attention.out_proj.weight", lin)
+        t["attn_pool/proj/bias"] = (h + "attention.out_proj.bias", same)
+        t["attn_pool/norm/scale"], t["attn_pool/norm/bias"] = (h + "layernorm.weight", same), (h + "layernorm.bias", same)
+        for ours in ("fc1", "fc2"):
+            t[f"attn_pool/{ours}/kernel"] = (h + f"mlp.{ours}.weight", lin)
+            t[f"attn_pool/{ours}/bias"] = (h + f"mlp.{ours}.bias", same)
+    return t
+
+
+def _load_native(encoder, src: _Source) -> dict:
+    expected = jax.eval_shape(encoder.init, jax.random.PRNGKey(0))
+    want = {"/".join(str(getattr(k, "key", k)) for k in p): tuple(v.shape)
+            for p, v in jax.tree_util.tree_flatten_with_path(expected)[0]}
+    have = src.keys()
+    missing, unexpected = sorted(set(want) - have), sorted(have - set(want))
+    flat = {k: src.get(k) for k in want if k in have}
+    bad = [f"{k}: {v.shape} vs {want[k]}" for k, v in flat.items() if tuple(v.shape) != want[k]]
+    if missing or unexpected or bad:
+        raise CheckpointError(f"native checkpoint does not fit {encoder.name!r}: missing {missing} | "
+                              f"unexpected {unexpected} | shape mismatch {bad}")
+    return _nest(flat)
+
+
+def _nest(flat: dict[str, np.ndarray]) -> dict:
+    out: dict = {}
+    for path, v in flat.items():
+        node = out
+        parts = path.split("/")
+        for p in parts[:-1]:
+            node = node.setdefault(p, {})
+        node[parts[-1]] = v
+    return out
+
+
+def save_native(params: dict, path: str | pathlib.Path) -> None:
+    """Write loaded params as one safetensors file with "/"-joined Flax paths (fast reloads: naming="native")."""
+    from safetensors.numpy import save_file
+
+    flat = {"/".join(str(getattr(k, "key", k)) for k in p): np.ascontiguousarray(np.asarray(v, np.float32))
+            for p, v in jax.tree_util.tree_flatten_with_path(params)[0]}
+    save_file(flat, str(path))
+
+
+def load_params(encoder, source, naming: str = "openvla") -> dict:
+    if naming not in ("openvla", "timm", "hf", "native"):
+        raise ValueError(f"naming must be 'openvla', 'timm', 'hf' or 'native', got {naming!r}")
+    src = _Source(source)
+    if naming == "native":
+        return _load_native(encoder, src)
+    keys = src.keys()
+    expected = jax.tree.map(lambda x: x.shape, jax.eval_shape(encoder.init, jax.random.PRNGKey(0)))
+    params, missing, mismatched, used = {}, [], [], set()
+    multi = len(encoder.branches) > 1
+    for name, cfg, _, _ in encoder.branches:
+        if naming == "openvla":
+            table = _timm_table(cfg, OPENVLA_PREFIX[name], "scale_factor")
+        elif naming == "timm":
+            table = _timm_table(cfg, f"{name}." if multi else "", "gamma")
+        else:
+            table = _hf_table(cfg, src)
+        shapes = {"/".join(str(getattr(k, "key", k)) for k in p): s
+                  for p, s in jax.tree_util.tree_flatten_with_path(expected[name],
+                                                                   is_leaf=lambda x: isinstance(x, tuple))[0]}
+        flat = {}
+        for path, (key, fn) in table.items():
+            ks = key if isinstance(key, tuple) else (key,)
+            absent = [k for k in ks if k not in keys]
+            if absent:
+                missing.extend(absent)
+                continue
+            used.update(ks)
+            value = fn(*(src.get(k) for k in ks))
+            if tuple(value.shape) != tuple(shapes[path]):
+                mismatched.append(f"{ks[0]}: checkpoint {tuple(value.shape)} -> {path} expects {tuple(shapes[path])}")
+                continue
+            flat[path] = np.ascontiguousarray(value, np.float32)
+        params[name] = _nest(flat)
+    scope = [OPENVLA_PREFIX[n] for n, *_ in encoder.branches] if naming == "openvla" else [""]
+    ignorable = {"embeddings.mask_token"}  # HF DINOv2's masked-image-modeling token: unused at inference
+    unexpected = sorted(k for k in keys - used - ignorable if any(k.startswith(s) for s in scope))
+    problems = ([f"missing: {', '.join(sorted(set(missing)))}"] if missing else []) + \
+               ([f"unexpected: {', '.join(unexpected)}"] if unexpected else []) + \
+               ([f"shape mismatch: {'; '.join(mismatched)}"] if mismatched else [])
+    if problems:
+        raise CheckpointError(f"checkpoint does not fit encoder {encoder.name!r} ({naming} naming): "
+                              + " | ".join(problems))
+    return params

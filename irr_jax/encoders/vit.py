@@ -1,0 +1,130 @@
+"""A ViT in Flax linen covering both OpenVLA branches: DINOv2 (CLS + registers, LayerScale) and SigLIP (MAP head).
+
+Every module returns `(x, out)` where `out` holds intermediates (big_vision style): `out["blocks"][i]` is block
+i's output [B, T, D], so "the output of block N" is a lookup. Matches timm's `VisionTransformer` numerics:
+LayerNorm eps 1e-6, fused qkv (rows q | k | v, each by head), scale head_dim**-0.5, exact erf GELU.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+
+
+@dataclasses.dataclass(frozen=True)
+class ViTConfig:
+    width: int
+    depth: int
+    heads: int
+    mlp: int
+    patch: int = 14
+    image: int = 224
+    channels: int = 3
+    num_cls: int = 1  # 1 for DINOv2 (CLS token), 0 for SigLIP
+    num_registers: int = 0  # 4 for DINOv2-reg4
+    layerscale: bool = False  # DINOv2
+    map_head: bool = False  # SigLIP's attention-pool head (never used by the features)
+    ln_eps: float = 1e-6
+
+    @property
+    def grid(self) -> int:
+        return self.image // self.patch
+
+    @property
+    def num_prefix(self) -> int:
+        return self.num_cls + self.num_registers
+
+
+class Attention(nn.Module):
+    width: int
+    heads: int
+    dtype: jnp.dtype = jnp.float32
+
+    @nn.compact
+    def __call__(self, x):
+        b, t, d = x.shape
+        hd = d // self.heads
+        qkv = nn.Dense(3 * d, dtype=self.dtype, name="qkv")(x).reshape(b, t, 3, self.heads, hd)
+        q, k, v = qkv[:, :, 0], qkv[:, :, 1], qkv[:, :, 2]  # [B, T, H, hd]
+        y = jax.nn.dot_product_attention(q, k, v, scale=hd**-0.5)
+        return nn.Dense(d, dtype=self.dtype, name="proj")(y.reshape(b, t, d))
+
+
+class Block(nn.Module):
+    cfg: ViTConfig
+    dtype: jnp.dtype = jnp.float32
+
+    @nn.compact
+    def __call__(self, x):
+        c = self.cfg
+        ls = lambda name: (self.param(name, nn.initializers.constant(1e-5), (c.width,))
+                           if c.layerscale else 1.0)
+        y = nn.LayerNorm(c.ln_eps, dtype=self.dtype, name="norm1")(x)
+        x = x + ls("ls1") * Attention(c.width, c.heads, self.dtype, name="attn")(y)
+        y = nn.LayerNorm(c.ln_eps, dtype=self.dtype, name="norm2")(x)
+        y = nn.Dense(c.mlp, dtype=self.dtype, name="fc1")(y)
+        y = nn.Dense(c.width, dtype=self.dtype, name="fc2")(nn.gelu(y, approximate=False))
+        return x + ls("ls2") * y
+
+
+class MAPHead(nn.Module):
+    """Multihead attention pooling with a learned probe (SigLIP's `attn_pool`)."""
+
+    cfg: ViTConfig
+    dtype: jnp.dtype = jnp.float32
+
+    @nn.compact
+    def __call__(self, x):
+        c = self.cfg
+        b, t, d = x.shape
+        hd = d // c.heads
+        probe = self.param("probe", nn.initializers.normal(0.02), (1, 1, d))
+        q = nn.Dense(d, dtype=self.dtype, name="q")(jnp.broadcast_to(probe, (b, 1, d))).reshape(b, 1, c.heads, hd)
+        kv = nn.Dense(2 * d, dtype=self.dtype, name="kv")(x).reshape(b, t, 2, c.heads, hd)
+        y = jax.nn.dot_product_attention(q, kv[:, :, 0], kv[:, :, 1], scale=hd**-0.5).reshape(b, 1, d)
+        y = nn.Dense(d, dtype=self.dtype, name="proj")(y)
+        z = nn.LayerNorm(c.ln_eps, dtype=self.dtype, name="norm")(y)
+        z = nn.Dense(d, dtype=self.dtype, name="fc2")(
+            nn.gelu(nn.Dense(c.mlp, dtype=self.dtype, name="fc1")(z), approximate=False))
+        return (y + z)[:, 0]
+
+
+class ViT(nn.Module):
+    """pixels [B, H, W, C] (normalized) -> (final-normed tokens [B, T, D], {"blocks": [...], "pooled"?})."""
+
+    cfg: ViTConfig
+    dtype: jnp.dtype = jnp.float32
+    stop_after: int | None = None  # run blocks 0..stop_after only (features need depth-2): saves compute
+
+    @nn.compact
+    def __call__(self, pixels):
+        c = self.cfg
+        x = nn.Conv(c.width, (c.patch, c.patch), (c.patch, c.patch), padding="VALID", dtype=self.dtype,
+                    name="patch_embed")(pixels)
+        b = x.shape[0]
+        x = x.reshape(b, -1, c.width)  # row-major over (H, W), as timm's flatten(2)
+        pos = self.param("pos_embed", nn.initializers.normal(0.02), (1, c.grid * c.grid, c.width))
+        x = x + pos.astype(x.dtype)
+        prefix = []
+        if c.num_cls:
+            prefix.append(jnp.broadcast_to(self.param("cls_token", nn.initializers.zeros, (1, 1, c.width)),
+                                           (b, 1, c.width)))
+        if c.num_registers:
+            prefix.append(jnp.broadcast_to(
+                self.param("reg_token", nn.initializers.normal(0.02), (1, c.num_registers, c.width)),
+                (b, c.num_registers, c.width)))
+        x = jnp.concatenate([p.astype(x.dtype) for p in prefix] + [x], axis=1)
+        out = {"blocks": []}
+        last = c.depth - 1 if self.stop_after is None else self.stop_after
+        for i in range(last + 1):
+            x = Block(c, self.dtype, name=f"blocks_{i}")(x)
+            out["blocks"].append(x)
+        if self.stop_after is not None:
+            return x, out
+        x = nn.LayerNorm(c.ln_eps, dtype=self.dtype, name="norm")(x)
+        if c.map_head:
+            out["pooled"] = MAPHead(c, self.dtype, name="attn_pool")(x)
+        return x, out
