@@ -180,3 +180,39 @@ def test_bf16_features_bounded():
     bf = create("tiny_dinov2", dtype=jnp.bfloat16)
     f16 = np.asarray(bf.features(jax.tree.map(lambda p: p.astype(jnp.bfloat16), params), x))
     assert np.linalg.norm(f16 - f32) / np.linalg.norm(f32) < 3e-2
+
+
+def test_hf_transformers_naming():
+    transformers = pytest.importorskip("transformers", reason="transformers is in the test extra")
+    x = np.random.default_rng(5).normal(size=(2, 56, 56, 3)).astype(np.float32)
+    torch.manual_seed(0)
+    dcfg = transformers.Dinov2WithRegistersConfig(
+        hidden_size=32, num_hidden_layers=4, num_attention_heads=2, mlp_ratio=2, image_size=56,
+        patch_size=14, num_register_tokens=4, layerscale_value=0.3, hidden_act="gelu")
+    scfg = transformers.SiglipVisionConfig(hidden_size=48, num_hidden_layers=4, num_attention_heads=4,
+                                           intermediate_size=96, image_size=56, patch_size=14, hidden_act="gelu")
+    for model, preset, prefix in ((transformers.Dinov2WithRegistersModel(dcfg), "tiny_dinov2", 5),
+                                  (transformers.SiglipVisionModel(scfg), "tiny_siglip", 0)):
+        model = _randomise(model).eval()
+        with torch.no_grad():
+            for n, p in model.named_parameters():
+                if "lambda1" in n or "position" in n or "probe" in n:
+                    p.copy_(0.3 * torch.randn_like(p))
+        enc = create(preset)
+        params = enc.load(sd(model), naming="hf")
+        with torch.no_grad():
+            hs = model(pixel_values=torch.from_numpy(x).permute(0, 3, 1, 2), output_hidden_states=True)
+        ref = hs.hidden_states[enc.tap + 1][:, prefix:].numpy()
+        assert_parity(ref, np.asarray(enc.features(params, jnp.asarray(x))))
+
+
+@pytest.mark.parametrize("timm_name, preset", [("vit_large_patch14_reg4_dinov2", "dinov2_vitl14_reg4"),
+                                               ("vit_so400m_patch14_siglip_224", "siglip_so400m14_224")])
+def test_full_size_parity(timm_name, preset):
+    m = _randomise(timm.create_model(timm_name, pretrained=False, num_classes=0, img_size=224))
+    enc = create(preset)
+    params = enc.load(sd(m), naming="timm")
+    x = np.random.default_rng(6).normal(size=(1, 224, 224, 3)).astype(np.float32)
+    got = np.asarray(jax.jit(enc.features)(params, jnp.asarray(x)))
+    assert got.shape == (1, 256, enc.dim)
+    assert_parity(ref_features(m, x, enc.tap), got)

@@ -90,7 +90,8 @@ def _resample_pos(pos: np.ndarray, grid: int) -> np.ndarray:
     if g == grid:
         return pos
     x = pos.reshape(1, g, g, -1)
-    return np.asarray(jax.image.resize(x, (1, grid, grid, x.shape[-1]), "bicubic", antialias=True)).reshape(1, grid * grid, -1)
+    y = jax.image.resize(x, (1, grid, grid, x.shape[-1]), "bicubic", antialias=True)
+    return np.asarray(y).reshape(1, grid * grid, -1)
 
 
 def _timm_table(cfg, prefix: str, ls_name: str) -> dict[str, tuple[str, Callable]]:
@@ -130,6 +131,18 @@ def _timm_table(cfg, prefix: str, ls_name: str) -> dict[str, tuple[str, Callable
     return t
 
 
+def _norms(t: dict, ours: str, theirs: str, pairs) -> None:
+    for a, b in pairs:
+        t[f"{ours}{a}/scale"] = (f"{theirs}{b}.weight", lambda w: w)
+        t[f"{ours}{a}/bias"] = (f"{theirs}{b}.bias", lambda w: w)
+
+
+def _mlp(t: dict, ours: str, theirs: str) -> None:
+    for fc in ("fc1", "fc2"):
+        t[f"{ours}{fc}/kernel"] = (f"{theirs}mlp.{fc}.weight", lambda w: w.T)
+        t[f"{ours}{fc}/bias"] = (f"{theirs}mlp.{fc}.bias", lambda w: w)
+
+
 def _hf_table(cfg, src: _Source) -> dict[str, tuple[str | tuple[str, ...], Callable]]:
     """transformers Dinov2(WithRegisters)Model / SiglipVisionModel names (q, k, v stored separately)."""
     lin = lambda w: w.T
@@ -146,17 +159,20 @@ def _hf_table(cfg, src: _Source) -> dict[str, tuple[str | tuple[str, ...], Calla
         if cfg.num_registers:
             t["reg_token"] = (e + "register_tokens", same)
         t["norm/scale"], t["norm/bias"] = ("layernorm.weight", same), ("layernorm.bias", same)
+        # transformers 4.x: attention.attention.{query,key,value} + attention.output.dense; 5.x: attention.*_proj
+        new_names = "encoder.layer.0.attention.q_proj.weight" in src.keys()
+        qkv_names = ("q_proj", "k_proj", "v_proj") if new_names else ("attention.query", "attention.key",
+                                                                       "attention.value")
+        out_name = "o_proj" if new_names else "output.dense"
         for i in range(cfg.depth):
             b, k = f"blocks_{i}/", f"encoder.layer.{i}."
-            att = k + "attention.attention."
-            t[b + "attn/qkv/kernel"] = (tuple(att + n + ".weight" for n in ("query", "key", "value")), qkv_w)
-            t[b + "attn/qkv/bias"] = (tuple(att + n + ".bias" for n in ("query", "key", "value")), qkv_b)
-            t[b + "attn/proj/kernel"] = (k + "attention.output.dense.weight", lin)
-            t[b + "attn/proj/bias"] = (k + "attention.output.dense.bias", same)
-            for ours, theirs in (("norm1", "norm1"), ("norm2", "norm2")):
-                t[b + ours + "/scale"], t[b + ours + "/bias"] = (k + theirs + ".weight", same), (k + theirs + ".bias", same)
-            for ours in ("fc1", "fc2"):
-                t[b + ours + "/kernel"], t[b + ours + "/bias"] = (k + f"mlp.{ours}.weight", lin), (k + f"mlp.{ours}.bias", same)
+            att = k + "attention."
+            t[b + "attn/qkv/kernel"] = (tuple(att + n + ".weight" for n in qkv_names), qkv_w)
+            t[b + "attn/qkv/bias"] = (tuple(att + n + ".bias" for n in qkv_names), qkv_b)
+            t[b + "attn/proj/kernel"] = (att + out_name + ".weight", lin)
+            t[b + "attn/proj/bias"] = (att + out_name + ".bias", same)
+            _norms(t, b, k, (("norm1", "norm1"), ("norm2", "norm2")))
+            _mlp(t, b, k)
             t[b + "ls1"], t[b + "ls2"] = (k + "layer_scale1.lambda1", same), (k + "layer_scale2.lambda1", same)
         return t
     v = "vision_model." if any(key.startswith("vision_model.") for key in src.keys()) else ""
@@ -170,11 +186,10 @@ def _hf_table(cfg, src: _Source) -> dict[str, tuple[str | tuple[str, ...], Calla
         att = k + "self_attn."
         t[b + "attn/qkv/kernel"] = (tuple(att + n + "_proj.weight" for n in "qkv"), qkv_w)
         t[b + "attn/qkv/bias"] = (tuple(att + n + "_proj.bias" for n in "qkv"), qkv_b)
-        t[b + "attn/proj/kernel"], t[b + "attn/proj/bias"] = (att + "out_proj.weight", lin), (att + "out_proj.bias", same)
-        for ours, theirs in (("norm1", "layer_norm1"), ("norm2", "layer_norm2")):
-            t[b + ours + "/scale"], t[b + ours + "/bias"] = (k + theirs + ".weight", same), (k + theirs + ".bias", same)
-        for ours in ("fc1", "fc2"):
-            t[b + ours + "/kernel"], t[b + ours + "/bias"] = (k + f"mlp.{ours}.weight", lin), (k + f"mlp.{ours}.bias", same)
+        t[b + "attn/proj/kernel"] = (att + "out_proj.weight", lin)
+        t[b + "attn/proj/bias"] = (att + "out_proj.bias", same)
+        _norms(t, b, k, (("norm1", "layer_norm1"), ("norm2", "layer_norm2")))
+        _mlp(t, b, k)
     if cfg.map_head:
         h = v + "head."
         t["attn_pool/probe"] = (h + "probe", same)
@@ -185,10 +200,8 @@ def _hf_table(cfg, src: _Source) -> dict[str, tuple[str | tuple[str, ...], Calla
         t["attn_pool/kv/bias"] = (h + "attention.in_proj_bias", lambda w: w[d:])
         t["attn_pool/proj/kernel"] = (h + "attention.out_proj.weight", lin)
         t["attn_pool/proj/bias"] = (h + "attention.out_proj.bias", same)
-        t["attn_pool/norm/scale"], t["attn_pool/norm/bias"] = (h + "layernorm.weight", same), (h + "layernorm.bias", same)
-        for ours in ("fc1", "fc2"):
-            t[f"attn_pool/{ours}/kernel"] = (h + f"mlp.{ours}.weight", lin)
-            t[f"attn_pool/{ours}/bias"] = (h + f"mlp.{ours}.bias", same)
+        _norms(t, "attn_pool/", h, (("norm", "layernorm"),))
+        _mlp(t, "attn_pool/", h)
     return t
 
 
