@@ -169,7 +169,7 @@ def test_resize_close_to_pil_bicubic():
     ours = (np.asarray(enc.preprocess(frame[None]))[0] * np.array([0.229, 0.224, 0.225])
             + np.array([0.485, 0.456, 0.406])) * 255
     pil = np.asarray(Image.fromarray(frame).resize((224, 224), Image.BICUBIC), np.float64)
-    assert np.abs(ours - pil).mean() < 2.0  # grey levels out of 255 (measured: see README)
+    assert np.abs(ours - pil).mean() < 2.0  # grey levels out of 255 (measured 0.17: see README)
 
 
 def test_bf16_features_bounded():

@@ -204,3 +204,20 @@ def test_ablation_grid_orders_configurations():
     best = {(r["m"], r["k"], r["bank_size"]): r for r in rows if r["tau"] == 0.1}
     assert best[(3, 5, 30)]["auc"] > best[(1, 5, 30)]["auc"]  # persistence helps against transient matches
     assert best[(3, 5, 30)]["fpr[transient]"] <= best[(1, 5, 30)]["fpr[transient]"]
+
+
+def test_ablation_report_script(tmp_path):
+    import importlib.util
+    import pathlib
+
+    path = pathlib.Path(__file__).parents[1] / "scripts" / "reward_ablation.py"
+    spec = importlib.util.spec_from_file_location("reward_ablation", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    variants, labels, cats, names = mod.synthetic(w=60, d=16)
+    grid = AblationGrid(ks=(1, 3), taus=(0.1,), ms=(1, 3), bank_sizes=(10, 0))
+    rows = run_ablation(variants, labels, cats, names, grid)
+    mod.write_tables(rows, tmp_path)
+    mod.plot_best(rows, variants, labels, cats, names, grid, tmp_path)
+    assert (tmp_path / "ablation.csv").read_text().count("\n") == len(rows) + 1
+    assert (tmp_path / "roc_hist.png").stat().st_size > 1000

@@ -16,6 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from irr_jax.encoders.embedding import EmbeddingSpec, normalize
 from irr_jax.encoders.vit import ViT, ViTConfig
 
 DINO_MEAN, DINO_STD = (0.485, 0.456, 0.406), (0.229, 0.224, 0.225)
@@ -120,9 +121,15 @@ class Encoder:
 
     def embed(self, params: dict, pixels: jax.Array, pooling: str = "mean", eps: float = 1e-6) -> jax.Array:
         """Eq. 1: z = P(phi(o)) / (||P(phi(o))|| + eps) with pooling P (see `pool`)."""
-        from irr_jax.rewards.knn import normalize
-
         return normalize(pool(self, params, pixels, pooling), eps)
+
+    def spec(self, params: dict, pooling: str = "mean", eps: float = 1e-6) -> EmbeddingSpec:
+        """The record to store with embeddings made by `embed(params, ..., pooling, eps)`."""
+        if pooling not in POOLINGS:
+            raise ValueError(f"unknown pooling {pooling!r}; choose one of {POOLINGS}")
+        dim = self.dim * {"mean": 1, "cls": 1, "grid2x2": 4, "grid4x4": 16, "grid2x2+4x4": 20}[pooling]
+        return EmbeddingSpec(self.name, params_hash(params), pooling, "resize-naive-bicubic-antialias",
+                             self.image_size, eps, dim)
 
     def load(self, source, naming: str = "openvla") -> dict:
         """Params from a checkpoint (see `irr_jax.encoders.loading`); naming "openvla", "timm", "hf", "native"."""

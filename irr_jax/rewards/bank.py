@@ -19,27 +19,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from irr_jax.encoders.embedding import EmbeddingSpec
 from irr_jax.rewards.knn import knn_distance, score
-
-
-@dataclasses.dataclass(frozen=True)
-class EmbeddingSpec:
-    """How embeddings z were produced (eq. 1's phi, P, preprocessing and eps)."""
-
-    encoder: str
-    weights_hash: str
-    pooling: str
-    preprocessing: str
-    image_size: int
-    eps: float = 1e-6
-    dim: int = 0
-
-    def check_matches(self, other: EmbeddingSpec) -> None:
-        """Raise ValueError naming every field where `other` differs."""
-        diffs = [f"{f.name}: bank has {getattr(self, f.name)!r}, query has {getattr(other, f.name)!r}"
-                 for f in dataclasses.fields(self) if getattr(self, f.name) != getattr(other, f.name)]
-        if diffs:
-            raise ValueError("embedding spec mismatch (bank vs query): " + "; ".join(diffs))
 
 
 @dataclasses.dataclass(frozen=True)

@@ -1,6 +1,6 @@
 """The IRR reward equations of the seed paper (section 4.1-4.2), jitted and batched.
 
-    z      = normalize(features, eps)                      # eq. 1   [..., d]
+    z      = normalize(features, eps)                      # eq. 1   [..., d]  (irr_jax.encoders.embedding)
     d_g(z) = knn_distance(z, bank, k, mask)                # eq. 3   [...]      mean squared L2 to k nearest
     s_g(z) = score(d, tau)                                 # eq. 4   [...]      exp(-d / tau), in (0, 1]
     s_pers = persistence(scores, axis=-1)                  # eq. 5   min over the m window frames
@@ -17,18 +17,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from irr_jax.encoders.embedding import normalize  # eq. 1 lives with the encoder that makes z
+
+__all__ = ["knn_distance", "knn_indices", "normalize", "persistence", "score", "terminal_reward"]
+
 _HI = jax.lax.Precision.HIGHEST
 
 
 def _concrete(x) -> bool:
     return not isinstance(x, jax.core.Tracer)
-
-
-def normalize(features: jax.Array, eps: float = 1e-6) -> jax.Array:
-    """Eq. 1: z = P(phi(o)) / (||P(phi(o))||_2 + eps) along the last axis. [..., d] -> [..., d]."""
-    if eps <= 0:
-        raise ValueError(f"eps must be > 0, got {eps}")
-    return features / (jnp.linalg.norm(features, axis=-1, keepdims=True) + eps)
 
 
 def _check(z, bank, k, mask):
