@@ -14,7 +14,7 @@ import time
 
 import jax
 import jax.numpy as jnp
-from _report import emit
+from _report import emit, median_seconds
 
 from irr_jax.encoders import create
 
@@ -28,21 +28,12 @@ def flops_per_image(enc) -> float:
     return total
 
 
-def _time(f, *a, reps=5):
-    jax.block_until_ready(f(*a))
-    t0 = time.perf_counter()
-    for _ in range(reps):
-        out = f(*a)
-    jax.block_until_ready(out)
-    return (time.perf_counter() - t0) / reps
-
-
 def bench_flax(name: str, batch: int) -> float:
     enc = create(name, dtype=jnp.bfloat16)
     params = jax.tree.map(lambda p: p.astype(jnp.bfloat16), enc.init(jax.random.PRNGKey(0)))
     x = jax.random.normal(jax.random.PRNGKey(1), (batch, enc.image_size, enc.image_size, enc.channels))
     f = jax.jit(enc.features)
-    return batch / _time(f, params, x)
+    return batch / median_seconds(f, params, x)
 
 
 def bench_torch(name: str, batch: int) -> dict:
@@ -91,7 +82,7 @@ def bench_torch(name: str, batch: int) -> dict:
 
 def bf16_rate() -> float:
     a = jax.random.normal(jax.random.PRNGKey(0), (4096, 4096), jnp.bfloat16)
-    return 2 * 4096**3 / _time(jax.jit(lambda x: x @ x), a)
+    return 2 * 4096**3 / median_seconds(jax.jit(lambda x: x @ x), a)
 
 
 def main() -> None:

@@ -23,28 +23,18 @@ if "--quick" in sys.argv:  # MuJoCo picks its GL backend at import: set it befor
 import jax
 import jax.numpy as jnp
 import numpy as np
-from _report import emit
+from _report import emit, median_seconds
 
 from irr_jax.envs import make
 from irr_jax.envs.render import make_renderer
 
 
-def _median_time(f, *args, reps: int = 3) -> float:
-    jax.block_until_ready(f(*args))
-    times = []
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        jax.block_until_ready(f(*args))
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
-
-
 def ceilings() -> dict:
     x = jax.random.normal(jax.random.PRNGKey(0), (32 * 1024 * 1024,), jnp.float32)
     fma = jax.jit(lambda a: jax.lax.fori_loop(0, 64, lambda i, v: v * 1.0001 + 0.5, a))
-    t = _median_time(fma, x)
+    t = median_seconds(fma, x)
     copy = jax.jit(lambda a: a * 1.0001)
-    tc = _median_time(copy, x)
+    tc = median_seconds(copy, x)
     return {"fp32_elementwise_flops_per_s": 2 * 64 * x.size / t, "copy_bytes_per_s": 2 * x.nbytes / tc}
 
 
@@ -57,7 +47,7 @@ def bench(env, n: int, size: int, chunk: int) -> dict:
     t0 = time.perf_counter()
     jax.block_until_ready(f(chunked))
     compile_s = time.perf_counter() - t0
-    t = _median_time(f, chunked)
+    t = median_seconds(f, chunked)
     single = jax.tree.map(lambda x: x[0], data)
     cost = jax.jit(r).lower(single).compile().cost_analysis()  # fused kernels: bytes really moved
     cost = cost[0] if isinstance(cost, list) else cost

@@ -16,24 +16,15 @@ import time
 import jax
 import jax.numpy as jnp
 import numpy as np
-from _report import emit
+from _report import emit, median_seconds
 
 from irr_jax.rewards import AblationGrid, knn_distance, normalize, run_ablation
-
-
-def _time(f, *args, reps: int = 5) -> float:
-    jax.block_until_ready(f(*args))
-    t0 = time.perf_counter()
-    for _ in range(reps):
-        out = f(*args)
-    jax.block_until_ready(out)
-    return (time.perf_counter() - t0) / reps
 
 
 def matmul_ceiling(n: int) -> float:
     a = jax.random.normal(jax.random.PRNGKey(0), (n, n), jnp.float32)
     f = jax.jit(lambda x: jnp.matmul(x, x, precision=jax.lax.Precision.HIGHEST))
-    return 2 * n**3 / _time(f, a)
+    return 2 * n**3 / median_seconds(f, a)
 
 
 def bench_knn(q: int, n: int, d: int, k: int, chunk: int | None) -> dict:
@@ -41,7 +32,7 @@ def bench_knn(q: int, n: int, d: int, k: int, chunk: int | None) -> dict:
     z = normalize(jax.random.normal(kz, (q, d)))
     bank = normalize(jax.random.normal(kb, (n, d)))
     f = jax.jit(lambda z, b: knn_distance(z, b, k, chunk_size=chunk))
-    t = _time(f, z, bank)
+    t = median_seconds(f, z, bank)
     flops = 2.0 * q * n * d
     return {"queries": q, "references": n, "dim": d, "k": k, "chunk_size": chunk, "seconds": t,
             "ms": 1e3 * t, "tflops": flops / t / 1e12}

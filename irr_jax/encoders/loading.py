@@ -113,8 +113,8 @@ def _timm_table(cfg, prefix: str, ls_name: str) -> dict[str, tuple[str, Callable
         for ours, theirs in (("norm1", "norm1"), ("norm2", "norm2")):
             t[b + ours + "/scale"] = (k + theirs + ".weight", same)
             t[b + ours + "/bias"] = (k + theirs + ".bias", same)
-        for ours, theirs in (("attn/qkv", "attn.qkv"), ("attn/proj", "attn.proj"), ("fc1", "mlp.fc1"),
-                             ("fc2", "mlp.fc2")):
+        for ours, theirs in (("attn/qkv", "attn.qkv"), ("attn/proj", "attn.proj"), ("mlp/fc1", "mlp.fc1"),
+                             ("mlp/fc2", "mlp.fc2")):
             t[b + ours + "/kernel"] = (k + theirs + ".weight", lin)
             t[b + ours + "/bias"] = (k + theirs + ".bias", same)
         if cfg.layerscale:
@@ -123,7 +123,8 @@ def _timm_table(cfg, prefix: str, ls_name: str) -> dict[str, tuple[str, Callable
     if cfg.map_head:
         a = prefix + "attn_pool."
         t["attn_pool/probe"] = (a + "latent", same)
-        for ours, theirs in (("q", "q"), ("kv", "kv"), ("proj", "proj"), ("fc1", "mlp.fc1"), ("fc2", "mlp.fc2")):
+        for ours, theirs in (("q", "q"), ("kv", "kv"), ("proj", "proj"), ("mlp/fc1", "mlp.fc1"),
+                             ("mlp/fc2", "mlp.fc2")):
             t[f"attn_pool/{ours}/kernel"] = (a + theirs + ".weight", lin)
             t[f"attn_pool/{ours}/bias"] = (a + theirs + ".bias", same)
         t["attn_pool/norm/scale"] = (a + "norm.weight", same)
@@ -139,8 +140,8 @@ def _norms(t: dict, ours: str, theirs: str, pairs) -> None:
 
 def _mlp(t: dict, ours: str, theirs: str) -> None:
     for fc in ("fc1", "fc2"):
-        t[f"{ours}{fc}/kernel"] = (f"{theirs}mlp.{fc}.weight", lambda w: w.T)
-        t[f"{ours}{fc}/bias"] = (f"{theirs}mlp.{fc}.bias", lambda w: w)
+        t[f"{ours}mlp/{fc}/kernel"] = (f"{theirs}mlp.{fc}.weight", lambda w: w.T)
+        t[f"{ours}mlp/{fc}/bias"] = (f"{theirs}mlp.{fc}.bias", lambda w: w)
 
 
 def _hf_table(cfg, src: _Source) -> dict[str, tuple[str | tuple[str, ...], Callable]]:

@@ -53,6 +53,19 @@ class Attention(nn.Module):
         return nn.Dense(d, dtype=self.dtype, name="proj")(y.reshape(b, t, d))
 
 
+class Mlp(nn.Module):
+    """fc1 -> exact GELU -> fc2 (timm's `Mlp`)."""
+
+    hidden: int
+    out: int
+    dtype: jnp.dtype = jnp.float32
+
+    @nn.compact
+    def __call__(self, x):
+        x = nn.gelu(nn.Dense(self.hidden, dtype=self.dtype, name="fc1")(x), approximate=False)
+        return nn.Dense(self.out, dtype=self.dtype, name="fc2")(x)
+
+
 class Block(nn.Module):
     cfg: ViTConfig
     dtype: jnp.dtype = jnp.float32
@@ -64,9 +77,7 @@ class Block(nn.Module):
                            if c.layerscale else 1.0)
         y = nn.LayerNorm(c.ln_eps, dtype=self.dtype, name="norm1")(x)
         x = x + ls("ls1") * Attention(c.width, c.heads, self.dtype, name="attn")(y)
-        y = nn.LayerNorm(c.ln_eps, dtype=self.dtype, name="norm2")(x)
-        y = nn.Dense(c.mlp, dtype=self.dtype, name="fc1")(y)
-        y = nn.Dense(c.width, dtype=self.dtype, name="fc2")(nn.gelu(y, approximate=False))
+        y = Mlp(c.mlp, c.width, self.dtype, name="mlp")(nn.LayerNorm(c.ln_eps, dtype=self.dtype, name="norm2")(x))
         return x + ls("ls2") * y
 
 
@@ -86,9 +97,7 @@ class MAPHead(nn.Module):
         kv = nn.Dense(2 * d, dtype=self.dtype, name="kv")(x).reshape(b, t, 2, c.heads, hd)
         y = jax.nn.dot_product_attention(q, kv[:, :, 0], kv[:, :, 1], scale=hd**-0.5).reshape(b, 1, d)
         y = nn.Dense(d, dtype=self.dtype, name="proj")(y)
-        z = nn.LayerNorm(c.ln_eps, dtype=self.dtype, name="norm")(y)
-        z = nn.Dense(d, dtype=self.dtype, name="fc2")(
-            nn.gelu(nn.Dense(c.mlp, dtype=self.dtype, name="fc1")(z), approximate=False))
+        z = Mlp(c.mlp, d, self.dtype, name="mlp")(nn.LayerNorm(c.ln_eps, dtype=self.dtype, name="norm")(y))
         return (y + z)[:, 0]
 
 
