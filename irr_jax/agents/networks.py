@@ -1,0 +1,69 @@
+"""SAC networks in Flax linen: a tanh-Gaussian actor and twin Q critics (optional LayerNorm)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+
+LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
+
+
+class MLP(nn.Module):
+    hidden: Sequence[int]
+    out: int
+    layer_norm: bool = False
+
+    @nn.compact
+    def __call__(self, x):
+        for i, h in enumerate(self.hidden):
+            x = nn.Dense(h, name=f"dense_{i}")(x)
+            if self.layer_norm:
+                x = nn.LayerNorm(name=f"norm_{i}")(x)
+            x = nn.relu(x)
+        return nn.Dense(self.out, name="out")(x)
+
+
+class Actor(nn.Module):
+    """obs [..., O] -> (mean [..., A], log_std [..., A]) of the pre-tanh Gaussian."""
+
+    action_dim: int
+    hidden: Sequence[int] = (256, 256)
+    layer_norm: bool = False
+
+    @nn.compact
+    def __call__(self, obs):
+        y = MLP(self.hidden, 2 * self.action_dim, self.layer_norm, name="mlp")(obs)
+        mean, log_std = jnp.split(y, 2, axis=-1)
+        return mean, jnp.clip(log_std, LOG_STD_MIN, LOG_STD_MAX)
+
+
+class DoubleCritic(nn.Module):
+    """(obs [..., O], action [..., A]) -> Q [2, ...] from two independent MLPs."""
+
+    hidden: Sequence[int] = (256, 256)
+    layer_norm: bool = False
+
+    @nn.compact
+    def __call__(self, obs, action):
+        x = jnp.concatenate([obs, action], axis=-1)
+        qs = [MLP(self.hidden, 1, self.layer_norm, name=f"q{i}")(x)[..., 0] for i in range(2)]
+        return jnp.stack(qs)
+
+
+def tanh_gaussian_sample(mean: jax.Array, log_std: jax.Array, rng: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """delta = tanh(mean + std * eps) in (-1, 1)^A and its log-density (with the tanh change of variables)."""
+    std = jnp.exp(log_std)
+    eps = jax.random.normal(rng, mean.shape)
+    u = mean + std * eps
+    logp_u = jnp.sum(-0.5 * eps**2 - log_std - 0.5 * jnp.log(2 * jnp.pi), axis=-1)
+    # log(1 - tanh(u)^2) = 2 (log 2 - u - softplus(-2u)), numerically stable
+    correction = jnp.sum(2.0 * (jnp.log(2.0) - u - jax.nn.softplus(-2.0 * u)), axis=-1)
+    return jnp.tanh(u), logp_u - correction
+
+
+def deterministic(mean: jax.Array) -> jax.Array:
+    """The deterministic residual used for evaluation and export: tanh(mean)."""
+    return jnp.tanh(mean)
