@@ -7,6 +7,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from brax.envs.base import State
+from flax import struct
 
 from irr_jax.agents import (
     Actor,
@@ -113,3 +115,85 @@ def test_tanh_gaussian_density_and_networks():
     assert m.shape == (3, 6) and float(ls.max()) <= 2.0
     pc = critic.init(jax.random.PRNGKey(1), obs, jnp.zeros((3, 6)))
     assert critic.apply(pc, obs, jnp.zeros((3, 6))).shape == (2, 3)
+
+
+@struct.dataclass
+class _ToyCell:
+    p: jax.Array
+    g: jax.Array
+    a_exec: jax.Array
+    clipped: jax.Array
+    cause: jax.Array
+    step: jax.Array
+
+
+class _ToyReach:
+    """A 6-D reach task with the env interface ResidualSAC uses: move p toward the goal g in `horizon` steps,
+    reward -|p - g|^2 each step. The base policy overshoots every axis by a fixed bias the residual must learn."""
+
+    class config:  # noqa: N801 - mirrors EnvConfig's one field the learner reads
+        ctrl_dt = 0.2
+
+    horizon = 8
+
+    def state(self, p, g, t, reward, a):
+        return State(pipeline_state=_ToyCell(p, g, a, jnp.bool_(False), jnp.int32(0), t), obs=p, reward=reward,
+                     done=(t >= self.horizon).astype(jnp.float32), metrics={}, info={})
+
+    def reset(self, rng):
+        g = jax.random.uniform(rng, (6,), minval=-1, maxval=1)
+        return self.state(jnp.zeros(6), g, jnp.int32(0), jnp.float32(0), jnp.zeros(7))
+
+    def step(self, s, a):
+        cs = s.pipeline_state
+        p = cs.p + jnp.clip(a[:6], -0.5, 0.5)
+        return self.state(p, cs.g, cs.step + 1, -jnp.sum((p - cs.g) ** 2), a)
+
+    def policy_obs(self, s):
+        return {"proprio": s.pipeline_state.p, "task": jnp.zeros(1), "privileged": s.pipeline_state.g}
+
+
+def _biased_base(obs, rng):
+    step = 0.5 * (obs["privileged"] - obs["proprio"]) + 0.3
+    return jnp.tile(jnp.concatenate([step, jnp.zeros(1)])[None], (5, 1))
+
+
+def test_residual_sac_learns_tiny_task():
+    from irr_jax.agents.sac import SACConfig, train
+
+    env = _ToyReach()
+    cfg = SACConfig(num_envs=32, epochs=6, iterations_per_epoch=100, batch_size=256, buffer_capacity=20_000,
+                    hidden=(64, 64), execute=1, residual=ResidualConfig(translation=0.4, rotation=0.4),
+                    learning_rate=1e-3, init_alpha=0.02, gamma=0.9)
+    sac, ts = train(env, _biased_base, cfg)
+    policy = sac.residual_policy(ts)
+
+    def final_error(use_residual: bool, goals):
+        def run(g):
+            s = env.state(jnp.zeros(6), g, jnp.int32(0), jnp.float32(0), jnp.zeros(7))
+            for _ in range(env.horizon):
+                obs = env.policy_obs(s)
+                a0 = _biased_base(obs, None)[0]
+                s = env.step(s, policy(obs, a0, None) if use_residual else a0)
+            return jnp.sum((s.pipeline_state.p - g) ** 2)
+
+        return float(jnp.mean(jax.vmap(run)(goals)))
+
+    goals = jax.random.uniform(jax.random.PRNGKey(9), (64, 6), minval=-1, maxval=1)
+    base, learned = final_error(False, goals), final_error(True, goals)
+    assert learned < 0.3 * base, (base, learned)
+
+
+def test_training_iteration_traced_once():
+    from irr_jax.agents.sac import ResidualSAC, SACConfig
+
+    sac = ResidualSAC(_ToyReach(), _biased_base, SACConfig(num_envs=4, iterations_per_epoch=3, batch_size=8,
+                                                           buffer_capacity=64, hidden=(8,), execute=1))
+    traces = []
+    step = sac._env_step
+    sac._env_step = lambda ts: (traces.append(1), step(ts))[1]
+    ts = jax.jit(sac.init)(jax.random.PRNGKey(0))
+    epoch = jax.jit(sac.epoch)
+    ts, _ = epoch(ts)
+    ts, _ = epoch(ts)
+    assert len(traces) == 1 and int(ts.env_steps) == 2 * 3 * 4 and int(ts.updates) > 0
