@@ -48,16 +48,22 @@ def summarize(result: EpisodeResult) -> dict:
 
 
 def evaluate(policy: Callable, task: str = "cube_to_container", backend: str = "mujoco", seed: int = 0,
-             layouts: np.ndarray | None = None, execute: int = 2, **env_overrides) -> dict:
-    """Run the protocol (the fixed evaluation layouts unless `layouts` is given) and summarize it."""
-    env = make(task, backend=backend, **env_overrides)
+             layouts: np.ndarray | None = None, execute: int = 2, residual: Callable | None = None, env=None,
+             **env_overrides) -> dict:
+    """Run the protocol (the fixed evaluation layouts unless `layouts` is given) and summarize it.
+
+    With `residual` (see `rollout_episodes`), the report is of the combined controller (base + residual).
+    """
+    env = env if env is not None else make(task, backend=backend, **env_overrides)
     layouts = load_eval_layouts(task) if layouts is None else np.asarray(layouts, np.float32)
     validate_layouts(layouts, env.config)
     start = time.perf_counter()
-    result = rollout_episodes(env, policy, jax.numpy.asarray(layouts), jax.random.PRNGKey(seed), execute=execute)
+    result = rollout_episodes(env, policy, jax.numpy.asarray(layouts), jax.random.PRNGKey(seed), execute=execute,
+                              residual=residual)
     jax.block_until_ready(result.cause)
     summary = summarize(result)
     summary.update({"task": task, "backend": backend, "seed": seed, "execute": execute,
+                    "controller": "combined controller (base policy + residual)" if residual else "base policy",
                     "wall_s": time.perf_counter() - start})
     return summary
 

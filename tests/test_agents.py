@@ -164,7 +164,7 @@ def test_residual_sac_learns_tiny_task():
     env = _ToyReach()
     cfg = SACConfig(num_envs=32, epochs=6, iterations_per_epoch=100, batch_size=256, buffer_capacity=20_000,
                     hidden=(64, 64), execute=1, residual=ResidualConfig(translation=0.4, rotation=0.4),
-                    learning_rate=1e-3, init_alpha=0.02, gamma=0.9)
+                    learning_rate=1e-3, init_alpha=0.02, gamma=0.9, actor_warmup_updates=100)
     sac, ts = train(env, _biased_base, cfg)
     policy = sac.residual_policy(ts)
 

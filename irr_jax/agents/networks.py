@@ -15,6 +15,8 @@ class MLP(nn.Module):
     hidden: Sequence[int]
     out: int
     layer_norm: bool = False
+    out_kernel_init: nn.initializers.Initializer = nn.initializers.lecun_normal()
+    out_bias_init: nn.initializers.Initializer = nn.initializers.zeros
 
     @nn.compact
     def __call__(self, x):
@@ -23,19 +25,27 @@ class MLP(nn.Module):
             if self.layer_norm:
                 x = nn.LayerNorm(name=f"norm_{i}")(x)
             x = nn.relu(x)
-        return nn.Dense(self.out, name="out")(x)
+        return nn.Dense(self.out, kernel_init=self.out_kernel_init, bias_init=self.out_bias_init, name="out")(x)
 
 
 class Actor(nn.Module):
-    """obs [..., O] -> (mean [..., A], log_std [..., A]) of the pre-tanh Gaussian."""
+    """obs [..., O] -> (mean [..., A], log_std [..., A]) of the pre-tanh Gaussian.
+
+    The output layer starts at zero weight: the initial residual is exactly 0 (the combined controller starts
+    as the base policy), with exploration std exp(init_log_std).
+    """
 
     action_dim: int
     hidden: Sequence[int] = (256, 256)
     layer_norm: bool = False
+    init_log_std: float = -1.0
 
     @nn.compact
     def __call__(self, obs):
-        y = MLP(self.hidden, 2 * self.action_dim, self.layer_norm, name="mlp")(obs)
+        a = self.action_dim
+        bias = lambda key, shape, dtype=jnp.float32: jnp.concatenate(
+            [jnp.zeros(a, dtype), jnp.full(a, self.init_log_std, dtype)])
+        y = MLP(self.hidden, 2 * a, self.layer_norm, nn.initializers.zeros, bias, name="mlp")(obs)
         mean, log_std = jnp.split(y, 2, axis=-1)
         return mean, jnp.clip(log_std, LOG_STD_MIN, LOG_STD_MAX)
 

@@ -34,7 +34,7 @@ class SACConfig:
     updates_per_iteration: int = 1  # update-to-data ratio (gradient steps per batched env step)
     batch_size: int = 256
     buffer_capacity: int = 100_000
-    warmup_iterations: int = 10  # iterations before the first gradient step
+    actor_warmup_updates: int = 1000  # critic-only updates first: an untrained critic must not steer the residual
     gamma: float = 0.99
     tau: float = 0.005
     learning_rate: float = 3e-4
@@ -179,9 +179,11 @@ class ResidualSAC:
         (la, logp), ga = jax.value_and_grad(actor_loss, has_aux=True)(
             ts.actor, critic, alpha, batch["obs"], k_a, self._q, self._sample)
         upd, actor_opt = self.opt.update(ga, ts.actor_opt, ts.actor)
-        actor = optax.apply_updates(ts.actor, upd)
+        warm = ts.updates >= c.actor_warmup_updates
+        keep = lambda new, old: jax.tree.map(lambda n, o: jnp.where(warm, n, o), new, old)
+        actor, actor_opt = keep(optax.apply_updates(ts.actor, upd), ts.actor), keep(actor_opt, ts.actor_opt)
         lal, gal = jax.value_and_grad(alpha_loss)(ts.log_alpha, logp, self.target_entropy)
-        upd, alpha_opt = self.opt.update(gal, ts.alpha_opt, ts.log_alpha)
+        upd, alpha_opt = self.opt.update(jax.tree.map(lambda g: g * warm, gal), ts.alpha_opt, ts.log_alpha)
         target = optax.incremental_update(critic, ts.target, c.tau)
         ts = ts.replace(actor=actor, critic=critic, target=target, log_alpha=optax.apply_updates(ts.log_alpha, upd),
                         actor_opt=actor_opt, critic_opt=critic_opt, alpha_opt=alpha_opt, rng=rng,

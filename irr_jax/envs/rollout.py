@@ -22,6 +22,8 @@ from irr_jax.envs.pick_place import Racer3PickPlace
 from irr_jax.envs.wrappers import where_done
 
 Policy = Callable[[dict, jax.Array], jax.Array]
+# (obs_dict, a0 [7], rng) -> action [7]: a per-step correction of the chunk's action (eq. 6's combined controller)
+Residual = Callable[[dict, jax.Array, jax.Array], jax.Array]
 
 
 @struct.dataclass
@@ -46,10 +48,14 @@ def _query(env: Racer3PickPlace, policy: Policy, state: State, rng: jax.Array) -
     return jax.vmap(policy)(obs, jax.random.split(rng, state.done.shape[0]))
 
 
-@functools.partial(jax.jit, static_argnames=("env", "policy", "execute", "record"))
+@functools.partial(jax.jit, static_argnames=("env", "policy", "execute", "record", "residual"))
 def rollout_episodes(env: Racer3PickPlace, policy: Policy, layouts: jax.Array, rng: jax.Array,
-                     execute: int = 2, record: bool = False) -> EpisodeResult:
-    """Run len(layouts) episodes to completion. layouts [N, LAYOUT_SIZE]; rng a PRNG key."""
+                     execute: int = 2, record: bool = False, residual: Residual | None = None) -> EpisodeResult:
+    """Run len(layouts) episodes to completion. layouts [N, LAYOUT_SIZE]; rng a PRNG key.
+
+    With `residual`, each executed chunk action a0 becomes residual(obs, a0, key) at that step (the combined
+    controller of eq. 6; S is applied inside env.step).
+    """
     n = layouts.shape[0]
     k_reset, k_pol = jax.random.split(rng)
     state = jax.vmap(env.reset_to_layout)(layouts, jax.random.split(k_reset, n))
@@ -64,6 +70,9 @@ def rollout_episodes(env: Racer3PickPlace, policy: Policy, layouts: jax.Array, r
 
         def inner(c, a):
             s, clip = c
+            if residual is not None:
+                obs = jax.vmap(env.policy_obs)(s)
+                a = jax.vmap(residual)(obs, a, jax.random.split(jax.random.fold_in(k, s.pipeline_state.step[0]), n))
             s2 = _step_frozen(env, s, a)
             live = 1.0 - s.done
             out = {"obs": s2.obs, "a_exec": s2.pipeline_state.a_exec, "action": a, "done": s2.done,
