@@ -1,0 +1,119 @@
+"""Export of a residual and its NumPy runtime: parity with the JAX actor, refusals, tamper detection."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from irr_jax.agents.export import export_residual
+from irr_jax.agents.sac import ResidualSAC, SACConfig
+from irr_jax.encoders import EmbeddingSpec
+from irr_jax.policies import imperfect_policy
+from irr_jax.runtime import ExportError, ResidualController
+
+SPEC = EmbeddingSpec("dinosiglip_224", "abcd", "mean", "resize-naive-bicubic-antialias", 224, 1e-6, 8)
+
+
+@pytest.fixture(scope="module")
+def trained(env):
+    cfg = SACConfig(num_envs=2, hidden=(16, 16), buffer_capacity=16, batch_size=4, sim_only_features=False)
+    sac = ResidualSAC(env, imperfect_policy, cfg)
+    ts = jax.jit(sac.init)(jax.random.PRNGKey(0))
+    # give the (zero-initialised) output layer weights so the parity check means something
+    out = ts.actor["params"]["mlp"]["out"]
+    out = {"kernel": jax.random.normal(jax.random.PRNGKey(1), out["kernel"].shape) * 0.3, "bias": out["bias"]}
+    actor = {"params": {"mlp": {**ts.actor["params"]["mlp"], "out": out}}}
+    return sac, ts.replace(actor=actor)
+
+
+def _inputs(rng, z_dim=0):
+    p = np.concatenate([rng.normal(size=12), [0.4, 0.0, 0.3], [1, 0, 0, 0], [0.05]])
+    return (rng.normal(size=z_dim) if z_dim else None), p, np.eye(4)[0], np.r_[rng.normal(size=6) * 0.005, 1.0]
+
+
+def test_export_refuses_sim_only(env, tmp_path):
+    sac = ResidualSAC(env, imperfect_policy, SACConfig(num_envs=2, hidden=(8,), buffer_capacity=8, batch_size=4))
+    with pytest.raises(ValueError, match="privileged"):
+        export_residual(sac, None, tmp_path)
+
+
+def test_runtime_matches_jax_actor(trained, tmp_path):
+    sac, ts = trained
+    d = export_residual(sac, ts, tmp_path / "exp")
+    ctrl = ResidualController.load(d)
+    policy = sac.residual_policy(ts)
+    rng = np.random.default_rng(0)
+    for i in range(20):
+        _, p, task, a0 = _inputs(rng)
+        obs = {"proprio": jnp.asarray(p, jnp.float32), "task": jnp.asarray(task, jnp.float32)}
+        ref = np.asarray(policy(obs, jnp.asarray(a0, jnp.float32), None))
+        a_exec, info = ctrl(None, p, task, a0, stamp=float(i))
+        assert info["used_residual"]
+        np.testing.assert_allclose(info["a_cmd"], ref, atol=1e-5)
+        assert np.all(np.abs(a_exec[:3]) <= 0.03 + 1e-12) and a_exec[6] == a0[6]
+
+
+def test_runtime_refusals_return_base_action(trained, tmp_path):
+    sac, ts = trained
+    ctrl = ResidualController.load(export_residual(sac, ts, tmp_path / "exp"))
+    rng = np.random.default_rng(1)
+    _, p, task, a0 = _inputs(rng)
+    bad_p = p.copy()
+    bad_p[3] = np.nan
+    for kwargs, reason in ((dict(p=bad_p, stamp=1.0), "NaN"), (dict(p=p[:10], stamp=2.0), "shape")):
+        a, info = ctrl(None, kwargs["p"], task, a0, stamp=kwargs["stamp"])
+        assert not info["used_residual"] and reason in info["reason"]
+        np.testing.assert_array_equal(a, a0)
+    assert ctrl(None, p, task, a0, stamp=5.0)[1]["used_residual"]
+    a, info = ctrl(None, p, task, a0, stamp=5.0)  # repeated stamp
+    assert "stale" in info["reason"] and np.array_equal(a, a0)
+    a, info = ctrl(None, p, task, a0, stamp=6.0, now=9.0)  # 3 s old
+    assert "stale" in info["reason"]
+
+
+def test_encoder_mismatch_and_tampering(env, trained, tmp_path):
+    sac, ts = trained
+    d = export_residual(sac, ts, tmp_path / "exp", encoder_spec=SPEC)
+    manifest = json.loads((d / "manifest.json").read_text())
+    assert manifest["encoder"]["weights_hash"] == "abcd"
+    # a policy exported with an encoder expects z of that encoder's dim: build its controller by hand
+    with pytest.raises(ExportError, match="actor input"):
+        ResidualController.load(d)  # features here had no z: the export is inconsistent and refused
+    # a consistent policy with z: the runtime refuses z made by another encoder
+    fd = 8 + 31
+    rng = np.random.default_rng(2)
+    weights = {"mlp/dense_0/kernel": rng.normal(size=(fd, 4)).astype(np.float32),
+               "mlp/dense_0/bias": np.zeros(4, np.float32),
+               "mlp/out/kernel": rng.normal(size=(4, 12)).astype(np.float32), "mlp/out/bias": np.zeros(12, np.float32)}
+    m = {**manifest, "feature_dim": fd, "normalizer": {"mean": [0.0] * fd, "var": [1.0] * fd},
+         "actor": {**manifest["actor"], "hidden": [4], "layer_norm": False}}
+    ctrl = ResidualController(m, weights)
+    z, p, task, a0 = _inputs(rng, z_dim=8)
+    good = {"encoder": SPEC.encoder, "weights_hash": "abcd", "pooling": "mean",
+            "preprocessing": "resize-naive-bicubic-antialias"}
+    assert ctrl(z, p, task, a0, stamp=1.0, encoder=good)[1]["used_residual"]
+    a, info = ctrl(z, p, task, a0, stamp=2.0, encoder={**good, "pooling": "grid2x2"})
+    assert "encoder mismatch" in info["reason"] and np.array_equal(a, a0)
+    d2 = export_residual(sac, ts, tmp_path / "ok")
+    text = (d2 / "manifest.json").read_text().replace('"translation_m": 0.01', '"translation_m": 0.5')
+    (d2 / "manifest.json").write_text(text)
+    with pytest.raises(ExportError, match="manifest.sha256"):
+        ResidualController.load(d2)
+    d3 = export_residual(sac, ts, tmp_path / "w")
+    raw = bytearray((d3 / "actor.safetensors").read_bytes())
+    raw[-1] ^= 1
+    (d3 / "actor.safetensors").write_bytes(bytes(raw))
+    with pytest.raises(ExportError, match="SHA-256"):
+        ResidualController.load(d3)
+
+
+def test_runtime_imports_no_jax():
+    code = "import sys, irr_jax.runtime; print('jax' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
+    assert out == "False"
