@@ -16,7 +16,7 @@ HERE = pathlib.Path(__file__).parent
 
 
 def _run(mode, ckpt):
-    subprocess.run([sys.executable, str(HERE / "_resume_helper.py"), mode, str(ckpt), str(HERE)], check=True,
+    subprocess.run([sys.executable, str(HERE / "_resume_helper.py"), mode, str(ckpt)], check=True,
                    capture_output=True)
 
 
