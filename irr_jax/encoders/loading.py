@@ -76,9 +76,7 @@ class _Source:
             with safe_open(str(self._files[key]), "np") as h:
                 return np.asarray(h.get_tensor(key), np.float32)
         except TypeError:  # bf16 tensors: numpy has no bfloat16, read through torch
-            from safetensors import safe_open as so
-
-            with so(str(self._files[key]), "pt") as h:
+            with safe_open(str(self._files[key]), "pt") as h:
                 return h.get_tensor(key).float().numpy()
 
 
@@ -110,11 +108,9 @@ def _timm_table(cfg, prefix: str, ls_name: str) -> dict[str, tuple[str, Callable
         t["reg_token"] = (prefix + "reg_token", same)
     for i in range(cfg.depth):
         b, k = f"blocks_{i}/", f"{prefix}blocks.{i}."
-        for ours, theirs in (("norm1", "norm1"), ("norm2", "norm2")):
-            t[b + ours + "/scale"] = (k + theirs + ".weight", same)
-            t[b + ours + "/bias"] = (k + theirs + ".bias", same)
-        for ours, theirs in (("attn/qkv", "attn.qkv"), ("attn/proj", "attn.proj"), ("mlp/fc1", "mlp.fc1"),
-                             ("mlp/fc2", "mlp.fc2")):
+        _norms(t, b, k, (("norm1", "norm1"), ("norm2", "norm2")))
+        _mlp(t, b, k)
+        for ours, theirs in (("attn/qkv", "attn.qkv"), ("attn/proj", "attn.proj")):
             t[b + ours + "/kernel"] = (k + theirs + ".weight", lin)
             t[b + ours + "/bias"] = (k + theirs + ".bias", same)
         if cfg.layerscale:
@@ -123,12 +119,11 @@ def _timm_table(cfg, prefix: str, ls_name: str) -> dict[str, tuple[str, Callable
     if cfg.map_head:
         a = prefix + "attn_pool."
         t["attn_pool/probe"] = (a + "latent", same)
-        for ours, theirs in (("q", "q"), ("kv", "kv"), ("proj", "proj"), ("mlp/fc1", "mlp.fc1"),
-                             ("mlp/fc2", "mlp.fc2")):
-            t[f"attn_pool/{ours}/kernel"] = (a + theirs + ".weight", lin)
-            t[f"attn_pool/{ours}/bias"] = (a + theirs + ".bias", same)
-        t["attn_pool/norm/scale"] = (a + "norm.weight", same)
-        t["attn_pool/norm/bias"] = (a + "norm.bias", same)
+        for name in ("q", "kv", "proj"):
+            t[f"attn_pool/{name}/kernel"] = (a + name + ".weight", lin)
+            t[f"attn_pool/{name}/bias"] = (a + name + ".bias", same)
+        _norms(t, "attn_pool/", a, (("norm", "norm"),))
+        _mlp(t, "attn_pool/", a)
     return t
 
 

@@ -147,7 +147,7 @@ class Racer3PickPlace(Env):
         metrics = {"success": zero, "cause": zero, "clipped": zero, "manipulability": cs.manipulability,
                    "completion_time": zero}
         info = {"privileged": self._privileged(cs), "window_frame": zero, "truncation": zero}
-        return State(pipeline_state=cs, obs=self._obs(cs), reward=zero, done=zero, metrics=metrics, info=info)
+        return State(pipeline_state=cs, obs=self._obs(cs, fr), reward=zero, done=zero, metrics=metrics, info=info)
 
     def step(self, state: State, action: jax.Array) -> State:
         if action.shape != (ACTION_SIZE,):
@@ -271,7 +271,7 @@ class Racer3PickPlace(Env):
                    "clipped": new.clipped.astype(jnp.float32), "manipulability": manip,
                    "completion_time": attempt_steps.astype(jnp.float32) * c.ctrl_dt}
         info = {**state.info, "privileged": self._privileged(new), "window_frame": in_window.astype(jnp.float32)}
-        return state.replace(pipeline_state=new, obs=self._obs(new), reward=success * done_now, done=done,
+        return state.replace(pipeline_state=new, obs=self._obs(new, fr), reward=success * done_now, done=done,
                              metrics=metrics, info=info)
 
     # --- observations --------------------------------------------------------------------------------
@@ -279,16 +279,18 @@ class Racer3PickPlace(Env):
         """World poses of bodies, sites and geoms for the current qpos and mocap poses."""
         return self.frame_model(d.qpos, d.mocap_pos, d.mocap_quat)
 
-    def proprio(self, cs: CellState) -> jax.Array:
-        """p_t [20]: q (rad), qdot (rad/s), TCP position (m), TCP quaternion (wxyz), gripper width (m)."""
+    def proprio(self, cs: CellState, frames: Frames | None = None) -> jax.Array:
+        """p_t [20]: q (rad), qdot (rad/s), TCP position (m), TCP quaternion (wxyz), gripper width (m).
+
+        frames: the frames of cs.data when the caller already has them (computed otherwise)."""
         d, ids = cs.data, self.ids
-        pos, mat = kin.tcp_pose(self.frames(d), ids)
+        pos, mat = kin.tcp_pose(self.frames(d) if frames is None else frames, ids)
         return jnp.concatenate([
             d.qpos[jnp.asarray(ids.arm_qpos)], d.qvel[jnp.asarray(ids.arm_dof)], pos, kin.mat_to_quat(mat),
             kin.gripper_width(d.qpos, ids)[None]]).astype(jnp.float32)
 
-    def _obs(self, cs: CellState) -> jax.Array | dict[str, jax.Array]:
-        vec = jnp.concatenate([self.proprio(cs), jax.nn.one_hot(cs.task_id, NUM_TASK_IDS)])
+    def _obs(self, cs: CellState, frames: Frames | None = None) -> jax.Array | dict[str, jax.Array]:
+        vec = jnp.concatenate([self.proprio(cs, frames), jax.nn.one_hot(cs.task_id, NUM_TASK_IDS)])
         if self.renderer is None:
             return vec
         return {"state": vec, "image": self.renderer(cs.data, cs.scene)["rgb"]}
