@@ -1,6 +1,7 @@
 """NumPy-only runtime of an exported residual (no JAX import): what the robot PC's ROS node calls at 5 Hz.
 
-    ctrl = ResidualController.load("exported/")
+    ctrl = ResidualController.load("exported/")                 # NumPy forward pass
+    ctrl = ResidualController.load("exported/", backend="onnxruntime")   # the same through actor.onnx
     a_exec, info = ctrl(z, p, task, a0, stamp, encoder=spec_dict)
 
 It computes delta = tanh(mean(features)), a = a0 + B * delta on the six Cartesian components (gripper from a0),
@@ -41,8 +42,9 @@ def _read_safetensors(path: pathlib.Path) -> dict[str, np.ndarray]:
 
 
 class ResidualController:
-    def __init__(self, manifest: dict, weights: dict[str, np.ndarray]):
+    def __init__(self, manifest: dict, weights: dict[str, np.ndarray], session=None):
         self.m = manifest
+        self.session = session  # an onnxruntime.InferenceSession of actor.onnx, or None for NumPy
         self.w = weights
         self.mean = np.asarray(manifest["normalizer"]["mean"], np.float64)
         self.var = np.asarray(manifest["normalizer"]["var"], np.float64)
@@ -62,7 +64,10 @@ class ResidualController:
                               f"equal z ({self.z_dim}) + proprio ({PROPRIO}) + task ({TASK}) + a0 ({ACTION}) = {want}")
 
     @classmethod
-    def load(cls, directory) -> ResidualController:
+    def load(cls, directory, backend: str = "numpy") -> ResidualController:
+        """Validate format, manifest hash and file hashes; backend "numpy" or "onnxruntime" (needs actor.onnx)."""
+        if backend not in ("numpy", "onnxruntime"):
+            raise ExportError(f"backend must be 'numpy' or 'onnxruntime', got {backend!r}")
         d = pathlib.Path(directory)
         mpath = d / "manifest.json"
         if not mpath.exists():
@@ -78,7 +83,14 @@ class ResidualController:
             f = d / name
             if not f.exists() or hashlib.sha256(f.read_bytes()).hexdigest() != digest:
                 raise ExportError(f"{f}: missing or its SHA-256 differs from the manifest")
-        return cls(manifest, _read_safetensors(d / "actor.safetensors"))
+        session = None
+        if backend == "onnxruntime":
+            if "actor.onnx" not in manifest["files"]:
+                raise ExportError(f"{d}: exported without actor.onnx; load it with backend='numpy'")
+            import onnxruntime
+
+            session = onnxruntime.InferenceSession(str(d / "actor.onnx"), providers=["CPUExecutionProvider"])
+        return cls(manifest, _read_safetensors(d / "actor.safetensors"), session)
 
     def delta(self, features: np.ndarray) -> np.ndarray:
         """The deterministic residual tanh(mean) in [-1, 1]^6 for a raw feature vector."""
@@ -114,9 +126,15 @@ class ResidualController:
         if now is not None and now - stamp > self.max_age:
             return refuse(f"stale observation: {now - stamp:.3f} s old (limit {self.max_age} s)")
         self.last_stamp = float(stamp)
-        delta = self.delta(np.concatenate([z, p, task, a0]))
+        features = np.concatenate([z, p, task, a0])
         cmd = a0.copy()
-        cmd[:6] += self.B * delta
+        if self.session is None:
+            delta = self.delta(features)
+            cmd[:6] += self.B * delta
+        else:
+            step = self.session.run(None, {"features": features[None].astype(np.float32)})[0][0]
+            delta = step / self.B
+            cmd[:6] += step
         return self._constrain(cmd, p[12:15]), {"used_residual": True, "reason": "", "delta": delta, "a_cmd": cmd}
 
     def _constrain(self, a: np.ndarray, tcp: np.ndarray) -> np.ndarray:

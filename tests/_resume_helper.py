@@ -1,6 +1,9 @@
-"""Subprocess for the resume test: train 2 epochs on the toy task, after restoring a checkpoint if asked.
+"""Subprocess for the checkpoint tests.
 
-    python tests/_resume_helper.py fresh|resume CHECKPOINT_DIR
+    python tests/_resume_helper.py fresh|resume CHECKPOINT_DIR    train 2 epochs on the toy task (after restoring)
+    python tests/_resume_helper.py saveloop CHECKPOINT_DIR        save step 1, then keep saving steps 2, 3, ...
+                                                                  (a large replay buffer makes each save slow)
+                                                                  until the parent kills the process
 """
 
 import pathlib
@@ -12,6 +15,8 @@ from irr_jax.agents.sac import SACConfig
 
 CFG = SACConfig(num_envs=4, iterations_per_epoch=5, batch_size=8, buffer_capacity=64, hidden=(8,), execute=1,
                 actor_warmup_updates=0)
+BIG = SACConfig(num_envs=4, iterations_per_epoch=5, batch_size=8, buffer_capacity=400_000, hidden=(8,), execute=1,
+                actor_warmup_updates=0)
 
 
 def main(mode: str, ckpt: str) -> None:
@@ -21,7 +26,8 @@ def main(mode: str, ckpt: str) -> None:
     from irr_jax.agents.checkpoint import Checkpoints
     from irr_jax.agents.sac import ResidualSAC
 
-    sac = ResidualSAC(_ToyReach(), _biased_base, CFG)
+    cfg = BIG if mode == "saveloop" else CFG
+    sac = ResidualSAC(_ToyReach(), _biased_base, cfg)
     ts = jax.jit(sac.init)(jax.random.PRNGKey(0))
     mgr = Checkpoints(ckpt)
     if mode == "resume":
@@ -29,7 +35,16 @@ def main(mode: str, ckpt: str) -> None:
     epoch = jax.jit(sac.epoch)
     for _ in range(2):
         ts, _ = epoch(ts)
-    mgr.save(int(ts.updates), ts, CFG)
+    if mode != "saveloop":
+        mgr.save(int(ts.updates), ts, cfg)
+        return
+    mgr.save(1, ts, cfg)
+    print("SAVED 1", flush=True)
+    step = 2
+    while True:
+        print(f"SAVING {step}", flush=True)
+        mgr.save(step, ts, cfg)
+        step += 1
 
 
 if __name__ == "__main__":

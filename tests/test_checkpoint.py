@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import pathlib
+import signal
 import subprocess
 import sys
+import time
 
 import jax
 import numpy as np
@@ -42,10 +44,6 @@ def test_resume_after_restart_is_bit_exact(tmp_path):
     for a, b in zip(jax.tree.leaves(resumed.critic), jax.tree.leaves(ts.critic), strict=True):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
-    # a save killed before it finished leaves only a temporary directory: the previous checkpoint still loads
-    (tmp_path / "a" / f"{int(ts.updates) + 7}.orbax-checkpoint-tmp-123").mkdir()
-    assert Checkpoints(tmp_path / "a").latest_step() == int(ts.updates)
-
     # a corrupted checkpoint is a clear error
     step_dir = tmp_path / "a" / str(int(ts.updates))
     for f in step_dir.rglob("*"):
@@ -55,3 +53,60 @@ def test_resume_after_restart_is_bit_exact(tmp_path):
         Checkpoints(tmp_path / "a").restore(like=ts)
     with pytest.raises(CheckpointError, match="no complete checkpoint"):
         Checkpoints(tmp_path / "empty").restore(like=ts)
+
+
+def test_process_killed_during_save_keeps_the_previous_checkpoint(tmp_path):
+    """SIGKILL a process while it writes checkpoints: every complete checkpoint still loads, the torn one is
+    ignored."""
+    for attempt in range(3):
+        ckpt = tmp_path / f"k{attempt}"
+        proc = subprocess.Popen([sys.executable, str(HERE / "_resume_helper.py"), "saveloop", str(ckpt)],
+                                stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+        lines = []
+        while not any(line.startswith("SAVING 3") for line in lines):
+            line = proc.stdout.readline()
+            assert line, f"helper exited early: {lines}"
+            lines.append(line)
+        time.sleep(0.05 * (attempt + 1))
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        torn = [p.name for p in ckpt.iterdir() if "tmp" in p.name]
+        if torn:
+            break
+    assert torn, "the kill never landed inside a save"
+    mgr = Checkpoints(ckpt)
+    step = mgr.latest_step()
+    assert step is not None and step >= 2 and str(step) not in torn[0].split(".")[0:1]
+    policy, config, meta = mgr.restore_policy()
+    assert config["buffer_capacity"] == 400_000 and meta["replay_saved"]
+    assert np.isfinite(np.asarray(policy["normalizer"]["mean"])).all()
+
+
+def test_best_so_far_and_replay_optional(tmp_path):
+    sys.path.insert(0, str(HERE))
+    from _resume_helper import CFG
+    from test_agents import _biased_base, _ToyReach
+
+    from irr_jax.agents.sac import ResidualSAC
+
+    sac = ResidualSAC(_ToyReach(), _biased_base, CFG)
+    ts0 = jax.jit(sac.init)(jax.random.PRNGKey(0))
+    epoch = jax.jit(sac.epoch)
+    mgr = Checkpoints(tmp_path / "c", max_to_keep=2, save_replay=False)
+    states, ts = [], ts0
+    for step, success in ((1, 0.5), (2, 0.7), (3, 0.6), (4, float("nan"))):
+        ts, _ = epoch(ts)
+        states.append(ts)
+        became_best = mgr.save(step, ts, CFG, meta={"env_config": {"ctrl_dt": 0.2}}, metrics={"success": success})
+        assert became_best == (step in (1, 2))
+    assert mgr.latest_step() == 4 and mgr.latest_step(best=True) == 2 and mgr.best_value() == 0.7
+    best = mgr.restore(like=ts0, best=True)
+    for a, b in zip(jax.tree.leaves(best.actor), jax.tree.leaves(states[1].actor), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    # replay was not saved: the restored state carries the template's (empty) buffer
+    assert int(best.replay.size) == 0 and int(best.updates) == int(states[1].updates)
+    with pytest.raises(CheckpointError, match="no checkpoint 1 "):
+        mgr.restore(like=ts0, step=1)  # rotated out (max_to_keep=2)
+    policy, config, meta = mgr.restore_policy(best=True)
+    assert meta["metrics"]["success"] == 0.7 and meta["env_config"]["ctrl_dt"] == 0.2
+    np.testing.assert_array_equal(np.asarray(policy["normalizer"]["mean"]), np.asarray(states[1].normalizer.mean))

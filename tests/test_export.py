@@ -44,19 +44,35 @@ def test_export_refuses_sim_only(env, tmp_path):
 
 
 def test_runtime_matches_jax_actor(trained, tmp_path):
+    """JAX actor, NumPy runtime and onnxruntime agree within 1e-5 on random observations."""
     sac, ts = trained
     d = export_residual(sac, ts, tmp_path / "exp")
-    ctrl = ResidualController.load(d)
+    assert (d / "actor.onnx").exists()
+    ctrls = [ResidualController.load(d), ResidualController.load(d, backend="onnxruntime")]
     policy = sac.residual_policy(ts)
     rng = np.random.default_rng(0)
+    moved = 0.0
     for i in range(20):
         _, p, task, a0 = _inputs(rng)
         obs = {"proprio": jnp.asarray(p, jnp.float32), "task": jnp.asarray(task, jnp.float32)}
         ref = np.asarray(policy(obs, jnp.asarray(a0, jnp.float32), None))
-        a_exec, info = ctrl(None, p, task, a0, stamp=float(i))
-        assert info["used_residual"]
-        np.testing.assert_allclose(info["a_cmd"], ref, atol=1e-5)
-        assert np.all(np.abs(a_exec[:3]) <= 0.03 + 1e-12) and a_exec[6] == a0[6]
+        moved = max(moved, float(np.abs(ref - a0).max()))
+        for ctrl in ctrls:
+            a_exec, info = ctrl(None, p, task, a0, stamp=float(i))
+            assert info["used_residual"]
+            np.testing.assert_allclose(info["a_cmd"], ref, atol=1e-5)
+            assert np.all(np.abs(a_exec[:3]) <= 0.03 + 1e-12) and a_exec[6] == a0[6]
+    assert moved > 1e-3  # the residual is not zero, so agreement is not trivial
+
+
+def test_onnx_backend_needs_the_onnx_file(trained, tmp_path):
+    sac, ts = trained
+    d = export_residual(sac, ts, tmp_path / "exp", onnx=False)
+    assert not (d / "actor.onnx").exists()
+    with pytest.raises(ExportError, match="without actor.onnx"):
+        ResidualController.load(d, backend="onnxruntime")
+    with pytest.raises(ExportError, match="backend"):
+        ResidualController.load(d, backend="tensorrt")
 
 
 def test_runtime_refusals_return_base_action(trained, tmp_path):
@@ -117,3 +133,31 @@ def test_runtime_imports_no_jax():
     code = "import sys, irr_jax.runtime; print('jax' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
     assert out == "False"
+
+
+def test_export_cli_from_checkpoint(trained, tmp_path):
+    """checkpoint -> `python -m irr_jax.export` -> runtime agrees with the JAX actor; sim-only is refused."""
+    from irr_jax.agents.checkpoint import Checkpoints
+    from irr_jax.export import main as export_main
+
+    sac, ts = trained
+    mgr = Checkpoints(tmp_path / "ckpt", save_replay=False)
+    mgr.save(3, ts, sac.c, meta={"env_config": sac.env.config}, metrics={"success": 0.9})
+    back = mgr.restore(like=ts)  # the real env's state (MJX Data has zero-size arrays) round-trips too
+    for a, b in zip(jax.tree.leaves(back), jax.tree.leaves(ts), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    assert export_main([str(tmp_path / "ckpt"), str(tmp_path / "out"), "--best"]) == 0
+    ctrl = ResidualController.load(tmp_path / "out", backend="onnxruntime")
+    assert ctrl.m["S"]["max_translation"] == sac.env.config.constraints.max_translation
+    _, p, task, a0 = _inputs(np.random.default_rng(3))
+    obs = {"proprio": jnp.asarray(p, jnp.float32), "task": jnp.asarray(task, jnp.float32)}
+    ref = np.asarray(sac.residual_policy(ts)(obs, jnp.asarray(a0, jnp.float32), None))
+    np.testing.assert_allclose(ctrl(None, p, task, a0, stamp=0.0)[1]["a_cmd"], ref, atol=1e-5)
+
+    import dataclasses
+
+    sim = Checkpoints(tmp_path / "sim")
+    sim.save(1, ts, dataclasses.replace(sac.c, sim_only_features=True))
+    assert export_main([str(tmp_path / "sim"), str(tmp_path / "o2")]) == 2
+    assert export_main([str(tmp_path / "none"), str(tmp_path / "o3")]) == 2
+    assert not (tmp_path / "o2").exists()

@@ -1,9 +1,16 @@
-"""Export a trained residual for the physical controller: safetensors weights + manifest.json.
+"""Export a trained residual for the physical controller: safetensors weights, ONNX actor, manifest.json.
 
-The directory holds `actor.safetensors` (the deterministic actor's layers, float32) and `manifest.json`: the
-feature layout and its normalization statistics, the encoder spec that produced z_t, B, S's Cartesian limits in
-their units, the control rate, chunking, which action components the residual touches, versions and SHA-256 of
-every file. `irr_jax.agents.runtime.ResidualController` runs it with NumPy only. Policies trained on privileged
+    export_residual(sac, ts, "exported/", encoder_spec=spec)        # from a live ResidualSAC + TrainState
+    python -m irr_jax.export runs/x/ckpt exported/ [--best]          # from a checkpoint (see irr_jax.export)
+
+The directory holds
+- `actor.safetensors`: the deterministic actor's layers (float32, flax names such as `mlp/dense_0/kernel`);
+- `actor.onnx` (unless onnx=False): features [batch, F] raw, float32 -> `residual` [batch, 6] = B * tanh(mean),
+  the running normalization folded in; made with jax2onnx from the same Flax module that trained;
+- `manifest.json`: the feature layout and its normalization statistics, the encoder spec that produced z_t,
+  B, S's Cartesian limits in their units, the control rate, chunking, which action components the residual
+  touches, versions and SHA-256 of every file; `manifest.sha256` guards the manifest itself.
+`irr_jax.runtime.ResidualController` runs it with NumPy only (or onnxruntime). Policies trained on privileged
 simulator poses (`sim_only_features=True`) are refused: the robot has no such observation.
 """
 
@@ -15,7 +22,10 @@ import json
 import pathlib
 
 import jax
+import jax.numpy as jnp
 import numpy as np
+
+from irr_jax.agents.networks import Actor
 
 FORMAT = "irr_jax.residual/1"
 
@@ -24,44 +34,104 @@ def _sha256(path: pathlib.Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def export_residual(sac, ts, out_dir, encoder_spec=None, constraints=None) -> pathlib.Path:
+def _flat(params: dict) -> dict[str, np.ndarray]:
+    return {"/".join(str(getattr(k, "key", k)) for k in p): np.ascontiguousarray(np.asarray(v, np.float32))
+            for p, v in jax.tree_util.tree_flatten_with_path(params)[0]}
+
+
+def export_residual(sac, ts, out_dir, encoder_spec=None, constraints=None, onnx: bool = True) -> pathlib.Path:
     """Write the residual of `sac` (a `ResidualSAC`) at training state `ts` to `out_dir`; returns it.
 
     encoder_spec: the `EmbeddingSpec` of the z_t the features start with (None only if there is no z_t).
     constraints: the `ConstraintConfig` of S on the robot (defaults to the env's).
     """
+    if sac.c.sim_only_features:
+        _refuse_sim_only()
+    return export_policy(ts.actor, ts.normalizer.mean, ts.normalizer.var, sac.c, getattr(sac.env, "config", None),
+                         out_dir, encoder_spec=encoder_spec, constraints=constraints, onnx=onnx)
+
+
+def _refuse_sim_only():
+    raise ValueError("this residual was trained on privileged simulator poses (sim_only_features=True); "
+                     "it cannot be exported to the robot")
+
+
+def export_policy(actor: dict, mean, var, config, env_config, out_dir, encoder_spec=None, constraints=None,
+                  onnx: bool = True) -> pathlib.Path:
+    """The export itself, from the policy's parts: actor variables {"params": ...}, normalizer mean/var [F],
+    the run's `SACConfig` (or its dict), the env's `EnvConfig` (or its dict, or None)."""
     from safetensors.numpy import save_file
 
-    c = sac.c
-    if c.sim_only_features:
-        raise ValueError("this residual was trained on privileged simulator poses (sim_only_features=True); "
-                         "it cannot be exported to the robot")
+    c = config if isinstance(config, dict) else dataclasses.asdict(config)
+    if c["sim_only_features"]:
+        _refuse_sim_only()
+    env = env_config if isinstance(env_config, dict) or env_config is None else dataclasses.asdict(env_config)
+    if constraints is None and env is not None:
+        constraints = env.get("constraints")
+    elif constraints is not None and not isinstance(constraints, dict):
+        constraints = dataclasses.asdict(constraints)
+    spec = encoder_spec if encoder_spec is None or isinstance(encoder_spec, dict) else dataclasses.asdict(encoder_spec)
+    mean, var = np.asarray(mean, np.float32), np.asarray(var, np.float32)
+    if mean.shape != var.shape or mean.ndim != 1:
+        raise ValueError(f"normalizer mean {mean.shape} and var {var.shape} must both be [F]")
+    fan_in = np.asarray(actor["params"]["mlp"]["dense_0"]["kernel"] if c["hidden"] else
+                        actor["params"]["mlp"]["out"]["kernel"]).shape[0]
+    if fan_in != mean.shape[0]:
+        raise ValueError(f"actor input size {fan_in} differs from the normalizer's feature size {mean.shape[0]}")
+
     out = pathlib.Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    flat = {"/".join(str(getattr(k, "key", k)) for k in p): np.ascontiguousarray(np.asarray(v, np.float32))
-            for p, v in jax.tree_util.tree_flatten_with_path(ts.actor["params"])[0]}
-    save_file(flat, str(out / "actor.safetensors"))
-    env_cfg = getattr(sac.env, "config", None)
-    constraints = constraints if constraints is not None else getattr(env_cfg, "constraints", None)
+    save_file(_flat(actor["params"]), str(out / "actor.safetensors"))
+    files = ["actor.safetensors"]
+    res = c["residual"]
+    scale = np.array([res["translation"]] * 3 + [res["rotation"]] * 3, np.float32)
+    if onnx:
+        write_onnx(actor, mean, var, tuple(c["hidden"]), bool(c["layer_norm"]), scale, out / "actor.onnx")
+        files.append("actor.onnx")
+    ctrl_dt = float(env["ctrl_dt"]) if env is not None else 0.2
     manifest = {
         "format": FORMAT,
         "features": {"parts": ["z", "proprio", "task", "a0"], "note": "z omitted when encoder is null"},
-        "feature_dim": int(ts.normalizer.mean.shape[0]),
-        "normalizer": {"mean": np.asarray(ts.normalizer.mean).tolist(), "var": np.asarray(ts.normalizer.var).tolist()},
-        "encoder": dataclasses.asdict(encoder_spec) if encoder_spec is not None else None,
-        "actor": {"hidden": list(c.hidden), "layer_norm": c.layer_norm, "activation": "relu", "ln_eps": 1e-6,
-                  "output": "mean -> tanh"},
+        "feature_dim": int(mean.shape[0]),
+        "normalizer": {"mean": mean.tolist(), "var": var.tolist(), "eps": 1e-6},
+        "encoder": spec,
+        "actor": {"hidden": list(c["hidden"]), "layer_norm": bool(c["layer_norm"]), "activation": "relu",
+                  "ln_eps": 1e-6, "output": "mean -> tanh"},
+        "onnx": {"file": "actor.onnx", "input": "features [batch, feature_dim] raw float32",
+                 "output": "residual [batch, 6] = B * tanh(mean), m and rad per control step"} if onnx else None,
         "residual": {"components": [0, 1, 2, 3, 4, 5], "gripper": "base policy",
-                     "B": {"translation_m": c.residual.translation, "rotation_rad": c.residual.rotation}},
-        "S": dataclasses.asdict(constraints) if constraints is not None else None,
-        "control": {"ctrl_dt_s": float(getattr(env_cfg, "ctrl_dt", 0.2)), "chunk_execute": c.execute,
-                    "max_stamp_age_s": 2.0 * float(getattr(env_cfg, "ctrl_dt", 0.2))},
+                     "B": {"translation_m": res["translation"], "rotation_rad": res["rotation"]}},
+        "S": constraints,
+        "control": {"ctrl_dt_s": ctrl_dt, "chunk_execute": int(c["execute"]), "max_stamp_age_s": 2.0 * ctrl_dt},
         "versions": {"irr_jax": _version(), "jax": jax.__version__},
-        "files": {"actor.safetensors": _sha256(out / "actor.safetensors")},
+        "files": {name: _sha256(out / name) for name in files},
     }
     (out / "manifest.json").write_text(json.dumps(manifest, indent=1))
     (out / "manifest.sha256").write_text(_sha256(out / "manifest.json") + "\n")
     return out
+
+
+def write_onnx(actor: dict, mean, var, hidden: tuple[int, ...], layer_norm: bool, scale: np.ndarray,
+               path: pathlib.Path) -> None:
+    """ONNX of features [batch, F] -> B * tanh(mean(normalize(features))) [batch, 6], via jax2onnx."""
+    try:
+        import onnx
+        from jax2onnx import to_onnx
+    except ImportError as e:
+        raise ImportError("ONNX export needs the `export` extra: pip install 'irr_jax[export]' "
+                          "(or pass onnx=False)") from e
+    module = Actor(6, hidden, layer_norm)
+    consts = jax.tree.map(lambda v: jnp.asarray(np.asarray(v, np.float32)), actor)
+    mean, std = jnp.asarray(mean), jnp.sqrt(jnp.asarray(var) + 1e-6)
+    b = jnp.asarray(scale)
+
+    def residual(features):
+        m, _ = module.apply(consts, (features - mean) / std)
+        return b * jnp.tanh(m)
+
+    model = to_onnx(residual, [("batch", int(mean.shape[0]))], model_name="irr_residual_actor",
+                    input_names=["features"], output_names=["residual"])
+    onnx.save(model, str(path))
 
 
 def _version() -> str:
