@@ -52,19 +52,53 @@ def test_replay_keeps_sampled_delta_when_S_clips(env, env_step, env_reset, eval_
 
 def test_replay_ring_wraps_and_bf16():
     ex = {"z": jnp.zeros(4), "i": jnp.int32(0)}
-    buf = replay_init(ex, 5, bf16_fields=("z",))
-    assert buf.data["z"].dtype == jnp.bfloat16
-    for start in (0, 3, 6):
-        rows = {"z": jnp.arange(start, start + 3, dtype=jnp.float32)[:, None] * jnp.ones(4),
-                "i": jnp.arange(start, start + 3, dtype=jnp.int32)}
+    buf = replay_init(ex, 11, width=2, bf16_fields=("z",))  # 5 slots of 2 envs
+    assert buf.data["z"].dtype == jnp.bfloat16 and buf.capacity == 10
+    for step in range(7):  # row value = 10 * step + env
+        rows = {"z": (10.0 * step + jnp.arange(2.0))[:, None] * jnp.ones(4), "i": 10 * step + jnp.arange(2)}
         buf = replay_insert(buf, rows)
-    assert int(buf.size) == 5 and int(buf.position) == 4
-    assert sorted(np.asarray(buf.data["i"]).tolist()) == [4, 5, 6, 7, 8]
-    s = replay_sample(buf, jax.random.PRNGKey(1), 64)
-    assert s["z"].dtype == jnp.float32 and set(np.asarray(s["i"]).tolist()) <= {4, 5, 6, 7, 8}
-    np.testing.assert_allclose(np.asarray(s["z"][:, 0]), np.asarray(s["i"]), atol=0.05)
+    assert int(buf.size) == 5 and int(buf.position) == 2
+    kept = {10 * s + e for s in range(2, 7) for e in range(2)}
+    assert set(np.asarray(buf.data["i"]).ravel().tolist()) == kept
+    for b in (64, 1):  # batch a multiple of the width, and a divisor of it
+        s = replay_sample(buf, jax.random.PRNGKey(1), b)
+        assert s["z"].dtype == jnp.float32 and set(np.asarray(s["i"]).tolist()) <= kept
+        np.testing.assert_allclose(np.asarray(s["z"][:, 0]), np.asarray(s["i"]), rtol=0.01)
+    env_of = np.asarray(replay_sample(buf, jax.random.PRNGKey(2), 64)["i"]) % 10
+    assert (env_of == 0).sum() == 32  # stratified over envs
     with pytest.raises(ValueError, match="bf16_fields"):
         replay_init(ex, 5, bf16_fields=("nope",))
+    with pytest.raises(ValueError, match="width"):
+        replay_insert(buf, {"z": jnp.zeros((3, 4)), "i": jnp.zeros(3, jnp.int32)})
+    with pytest.raises(ValueError, match="multiple"):
+        replay_sample(buf, jax.random.PRNGKey(1), 3)
+
+
+def test_replay_n_step_returns_stop_at_episode_end():
+    """3-step returns on one env: r = 1, 2, 4, 8, ... with done after the 3rd step (a truncation) and the 5th
+    (a terminal); targets must stop at each end and take next_obs / terminal there."""
+    from irr_jax.agents.replay import replay_ready
+
+    ex = {"obs": jnp.zeros(1), "next_obs": jnp.zeros(1), "reward": jnp.float32(0), "done": jnp.float32(0),
+          "terminal": jnp.float32(0)}
+    buf = replay_init(ex, 16, width=1)
+    dones, terms = [0, 0, 1, 0, 1, 0, 0], [0, 0, 0, 0, 1, 0, 0]
+    for t in range(7):
+        buf = replay_insert(buf, {"obs": jnp.array([[t]], jnp.float32), "next_obs": jnp.array([[t + 1]], jnp.float32),
+                                  "reward": jnp.array([2.0**t]), "done": jnp.array([float(dones[t])]),
+                                  "terminal": jnp.array([float(terms[t])])})
+    assert bool(replay_ready(buf, 1, 3)) and not bool(replay_ready(replay_init(ex, 16), 1, 3))
+    g = 0.5
+    s = replay_sample(buf, jax.random.PRNGKey(0), 256 * 1, n_step=3, gamma=g)
+    t0 = np.asarray(s["obs"][:, 0]).astype(int)
+    assert set(t0.tolist()) == {0, 1, 2, 3, 4}  # slots 5 and 6 lack 2 written successors
+    expect = {0: (1 + g * 2 + g**2 * 4, 3, 0, 3), 1: (2 + g * 4, 3, 0, 2), 2: (4, 3, 0, 1),
+              3: (8 + g * 16, 5, 1, 2), 4: (16, 5, 1, 1)}
+    for t, (ret, nxt, term, m) in expect.items():
+        row = np.flatnonzero(t0 == t)[0]
+        assert float(s["reward"][row]) == pytest.approx(ret)
+        assert float(s["next_obs"][row, 0]) == nxt and float(s["terminal"][row]) == term
+        assert float(s["discount"][row]) == pytest.approx(g**m)
 
 
 # Known functions for hand-computed losses: Q_i(s, a) = (i + 1) * (sum s + sum a); the "policy" returns
@@ -197,3 +231,72 @@ def test_training_iteration_traced_once():
     ts, _ = epoch(ts)
     ts, _ = epoch(ts)
     assert len(traces) == 1 and int(ts.env_steps) == 2 * 3 * 4 and int(ts.updates) > 0
+
+
+def test_multi_device_matches_single_device():
+    """Envs and batches sharded over 2 (forced host) devices give the single-device numbers."""
+    import json
+    import os
+    import pathlib
+    import subprocess
+    import sys
+
+    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=2", "JAX_PLATFORMS": "cpu"}
+    helper = pathlib.Path(__file__).parent / "_multidevice_helper.py"
+    res = subprocess.run([sys.executable, str(helper)], env=env, capture_output=True, text=True, check=True)
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    assert out["devices"] == 2 and out["env_devices_2"] == 2 and out["env_devices_1"] == 1
+    assert "data" in out["replay_sharding_2"]
+    assert out["updates"][0] == out["updates"][1] > 0 and out["moved"] > 1e-3
+    assert out["actor"] < 1e-4 and out["critic"] < 1e-4 and out["replay"] < 1e-4, out
+
+
+def test_terminal_reward_slot_writes_r_T_at_episode_end():
+    """A pluggable window reward replaces the env's: 0 before the end, window(records) at the end."""
+    from irr_jax.agents.rewards import TerminalReward
+    from irr_jax.agents.sac import ResidualSAC, SACConfig
+
+    # toy: every state is a "window frame"; r_T = the last frame's -|p - g|^2 (the env's own last reward)
+    reward = TerminalReward("toy", frame=lambda o: -jnp.sum((o["proprio"] - o["privileged"]) ** 2),
+                            window=lambda rec, valid, cause: rec[0] * 0 + rec[jnp.sum(valid) - 1])
+    env = _ToyReach()
+    env.config = type("C", (), {"ctrl_dt": 0.2, "window_steps": env.horizon})
+    cfg = SACConfig(num_envs=4, iterations_per_epoch=20, batch_size=8, buffer_capacity=4 * 40, hidden=(8,),
+                    execute=1)
+    sac = ResidualSAC(env, _biased_base, cfg, reward=reward)
+    init, epoch = sac.compiled()
+    ts, _ = epoch(init(jax.random.PRNGKey(0)))
+    d = jax.tree.map(np.asarray, ts.replay.data)
+    done = d["done"][:20] > 0
+    assert done.sum() == 2 * 4  # 20 steps of 8-step episodes
+    assert np.all(d["reward"][:20][~done] == 0.0) and np.all(d["reward"][:20][done] < 0)
+    # r_T equals the env's own final reward -|p_T - g|^2 recomputed from the stored next observation
+    p_next = d["next_obs"][:20][done][:, 6:12]  # features: [privileged g (6) | proprio p (6) | task | a0]
+    g = d["next_obs"][:20][done][:, 0:6]
+    np.testing.assert_allclose(d["reward"][:20][done], -np.sum((p_next - g) ** 2, -1), rtol=1e-5)
+    assert int(ts.window_count.max()) < env.horizon  # counts restart with each episode
+
+
+def test_window_rewards_oracle_geometric():
+    from irr_jax.agents.rewards import geometric_reward, irr_reward, oracle_reward
+    from irr_jax.envs.config import TABLE_HEIGHT
+    from irr_jax.envs.termination import CUBE_HALF, TerminationCause
+
+    priv = jnp.zeros(17).at[0:3].set(jnp.array([0.4, 0.1, TABLE_HEIGHT + CUBE_HALF])).at[10:12].set(
+        jnp.array([0.4, 0.1]))
+    geo = geometric_reward(sigma=0.05)
+    rec = jnp.stack([geo.frame({"privileged": priv}), geo.frame({"privileged": priv.at[0].add(0.05)})])
+    assert float(rec[0]) == pytest.approx(1.0) and float(rec[1]) == pytest.approx(np.exp(-1.0), rel=1e-5)
+    ok = jnp.ones(2, bool)
+    assert float(geo.window(rec, ok, jnp.int32(TerminationCause.FAILURE))) == pytest.approx(np.exp(-1.0), rel=1e-5)
+    assert float(geo.window(rec, ok, jnp.int32(TerminationCause.ABORT_FORCE))) == 0.0
+    assert float(geo.window(rec, jnp.array([True, False]), jnp.int32(1))) == 0.0
+    orc = oracle_reward()
+    assert float(orc.window(None, ok, jnp.int32(TerminationCause.SUCCESS))) == 1.0
+    assert float(orc.window(None, ok, jnp.int32(TerminationCause.TIMEOUT))) == 0.0
+    bank = jax.random.normal(jax.random.PRNGKey(0), (16, 8))
+    bank = bank / jnp.linalg.norm(bank, axis=-1, keepdims=True)
+    irr = irr_reward(lambda img: bank[0], bank, k=1, tau=0.1)
+    z = jnp.stack([irr.frame({"image": jnp.zeros((4, 4, 3), jnp.uint8)})] * 2)
+    assert irr.needs_image and float(irr.window(z, ok, jnp.int32(1))) == pytest.approx(1.0)
+    assert float(irr.window(z, ok, jnp.int32(TerminationCause.ABORT_SINGULARITY))) == 0.0

@@ -1,6 +1,7 @@
 """SAC losses as pure functions of the networks' apply functions (so tests can plug in known functions).
 
     critic:  y = r + gamma_n (1 - terminal) [min_i Q'_i(s', a') - alpha log pi(a' | s')],  a' ~ pi(. | s')
+             (gamma_n = batch["discount"] per row when present: gamma^m for an m-step return)
              L_Q = sum_i mean (Q_i(s, a) - y)^2 / 2          (time-limit truncations bootstrap: terminal = 0)
     actor:   L_pi = mean [alpha log pi(a | s) - min_i Q_i(s, a)],  a ~ pi(. | s)
     alpha:   L_alpha = -mean [log_alpha (log pi(a | s) + target_entropy)]
@@ -19,10 +20,12 @@ SampleFn = Callable[[dict, jax.Array, jax.Array], tuple[jax.Array, jax.Array]]  
 
 def critic_loss(critic_params, target_params, actor_params, alpha, batch: dict, rng, q_fn: QFn,
                 sample_fn: SampleFn, gamma_n: float) -> tuple[jax.Array, dict]:
-    """batch: obs, action (the sampled delta), reward, next_obs, terminal (1 = true terminal), all [B, ...]."""
+    """batch: obs, action (the sampled delta), reward, next_obs, terminal (1 = true terminal), all [B, ...];
+    optional discount [B] overrides gamma_n."""
     next_a, next_logp = sample_fn(actor_params, batch["next_obs"], rng)
     q_next = jnp.min(q_fn(target_params, batch["next_obs"], next_a), axis=0) - alpha * next_logp
-    target = jax.lax.stop_gradient(batch["reward"] + gamma_n * (1.0 - batch["terminal"]) * q_next)
+    discount = batch.get("discount", gamma_n)
+    target = jax.lax.stop_gradient(batch["reward"] + discount * (1.0 - batch["terminal"]) * q_next)
     q = q_fn(critic_params, batch["obs"], batch["action"])
     loss = 0.5 * jnp.sum(jnp.mean((q - target[None]) ** 2, axis=1))
     return loss, {"q": jnp.mean(q), "target": jnp.mean(target)}

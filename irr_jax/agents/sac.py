@@ -1,6 +1,7 @@
 """Residual SAC on a batched env: one compiled training iteration (step every env, insert, update), scanned.
 
-    result = train(env, base_policy, SACConfig(num_envs=256), progress_fn=print)
+    sac, ts = train(env, base_policy, SACConfig(num_envs=256), progress_fn=print)
+    sac, ts = train(env, base_policy, SACConfig(num_envs=4096, devices=0), reward=irr_reward(...))  # all GPUs
 
 The base policy pi_0 predicts chunks (OFT: `horizon` actions, `execute` of them run before the next query);
 at every control step the actor picks delta ~ pi_theta(. | features) and the env runs S(a0 + B delta) (eq. 6).
@@ -8,6 +9,10 @@ Features: [privileged (sim-only stand-in for z_t) | proprio p_t | task one-hot g
 statistics that are part of the training state. Replay stores the sampled delta (never the clipped command),
 the executed action, a0, whether S clipped, the env time stamp, the termination cause, the reward and the
 terminal flag (time-limit truncations, info["truncation"], bootstrap). Python only loops over epochs.
+Rewards: the env's own (oracle) reward, or a pluggable `TerminalReward` of the terminal observation window
+(`irr_jax.agents.rewards`: oracle, geometric, IRR), kept per env while the window's frames arrive.
+With `embed` given and sim_only_features=False, z_t = embed(image) [d] leads the features (the env renders).
+Targets use n-step returns (`n_step`); `devices` > 1 shards envs and batches (`irr_jax.agents.sharding`).
 """
 
 from __future__ import annotations
@@ -19,11 +24,15 @@ import jax
 import jax.numpy as jnp
 import optax
 from flax import struct
+from jax.sharding import NamedSharding
+from jax.sharding import PartitionSpec as P
 
 from irr_jax.agents.losses import actor_loss, alpha_loss, critic_loss
 from irr_jax.agents.networks import Actor, DoubleCritic, deterministic, tanh_gaussian_sample
-from irr_jax.agents.replay import ReplayState, replay_init, replay_insert, replay_sample
+from irr_jax.agents.replay import ReplayState, replay_init, replay_insert, replay_ready, replay_sample
 from irr_jax.agents.residual import ResidualConfig, residual_action
+from irr_jax.agents.rewards import TerminalReward
+from irr_jax.agents.sharding import constrain, data_mesh, state_shardings
 
 
 @dataclasses.dataclass(frozen=True)
@@ -32,8 +41,10 @@ class SACConfig:
     epochs: int = 10
     iterations_per_epoch: int = 50  # env steps (all envs) per compiled call
     updates_per_iteration: int = 1  # update-to-data ratio (gradient steps per batched env step)
-    batch_size: int = 256
-    buffer_capacity: int = 100_000
+    batch_size: int = 256  # a multiple of num_envs, or a divisor of it
+    buffer_capacity: int = 100_000  # transitions (rounded down to a multiple of num_envs)
+    n_step: int = 1  # n of the n-step return targets
+    bf16_features: bool = False  # store obs / next_obs in bfloat16 in the replay buffer
     actor_warmup_updates: int = 1000  # critic-only updates first: an untrained critic must not steer the residual
     gamma: float = 0.99
     tau: float = 0.005
@@ -44,6 +55,7 @@ class SACConfig:
     execute: int = 2  # base-policy chunk actions executed per query
     residual: ResidualConfig = ResidualConfig()
     sim_only_features: bool = True  # privileged poses stand in for z_t: such a policy must not be exported
+    devices: int = 1  # data-parallel devices (0 = all of jax.devices()); num_envs and batch_size divide by it
     seed: int = 0
 
 
@@ -79,23 +91,45 @@ class TrainState:
     env_state: object
     chunk: jax.Array  # [N, H, 7] current base-policy chunk
     chunk_index: jax.Array  # [N] int32: next action of the chunk per env
+    window: object  # [N, m, ...] records of the reward's frame function for the window frames so far
+    window_count: jax.Array  # [N] int32: window frames recorded this episode
     rng: jax.Array
     env_steps: jax.Array
     updates: jax.Array
 
 
 def features(obs: dict, a0: jax.Array, sim_only: bool) -> jax.Array:
-    parts = ([obs["privileged"]] if sim_only else []) + [obs["proprio"], obs["task"], a0]
-    return jnp.concatenate(parts, axis=-1)
+    """[privileged (sim-only) | z (when obs has it) | proprio | task | a0] along the last axis."""
+    parts = [obs["privileged"]] if sim_only else ([obs["z"]] if "z" in obs else [])
+    return jnp.concatenate(parts + [obs["proprio"], obs["task"], a0], axis=-1)
 
 
 class ResidualSAC:
     """Holds the static pieces (env, base policy, networks, optimizers) of one training run."""
 
-    def __init__(self, env, base_policy: Callable, config: SACConfig):
-        if config.batch_size > config.buffer_capacity:
-            raise ValueError(f"batch_size {config.batch_size} exceeds buffer_capacity {config.buffer_capacity}")
-        self.env, self.base, self.c = env, base_policy, config
+    def __init__(self, env, base_policy: Callable, config: SACConfig, reward: TerminalReward | None = None,
+                 embed: Callable[[jax.Array], jax.Array] | None = None):
+        c = config
+        if c.batch_size > c.buffer_capacity:
+            raise ValueError(f"batch_size {c.batch_size} exceeds buffer_capacity {c.buffer_capacity}")
+        if c.buffer_capacity < c.num_envs * max(2, c.n_step):
+            raise ValueError(f"buffer_capacity {c.buffer_capacity} must hold at least max(2, n_step) = "
+                             f"{max(2, c.n_step)} steps of {c.num_envs} envs")
+        if c.batch_size % c.num_envs and c.num_envs % c.batch_size:
+            raise ValueError(f"batch_size {c.batch_size} must be a multiple or a divisor of num_envs {c.num_envs}")
+        if c.n_step < 1:
+            raise ValueError(f"n_step must be >= 1, got {c.n_step}")
+        renders = getattr(getattr(env, "config", None), "render", False)
+        if (embed is not None or (reward is not None and reward.needs_image)) and not renders:
+            raise ValueError("the embedding / reward needs camera images: build the env with render=True")
+        if embed is not None and c.sim_only_features:
+            raise ValueError("embed is given but sim_only_features=True: z_t would be ignored")
+        self.mesh = data_mesh(c.devices) if c.devices != 1 else None
+        d = 1 if self.mesh is None else self.mesh.size
+        if c.num_envs % d or c.batch_size % d:
+            raise ValueError(f"num_envs {c.num_envs} and batch_size {c.batch_size} must divide by {d} devices")
+        self.env, self.base, self.c, self.reward, self.embed = env, base_policy, config, reward, embed
+        self.window_steps = int(getattr(getattr(env, "config", None), "window_steps", 1))
         self.actor = Actor(6, config.hidden, config.layer_norm)
         self.critic = DoubleCritic(config.hidden, config.layer_norm)
         self.opt = optax.adam(config.learning_rate)
@@ -109,9 +143,34 @@ class ResidualSAC:
     def _q(self, params, x, a):
         return self.critic.apply(params, x, a)
 
-    def _query(self, env_state, rng):
+    def _observe(self, env_state) -> dict:
+        """Per env: policy_obs (+ image when rendering, + z when embedding)."""
         obs = jax.vmap(self.env.policy_obs)(env_state)
-        return jax.vmap(self.base)(obs, jax.random.split(rng, env_state.done.shape[0])), obs
+        if isinstance(env_state.obs, dict) and "image" in env_state.obs:
+            obs["image"] = env_state.obs["image"]
+        if self.embed is not None:
+            obs["z"] = jax.vmap(self.embed)(obs["image"])
+        return obs
+
+    def _query(self, env_state, rng):
+        obs = self._observe(env_state)
+        base_obs = {k: v for k, v in obs.items() if k != "z"}
+        return jax.vmap(self.base)(base_obs, jax.random.split(rng, env_state.done.shape[0])), obs
+
+    def _record(self, obs: dict, frame: jax.Array, window, count):
+        """Write the reward's frame records of the envs whose new state is a window frame."""
+        rec = jax.vmap(self.reward.frame)(obs)
+        m = self.window_steps
+        slot = jax.nn.one_hot(jnp.minimum(count, m - 1), m, dtype=bool) & frame[:, None]  # [N, m]
+        put = lambda w, r: jnp.where(slot.reshape(slot.shape + (1,) * (r.ndim - 1)), r[:, None], w)
+        return jax.tree.map(put, window, rec), count + frame.astype(jnp.int32)
+
+    def _window_init(self, obs: dict):
+        if self.reward is None:
+            return jnp.zeros((self.c.num_envs, 0)), jnp.zeros(self.c.num_envs, jnp.int32)
+        shape = jax.eval_shape(jax.vmap(self.reward.frame), obs)
+        window = jax.tree.map(lambda s: jnp.zeros((s.shape[0], self.window_steps) + s.shape[1:], s.dtype), shape)
+        return window, jnp.zeros(self.c.num_envs, jnp.int32)
 
     def init(self, rng: jax.Array) -> TrainState:
         c = self.c
@@ -124,11 +183,15 @@ class ResidualSAC:
         log_alpha = jnp.log(jnp.float32(c.init_alpha))
         example = {"obs": x[0], "next_obs": x[0], "delta": jnp.zeros(6), "a0": jnp.zeros(7), "a_exec": jnp.zeros(7),
                    "clipped": jnp.bool_(False), "reward": jnp.float32(0), "terminal": jnp.float32(0),
-                   "truncated": jnp.float32(0), "cause": jnp.int32(0), "stamp": jnp.float32(0)}
+                   "truncated": jnp.float32(0), "done": jnp.float32(0), "cause": jnp.int32(0),
+                   "stamp": jnp.float32(0)}
         norm = Normalizer(jnp.zeros(x.shape[-1]), jnp.ones(x.shape[-1]), jnp.float32(1e-4))
+        bf16 = ("obs", "next_obs") if c.bf16_features else ()
+        replay = replay_init(example, c.buffer_capacity, width=c.num_envs, bf16_fields=bf16)
+        window, count = self._window_init(obs)
         return TrainState(actor, critic, critic, log_alpha, self.opt.init(actor), self.opt.init(critic),
-                          self.opt.init(log_alpha), norm, replay_init(example, c.buffer_capacity), env_state, chunk,
-                          jnp.zeros(c.num_envs, jnp.int32), k_run, jnp.int32(0), jnp.int32(0))
+                          self.opt.init(log_alpha), norm, replay, env_state, chunk,
+                          jnp.zeros(c.num_envs, jnp.int32), window, count, k_run, jnp.int32(0), jnp.int32(0))
 
     def _env_step(self, ts: TrainState) -> tuple[TrainState, dict]:
         c = self.c
@@ -151,26 +214,36 @@ class ResidualSAC:
         x_next = features(next_obs, a0_next, c.sim_only_features)
         cs = stepped.pipeline_state
         truncated = stepped.info.get("truncation", jnp.zeros_like(stepped.done))
-        tr = {"obs": x, "next_obs": x_next, "delta": delta, "a0": a0, "a_exec": cs.a_exec, "clipped": cs.clipped,
-              "reward": stepped.reward, "terminal": stepped.done * (1 - truncated), "truncated": truncated,
-              "cause": cs.cause, "stamp": cs.step.astype(jnp.float32) * self.env.config.ctrl_dt}
         done = stepped.done > 0
+        window, count = ts.window, ts.window_count
+        reward = stepped.reward
+        if self.reward is not None:  # r_T of the terminal window replaces the env's reward
+            frame = stepped.info.get("window_frame", stepped.done) > 0
+            window, count = self._record(next_obs, frame, window, count)
+            valid = jnp.arange(self.window_steps)[None] < count[:, None]
+            r_t = jax.vmap(self.reward.window)(window, valid, cs.cause)
+            reward = jnp.where(done, r_t, 0.0)
+            count = jnp.where(done, 0, count)
+        tr = {"obs": x, "next_obs": x_next, "delta": delta, "a0": a0, "a_exec": cs.a_exec, "clipped": cs.clipped,
+              "reward": reward, "terminal": stepped.done * (1 - truncated), "truncated": truncated,
+              "done": stepped.done, "cause": cs.cause, "stamp": cs.step.astype(jnp.float32) * self.env.config.ctrl_dt}
         fresh = jax.vmap(self.env.reset)(jax.random.split(k_reset, n))
         env_state = jax.tree.map(
             lambda a, b: jnp.where(jnp.reshape(done, done.shape + (1,) * (a.ndim - 1)), a, b), fresh, stepped)
         index = jnp.where(done, c.execute, nxt)  # a reset env queries the base policy on its first step
-        ts = ts.replace(env_state=env_state, chunk=chunk, chunk_index=index, rng=rng,
-                        replay=replay_insert(ts.replay, tr), normalizer=ts.normalizer.update(x),
+        env_state = constrain(env_state, self.mesh, P("data"))
+        ts = ts.replace(env_state=env_state, chunk=chunk, chunk_index=index, window=window, window_count=count,
+                        rng=rng, replay=replay_insert(ts.replay, tr), normalizer=ts.normalizer.update(x),
                         env_steps=ts.env_steps + n)
         successes = jnp.sum(done & (cs.cause == 1)).astype(jnp.float32)
-        return ts, {"reward": stepped.reward.mean(), "episodes": stepped.done.sum(), "successes": successes}
+        return ts, {"reward": reward.mean(), "episodes": stepped.done.sum(), "successes": successes}
 
     def _update(self, ts: TrainState) -> tuple[TrainState, dict]:
         c = self.c
         rng, k_s, k_c, k_a = jax.random.split(ts.rng, 4)
-        b = replay_sample(ts.replay, k_s, c.batch_size)
+        b = constrain(replay_sample(ts.replay, k_s, c.batch_size, c.n_step, c.gamma), self.mesh, P("data"))
         batch = {"obs": ts.normalizer(b["obs"]), "next_obs": ts.normalizer(b["next_obs"]), "action": b["delta"],
-                 "reward": b["reward"], "terminal": b["terminal"]}
+                 "reward": b["reward"], "terminal": b["terminal"], "discount": b["discount"]}
         alpha = jnp.exp(ts.log_alpha)
         (lc, info), gc = jax.value_and_grad(critic_loss, has_aux=True)(
             ts.critic, ts.target, ts.actor, alpha, batch, k_c, self._q, self._sample, c.gamma)
@@ -193,7 +266,7 @@ class ResidualSAC:
     def iteration(self, ts: TrainState) -> tuple[TrainState, dict]:
         """One compiled training iteration: step every env once, insert, then the gradient updates."""
         ts, env_info = self._env_step(ts)
-        ready = ts.replay.size >= self.c.batch_size
+        ready = replay_ready(ts.replay, self.c.batch_size, self.c.n_step)
 
         def do_updates(ts):
             return jax.lax.scan(lambda t, _: self._update(t), ts, None, length=self.c.updates_per_iteration)
@@ -217,18 +290,31 @@ class ResidualSAC:
 
         def policy(obs, a0, rng):
             del rng
+            if self.embed is not None and "z" not in obs:
+                obs = {**obs, "z": self.embed(obs["image"])}
             mean, _ = self.actor.apply(actor, norm(features(obs, a0, c.sim_only_features)))
             return residual_action(a0, deterministic(mean), c.residual)
 
         return policy
 
 
+    def compiled(self) -> tuple[Callable, Callable]:
+        """(init, epoch) jitted, with the data-parallel shardings when the run spans several devices."""
+        if self.mesh is None:
+            return jax.jit(self.init), jax.jit(self.epoch)
+        shard = state_shardings(jax.eval_shape(self.init, jax.random.PRNGKey(0)), self.mesh)
+        rep = NamedSharding(self.mesh, P())
+        return (jax.jit(self.init, out_shardings=shard),
+                jax.jit(self.epoch, in_shardings=(shard,), out_shardings=(shard, rep)))
+
+
 def train(env, base_policy: Callable, config: SACConfig = SACConfig(),
-          progress_fn: Callable[[int, dict], None] | None = None) -> tuple[ResidualSAC, TrainState]:
+          progress_fn: Callable[[int, dict], None] | None = None, reward: TerminalReward | None = None,
+          embed: Callable[[jax.Array], jax.Array] | None = None) -> tuple[ResidualSAC, TrainState]:
     """Run config.epochs compiled epochs; progress_fn(env_steps, metrics) after each."""
-    sac = ResidualSAC(env, base_policy, config)
-    ts = jax.jit(sac.init)(jax.random.PRNGKey(config.seed))
-    epoch = jax.jit(sac.epoch)
+    sac = ResidualSAC(env, base_policy, config, reward=reward, embed=embed)
+    init, epoch = sac.compiled()
+    ts = init(jax.random.PRNGKey(config.seed))
     for _ in range(config.epochs):
         ts, info = epoch(ts)
         if progress_fn is not None:

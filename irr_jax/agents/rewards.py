@@ -1,0 +1,80 @@
+"""Pluggable terminal rewards for the residual learner: r_T from the episode's terminal observation window.
+
+    reward = oracle_reward()                                     # privileged success (stands for the human label)
+    reward = geometric_reward(sigma=0.05)                        # dense: how close the cube came to resting inside
+    reward = irr_reward(embed, bank, k=5, tau=tau)               # the seed's eq. 5 on the window's embeddings
+
+A `TerminalReward` has two pure functions, both for one env (the learner vmaps them):
+- `frame(obs) -> record`: applied to each window frame's observation dict (`proprio` [20], `task` [4],
+  `privileged` [17], and `image` [H, W, 3] uint8 when the env renders); the record is any pytree (a scalar,
+  an embedding [d]) and is kept for the m window frames;
+- `window(records [m, ...], valid bool [m], cause int32 []) -> r_T` (float32 []), called when the episode ends.
+The learner writes r_T as the reward of the episode's last transition (r_t = 0 before it) and never looks
+inside, so the IRR reward plugs in without changes to the learner.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+
+from irr_jax.envs.config import TABLE_HEIGHT
+from irr_jax.envs.termination import CUBE_HALF, TerminationCause
+from irr_jax.rewards.knn import terminal_reward
+
+_ABORTS = (TerminationCause.ABORT_SINGULARITY, TerminationCause.ABORT_JOINT_LIMIT, TerminationCause.ABORT_FORCE,
+           TerminationCause.ABORT_TABLE_COLLISION, TerminationCause.INVALID)
+
+
+@dataclasses.dataclass(frozen=True)
+class TerminalReward:
+    name: str
+    frame: Callable[[dict], object]
+    window: Callable[[object, jax.Array, jax.Array], jax.Array]
+    needs_image: bool = False  # the env must render (obs["image"]) for `frame`
+
+
+def _aborted(cause: jax.Array) -> jax.Array:
+    return jnp.isin(cause, jnp.array([int(c) for c in _ABORTS]))
+
+
+def oracle_reward() -> TerminalReward:
+    """1 for a verified success (the env's privileged judgement on every window frame), else 0."""
+    return TerminalReward("oracle", frame=lambda obs: jnp.zeros((), jnp.float32),
+                          window=lambda rec, valid, cause: (cause == TerminationCause.SUCCESS).astype(jnp.float32))
+
+
+def geometric_reward(sigma: float = 0.05, height_sigma: float = 0.02) -> TerminalReward:
+    """Dense geometric reward: min over window frames of exp(-(d_xy / sigma)^2 - (h / height_sigma)^2).
+
+    d_xy (m): cube centre to target container centre in the table plane; h (m): cube centre height above its
+    resting height. 1 for a cube resting at the container centre; 0 after an abort or invalid state."""
+    def frame(obs):
+        priv = obs["privileged"]
+        d = jnp.linalg.norm(priv[0:2] - priv[10:12])
+        h = jnp.maximum(priv[2] - TABLE_HEIGHT - CUBE_HALF, 0.0)  # above the resting centre height
+        return jnp.exp(-(d / sigma) ** 2 - (h / height_sigma) ** 2)
+
+    def window(rec, valid, cause):
+        s = jnp.min(jnp.where(valid, rec, 1.0))
+        return jnp.where(jnp.all(valid) & ~_aborted(cause), s, 0.0).astype(jnp.float32)
+
+    return TerminalReward("geometric", frame, window)
+
+
+def irr_reward(embed: Callable[[jax.Array], jax.Array], bank: jax.Array, k: int, tau: float,
+               mask: jax.Array | None = None) -> TerminalReward:
+    """The seed's eq. 5: r_T = q_T * min_j exp(-d_g(z_j) / tau) over the window's embeddings.
+
+    embed: one image [H, W, 3] uint8 -> normalized embedding z [d] (eq. 1; e.g. a jitted encoder closure);
+    bank [N, d]: the task's success-endpoint bank; q_T = 0 for missing frames or aborted attempts."""
+    if bank.ndim != 2:
+        raise ValueError(f"bank must be [N, d], got {bank.shape}")
+
+    def window(rec, valid, cause):
+        return terminal_reward(rec, valid, bank, k, tau, mask, aborted=_aborted(cause))
+
+    return TerminalReward("irr", frame=lambda obs: embed(obs["image"]), window=window, needs_image=True)
