@@ -2,12 +2,14 @@
 
     python scripts/train_residual.py --backend mjx --envs 2048 --epochs 40 --out runs/residual     # GPU
     python scripts/train_residual.py --envs 16 --epochs 2 --iterations 20 --out runs/smoke         # CPU smoke
+    python scripts/train_residual.py ... --resume                                                  # continue
 
-Reward: the env's oracle terminal reward (1 for verified success at the end of the window), standing in for
-the paper's human outcome reward. Features: privileged poses (sim-only, flagged). Writes progress.jsonl
-(env steps, wall clock, training metrics, evaluation success with its Wilson interval), curve.png (success vs
-env steps and vs wall clock) and summary.json. It runs `ResidualSAC.epoch` itself (as `irr_jax.agents.sac.train`
-does) so it can evaluate between epochs.
+Reward: the oracle terminal reward (1 for verified success on the window; stands for the paper's human
+outcome reward) or the dense geometric window reward (--reward geometric). Features: privileged poses
+(sim-only, flagged). Writes progress.jsonl (env steps, wall clock, training metrics, evaluation success with its
+Wilson interval), curve.png (success vs env steps and vs wall clock), summary.json, and orbax checkpoints in
+ckpt/ after every evaluation (periodic + best-so-far by success; the replay buffer too unless --no-replay-ckpt).
+It runs `ResidualSAC.epoch` itself (as `irr_jax.agents.sac.train` does) so it can evaluate between epochs.
 """
 
 from __future__ import annotations
@@ -19,7 +21,9 @@ import time
 
 import jax
 
+from irr_jax.agents.checkpoint import Checkpoints
 from irr_jax.agents.residual import ResidualConfig
+from irr_jax.agents.rewards import geometric_reward
 from irr_jax.agents.sac import ResidualSAC, SACConfig
 from irr_jax.envs import make
 from irr_jax.evaluation import evaluate
@@ -35,6 +39,13 @@ def main() -> None:
     ap.add_argument("--utd", type=int, default=1)
     ap.add_argument("--batch", type=int, default=1024)
     ap.add_argument("--eval-every", type=int, default=5, help="epochs between evaluations on the 50 layouts")
+    ap.add_argument("--n-step", type=int, default=3)
+    ap.add_argument("--gamma", type=float, default=0.99)
+    ap.add_argument("--devices", type=int, default=1, help="data-parallel devices (0 = all)")
+    ap.add_argument("--reward", default="oracle", choices=["oracle", "geometric"])
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--resume", action="store_true", help="continue from the newest checkpoint in OUT/ckpt")
+    ap.add_argument("--no-replay-ckpt", action="store_true", help="checkpoints without the replay buffer")
     ap.add_argument("--out", default="runs/residual")
     args = ap.parse_args()
     out = pathlib.Path(args.out)
@@ -42,22 +53,33 @@ def main() -> None:
     env = make("cube_to_container", backend=args.backend)
     cfg = SACConfig(num_envs=args.envs, epochs=1, iterations_per_epoch=args.iterations,
                     updates_per_iteration=args.utd, batch_size=args.batch,
-                    buffer_capacity=max(args.batch, 1_000_000 // max(1, args.envs) * args.envs),
-                    residual=ResidualConfig())
+                    buffer_capacity=max(args.batch, 4 * args.envs, 1_000_000 // max(1, args.envs) * args.envs),
+                    residual=ResidualConfig(), n_step=args.n_step, gamma=args.gamma, devices=args.devices,
+                    seed=args.seed)
     start = time.perf_counter()
-    log = open(out / "progress.jsonl", "w")
+    reward = geometric_reward() if args.reward == "geometric" else None  # None: the env's own oracle reward
+    sac = ResidualSAC(env, imperfect_policy, cfg, reward=reward)
+    init, epoch = sac.compiled()
+    ts = init(jax.random.PRNGKey(cfg.seed))
+    ckpt = Checkpoints(out / "ckpt", save_replay=not args.no_replay_ckpt)
     base = evaluate(imperfect_policy, env=env)
     rows = [{"env_steps": 0, "wall_s": 0.0, "success": base["success_rate"], "wilson95": base["wilson95"]}]
-    log.write(json.dumps(rows[-1]) + "\n")
-    sac = ResidualSAC(env, imperfect_policy, cfg)
-    ts = jax.jit(sac.init)(jax.random.PRNGKey(cfg.seed))
-    epoch = jax.jit(sac.epoch)
+    if args.resume and ckpt.latest_step() is not None:
+        ts = ckpt.restore(like=ts)
+        rows = [json.loads(line) for line in open(out / "progress.jsonl")]
+        start -= rows[-1]["wall_s"]
+    log = open(out / "progress.jsonl", "a" if args.resume else "w")
+    if not args.resume:
+        log.write(json.dumps(rows[-1]) + "\n")
+    meta = {"env_config": env.config, "env": "cube_to_container", "base_policy": "imperfect_policy",
+            "reward": args.reward, "encoder": None}
     for e in range(args.epochs):
         ts, info = epoch(ts)
         row = {"env_steps": int(ts.env_steps), "wall_s": time.perf_counter() - start, **jax.tree.map(float, info)}
         if (e + 1) % args.eval_every == 0 or e + 1 == args.epochs:
             ev = evaluate(imperfect_policy, env=env, residual=sac.residual_policy(ts))
             row.update({"success": ev["success_rate"], "wilson95": ev["wilson95"], "causes": ev["causes"]})
+            row["best"] = ckpt.save(int(ts.env_steps), ts, cfg, meta=meta, metrics={"success": ev["success_rate"]})
         rows.append(row)
         log.write(json.dumps(row) + "\n")
         log.flush()
@@ -65,6 +87,8 @@ def main() -> None:
     log.close()
     final = rows[-1]
     summary = {"controller": "combined controller (imperfect base + residual)", "sim_only_features": True,
+               "reward": args.reward, "n_step": args.n_step, "envs": args.envs, "batch": args.batch,
+               "device": str(jax.devices()[0].device_kind), "best_success": ckpt.best_value(),
                "base_success": base["success_rate"], "final_success": final.get("success"),
                "final_wilson95": final.get("wilson95"), "env_steps": int(ts.env_steps), "updates": int(ts.updates),
                "wall_s": time.perf_counter() - start,
