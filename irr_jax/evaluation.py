@@ -49,7 +49,7 @@ def summarize(result: EpisodeResult) -> dict:
 
 def evaluate(policy: Callable, task: str = "cube_to_container", backend: str = "mujoco", seed: int = 0,
              layouts: np.ndarray | None = None, execute: int = 2, residual: Callable | None = None, env=None,
-             **env_overrides) -> dict:
+             residual_params=None, **env_overrides) -> dict:
     """Run the protocol (the fixed evaluation layouts unless `layouts` is given) and summarize it.
 
     With `residual` (see `rollout_episodes`), the report is of the combined controller (base + residual).
@@ -59,7 +59,7 @@ def evaluate(policy: Callable, task: str = "cube_to_container", backend: str = "
     validate_layouts(layouts, env.config)
     start = time.perf_counter()
     result = rollout_episodes(env, policy, jax.numpy.asarray(layouts), jax.random.PRNGKey(seed), execute=execute,
-                              residual=residual)
+                              residual=residual, residual_params=residual_params)
     jax.block_until_ready(result.cause)
     summary = summarize(result)
     summary.update({"task": task, "backend": backend, "seed": seed, "execute": execute,

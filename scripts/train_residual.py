@@ -44,6 +44,12 @@ def main() -> None:
     ap.add_argument("--devices", type=int, default=1, help="data-parallel devices (0 = all)")
     ap.add_argument("--reward", default="oracle", choices=["oracle", "geometric"])
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--init-log-std", type=float, default=-2.0,
+                    help="pre-tanh exploration std at the start (exp(-1) noise halves the base's training success)")
+    ap.add_argument("--residual-l2", type=float, default=0.0, help="actor penalty lambda |delta|^2")
+    ap.add_argument("--warmup", type=int, default=1000, help="critic-only updates before the actor moves")
+    ap.add_argument("--time-budget", type=float, default=0.0,
+                    help="seconds: stop after the epoch that crosses it (then evaluate and write the summary)")
     ap.add_argument("--resume", action="store_true", help="continue from the newest checkpoint in OUT/ckpt")
     ap.add_argument("--no-replay-ckpt", action="store_true", help="checkpoints without the replay buffer")
     ap.add_argument("--out", default="runs/residual")
@@ -55,7 +61,8 @@ def main() -> None:
                     updates_per_iteration=args.utd, batch_size=args.batch,
                     buffer_capacity=max(args.batch, 4 * args.envs, 1_000_000 // max(1, args.envs) * args.envs),
                     residual=ResidualConfig(), n_step=args.n_step, gamma=args.gamma, devices=args.devices,
-                    seed=args.seed)
+                    seed=args.seed, init_log_std=args.init_log_std, actor_warmup_updates=args.warmup,
+                    residual_l2=args.residual_l2)
     start = time.perf_counter()
     reward = geometric_reward() if args.reward == "geometric" else None  # None: the env's own oracle reward
     sac = ResidualSAC(env, imperfect_policy, cfg, reward=reward)
@@ -76,14 +83,18 @@ def main() -> None:
     for e in range(args.epochs):
         ts, info = epoch(ts)
         row = {"env_steps": int(ts.env_steps), "wall_s": time.perf_counter() - start, **jax.tree.map(float, info)}
-        if (e + 1) % args.eval_every == 0 or e + 1 == args.epochs:
-            ev = evaluate(imperfect_policy, env=env, residual=sac.residual_policy(ts))
+        last = e + 1 == args.epochs or (args.time_budget > 0 and row["wall_s"] > args.time_budget)
+        if (e + 1) % args.eval_every == 0 or last:
+            ev = evaluate(imperfect_policy, env=env, residual=sac.residual_apply,
+                          residual_params=sac.policy_params(ts))
             row.update({"success": ev["success_rate"], "wilson95": ev["wilson95"], "causes": ev["causes"]})
             row["best"] = ckpt.save(int(ts.env_steps), ts, cfg, meta=meta, metrics={"success": ev["success_rate"]})
         rows.append(row)
         log.write(json.dumps(row) + "\n")
         log.flush()
         print(json.dumps(row), flush=True)
+        if last:
+            break
     log.close()
     final = rows[-1]
     summary = {"controller": "combined controller (imperfect base + residual)", "sim_only_features": True,

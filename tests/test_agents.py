@@ -131,6 +131,8 @@ def test_actor_and_alpha_losses_hand_computed():
     obs = jnp.array([[1.0, 2.0]])
     loss, logp = actor_loss(None, {"w": jnp.array([1.0, 3.0])}, 0.5, obs, jax.random.PRNGKey(0), q_fn, sample_fn)
     assert float(loss) == pytest.approx(0.5 * -1.0 - 4.0)  # min Q = 1 * (3 + 1)
+    pen, _ = actor_loss(None, {"w": jnp.array([1.0, 3.0])}, 0.5, obs, jax.random.PRNGKey(0), q_fn, sample_fn, 2.0)
+    assert float(pen) == pytest.approx(0.5 * -1.0 - 4.0 + 2.0 * (0.25 + 0.25))  # lambda |a|^2, a = (0.5, 0.5)
     assert float(alpha_loss(jnp.log(0.5), logp, target_entropy=-2.0)) == pytest.approx(-np.log(0.5) * -3.0)
 
 

@@ -3,7 +3,8 @@
     critic:  y = r + gamma_n (1 - terminal) [min_i Q'_i(s', a') - alpha log pi(a' | s')],  a' ~ pi(. | s')
              (gamma_n = batch["discount"] per row when present: gamma^m for an m-step return)
              L_Q = sum_i mean (Q_i(s, a) - y)^2 / 2          (time-limit truncations bootstrap: terminal = 0)
-    actor:   L_pi = mean [alpha log pi(a | s) - min_i Q_i(s, a)],  a ~ pi(. | s)
+    actor:   L_pi = mean [alpha log pi(a | s) - min_i Q_i(s, a) + lambda |a|^2],  a ~ pi(. | s)
+             (lambda >= 0 keeps the residual near zero where the critic knows nothing; 0 is plain SAC)
     alpha:   L_alpha = -mean [log_alpha (log pi(a | s) + target_entropy)]
 """
 
@@ -31,11 +32,11 @@ def critic_loss(critic_params, target_params, actor_params, alpha, batch: dict, 
     return loss, {"q": jnp.mean(q), "target": jnp.mean(target)}
 
 
-def actor_loss(actor_params, critic_params, alpha, obs, rng, q_fn: QFn, sample_fn: SampleFn
-               ) -> tuple[jax.Array, jax.Array]:
+def actor_loss(actor_params, critic_params, alpha, obs, rng, q_fn: QFn, sample_fn: SampleFn,
+               action_l2: float = 0.0) -> tuple[jax.Array, jax.Array]:
     a, logp = sample_fn(actor_params, obs, rng)
     q = jnp.min(q_fn(critic_params, obs, a), axis=0)
-    return jnp.mean(alpha * logp - q), logp
+    return jnp.mean(alpha * logp - q + action_l2 * jnp.sum(a**2, axis=-1)), logp
 
 
 def alpha_loss(log_alpha: jax.Array, logp: jax.Array, target_entropy: float) -> jax.Array:

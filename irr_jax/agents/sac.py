@@ -52,6 +52,8 @@ class SACConfig:
     hidden: tuple[int, ...] = (256, 256)
     layer_norm: bool = True
     init_alpha: float = 0.1
+    residual_l2: float = 0.0  # lambda of the actor's |delta|^2 penalty (0 = plain SAC)
+    init_log_std: float = -1.0  # pre-tanh exploration std exp(.) at the start (precise tasks want less)
     execute: int = 2  # base-policy chunk actions executed per query
     residual: ResidualConfig = ResidualConfig()
     sim_only_features: bool = True  # privileged poses stand in for z_t: such a policy must not be exported
@@ -130,7 +132,7 @@ class ResidualSAC:
             raise ValueError(f"num_envs {c.num_envs} and batch_size {c.batch_size} must divide by {d} devices")
         self.env, self.base, self.c, self.reward, self.embed = env, base_policy, config, reward, embed
         self.window_steps = int(getattr(getattr(env, "config", None), "window_steps", 1))
-        self.actor = Actor(6, config.hidden, config.layer_norm)
+        self.actor = Actor(6, config.hidden, config.layer_norm, config.init_log_std)
         self.critic = DoubleCritic(config.hidden, config.layer_norm)
         self.opt = optax.adam(config.learning_rate)
         self.target_entropy = -6.0
@@ -250,7 +252,7 @@ class ResidualSAC:
         upd, critic_opt = self.opt.update(gc, ts.critic_opt, ts.critic)
         critic = optax.apply_updates(ts.critic, upd)
         (la, logp), ga = jax.value_and_grad(actor_loss, has_aux=True)(
-            ts.actor, critic, alpha, batch["obs"], k_a, self._q, self._sample)
+            ts.actor, critic, alpha, batch["obs"], k_a, self._q, self._sample, c.residual_l2)
         upd, actor_opt = self.opt.update(ga, ts.actor_opt, ts.actor)
         warm = ts.updates >= c.actor_warmup_updates
         keep = lambda new, old: jax.tree.map(lambda n, o: jnp.where(warm, n, o), new, old)
@@ -284,9 +286,21 @@ class ResidualSAC:
                     "successes": infos["successes"].sum(), "critic_loss": infos["critic_loss"][-1],
                     "actor_loss": infos["actor_loss"][-1], "alpha": infos["alpha"][-1]}
 
+    def residual_apply(self, params, obs: dict, a0: jax.Array, rng) -> jax.Array:
+        """The deterministic combined controller as a function of params = `policy_params(ts)`: pass
+        (sac.residual_apply, params) to `evaluate(..., residual=, residual_params=)` to compile it once."""
+        return self.residual_policy_from(params["actor"], params["normalizer"])(obs, a0, rng)
+
+    @staticmethod
+    def policy_params(ts: TrainState) -> dict:
+        return {"actor": ts.actor, "normalizer": ts.normalizer}
+
     def residual_policy(self, ts: TrainState) -> Callable:
+        return self.residual_policy_from(ts.actor, ts.normalizer)
+
+    def residual_policy_from(self, actor, norm) -> Callable:
         """Deterministic combined controller for evaluation: (obs_dict, a0) -> a0 + B tanh(mean)."""
-        actor, norm, c = ts.actor, ts.normalizer, self.c
+        c = self.c
 
         def policy(obs, a0, rng):
             del rng

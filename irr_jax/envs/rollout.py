@@ -50,11 +50,13 @@ def _query(env: Racer3PickPlace, policy: Policy, state: State, rng: jax.Array) -
 
 @functools.partial(jax.jit, static_argnames=("env", "policy", "execute", "record", "residual"))
 def rollout_episodes(env: Racer3PickPlace, policy: Policy, layouts: jax.Array, rng: jax.Array,
-                     execute: int = 2, record: bool = False, residual: Residual | None = None) -> EpisodeResult:
+                     execute: int = 2, record: bool = False, residual: Residual | None = None,
+                     residual_params=None) -> EpisodeResult:
     """Run len(layouts) episodes to completion. layouts [N, LAYOUT_SIZE]; rng a PRNG key.
 
     With `residual`, each executed chunk action a0 becomes residual(obs, a0, key) at that step (the combined
-    controller of eq. 6; S is applied inside env.step).
+    controller of eq. 6; S is applied inside env.step). With `residual_params` (a traced pytree) it is called
+    as residual(residual_params, obs, a0, key), so new weights reuse the compiled rollout.
     """
     n = layouts.shape[0]
     k_reset, k_pol = jax.random.split(rng)
@@ -72,7 +74,11 @@ def rollout_episodes(env: Racer3PickPlace, policy: Policy, layouts: jax.Array, r
             s, clip = c
             if residual is not None:
                 obs = jax.vmap(env.policy_obs)(s)
-                a = jax.vmap(residual)(obs, a, jax.random.split(jax.random.fold_in(k, s.pipeline_state.step[0]), n))
+                keys = jax.random.split(jax.random.fold_in(k, s.pipeline_state.step[0]), n)
+                if residual_params is None:
+                    a = jax.vmap(residual)(obs, a, keys)
+                else:
+                    a = jax.vmap(residual, in_axes=(None, 0, 0, 0))(residual_params, obs, a, keys)
             s2 = _step_frozen(env, s, a)
             live = 1.0 - s.done
             out = {"obs": s2.obs, "a_exec": s2.pipeline_state.a_exec, "action": a, "done": s2.done,

@@ -1,0 +1,39 @@
+#!/usr/bin/env bash
+# The GPU measurements owed by issues 2-6, in one or two device calls (each phase fits one 10-minute call).
+#   bash scripts/gpu_session.sh bench    # issues 2-5: env, render, reward, encoder benchmarks
+#   bash scripts/gpu_session.sh learn    # issue 6: learner speed, a training run, brax SAC side by side
+# Expects the wheels from ../shared/device/prepare-wheels.sh in .whl and the GL loaders in .gl (carried).
+# Every result lands in $OUT as JSON plus the log of each step; a step past its time limit is cut, not fatal.
+set -u
+OUT=${OUT:-runs/gpu}
+mkdir -p "$OUT"
+if ls .gl/*.deb >/dev/null 2>&1; then for f in .gl/*.deb; do dpkg -x "$f" /; done; ldconfig; fi
+if ls .whl/*.whl >/dev/null 2>&1; then
+  python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade --target .site .whl/*.whl
+fi
+export PYTHONPATH=$PWD/.site:$PWD XLA_PYTHON_CLIENT_PREALLOCATE=false
+nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv > "$OUT/gpu.txt" 2>&1
+step() {  # step NAME SECONDS CMD...
+  local name=$1 limit=$2; shift 2
+  local t0=$SECONDS
+  timeout "$limit" "$@" > "$OUT/$name.log" 2>&1
+  echo "$name rc=$? ${SECONDS}s-$t0" | tee -a "$OUT/steps.txt"
+}
+case "${1:-bench}" in
+  bench)
+    step reward 60 python3 scripts/bench_reward.py --out "$OUT/reward.json"
+    step encoder 120 python3 scripts/bench_encoder.py --out "$OUT/encoder.json"
+    MUJOCO_GL=egl step render 110 python3 scripts/bench_render.py --out "$OUT/render.json"
+    step env 150 python3 scripts/bench_env.py --envs 1024,4096,16384 --mujoco-envs 1024,4096 --out "$OUT/env.json"
+    ;;
+  learn)
+    step learner 150 python3 scripts/bench_learner.py --backend mjx --envs 2048 --batches 4096,8192 \
+      --out "$OUT/learner.json"
+    step train 270 python3 scripts/train_residual.py --backend mjx --envs 2048 --epochs 200 --iterations 50 \
+      --batch 4096 --eval-every 4 --n-step 3 --residual-l2 0.3 --warmup 500 --no-replay-ckpt --time-budget 200 --out "$OUT/train"
+    step brax 150 python3 scripts/brax_sac_baseline.py --backend mjx --envs 2048 --steps 400000 --batch 4096 \
+      --out "$OUT/brax_sac.json"
+    rm -rf "$OUT/train/ckpt"
+    ;;
+esac
+tail -n 3 "$OUT"/*.log
