@@ -49,7 +49,10 @@ def update_speed(env, cfg: SACConfig, n_updates: int) -> dict:
     ts = ts.replace(replay=ts.replay.replace(data=data, size=jnp.int32(ts.replay.slots)))
     run = jax.jit(lambda t: jax.lax.scan(lambda s, _: sac._update(s), t, None, length=n_updates))
     sec, _ = _time(run, ts)
-    flops = 6 * cfg.batch_size * 3 * sum(a * b for a, b in zip((48 + 6,) + cfg.hidden, cfg.hidden + (12,), strict=True))
+    # one update = 16 network forward passes' worth of matmuls (critic: next-action actor pass, 2 target critics,
+    # 2 critics forward + backward; actor: forward + backward, 2 critics forward + input gradient), 2 FLOP per MAC
+    macs = sum(a * b for a, b in zip((48 + 6,) + cfg.hidden, cfg.hidden + (12,), strict=True))
+    flops = 16 * 2 * cfg.batch_size * macs
     return {"batch": cfg.batch_size, "hidden": list(cfg.hidden), "updates_per_s": n_updates / sec,
             "approx_flops_per_update": flops, "achieved_flops_per_s": flops * n_updates / sec}
 
