@@ -40,6 +40,8 @@ def test_irr_reward_and_image_features_through_learner_and_export(tmp_path):
     assert done.sum() >= 2  # every env finished an episode
     r_end, r_mid = d["reward"][:20][done], d["reward"][:20][~done]
     assert np.all(r_mid == 0.0) and np.all((r_end > 0.0) & (r_end <= 1.0))  # timeouts are not aborts: q_T = 1
+    # the window's frames are held still by the env: those transitions are flagged as interventions
+    assert np.all(d["intervention"][:20][done]) and not np.all(d["intervention"][:20])
 
     # give the zero-initialised output layer weights so the parity below is not a0 == a0
     ts = ts.replace(actor=jax.tree.map(lambda v: v + 0.3 * jax.random.normal(jax.random.PRNGKey(1), v.shape),

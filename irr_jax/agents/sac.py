@@ -7,8 +7,9 @@ The base policy pi_0 predicts chunks (OFT: `horizon` actions, `execute` of them 
 at every control step the actor picks delta ~ pi_theta(. | features) and the env runs S(a0 + B delta) (eq. 6).
 Features: [privileged (sim-only stand-in for z_t) | proprio p_t | task one-hot g | a0], normalized by running
 statistics that are part of the training state. Replay stores the sampled delta (never the clipped command),
-the executed action, a0, whether S clipped, the env time stamp, the termination cause, the reward and the
-terminal flag (time-limit truncations, info["truncation"], bootstrap). Python only loops over epochs.
+the executed action, a0, whether S clipped, whether the env intervened (automatic retreat or window hold: the
+command was not executed), the env time stamp, the termination cause, the reward and the terminal flag
+(time-limit truncations, info["truncation"], bootstrap). Python only loops over epochs.
 Rewards: the env's own (oracle) reward, or a pluggable `TerminalReward` of the terminal observation window
 (`irr_jax.agents.rewards`: oracle, geometric, IRR), kept per env while the window's frames arrive.
 With `embed` given and sim_only_features=False, z_t = embed(image) [d] leads the features (the env renders).
@@ -33,6 +34,7 @@ from irr_jax.agents.replay import ReplayState, replay_init, replay_insert, repla
 from irr_jax.agents.residual import ResidualConfig, residual_action
 from irr_jax.agents.rewards import TerminalReward
 from irr_jax.agents.sharding import constrain, data_mesh, state_shardings
+from irr_jax.envs.termination import Phase
 
 
 @dataclasses.dataclass(frozen=True)
@@ -184,9 +186,9 @@ class ResidualSAC:
         critic = self.critic.init(k_c, x, jnp.zeros((c.num_envs, 6)))
         log_alpha = jnp.log(jnp.float32(c.init_alpha))
         example = {"obs": x[0], "next_obs": x[0], "delta": jnp.zeros(6), "a0": jnp.zeros(7), "a_exec": jnp.zeros(7),
-                   "clipped": jnp.bool_(False), "reward": jnp.float32(0), "terminal": jnp.float32(0),
-                   "truncated": jnp.float32(0), "done": jnp.float32(0), "cause": jnp.int32(0),
-                   "stamp": jnp.float32(0)}
+                   "clipped": jnp.bool_(False), "intervention": jnp.bool_(False), "reward": jnp.float32(0),
+                   "terminal": jnp.float32(0), "truncated": jnp.float32(0), "done": jnp.float32(0),
+                   "cause": jnp.int32(0), "stamp": jnp.float32(0)}
         norm = Normalizer(jnp.zeros(x.shape[-1]), jnp.ones(x.shape[-1]), jnp.float32(1e-4))
         bf16 = ("obs", "next_obs") if c.bf16_features else ()
         replay = replay_init(example, c.buffer_capacity, width=c.num_envs, bf16_fields=bf16)
@@ -226,7 +228,11 @@ class ResidualSAC:
             r_t = jax.vmap(self.reward.window)(window, valid, cs.cause)
             reward = jnp.where(done, r_t, 0.0)
             count = jnp.where(done, 0, count)
+        # the env overrode the command (automatic retreat, or holding still through the window): delta had no effect
+        phase = getattr(ts.env_state.pipeline_state, "phase", None)
+        intervention = jnp.zeros(n, bool) if phase is None else phase != Phase.ACTING
         tr = {"obs": x, "next_obs": x_next, "delta": delta, "a0": a0, "a_exec": cs.a_exec, "clipped": cs.clipped,
+              "intervention": intervention,
               "reward": reward, "terminal": stepped.done * (1 - truncated), "truncated": truncated,
               "done": stepped.done, "cause": cs.cause, "stamp": cs.step.astype(jnp.float32) * self.env.config.ctrl_dt}
         fresh = jax.vmap(self.env.reset)(jax.random.split(k_reset, n))
