@@ -2,6 +2,7 @@
 # The GPU measurements owed by issues 2-6, in one or two device calls (each phase fits one 10-minute call).
 #   bash scripts/gpu_session.sh bench    # issues 2-5: env, render, reward, encoder benchmarks
 #   bash scripts/gpu_session.sh learn    # issue 6: learner speed, a training run, brax SAC side by side
+#   bash scripts/gpu_session.sh mini     # a short budget: reward, render and env headline numbers only
 # Expects the wheels from ../shared/device/prepare-wheels.sh in .whl and the GL loaders in .gl (carried).
 # Every result lands in $OUT as JSON plus the log of each step; a step past its time limit is cut, not fatal.
 set -u
@@ -25,6 +26,11 @@ case "${1:-bench}" in
     step encoder 120 python3 scripts/bench_encoder.py --out "$OUT/encoder.json"
     MUJOCO_GL=egl step render 110 python3 scripts/bench_render.py --out "$OUT/render.json"
     step env 150 python3 scripts/bench_env.py --envs 1024,4096,16384 --mujoco-envs 1024,4096 --out "$OUT/env.json"
+    ;;
+  mini)  # what fits a short remaining device budget: the headline number of issues 5, 3 and 2
+    step reward 50 python3 scripts/bench_reward.py --out "$OUT/reward.json"
+    MUJOCO_GL=egl step render 100 python3 scripts/bench_render.py --out "$OUT/render.json"
+    step env 120 python3 scripts/bench_env.py --envs 4096 --mujoco-envs 4096 --out "$OUT/env.json"
     ;;
   learn)
     step learner 150 python3 scripts/bench_learner.py --backend mjx --envs 2048 --batches 4096,8192 \
