@@ -36,7 +36,7 @@ case "${1:-bench}" in
     step learner 150 python3 scripts/bench_learner.py --backend mjx --envs 2048 --batches 4096,8192 \
       --out "$OUT/learner.json"
     step train 270 python3 scripts/train_residual.py --backend mjx --envs 2048 --epochs 200 --iterations 50 \
-      --batch 4096 --eval-every 4 --n-step 3 --residual-l2 0.3 --warmup 500 --no-replay-ckpt --time-budget 200 --out "$OUT/train"
+      --batch 4096 --utd 2 --eval-every 4 --n-step 5 --residual-l2 0.1 --warmup 500 --init-log-std -2 --no-replay-ckpt --time-budget 200 --out "$OUT/train"
     step brax 150 python3 scripts/brax_sac_baseline.py --backend mjx --envs 2048 --steps 400000 --batch 4096 \
       --out "$OUT/brax_sac.json"
     rm -rf "$OUT/train/ckpt"
