@@ -29,6 +29,8 @@ from irr_jax.policies import imperfect_policy  # noqa: E402
 
 
 def _time(f, ts, reps=3):
+    """Best wall time of ts = f(ts)[0], chained (unlike _report.median_seconds): each timed epoch starts from the
+    previous one's state, so the replay buffer is past its warm-up and every iteration runs its updates."""
     ts, _ = f(ts)
     jax.block_until_ready(ts)
     best = float("inf")

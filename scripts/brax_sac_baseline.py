@@ -11,10 +11,15 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import sys
 import time
 
 import jax
 import jax.numpy as jnp
+
+sys.path.insert(0, os.path.dirname(__file__))
+from _report import emit  # noqa: E402
 
 
 def _jax_compat() -> None:
@@ -67,11 +72,7 @@ def main() -> None:
               "env_steps": args.steps, "batch": args.batch, "utd": args.utd, "wall_s": wall,
               "env_steps_per_s": args.steps / wall, "curve": curve,
               "final_eval_success": curve[-1]["eval_success"] if curve else None}
-    text = json.dumps(report, indent=2)
-    print(text)
-    if args.out:
-        with open(args.out, "w") as f:
-            f.write(text + "\n")
+    emit(report, args.out)
 
 
 if __name__ == "__main__":

@@ -69,14 +69,16 @@ def main() -> None:
     init, epoch = sac.compiled()
     ts = init(jax.random.PRNGKey(cfg.seed))
     ckpt = Checkpoints(out / "ckpt", save_replay=not args.no_replay_ckpt)
-    base = evaluate(imperfect_policy, env=env)
-    rows = [{"env_steps": 0, "wall_s": 0.0, "success": base["success_rate"], "wilson95": base["wilson95"]}]
-    if args.resume and ckpt.latest_step() is not None:
+    resume = args.resume and ckpt.latest_step() is not None
+    if resume:  # the base policy's evaluation is row 0 of the run's progress log
         ts = ckpt.restore(like=ts)
         rows = [json.loads(line) for line in open(out / "progress.jsonl")]
         start -= rows[-1]["wall_s"]
-    log = open(out / "progress.jsonl", "a" if args.resume else "w")
-    if not args.resume:
+    else:
+        base = evaluate(imperfect_policy, env=env)
+        rows = [{"env_steps": 0, "wall_s": 0.0, "success": base["success_rate"], "wilson95": base["wilson95"]}]
+    log = open(out / "progress.jsonl", "a" if resume else "w")
+    if not resume:
         log.write(json.dumps(rows[-1]) + "\n")
     meta = {"env_config": env.config, "env": "cube_to_container", "base_policy": "imperfect_policy",
             "reward": args.reward, "encoder": None}
@@ -100,7 +102,7 @@ def main() -> None:
     summary = {"controller": "combined controller (imperfect base + residual)", "sim_only_features": True,
                "reward": args.reward, "n_step": args.n_step, "envs": args.envs, "batch": args.batch,
                "device": str(jax.devices()[0].device_kind), "best_success": ckpt.best_value(),
-               "base_success": base["success_rate"], "final_success": final.get("success"),
+               "base_success": rows[0]["success"], "final_success": final.get("success"),
                "final_wilson95": final.get("wilson95"), "env_steps": int(ts.env_steps), "updates": int(ts.updates),
                "wall_s": time.perf_counter() - start,
                "env_steps_per_s": int(ts.env_steps) / max(1e-9, final["wall_s"])}

@@ -97,7 +97,11 @@ def _columns(rng, slots_valid, base, slots, width, batch_size):
         if batch_size % width:
             raise ValueError(f"batch_size ({batch_size}) must be a multiple of the env count ({width}) or divide it")
         u = jax.random.randint(k_t, (width, batch_size // width), 0, jnp.maximum(slots_valid, 1))
-        return (base + u) % slots, lambda t, k: (t + k) % slots
+
+        def shift(t, k):  # k: an int, or per-row steps [B] in the batch's order (row b = column b // (B / W))
+            return (t + (jnp.reshape(k, t.shape) if jnp.ndim(k) else k)) % slots
+
+        return (base + u) % slots, shift
     if width % batch_size:
         raise ValueError(f"batch_size ({batch_size}) must be a multiple of the env count ({width}) or divide it")
     u = jax.random.randint(k_t, (batch_size,), 0, jnp.maximum(slots_valid, 1))
@@ -124,10 +128,7 @@ def replay_sample(state: ReplayState, rng: jax.Array, batch_size: int, n_step: i
             ret = ret + alive * gamma**k * get("reward", tk).astype(jnp.float32)
             steps = steps + alive.astype(jnp.int32)
             alive = alive * (1.0 - get("done", tk).astype(jnp.float32))
-        if batch_size >= width:
-            end = (t + (steps.reshape(t.shape) - 1)) % slots
-        else:
-            end = ((t[0] + steps - 1) % slots, t[1])
+        end = shift(t, steps - 1)  # per row: the slot of the last step included (steps >= 1)
         out.update(reward=ret, next_obs=get("next_obs", end), terminal=get("terminal", end),
                    discount=gamma ** steps.astype(jnp.float32))
     else:
