@@ -3,6 +3,8 @@
 #   bash scripts/gpu_session.sh bench    # issues 2-5: env, render, reward, encoder benchmarks
 #   bash scripts/gpu_session.sh learn    # issue 6: learner speed, a training run, brax SAC side by side
 #   bash scripts/gpu_session.sh mini     # a short budget: reward, render and env headline numbers only
+#   bash scripts/gpu_session.sh speed    # issue 6 without the training run: learner speed, brax SAC, env speed
+#   TRAIN_ENVS=1024 TRAIN_UTD=4 TRAIN_BUDGET=420 bash scripts/gpu_session.sh train   # issue 6: the proof run alone
 # Expects the wheels from ../shared/device/prepare-wheels.sh in .whl and the GL loaders in .gl (carried).
 # Every result lands in $OUT as JSON plus the log of each step; a step past its time limit is cut, not fatal.
 set -u
@@ -40,6 +42,19 @@ case "${1:-bench}" in
     step brax 150 python3 scripts/brax_sac_baseline.py --backend mjx --envs 2048 --steps 400000 --batch 4096 \
       --out "$OUT/brax_sac.json"
     rm -rf "$OUT/train/ckpt"
+    ;;
+  speed)
+    step learner 150 python3 scripts/bench_learner.py --backend mjx --envs 2048 --batches 4096,8192 \
+      --out "$OUT/learner.json"
+    step brax 150 python3 scripts/brax_sac_baseline.py --backend mjx --envs 2048 --steps 400000 --batch 4096 \
+      --out "$OUT/brax_sac.json"
+    step env 150 python3 scripts/bench_env.py --envs 1024,4096 --mujoco-envs 1024 --out "$OUT/env.json"
+    ;;
+  train)  # replay ratio utd * batch / envs (16 on the CPU run: 2 * 512 / 64); checkpoints without the replay
+    step train $((${TRAIN_BUDGET:-420} + 150)) python3 scripts/train_residual.py --backend mjx \
+      --envs "${TRAIN_ENVS:-1024}" --epochs 1000 --iterations "${TRAIN_ITERS:-50}" --batch "${TRAIN_BATCH:-4096}" \
+      --utd "${TRAIN_UTD:-4}" --eval-every "${TRAIN_EVAL:-4}" --no-replay-ckpt --time-budget "${TRAIN_BUDGET:-420}" \
+      --out "${TRAIN_OUT:-$OUT/train}" ${TRAIN_ARGS:-}
     ;;
 esac
 tail -n 3 "$OUT"/*.log
