@@ -48,6 +48,9 @@ def main() -> None:
                     help="pre-tanh exploration std at the start (exp(-1) noise halves the base's training success)")
     ap.add_argument("--residual-l2", type=float, default=0.1, help="actor penalty lambda |delta|^2")
     ap.add_argument("--warmup", type=int, default=500, help="critic-only updates before the actor moves")
+    ap.add_argument("--no-time-feature", action="store_true", help="leave the attempt clock out of the features")
+    ap.add_argument("--bound-translation", type=float, default=ResidualConfig.translation, help="B, m per step")
+    ap.add_argument("--bound-rotation", type=float, default=ResidualConfig.rotation, help="B, rad per step")
     ap.add_argument("--time-budget", type=float, default=0.0,
                     help="seconds: stop after the epoch that crosses it (then evaluate and write the summary)")
     ap.add_argument("--resume", action="store_true", help="continue from the newest checkpoint in OUT/ckpt")
@@ -60,9 +63,9 @@ def main() -> None:
     cfg = SACConfig(num_envs=args.envs, epochs=1, iterations_per_epoch=args.iterations,
                     updates_per_iteration=args.utd, batch_size=args.batch,
                     buffer_capacity=max(args.batch, 4 * args.envs, 1_000_000 // max(1, args.envs) * args.envs),
-                    residual=ResidualConfig(), n_step=args.n_step, gamma=args.gamma, devices=args.devices,
+                    residual=ResidualConfig(args.bound_translation, args.bound_rotation), n_step=args.n_step, gamma=args.gamma, devices=args.devices,
                     seed=args.seed, init_log_std=args.init_log_std, actor_warmup_updates=args.warmup,
-                    residual_l2=args.residual_l2)
+                    residual_l2=args.residual_l2, time_feature=not args.no_time_feature)
     start = time.perf_counter()
     reward = geometric_reward() if args.reward == "geometric" else None  # None: the env's own oracle reward
     sac = ResidualSAC(env, imperfect_policy, cfg, reward=reward)

@@ -20,8 +20,8 @@ import jax.numpy as jnp
 class ResidualConfig:
     """B of eq. 6: the largest correction per axis and control step."""
 
-    translation: float = 0.01  # m per step on each of x, y, z
-    rotation: float = 0.05  # rad per step on each rotation-vector component
+    translation: float = 0.01  # m per step on each of x, y, z (the imperfect base moves at most 6 mm per step)
+    rotation: float = 0.1  # rad per step on each rotation-vector component (the base's drift reaches 0.08)
 
     @property
     def scale(self) -> jax.Array:

@@ -59,6 +59,7 @@ class SACConfig:
     execute: int = 2  # base-policy chunk actions executed per query
     residual: ResidualConfig = ResidualConfig()
     sim_only_features: bool = True  # privileged poses stand in for z_t: such a policy must not be exported
+    time_feature: bool = False  # append obs["time"] (attempt clock / deadline): the critic can see the deadline
     devices: int = 1  # data-parallel devices (0 = all of jax.devices()); num_envs and batch_size divide by it
     seed: int = 0
 
@@ -102,10 +103,15 @@ class TrainState:
     updates: jax.Array
 
 
-def features(obs: dict, a0: jax.Array, sim_only: bool) -> jax.Array:
-    """[privileged (sim-only) | z (when obs has it) | proprio | task | a0] along the last axis."""
+def features(obs: dict, a0: jax.Array, sim_only: bool, time: bool = False) -> jax.Array:
+    """[privileged (sim-only) | z (when obs has it) | proprio | task | time (with `time`) | a0] on the last axis."""
     parts = [obs["privileged"]] if sim_only else ([obs["z"]] if "z" in obs else [])
-    return jnp.concatenate(parts + [obs["proprio"], obs["task"], a0], axis=-1)
+    parts += [obs["proprio"], obs["task"]]
+    if time:
+        if "time" not in obs:
+            raise ValueError(f"time_feature=True but the env's policy_obs has no 'time' (keys {sorted(obs)})")
+        parts.append(obs["time"])
+    return jnp.concatenate(parts + [a0], axis=-1)
 
 
 class ResidualSAC:
@@ -181,7 +187,7 @@ class ResidualSAC:
         k_env, k_a, k_c, k_q, k_run = jax.random.split(rng, 5)
         env_state = jax.vmap(self.env.reset)(jax.random.split(k_env, c.num_envs))
         chunk, obs = self._query(env_state, k_q)
-        x = features(obs, chunk[:, 0], c.sim_only_features)
+        x = features(obs, chunk[:, 0], c.sim_only_features, c.time_feature)
         actor = self.actor.init(k_a, x)
         critic = self.critic.init(k_c, x, jnp.zeros((c.num_envs, 6)))
         log_alpha = jnp.log(jnp.float32(c.init_alpha))
@@ -207,7 +213,7 @@ class ResidualSAC:
         chunk = jnp.where(requery[:, None, None], new_chunk, ts.chunk)
         index = jnp.where(requery, 0, ts.chunk_index)
         a0 = chunk[rows, index]
-        x = features(obs, a0, c.sim_only_features)
+        x = features(obs, a0, c.sim_only_features, c.time_feature)
         delta, _ = self._sample(ts.actor, ts.normalizer(x), k_act)
         stepped = jax.vmap(self.env.step)(ts.env_state, residual_action(a0, delta, c.residual))
         # features of the next state use the a0 the controller would see there (same chunk or a new query)
@@ -215,7 +221,7 @@ class ResidualSAC:
         nxt = index + 1
         a0_next = jnp.where((nxt < c.execute)[:, None], chunk[rows, jnp.minimum(nxt, chunk.shape[1] - 1)],
                             next_chunk[:, 0])
-        x_next = features(next_obs, a0_next, c.sim_only_features)
+        x_next = features(next_obs, a0_next, c.sim_only_features, c.time_feature)
         cs = stepped.pipeline_state
         truncated = stepped.info.get("truncation", jnp.zeros_like(stepped.done))
         done = stepped.done > 0
@@ -312,7 +318,7 @@ class ResidualSAC:
             del rng
             if self.embed is not None and "z" not in obs:
                 obs = {**obs, "z": self.embed(obs["image"])}
-            mean, _ = self.actor.apply(actor, norm(features(obs, a0, c.sim_only_features)))
+            mean, _ = self.actor.apply(actor, norm(features(obs, a0, c.sim_only_features, c.time_feature)))
             return residual_action(a0, deterministic(mean), c.residual)
 
         return policy

@@ -318,8 +318,10 @@ class Racer3PickPlace(Env):
         return self._privileged(state.pipeline_state)
 
     def policy_obs(self, state: State) -> dict[str, jax.Array]:
-        """What a base policy sees: proprio [20], task one-hot [4], privileged [17] (sim stand-in for
-        perception)."""
+        """What a controller sees: proprio [20], task one-hot [4], privileged [17] (sim stand-in for
+        perception), time [1] = control steps since reset * ctrl_dt / episode_time (the attempt clock as a
+        fraction of the deadline; a real controller knows it too)."""
         cs = state.pipeline_state
+        clock = cs.step.astype(jnp.float32) * (self.config.ctrl_dt / self.config.episode_time)
         return {"proprio": self.proprio(cs), "task": jax.nn.one_hot(cs.task_id, NUM_TASK_IDS),
-                "privileged": self._privileged(cs)}
+                "privileged": self._privileged(cs), "time": clock[None]}
