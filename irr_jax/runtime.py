@@ -3,6 +3,7 @@
     ctrl = ResidualController.load("exported/")                 # NumPy forward pass
     ctrl = ResidualController.load("exported/", backend="onnxruntime")   # the same through actor.onnx
     a_exec, info = ctrl(z, p, task, a0, stamp, encoder=spec_dict)
+    a_exec, info = ctrl(z, p, task, a0, stamp, encoder=spec_dict, elapsed=t)   # policies with the time part
 
 It computes delta = tanh(mean(features)), a = a0 + B * delta on the six Cartesian components (gripper from a0),
 then S's Cartesian part (per-step bounds, workspace box around the measured TCP). On a NaN, a stale or repeated
@@ -58,10 +59,13 @@ class ResidualController:
         self.layers = [(weights[f"mlp/dense_{i}/kernel"], weights[f"mlp/dense_{i}/bias"],
                         weights.get(f"mlp/norm_{i}/scale"), weights.get(f"mlp/norm_{i}/bias")) for i in range(n_hidden)]
         self.out = (weights["mlp/out/kernel"], weights["mlp/out/bias"])
-        want = self.z_dim + PROPRIO + TASK + ACTION
+        self.time = "time" in manifest["features"]["parts"]
+        self.episode_time = float(manifest["control"].get("episode_time_s", 60.0))
+        want = self.z_dim + PROPRIO + TASK + int(self.time) + ACTION
         if self.layers[0][0].shape[0] != self.mean.shape[0] or self.mean.shape[0] != want:
             raise ExportError(f"actor input {self.layers[0][0].shape[0]} and feature_dim {self.mean.shape[0]} must "
-                              f"equal z ({self.z_dim}) + proprio ({PROPRIO}) + task ({TASK}) + a0 ({ACTION}) = {want}")
+                              f"equal z ({self.z_dim}) + proprio ({PROPRIO}) + task ({TASK}) + time "
+                              f"({int(self.time)}) + a0 ({ACTION}) = {want}")
 
     @classmethod
     def load(cls, directory, backend: str = "numpy") -> ResidualController:
@@ -104,7 +108,9 @@ class ResidualController:
         y = x @ self.out[0] + self.out[1]
         return np.tanh(y[..., :6])
 
-    def __call__(self, z, p, task, a0, stamp: float, encoder: dict | None = None, now: float | None = None):
+    def __call__(self, z, p, task, a0, stamp: float, encoder: dict | None = None, now: float | None = None,
+                 elapsed: float | None = None):
+        """elapsed: seconds since the attempt began (required when the manifest's features have "time")."""
         a0 = np.asarray(a0, np.float64)
         refuse = lambda why: (a0.copy(), {"used_residual": False, "reason": why})
         if a0.shape != (ACTION,) or not np.all(np.isfinite(a0)):
@@ -125,8 +131,13 @@ class ResidualController:
             return refuse(f"stale observation: stamp {stamp} not after the previous {self.last_stamp}")
         if now is not None and now - stamp > self.max_age:
             return refuse(f"stale observation: {now - stamp:.3f} s old (limit {self.max_age} s)")
+        clock = np.zeros(0)
+        if self.time:
+            if elapsed is None or not np.isfinite(elapsed) or elapsed < 0:
+                return refuse(f"this policy needs elapsed (s since the attempt began, finite, >= 0), got {elapsed}")
+            clock = np.array([elapsed / self.episode_time])
         self.last_stamp = float(stamp)
-        features = np.concatenate([z, p, task, a0])
+        features = np.concatenate([z, p, task, clock, a0])
         cmd = a0.copy()
         if self.session is None:
             delta = self.delta(features)

@@ -161,3 +161,33 @@ def test_export_cli_from_checkpoint(trained, tmp_path):
     assert export_main([str(tmp_path / "sim"), str(tmp_path / "o2")]) == 2
     assert export_main([str(tmp_path / "none"), str(tmp_path / "o3")]) == 2
     assert not (tmp_path / "o2").exists()
+
+
+def test_time_feature_exports_and_runtime_needs_elapsed(env, tmp_path):
+    """A policy with the attempt-clock feature: the runtime takes `elapsed` (s) and matches the JAX actor."""
+    cfg = SACConfig(num_envs=2, hidden=(16, 16), buffer_capacity=16, batch_size=4, sim_only_features=False,
+                    time_feature=True)
+    sac = ResidualSAC(env, imperfect_policy, cfg)
+    ts = jax.jit(sac.init)(jax.random.PRNGKey(0))
+    out = ts.actor["params"]["mlp"]["out"]
+    kernel = jax.random.normal(jax.random.PRNGKey(4), out["kernel"].shape) * 0.3
+    ts = ts.replace(actor={"params": {"mlp": {**ts.actor["params"]["mlp"], "out": {**out, "kernel": kernel}}}})
+    assert ts.normalizer.mean.shape == (20 + 4 + 1 + 7,)
+    d = export_residual(sac, ts, tmp_path / "exp")
+    ctrl = ResidualController.load(d)
+    assert ctrl.m["features"]["parts"] == ["z", "proprio", "task", "time", "a0"]
+    rng = np.random.default_rng(5)
+    _, p, task, a0 = _inputs(rng)
+    horizon = env.config.episode_time
+    for i, elapsed in enumerate((0.0, 0.3 * horizon, 0.9 * horizon)):
+        obs = {"proprio": jnp.asarray(p, jnp.float32), "task": jnp.asarray(task, jnp.float32),
+               "time": jnp.asarray([elapsed / horizon], jnp.float32)}
+        ref = np.asarray(sac.residual_policy(ts)(obs, jnp.asarray(a0, jnp.float32), None))
+        np.testing.assert_allclose(ctrl(None, p, task, a0, stamp=float(i), elapsed=elapsed)[1]["a_cmd"], ref,
+                                   atol=1e-5)
+    a, info = ctrl(None, p, task, a0, stamp=10.0)
+    assert not info["used_residual"] and "elapsed" in info["reason"] and np.array_equal(a, a0)
+    with pytest.raises(ValueError, match="time"):  # an env without the clock cannot feed such a policy
+        from irr_jax.agents.sac import features
+
+        features({"proprio": jnp.zeros(20), "task": jnp.zeros(4)}, jnp.zeros(7), False, time=True)

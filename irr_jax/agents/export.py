@@ -91,7 +91,8 @@ def export_policy(actor: dict, mean, var, config, env_config, out_dir, encoder_s
     ctrl_dt = float(env["ctrl_dt"]) if env is not None else 0.2
     manifest = {
         "format": FORMAT,
-        "features": {"parts": ["z", "proprio", "task", "a0"], "note": "z omitted when encoder is null"},
+        "features": {"parts": ["z", "proprio", "task"] + (["time"] if c.get("time_feature") else []) + ["a0"],
+                     "note": "z omitted when encoder is null; time = seconds since the attempt began / episode_time_s"},
         "feature_dim": int(mean.shape[0]),
         "normalizer": {"mean": mean.tolist(), "var": var.tolist(), "eps": 1e-6},
         "encoder": spec,
@@ -102,7 +103,8 @@ def export_policy(actor: dict, mean, var, config, env_config, out_dir, encoder_s
         "residual": {"components": [0, 1, 2, 3, 4, 5], "gripper": "base policy",
                      "B": {"translation_m": res["translation"], "rotation_rad": res["rotation"]}},
         "S": constraints,
-        "control": {"ctrl_dt_s": ctrl_dt, "chunk_execute": int(c["execute"]), "max_stamp_age_s": 2.0 * ctrl_dt},
+        "control": {"ctrl_dt_s": ctrl_dt, "chunk_execute": int(c["execute"]), "max_stamp_age_s": 2.0 * ctrl_dt,
+                    "episode_time_s": float(env["episode_time"]) if env is not None else 60.0},
         "versions": {"irr_jax": _version(), "jax": jax.__version__},
         "files": {name: _sha256(out / name) for name in files},
     }
