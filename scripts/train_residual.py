@@ -63,7 +63,8 @@ def main() -> None:
     cfg = SACConfig(num_envs=args.envs, epochs=1, iterations_per_epoch=args.iterations,
                     updates_per_iteration=args.utd, batch_size=args.batch,
                     buffer_capacity=max(args.batch, 4 * args.envs, 1_000_000 // max(1, args.envs) * args.envs),
-                    residual=ResidualConfig(args.bound_translation, args.bound_rotation), n_step=args.n_step, gamma=args.gamma, devices=args.devices,
+                    residual=ResidualConfig(args.bound_translation, args.bound_rotation),
+                    n_step=args.n_step, gamma=args.gamma, devices=args.devices,
                     seed=args.seed, init_log_std=args.init_log_std, actor_warmup_updates=args.warmup,
                     residual_l2=args.residual_l2, time_feature=not args.no_time_feature)
     start = time.perf_counter()

@@ -94,8 +94,9 @@ class TrainState:
     normalizer: Normalizer
     replay: ReplayState
     env_state: object
+    obs: dict  # per env, the current state's observation (policy_obs, + image / z): observed once per step
     chunk: jax.Array  # [N, H, 7] current base-policy chunk
-    chunk_index: jax.Array  # [N] int32: next action of the chunk per env
+    chunk_index: jax.Array  # [N] int32: the chunk's action for the current step (always < execute)
     window: object  # [N, m, ...] records of the reward's frame function for the window frames so far
     window_count: jax.Array  # [N] int32: window frames recorded this episode
     rng: jax.Array
@@ -153,19 +154,19 @@ class ResidualSAC:
     def _q(self, params, x, a):
         return self.critic.apply(params, x, a)
 
-    def _observe(self, env_state) -> dict:
-        """Per env: policy_obs (+ image when rendering, + z when embedding)."""
+    def _observe(self, env_state, embed: bool = True) -> dict:
+        """Per env: policy_obs (+ image when rendering, + z when embedding and `embed`)."""
         obs = jax.vmap(self.env.policy_obs)(env_state)
         if isinstance(env_state.obs, dict) and "image" in env_state.obs:
             obs["image"] = env_state.obs["image"]
-        if self.embed is not None:
+        if embed and self.embed is not None:
             obs["z"] = jax.vmap(self.embed)(obs["image"])
         return obs
 
-    def _query(self, env_state, rng):
-        obs = self._observe(env_state)
+    def _query(self, obs: dict, rng):
+        """The base policy's chunks [N, H, 7] for the observations (z is not shown to it)."""
         base_obs = {k: v for k, v in obs.items() if k != "z"}
-        return jax.vmap(self.base)(base_obs, jax.random.split(rng, env_state.done.shape[0])), obs
+        return jax.vmap(self.base)(base_obs, jax.random.split(rng, obs["proprio"].shape[0]))
 
     def _record(self, obs: dict, frame: jax.Array, window, count):
         """Write the reward's frame records of the envs whose new state is a window frame."""
@@ -186,7 +187,8 @@ class ResidualSAC:
         c = self.c
         k_env, k_a, k_c, k_q, k_run = jax.random.split(rng, 5)
         env_state = jax.vmap(self.env.reset)(jax.random.split(k_env, c.num_envs))
-        chunk, obs = self._query(env_state, k_q)
+        obs = self._observe(env_state)
+        chunk = self._query(obs, k_q)
         x = features(obs, chunk[:, 0], c.sim_only_features, c.time_feature)
         actor = self.actor.init(k_a, x)
         critic = self.critic.init(k_c, x, jnp.zeros((c.num_envs, 6)))
@@ -200,34 +202,44 @@ class ResidualSAC:
         replay = replay_init(example, c.buffer_capacity, width=c.num_envs, bf16_fields=bf16)
         window, count = self._window_init(obs)
         return TrainState(actor, critic, critic, log_alpha, self.opt.init(actor), self.opt.init(critic),
-                          self.opt.init(log_alpha), norm, replay, env_state, chunk,
+                          self.opt.init(log_alpha), norm, replay, env_state, obs, chunk,
                           jnp.zeros(c.num_envs, jnp.int32), window, count, k_run, jnp.int32(0), jnp.int32(0))
 
     def _env_step(self, ts: TrainState) -> tuple[TrainState, dict]:
+        """Act, step, reset the finished envs, then observe and query the base once on the new states.
+
+        The next state's features x' (replay's next_obs) are those the controller acts on at the next step, so
+        the base policy and the embedding run once per env step. For an env whose episode ended, x' is of its
+        terminal state (`_terminal_features`).
+        """
         c = self.c
         n = c.num_envs
-        rng, k_q, k_act, k_reset, k_q2 = jax.random.split(ts.rng, 5)
+        rng, k_act, k_reset, k_q, k_qt = jax.random.split(ts.rng, 5)
         rows = jnp.arange(n)
-        requery = ts.chunk_index >= c.execute  # [N]: per env, a fresh chunk every `execute` steps
-        new_chunk, obs = self._query(ts.env_state, k_q)
-        chunk = jnp.where(requery[:, None, None], new_chunk, ts.chunk)
-        index = jnp.where(requery, 0, ts.chunk_index)
-        a0 = chunk[rows, index]
-        x = features(obs, a0, c.sim_only_features, c.time_feature)
+        a0 = ts.chunk[rows, ts.chunk_index]
+        x = features(ts.obs, a0, c.sim_only_features, c.time_feature)
         delta, _ = self._sample(ts.actor, ts.normalizer(x), k_act)
         stepped = jax.vmap(self.env.step)(ts.env_state, residual_action(a0, delta, c.residual))
-        # features of the next state use the a0 the controller would see there (same chunk or a new query)
-        next_chunk, next_obs = self._query(stepped, k_q2)
-        nxt = index + 1
-        a0_next = jnp.where((nxt < c.execute)[:, None], chunk[rows, jnp.minimum(nxt, chunk.shape[1] - 1)],
-                            next_chunk[:, 0])
-        x_next = features(next_obs, a0_next, c.sim_only_features, c.time_feature)
-        cs = stepped.pipeline_state
-        truncated = stepped.info.get("truncation", jnp.zeros_like(stepped.done))
         done = stepped.done > 0
+        truncated = stepped.info.get("truncation", jnp.zeros_like(stepped.done))
+        fresh = jax.vmap(self.env.reset)(jax.random.split(k_reset, n))
+        env_state = jax.tree.map(
+            lambda a, b: jnp.where(jnp.reshape(done, done.shape + (1,) * (a.ndim - 1)), a, b), fresh, stepped)
+        env_state = constrain(env_state, self.mesh, P("data"))
+        obs = self._observe(env_state)
+        nxt = ts.chunk_index + 1
+        requery = done | (nxt >= c.execute)  # a fresh chunk every `execute` steps and on a reset
+        chunk = jnp.where(requery[:, None, None], self._query(obs, k_q), ts.chunk)
+        index = jnp.where(requery, 0, nxt)
+        x_live = features(obs, chunk[rows, index], c.sim_only_features, c.time_feature)
+
+        x_end = self._terminal_features(stepped, done, truncated > 0, ts.chunk, nxt, k_qt)
+        x_next = jnp.where(done[:, None], x_end, x_live)
+        cs = stepped.pipeline_state
         window, count = ts.window, ts.window_count
         reward = stepped.reward
         if self.reward is not None:  # r_T of the terminal window replaces the env's reward
+            next_obs = self._observe(stepped, embed=False)  # the frame function reads the stepped state
             frame = stepped.info.get("window_frame", stepped.done) > 0
             window, count = self._record(next_obs, frame, window, count)
             valid = jnp.arange(self.window_steps)[None] < count[:, None]
@@ -241,16 +253,39 @@ class ResidualSAC:
               "intervention": intervention,
               "reward": reward, "terminal": stepped.done * (1 - truncated), "truncated": truncated,
               "done": stepped.done, "cause": cs.cause, "stamp": cs.step.astype(jnp.float32) * self.env.config.ctrl_dt}
-        fresh = jax.vmap(self.env.reset)(jax.random.split(k_reset, n))
-        env_state = jax.tree.map(
-            lambda a, b: jnp.where(jnp.reshape(done, done.shape + (1,) * (a.ndim - 1)), a, b), fresh, stepped)
-        index = jnp.where(done, c.execute, nxt)  # a reset env queries the base policy on its first step
-        env_state = constrain(env_state, self.mesh, P("data"))
-        ts = ts.replace(env_state=env_state, chunk=chunk, chunk_index=index, window=window, window_count=count,
-                        rng=rng, replay=replay_insert(ts.replay, tr), normalizer=ts.normalizer.update(x),
-                        env_steps=ts.env_steps + n)
+        ts = ts.replace(env_state=env_state, obs=obs, chunk=chunk, chunk_index=index, window=window,
+                        window_count=count, rng=rng, replay=replay_insert(ts.replay, tr),
+                        normalizer=ts.normalizer.update(x), env_steps=ts.env_steps + n)
         successes = jnp.sum(done & (cs.cause == 1)).astype(jnp.float32)
         return ts, {"reward": reward.mean(), "episodes": stepped.done.sum(), "successes": successes}
+
+    def _terminal_features(self, stepped, done, truncated, chunk, nxt, rng) -> jax.Array:
+        """x' [N, F] of the terminal states (rows of envs that did not finish are not used).
+
+        Proprio, task, clock and privileged parts are the terminal state's. z: embedded for the finished envs
+        only (gathered, at most N/16 per step; all envs in the rare step with more). a0': the current chunk's
+        continuation (the base's own prediction of its next action), or, where the chunk is spent, a real base
+        query at the terminal state, which runs only in steps where an env was truncated: terminal transitions
+        do not bootstrap, so their a0' never enters a target and a base forward pass for it would be wasted.
+        """
+        c, n = self.c, done.shape[0]
+        obs = self._observe(stepped, embed=False)
+        if self.embed is not None:
+            k = max(1, n // 16)
+
+            def few(_):
+                idx = jnp.nonzero(done, size=k, fill_value=0)[0]
+                z = jax.vmap(self.embed)(obs["image"][idx])
+                zero = jax.eval_shape(self.embed, obs["image"][0])
+                return jnp.zeros((n,) + zero.shape, zero.dtype).at[idx].set(z)
+
+            obs["z"] = jax.lax.cond(jnp.sum(done) > k, lambda _: jax.vmap(self.embed)(obs["image"]), few, None)
+        rows = jnp.arange(n)
+        cont = chunk[rows, jnp.minimum(nxt, chunk.shape[1] - 1)]
+        spent = (nxt >= c.execute)[:, None]
+        a0 = jax.lax.cond(jnp.any(done & truncated), lambda _: jnp.where(spent, self._query(obs, rng)[:, 0], cont),
+                          lambda _: cont, None)
+        return features(obs, a0, c.sim_only_features, c.time_feature)
 
     def _update(self, ts: TrainState) -> tuple[TrainState, dict]:
         c = self.c

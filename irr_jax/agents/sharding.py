@@ -14,7 +14,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
-ENV_FIELDS = ("env_state", "chunk", "chunk_index", "window", "window_count")
+ENV_FIELDS = ("env_state", "obs", "chunk", "chunk_index", "window", "window_count")
 
 
 def data_mesh(devices: int | None = None) -> Mesh:
