@@ -3,6 +3,8 @@ against hand-computed values, truncation vs terminal targets, the tanh-Gaussian 
 
 from __future__ import annotations
 
+import json
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -293,6 +295,18 @@ def test_truncated_episodes_get_a_real_next_query():
     want = np.asarray(jax.vmap(lambda x: _biased_base({"privileged": x[:6], "proprio": x[6:12]}, None)[0])(
         jnp.asarray(x_next)))
     np.testing.assert_allclose(x_next[:, -7:], want, atol=1e-6)
+
+
+def test_config_round_trips_through_checkpoint_json():
+    import dataclasses
+
+    from irr_jax.agents.checkpoint import _json
+    from irr_jax.agents.sac import SACConfig, config_from_dict
+
+    cfg = SACConfig(num_envs=8, hidden=(32, 16), residual=ResidualConfig(0.02, 0.2), time_feature=True, n_step=7)
+    assert config_from_dict(json.loads(json.dumps(_json(cfg)))) == cfg
+    with pytest.raises(ValueError, match="lacks"):
+        config_from_dict({**dataclasses.asdict(cfg), "future_field": 1})
 
 
 def test_multi_device_matches_single_device():

@@ -64,6 +64,20 @@ class SACConfig:
     seed: int = 0
 
 
+def config_from_dict(d: dict) -> SACConfig:
+    """The `SACConfig` a checkpoint saved as JSON; fields this version lacks are an error (another wrote it)."""
+    fields = {f.name for f in dataclasses.fields(SACConfig)}
+    unknown = sorted(set(d) - fields)
+    if unknown:
+        raise ValueError(f"config has fields {unknown} that this SACConfig lacks (it has {sorted(fields)})")
+    d = dict(d)
+    if isinstance(d.get("residual"), dict):
+        d["residual"] = ResidualConfig(**d["residual"])
+    if "hidden" in d:
+        d["hidden"] = tuple(d["hidden"])
+    return SACConfig(**d)
+
+
 @struct.dataclass
 class Normalizer:
     mean: jax.Array
