@@ -25,7 +25,7 @@ from irr_jax.envs.termination import TerminationCause
 from irr_jax.policies import POLICIES
 from irr_jax.stats import wilson_interval
 
-__all__ = ["evaluate", "main", "summarize", "wilson_interval"]
+__all__ = ["evaluate", "evaluate_seeds", "main", "summarize", "wilson_interval"]
 
 
 def summarize(result: EpisodeResult) -> dict:
@@ -66,6 +66,23 @@ def evaluate(policy: Callable, task: str = "cube_to_container", backend: str = "
                     "controller": "combined controller (base policy + residual)" if residual else "base policy",
                     "wall_s": time.perf_counter() - start})
     return summary
+
+
+def evaluate_seeds(policy: Callable, seeds, **kwargs) -> dict:
+    """`evaluate` once per base-policy seed (new draws of its noise on the same layouts), pooled.
+
+    Returns {"seeds": [per-seed summary: seed, episodes, successes, success_rate, causes], "pooled": {successes,
+    episodes, success_rate, wilson95, causes}}; kwargs go to `evaluate` (env, residual, residual_params, ...).
+    """
+    seeds = [int(s) for s in seeds]
+    if not seeds:
+        raise ValueError("evaluate_seeds needs at least one seed")
+    keep = ("seed", "episodes", "successes", "success_rate", "causes")
+    rows = [{k: v for k, v in evaluate(policy, seed=seed, **kwargs).items() if k in keep} for seed in seeds]
+    k, n = sum(r["successes"] for r in rows), sum(r["episodes"] for r in rows)
+    causes = {c: sum(r["causes"][c] for r in rows) for c in rows[0]["causes"]}
+    return {"seeds": rows, "pooled": {"successes": k, "episodes": n, "success_rate": k / n,
+                                      "wilson95": list(wilson_interval(k, n)), "causes": causes}}
 
 
 def _print_table(summary: dict) -> None:

@@ -19,16 +19,10 @@ import sys
 from irr_jax.agents.checkpoint import CheckpointError, Checkpoints
 from irr_jax.agents.sac import Normalizer, ResidualSAC, config_from_dict
 from irr_jax.envs import make
-from irr_jax.evaluation import evaluate
+from irr_jax.evaluation import evaluate_seeds
 from irr_jax.policies import imperfect_policy
-from irr_jax.stats import wilson_interval
 
 TIMING = ("ctrl_dt", "sim_dt", "episode_time", "window_steps", "retreat_steps")
-
-
-def _pool(rows: list[dict]) -> dict:
-    k, n = sum(r["successes"] for r in rows), sum(r["episodes"] for r in rows)
-    return {"successes": k, "episodes": n, "success_rate": k / n, "wilson95": list(wilson_interval(k, n))}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -57,18 +51,12 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     sac = ResidualSAC(env, imperfect_policy, dataclasses.replace(cfg, devices=1))
     params = {"actor": policy["actor"], "normalizer": Normalizer(**policy["normalizer"])}
-    runs, base = [], []
-    for seed in seeds:
-        ev = evaluate(imperfect_policy, env=env, seed=seed, residual=sac.residual_apply, residual_params=params)
-        runs.append({"seed": seed, **{k: ev[k] for k in ("episodes", "successes", "success_rate", "causes")}})
-        if not args.no_base:
-            b = evaluate(imperfect_policy, env=env, seed=seed)
-            base.append({"seed": seed, **{k: b[k] for k in ("episodes", "successes", "success_rate", "causes")}})
+    res = evaluate_seeds(imperfect_policy, seeds, env=env, residual=sac.residual_apply, residual_params=params)
     out = {"controller": "combined controller (imperfect base + residual)", "checkpoint": args.checkpoint,
            "which": "best" if args.best else (args.step or "newest"), "sim_only_features": cfg.sim_only_features,
-           "seeds": runs, "pooled": _pool(runs)}
-    if base:
-        out["base"] = {"seeds": base, "pooled": _pool(base)}
+           **res}
+    if not args.no_base:
+        out["base"] = evaluate_seeds(imperfect_policy, seeds, env=env)
     text = json.dumps(out, indent=1)
     if args.out:
         open(args.out, "w").write(text + "\n")

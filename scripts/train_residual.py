@@ -1,14 +1,17 @@
 """Train the residual SAC on the Racer 3 cell over the imperfect base policy; evaluate the combined controller.
 
-    python scripts/train_residual.py --backend mjx --envs 2048 --epochs 40 --out runs/residual     # GPU
-    python scripts/train_residual.py --envs 16 --epochs 2 --iterations 20 --out runs/smoke         # CPU smoke
-    python scripts/train_residual.py ... --resume                                                  # continue
+    python scripts/train_residual.py --backend mjx --envs 1024 --utd 8 --batch 4096 --out runs/residual  # GPU
+    python scripts/train_residual.py --envs 64 --batch 512 --time-budget 1800 --out runs/cpu              # CPU
+    python scripts/train_residual.py --envs 16 --epochs 2 --iterations 20 --out runs/smoke               # smoke
+    python scripts/train_residual.py ... --resume                                                        # continue
 
 Reward: the oracle terminal reward (1 for verified success on the window; stands for the paper's human
 outcome reward) or the dense geometric window reward (--reward geometric). Features: privileged poses
-(sim-only, flagged). Writes progress.jsonl (env steps, wall clock, training metrics, evaluation success with its
-Wilson interval), curve.png (success vs env steps and vs wall clock), summary.json, and orbax checkpoints in
-ckpt/ after every evaluation (periodic + best-so-far by success; the replay buffer too unless --no-replay-ckpt).
+(sim-only, flagged), proprio, task, the attempt clock (unless --no-time-feature) and a0.
+Writes progress.jsonl (env steps, wall clock, training metrics, evaluation success with its Wilson interval),
+curve.png (success vs env steps and vs wall clock), summary.json (with `final_eval`: the final policy pooled
+over --final-seeds draws of the base's noise, the figure to report), and orbax checkpoints in ckpt/ after every
+evaluation (periodic + best-so-far by success; the replay buffer too unless --no-replay-ckpt).
 It runs `ResidualSAC.epoch` itself (as `irr_jax.agents.sac.train` does) so it can evaluate between epochs.
 """
 
@@ -26,7 +29,7 @@ from irr_jax.agents.residual import ResidualConfig
 from irr_jax.agents.rewards import geometric_reward
 from irr_jax.agents.sac import ResidualSAC, SACConfig
 from irr_jax.envs import make
-from irr_jax.evaluation import evaluate
+from irr_jax.evaluation import evaluate, evaluate_seeds
 from irr_jax.policies import imperfect_policy
 
 
@@ -53,6 +56,8 @@ def main() -> None:
     ap.add_argument("--bound-rotation", type=float, default=ResidualConfig.rotation, help="B, rad per step")
     ap.add_argument("--time-budget", type=float, default=0.0,
                     help="seconds: stop after the epoch that crosses it (then evaluate and write the summary)")
+    ap.add_argument("--final-seeds", default="0,1,2,3",
+                    help="base-policy seeds of the final evaluation (pooled over the 50 layouts each; '' = skip)")
     ap.add_argument("--resume", action="store_true", help="continue from the newest checkpoint in OUT/ckpt")
     ap.add_argument("--no-replay-ckpt", action="store_true", help="checkpoints without the replay buffer")
     ap.add_argument("--out", default="runs/residual")
@@ -104,12 +109,18 @@ def main() -> None:
     log.close()
     final = rows[-1]
     summary = {"controller": "combined controller (imperfect base + residual)", "sim_only_features": True,
-               "reward": args.reward, "n_step": args.n_step, "envs": args.envs, "batch": args.batch,
+               "reward": args.reward, "n_step": args.n_step, "utd": args.utd, "time_feature": cfg.time_feature,
+               "B": {"translation_m": cfg.residual.translation, "rotation_rad": cfg.residual.rotation},
+               "envs": args.envs, "batch": args.batch,
                "device": str(jax.devices()[0].device_kind), "best_success": ckpt.best_value(),
                "base_success": rows[0]["success"], "final_success": final.get("success"),
                "final_wilson95": final.get("wilson95"), "env_steps": int(ts.env_steps), "updates": int(ts.updates),
                "wall_s": time.perf_counter() - start,
                "env_steps_per_s": int(ts.env_steps) / max(1e-9, final["wall_s"])}
+    seeds = [int(v) for v in args.final_seeds.split(",") if v.strip()]
+    if seeds:  # the final policy on several draws of the base's noise: the figure to report, not the best row
+        summary["final_eval"] = evaluate_seeds(imperfect_policy, seeds, env=env, residual=sac.residual_apply,
+                                               residual_params=sac.policy_params(ts))["pooled"]
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     _plot(rows, out / "curve.png")
     print(json.dumps(summary, indent=2))
