@@ -34,12 +34,12 @@ case "${1:-bench}" in
     MUJOCO_GL=egl step render 100 python3 scripts/bench_render.py --out "$OUT/render.json"
     step env 120 python3 scripts/bench_env.py --envs 4096 --mujoco-envs 4096 --out "$OUT/env.json"
     ;;
-  learn)
-    step learner 150 python3 scripts/bench_learner.py --backend mjx --envs 2048 --batches 4096,8192 \
-      --out "$OUT/learner.json"
-    step train 270 python3 scripts/train_residual.py --backend mjx --envs 2048 --epochs 200 --iterations 50 \
-      --batch 4096 --utd 2 --eval-every 4 --n-step 5 --residual-l2 0.1 --warmup 500 --init-log-std -2 --no-replay-ckpt --time-budget 200 --out "$OUT/train"
-    step brax 150 python3 scripts/brax_sac_baseline.py --backend mjx --envs 2048 --steps 400000 --batch 4096 \
+  learn)  # issue 6 in one call: learner speed, a 200 s training run, brax SAC on the same env
+    step learner 110 python3 scripts/bench_learner.py --backend mjx --envs 2048 --batches 4096,8192 --updates 100 \
+      --iterations 10 --out "$OUT/learner.json"
+    step train 330 python3 scripts/train_residual.py --backend mjx --envs 1024 --epochs 1000 --iterations 50 \
+      --batch 4096 --utd 8 --eval-every 4 --no-replay-ckpt --time-budget 200 --final-seeds 0,1 --out "$OUT/train"
+    step brax 120 python3 scripts/brax_sac_baseline.py --backend mjx --envs 2048 --steps 400000 --batch 4096 \
       --out "$OUT/brax_sac.json"
     rm -rf "$OUT/train/ckpt"
     ;;
