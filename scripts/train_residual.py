@@ -138,7 +138,10 @@ def _plot(rows, path):
         a.plot([r[key] for r in pts], [r["success"] for r in pts], marker="o")
         a.fill_between([r[key] for r in pts], [r["wilson95"][0] for r in pts], [r["wilson95"][1] for r in pts],
                        alpha=0.2)
+        a.axhline(rows[0]["success"], color="gray", ls="--", lw=1, label="base policy alone")
+        a.axhline(0.9, color="green", ls=":", lw=1, label="90 % target")
         a.set(xlabel=label, ylabel="success (50 layouts, combined controller)", ylim=(0, 1))
+        a.legend(loc="lower right")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
 
