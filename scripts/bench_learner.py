@@ -4,8 +4,9 @@ whole compiled iteration (step every env + insert + updates). Prints JSON.
     python scripts/bench_learner.py --backend mjx --envs 2048 --batches 4096,8192      # GPU
     python scripts/bench_learner.py --quick                                           # CPU, same keys
 
-Updates are timed on a replay buffer filled with random transitions of the real feature size (48: privileged
-17 + proprio 20 + task 4 + a0 7), so they measure the networks and the sampling, not the env.
+Updates are timed on a replay buffer filled with random transitions of the real feature size (49: privileged
+17 + proprio 20 + task 4 + clock 1 + a0 7), so they measure the networks and the sampling, not the env. The
+config is train_residual.py's recipe (n-step 5, UTD 2 in the iteration); --utd changes the iteration's ratio.
 """
 
 from __future__ import annotations
@@ -53,9 +54,10 @@ def update_speed(env, cfg: SACConfig, n_updates: int) -> dict:
     sec, _ = _time(run, ts)
     # one update = 16 network forward passes' worth of matmuls (critic: next-action actor pass, 2 target critics,
     # 2 critics forward + backward; actor: forward + backward, 2 critics forward + input gradient), 2 FLOP per MAC
-    macs = sum(a * b for a, b in zip((48 + 6,) + cfg.hidden, cfg.hidden + (12,), strict=True))
+    feat = int(ts.normalizer.mean.shape[0])
+    macs = sum(a * b for a, b in zip((feat + 6,) + cfg.hidden, cfg.hidden + (12,), strict=True))
     flops = 16 * 2 * cfg.batch_size * macs
-    return {"batch": cfg.batch_size, "hidden": list(cfg.hidden), "updates_per_s": n_updates / sec,
+    return {"batch": cfg.batch_size, "hidden": list(cfg.hidden), "features": feat, "updates_per_s": n_updates / sec,
             "approx_flops_per_update": flops, "achieved_flops_per_s": flops * n_updates / sec}
 
 
@@ -76,6 +78,7 @@ def main() -> None:
     ap.add_argument("--batches", default="4096,8192")
     ap.add_argument("--updates", type=int, default=200)
     ap.add_argument("--iterations", type=int, default=20)
+    ap.add_argument("--utd", type=int, default=2, help="gradient updates per iteration (all envs stepped once)")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out")
     args = ap.parse_args()
@@ -85,8 +88,9 @@ def main() -> None:
     env = make("cube_to_container", backend=args.backend)
     report = {"device": str(jax.devices()[0].device_kind), "platform": jax.default_backend(), "backend": args.backend,
               "updates": [], "iteration": []}
-    base = SACConfig(num_envs=args.envs, hidden=(256, 256), layer_norm=True, n_step=3,
-                     buffer_capacity=max(args.envs * 64, max(batches)), actor_warmup_updates=0)
+    base = SACConfig(num_envs=args.envs, hidden=(256, 256), layer_norm=True, n_step=5, time_feature=True,
+                     updates_per_iteration=args.utd, buffer_capacity=max(args.envs * 64, max(batches)),
+                     actor_warmup_updates=0)
     for b in batches:
         report["updates"].append(update_speed(env, dataclasses.replace(base, batch_size=b), args.updates))
         print(json.dumps(report["updates"][-1]), flush=True)
