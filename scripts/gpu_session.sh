@@ -37,8 +37,9 @@ case "${1:-bench}" in
   learn)  # issue 6 in one call: learner speed, a 200 s training run, brax SAC on the same env
     step learner 110 python3 scripts/bench_learner.py --backend mjx --envs 2048 --batches 4096,8192 --updates 100 \
       --iterations 10 --out "$OUT/learner.json"
-    step train 330 python3 scripts/train_residual.py --backend mjx --envs 1024 --epochs 1000 --iterations 50 \
-      --batch 4096 --utd 8 --eval-every 4 --no-replay-ckpt --time-budget 200 --final-seeds 0,1 --out "$OUT/train"
+    step train $((${TRAIN_BUDGET:-200} + 130)) python3 scripts/train_residual.py --backend mjx --envs 1024 \
+      --epochs 1000 --iterations 50 --batch 4096 --utd 8 --eval-every 4 --no-replay-ckpt \
+      --time-budget "${TRAIN_BUDGET:-200}" --final-seeds 0,1 --out "$OUT/train"
     step brax 120 python3 scripts/brax_sac_baseline.py --backend mjx --envs 2048 --steps 400000 --batch 4096 \
       --out "$OUT/brax_sac.json"
     rm -rf "$OUT/train/ckpt"
