@@ -237,24 +237,35 @@ def test_training_iteration_traced_once():
     assert len(traces) == 1 and int(ts.env_steps) == 2 * 3 * 4 and int(ts.updates) > 0
 
 
-def test_next_features_are_the_next_steps_features_one_query_per_step():
-    """x' stored for a step is exactly the x the controller acts on at the next step (same obs, same a0), with a
-    stochastic base policy: the base is queried once per step, so no second, different draw enters x'."""
-    from irr_jax.agents.sac import ResidualSAC, SACConfig
+def _epoch_counting_queries(env, base, cfg):
+    """One compiled epoch after init; returns (state, batched base-policy calls made during the epoch)."""
+    from irr_jax.agents.sac import ResidualSAC
 
     calls = []
 
-    def noisy_base(obs, rng):
+    def counted(obs, rng):
         jax.debug.callback(lambda: calls.append(1))
-        return _biased_base(obs, rng) + 0.1 * jax.random.normal(rng, (5, 7))
+        return base(obs, rng)
 
-    sac = ResidualSAC(_ToyReach(), noisy_base, SACConfig(num_envs=4, iterations_per_epoch=12, batch_size=8,
-                                                         buffer_capacity=64, hidden=(8,), execute=2))
+    sac = ResidualSAC(env, counted, cfg)
     ts = jax.jit(sac.init)(jax.random.PRNGKey(0))
     calls.clear()
     ts, _ = jax.jit(sac.epoch)(ts)
     jax.effects_barrier()
-    assert len(calls) == 12  # one batched base query per step (the terminal-state query: only on truncations)
+    return ts, len(calls)
+
+
+def test_next_features_are_the_next_steps_features_one_query_per_step():
+    """x' stored for a step is exactly the x the controller acts on at the next step (same obs, same a0), with a
+    stochastic base policy: the base is queried once per step, so no second, different draw enters x'."""
+    from irr_jax.agents.sac import SACConfig
+
+    def noisy_base(obs, rng):
+        return _biased_base(obs, rng) + 0.1 * jax.random.normal(rng, (5, 7))
+
+    ts, calls = _epoch_counting_queries(_ToyReach(), noisy_base, SACConfig(
+        num_envs=4, iterations_per_epoch=12, batch_size=8, buffer_capacity=64, hidden=(8,), execute=2))
+    assert calls == 12  # one batched base query per step (the terminal-state query: only on truncations)
     d = jax.tree.map(np.asarray, ts.replay.data)
     live = d["done"][:11] == 0
     np.testing.assert_array_equal(d["next_obs"][:11][live], d["obs"][1:12][live])
@@ -267,29 +278,19 @@ def test_next_features_are_the_next_steps_features_one_query_per_step():
 
 def test_truncated_episodes_get_a_real_next_query():
     """At a time-limit truncation (which bootstraps) the base is queried on the terminal state for x' only."""
-    from irr_jax.agents.sac import ResidualSAC, SACConfig
+    from irr_jax.agents.sac import SACConfig
 
     class Truncating(_ToyReach):
         def state(self, p, g, t, reward, a):
             s = super().state(p, g, t, reward, a)
             return s.replace(info={"truncation": s.done})
 
-    calls = []
-
-    def base(obs, rng):
-        jax.debug.callback(lambda: calls.append(1))
-        return _biased_base(obs, rng)
-
-    sac = ResidualSAC(Truncating(), base, SACConfig(num_envs=3, iterations_per_epoch=12, batch_size=6,
-                                                    buffer_capacity=48, hidden=(8,), execute=1))
-    ts = jax.jit(sac.init)(jax.random.PRNGKey(0))
-    calls.clear()
-    ts, _ = jax.jit(sac.epoch)(ts)
-    jax.effects_barrier()
+    ts, calls = _epoch_counting_queries(Truncating(), _biased_base, SACConfig(
+        num_envs=3, iterations_per_epoch=12, batch_size=6, buffer_capacity=48, hidden=(8,), execute=1))
     d = jax.tree.map(np.asarray, ts.replay.data)
     ends = d["truncated"][:12] > 0
     assert ends.any() and not (d["terminal"][:12] > 0).any()
-    assert len(calls) == 12 + int(ends.any(axis=1).sum())  # the extra query only in steps with a truncation
+    assert calls == 12 + int(ends.any(axis=1).sum())  # the extra query only in steps with a truncation
     # x' of a truncated transition: the terminal state's p and the base's a0 for that state (execute=1: spent)
     x_next = d["next_obs"][:12][ends]
     want = np.asarray(jax.vmap(lambda x: _biased_base({"privileged": x[:6], "proprio": x[6:12]}, None)[0])(

@@ -247,15 +247,15 @@ class ResidualSAC:
         index = jnp.where(requery, 0, nxt)
         x_live = features(obs, chunk[rows, index], c.sim_only_features, c.time_feature)
 
-        x_end = self._terminal_features(stepped, done, truncated > 0, ts.chunk, nxt, k_qt)
+        stepped_obs = self._observe(stepped, embed=False)  # the stepped state's own observation (before resets)
+        x_end = self._terminal_features(stepped_obs, done, truncated > 0, ts.chunk, nxt, k_qt)
         x_next = jnp.where(done[:, None], x_end, x_live)
         cs = stepped.pipeline_state
         window, count = ts.window, ts.window_count
         reward = stepped.reward
         if self.reward is not None:  # r_T of the terminal window replaces the env's reward
-            next_obs = self._observe(stepped, embed=False)  # the frame function reads the stepped state
             frame = stepped.info.get("window_frame", stepped.done) > 0
-            window, count = self._record(next_obs, frame, window, count)
+            window, count = self._record(stepped_obs, frame, window, count)
             valid = jnp.arange(self.window_steps)[None] < count[:, None]
             r_t = jax.vmap(self.reward.window)(window, valid, cs.cause)
             reward = jnp.where(done, r_t, 0.0)
@@ -273,8 +273,9 @@ class ResidualSAC:
         successes = jnp.sum(done & (cs.cause == 1)).astype(jnp.float32)
         return ts, {"reward": reward.mean(), "episodes": stepped.done.sum(), "successes": successes}
 
-    def _terminal_features(self, stepped, done, truncated, chunk, nxt, rng) -> jax.Array:
-        """x' [N, F] of the terminal states (rows of envs that did not finish are not used).
+    def _terminal_features(self, stepped_obs: dict, done, truncated, chunk, nxt, rng) -> jax.Array:
+        """x' [N, F] of the terminal states from their observation without z (rows of envs that did not finish
+        are not used).
 
         Proprio, task, clock and privileged parts are the terminal state's. z: embedded for the finished envs
         only (gathered, at most N/16 per step; all envs in the rare step with more). a0': the current chunk's
@@ -283,7 +284,7 @@ class ResidualSAC:
         do not bootstrap, so their a0' never enters a target and a base forward pass for it would be wasted.
         """
         c, n = self.c, done.shape[0]
-        obs = self._observe(stepped, embed=False)
+        obs = dict(stepped_obs)
         if self.embed is not None:
             k = max(1, n // 16)
 
