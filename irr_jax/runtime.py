@@ -127,6 +127,14 @@ class ResidualController:
                               f"{ {k: self.encoder[k] for k in keys} }")
         if not (np.all(np.isfinite(z)) and np.all(np.isfinite(p)) and np.all(np.isfinite(task))):
             return refuse("NaN or inf in the observation")
+        try:
+            stamp = float(stamp)
+            now = None if now is None else float(now)
+        except (TypeError, ValueError):
+            return refuse(f"time stamp must be a number (s), got stamp={stamp!r}, now={now!r}")
+        # NaN compares false both ways, so it would pass both staleness tests below: refuse it first.
+        if not np.isfinite(stamp) or (now is not None and not np.isfinite(now)):
+            return refuse(f"non-finite time: stamp {stamp}, now {now} (both must be finite seconds)")
         if self.last_stamp is not None and stamp <= self.last_stamp:
             return refuse(f"stale observation: stamp {stamp} not after the previous {self.last_stamp}")
         if now is not None and now - stamp > self.max_age:
@@ -136,7 +144,7 @@ class ResidualController:
             if elapsed is None or not np.isfinite(elapsed) or elapsed < 0:
                 return refuse(f"this policy needs elapsed (s since the attempt began, finite, >= 0), got {elapsed}")
             clock = np.array([elapsed / self.episode_time])
-        self.last_stamp = float(stamp)
+        self.last_stamp = stamp
         features = np.concatenate([z, p, task, clock, a0])
         cmd = a0.copy()
         if self.session is None:

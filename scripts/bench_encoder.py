@@ -21,10 +21,10 @@ from irr_jax.encoders import create
 
 def flops_per_image(enc) -> float:
     total = 0.0
-    for _, c, _, _ in enc.branches:
+    for (_, c, _, _), tap in zip(enc.branches, enc.taps, strict=True):
         t = c.grid**2 + c.num_prefix
         per_block = 2 * t * (4 * c.width**2 + 2 * c.width * c.mlp) + 4 * t * t * c.width
-        total += 2 * c.grid**2 * c.patch**2 * c.channels * c.width + (enc.tap + 1) * per_block
+        total += 2 * c.grid**2 * c.patch**2 * c.channels * c.width + (tap + 1) * per_block
     return total
 
 

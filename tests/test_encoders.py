@@ -41,7 +41,7 @@ def tiny_timm(kind: str, seed=0):
         m = VisionTransformer(img_size=56, patch_size=14, embed_dim=32, depth=4, num_heads=2, mlp_ratio=2,
                               init_values=1e-5, reg_tokens=4, no_embed_class=True, num_classes=0)
     else:
-        m = VisionTransformer(img_size=56, patch_size=14, embed_dim=48, depth=4, num_heads=4, mlp_ratio=2,
+        m = VisionTransformer(img_size=56, patch_size=14, embed_dim=48, depth=5, num_heads=4, mlp_ratio=2,
                               class_token=False, global_pool="map", num_classes=0)
     return _randomise(m, seed)
 
@@ -66,7 +66,9 @@ def test_tiny_parity_timm_naming_every_block(kind, preset):
     m, enc = tiny_timm(kind), create(preset)
     params = enc.load(sd(m), naming="timm")
     x = np.random.default_rng(1).normal(size=(2, 56, 56, 3)).astype(np.float32)
-    for block in (0, enc.tap, 3):
+    (tap,) = enc.taps
+    assert tap == {"dino": 2, "siglip": 3}[kind]  # depth - 2 of 4 and 5 blocks
+    for block in (0, tap, 3):
         assert_parity(ref_features(m, x, block), np.asarray(enc.features(params, jnp.asarray(x), block=block)))
 
 
@@ -102,12 +104,34 @@ def test_fused_openvla_directory_bf16(tmp_path):
     params = enc.load(str(path), naming="openvla")
     x = np.random.default_rng(2).normal(size=(2, 56, 56, 3)).astype(np.float32)
     feats = np.asarray(enc.features(params, jnp.asarray(np.concatenate([x, x], -1))))
-    ref = np.concatenate([ref_features(dino, x, enc.tap), ref_features(siglip, x, enc.tap)], -1)
+    # each backbone's own second-to-last block: DINOv2 block 2 of 4, SigLIP block 3 of 5 (OpenVLA's featurizer)
+    assert enc.taps == (2, 3)
     assert feats.shape == (2, 16, 32 + 48)
-    assert_parity(ref, feats)
+    assert_parity(ref_features(dino, x, 2), feats[..., :32])
+    assert_parity(ref_features(siglip, x, 3), feats[..., 32:])
     enc.save(params, tmp_path / "native.safetensors")  # native reload
     again = enc.load(str(tmp_path / "native.safetensors"), naming="native")
     assert params_hash(again) == params_hash(params)
+
+
+def test_fused_halves_equal_each_branch_alone():
+    """The fused features are each branch run alone at its own tap, concatenated: the full preset's branches
+    (24 and 27 blocks) tap blocks 22 and 25, and the tiny preset's (4 and 5) blocks 2 and 3."""
+    assert create("dinosiglip_224").taps == (22, 25)
+    fused, dino, siglip = create("tiny_dinosiglip"), create("tiny_dinov2"), create("tiny_siglip")
+    params = fused.init(jax.random.PRNGKey(7))
+    x = jnp.asarray(np.random.default_rng(8).normal(size=(2, 56, 56, 3)), jnp.float32)
+    feats = np.asarray(fused.features(params, jnp.concatenate([x, x], -1)))
+    alone_dino = np.asarray(dino.features({"dino": params["dino"]}, x))
+    alone_siglip = np.asarray(siglip.features({"siglip": params["siglip"]}, x))
+    np.testing.assert_allclose(feats[..., :32], alone_dino, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(feats[..., 32:], alone_siglip, rtol=1e-5, atol=1e-5)
+    # an explicit block: one index for every branch, or one per branch; out of range is a clear error
+    both = np.asarray(fused.features(params, jnp.concatenate([x, x], -1), block=(1, 4)))
+    np.testing.assert_allclose(both[..., 32:], np.asarray(siglip.features({"siglip": params["siglip"]}, x, block=4)),
+                               rtol=1e-5, atol=1e-5)
+    with pytest.raises(ValueError, match="out of range"):
+        fused.features(params, jnp.concatenate([x, x], -1), block=4)  # DINOv2 has blocks 0..3
 
 
 def test_bad_checkpoints_list_every_problem():
@@ -189,7 +213,7 @@ def test_hf_transformers_naming():
     dcfg = transformers.Dinov2WithRegistersConfig(
         hidden_size=32, num_hidden_layers=4, num_attention_heads=2, mlp_ratio=2, image_size=56,
         patch_size=14, num_register_tokens=4, layerscale_value=0.3, hidden_act="gelu")
-    scfg = transformers.SiglipVisionConfig(hidden_size=48, num_hidden_layers=4, num_attention_heads=4,
+    scfg = transformers.SiglipVisionConfig(hidden_size=48, num_hidden_layers=5, num_attention_heads=4,
                                            intermediate_size=96, image_size=56, patch_size=14, hidden_act="gelu")
     for model, preset, prefix in ((transformers.Dinov2WithRegistersModel(dcfg), "tiny_dinov2", 5),
                                   (transformers.SiglipVisionModel(scfg), "tiny_siglip", 0)):
@@ -202,7 +226,7 @@ def test_hf_transformers_naming():
         params = enc.load(sd(model), naming="hf")
         with torch.no_grad():
             hs = model(pixel_values=torch.from_numpy(x).permute(0, 3, 1, 2), output_hidden_states=True)
-        ref = hs.hidden_states[enc.tap + 1][:, prefix:].numpy()
+        ref = hs.hidden_states[enc.taps[0] + 1][:, prefix:].numpy()
         assert_parity(ref, np.asarray(enc.features(params, jnp.asarray(x))))
 
 
@@ -215,4 +239,4 @@ def test_full_size_parity(timm_name, preset):
     x = np.random.default_rng(6).normal(size=(1, 224, 224, 3)).astype(np.float32)
     got = np.asarray(jax.jit(enc.features)(params, jnp.asarray(x)))
     assert got.shape == (1, 256, enc.dim)
-    assert_parity(ref_features(m, x, enc.tap), got)
+    assert_parity(ref_features(m, x, enc.taps[0]), got)

@@ -91,6 +91,15 @@ def test_runtime_refusals_return_base_action(trained, tmp_path):
     assert "stale" in info["reason"] and np.array_equal(a, a0)
     a, info = ctrl(None, p, task, a0, stamp=6.0, now=9.0)  # 3 s old
     assert "stale" in info["reason"]
+    # A NaN compares false both ways: it must be refused, not slip past both staleness tests.
+    for kwargs in (dict(stamp=float("nan")), dict(stamp=7.0, now=float("nan")), dict(stamp=float("inf")),
+                   dict(stamp="soon")):
+        a, info = ctrl(None, p, task, a0, **kwargs)
+        assert not info["used_residual"], kwargs
+        assert "time" in info["reason"], info["reason"]
+        np.testing.assert_array_equal(a, a0)
+    # A refused NaN stamp leaves the last good stamp in place: the next good one is used.
+    assert ctrl(None, p, task, a0, stamp=7.0)[1]["used_residual"]
 
 
 def test_encoder_mismatch_and_tampering(env, trained, tmp_path):

@@ -27,9 +27,45 @@ def test_files_exist():
         assert (ASSET_DIR / f).exists(), f
 
 
-def test_robot_only_file_compiles_alone():
-    m = mujoco.MjModel.from_xml_path(str(ASSET_DIR / "racer3.xml"))
-    assert m.njnt == 6 and m.nu == 6
+def _named(m, obj, name):
+    return mujoco.mj_name2id(m, obj, name) >= 0
+
+
+@pytest.mark.parametrize("scene", ["scene.xml", "scene_two_containers.xml"])
+def test_scene_files_are_the_whole_model(scene):
+    """Each scene file alone (as MuJoCo's viewer opens it) is the whole cell: arm, Hand-E, camera; and it is the
+    model the env compiles (load_model only sets the config's options)."""
+    m = mujoco.MjModel.from_xml_path(str(ASSET_DIR / scene))
+    assert _named(m, mujoco.mjtObj.mjOBJ_SITE, "tcp")
+    assert _named(m, mujoco.mjtObj.mjOBJ_JOINT, "left_finger") and _named(m, mujoco.mjtObj.mjOBJ_JOINT, "right_finger")
+    assert _named(m, mujoco.mjtObj.mjOBJ_CAMERA, "third_person")
+    assert _named(m, mujoco.mjtObj.mjOBJ_SENSOR, "flange_force")
+    assert m.nu == 8 and m.njnt == 9  # 6 arm joints + 2 fingers + the cube's free joint
+    task = "cube_to_container" if scene == "scene.xml" else "cube_to_target_container"
+    env_model = load_model(EnvConfig(task=task, sim_dt=m.opt.timestep, solver_iterations=int(m.opt.iterations),
+                                     solver_ls_iterations=int(m.opt.ls_iterations), impratio=float(m.opt.impratio)))
+    assert bytes(env_model.names) == bytes(m.names)
+    for field in ("body_pos", "body_quat", "body_mass", "geom_size", "geom_pos", "geom_conaffinity", "jnt_range",
+                  "actuator_gainprm", "cam_pos"):
+        np.testing.assert_array_equal(getattr(env_model, field), getattr(m, field), err_msg=field)
+
+
+def test_arm_file_carries_the_gripper_and_gripper_file_compiles_alone():
+    arm = mujoco.MjModel.from_xml_path(str(ASSET_DIR / "racer3.xml"))
+    assert arm.njnt == 8 and arm.nu == 8 and _named(arm, mujoco.mjtObj.mjOBJ_SITE, "tcp")
+    hand = mujoco.MjModel.from_xml_path(str(ASSET_DIR / "hande.xml"))
+    assert hand.njnt == 2 and hand.nu == 2
+
+
+def test_finger_container_contacts_option():
+    off, on = load_model(EnvConfig()), load_model(EnvConfig(finger_container_contacts=True))
+    wall = mujoco.mj_name2id(off, mujoco.mjtObj.mjOBJ_GEOM, "container_n")
+    pad = mujoco.mj_name2id(off, mujoco.mjtObj.mjOBJ_GEOM, "left_pad")
+    touches = lambda m: bool(m.geom_contype[pad] & m.geom_conaffinity[wall]) or bool(
+        m.geom_contype[wall] & m.geom_conaffinity[pad])
+    assert not touches(off) and touches(on)
+    cube = mujoco.mj_name2id(off, mujoco.mjtObj.mjOBJ_GEOM, "cube")
+    assert off.geom_contype[cube] & off.geom_conaffinity[wall]  # the cube touches the walls either way
 
 
 def test_flange_and_joint_origins_at_calibration_pose(model):

@@ -1,4 +1,5 @@
-<!-- COMAU Racer 3 (Racer3-0.63), robot only. Numbers and their sources: README.md beside this file. -->
+<!-- COMAU Racer 3 (Racer3-0.63) with the Robotiq Hand-E (hande.xml) mounted at its flange by MJCF attach.
+     Numbers and their sources: README.md beside this file. -->
 <mujoco model="racer3">
   <compiler angle="radian" autolimits="true"/>
   <option integrator="implicitfast"/>
@@ -28,6 +29,10 @@
   </default>
 
   <asset>
+    <!-- The gripper is its own file; `attach` below mounts it with no name prefix, so its names (tcp,
+         left_finger, right_finger, ...) are the model's names. MuJoCo warns once that an empty prefix may not
+         round-trip through mj_saveXML; nothing here saves XML. -->
+    <model name="hande" file="hande.xml"/>
     <material name="racer_white" rgba="0.92 0.92 0.90 1"/>
     <material name="racer_grey" rgba="0.25 0.27 0.30 1"/>
   </asset>
@@ -74,6 +79,11 @@
                   <geom class="collision" type="cylinder" fromto="0.035 0 0 0.08 0 0" size="0.032"/>
                   <!-- Mounting flange: z axis is the tool axis (world +x at the calibration pose). -->
                   <site name="flange" pos="0.08 0 0" zaxis="1 0 0"/>
+                  <!-- The Hand-E's frame coincides with the flange site's: origin at the flange face, z along
+                       the tool axis. -->
+                  <frame name="flange_mount" pos="0.08 0 0" zaxis="1 0 0">
+                    <attach model="hande" body="hande" prefix=""/>
+                  </frame>
                 </body>
               </body>
             </body>

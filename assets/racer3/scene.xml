@@ -1,5 +1,6 @@
-<!-- The Racer 3 laboratory cell, task cube_to_container. The Hand-E (hande.xml) is attached at the `flange`
-     site by irr_jax.envs.assets.load_model(); see README.md for every number. -->
+<!-- The Racer 3 laboratory cell, task cube_to_container: the whole model (arm, Hand-E, table, camera, cube,
+     container). Loads as it is: mujoco.MjModel.from_xml_path, python -m mujoco.viewer --mjcf. See README.md for
+     every number. -->
 <mujoco model="racer3_cell">
   <include file="racer3.xml"/>
 

@@ -10,7 +10,7 @@
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 import jax
 import jax.numpy as jnp
@@ -40,11 +40,12 @@ PRESETS: dict[str, tuple[tuple[str, ViTConfig, tuple, tuple], ...]] = {
     "siglip_so400m14_224": (("siglip", _siglip(1152, 27, 16, 4304), SIGLIP_MEAN, SIGLIP_STD),),
     "dinosiglip_224": (("dino", _dino(1024, 24, 16, 4096), DINO_MEAN, DINO_STD),
                        ("siglip", _siglip(1152, 27, 16, 4304), SIGLIP_MEAN, SIGLIP_STD)),
-    # tiny configs of the same architectures, for tests
+    # tiny configs of the same architectures, for tests; the SigLIP branch is deeper than the DINOv2 one, as in
+    # the full fused preset (27 vs 24 blocks), so each branch's own tap is exercised
     "tiny_dinov2": (("dino", _dino(32, 4, 2, 64, image=56), DINO_MEAN, DINO_STD),),
-    "tiny_siglip": (("siglip", _siglip(48, 4, 4, 96, image=56), SIGLIP_MEAN, SIGLIP_STD),),
+    "tiny_siglip": (("siglip", _siglip(48, 5, 4, 96, image=56), SIGLIP_MEAN, SIGLIP_STD),),
     "tiny_dinosiglip": (("dino", _dino(32, 4, 2, 64, image=56), DINO_MEAN, DINO_STD),
-                        ("siglip", _siglip(48, 4, 4, 96, image=56), SIGLIP_MEAN, SIGLIP_STD)),
+                        ("siglip", _siglip(48, 5, 4, 96, image=56), SIGLIP_MEAN, SIGLIP_STD)),
 }
 POOLINGS = ("mean", "cls", "grid2x2", "grid4x4", "grid2x2+4x4")
 
@@ -68,9 +69,10 @@ class Encoder:
         return sum(c.width for _, c, _, _ in self.branches)
 
     @property
-    def tap(self) -> int:
-        """OpenVLA's feature block: the second-to-last (index depth - 2)."""
-        return self.branches[0][1].depth - 2
+    def taps(self) -> tuple[int, ...]:
+        """OpenVLA's feature block of each branch: its own second-to-last block (index depth - 2), e.g. 22 for
+        DINOv2 ViT-L/14 (24 blocks) and 25 for SigLIP So400m/14 (27 blocks) in the fused preset."""
+        return tuple(cfg.depth - 2 for _, cfg, _, _ in self.branches)
 
     def _module(self, cfg: ViTConfig, stop_after: int | None = None) -> ViT:
         return ViT(cfg, self.dtype, stop_after)
@@ -88,20 +90,33 @@ class Encoder:
             raise ValueError(f"pixels must be [B, {want[0]}, {want[1]}, {want[2]}] for {self.name}, got {pixels.shape}")
         return [pixels[..., 3 * i:3 * i + 3] for i in range(len(self.branches))]
 
-    def block_outputs(self, params: dict, pixels: jax.Array, block: int) -> list[jax.Array]:
-        """Each branch's output of block `block` (all tokens, no final norm): [B, T_branch, D_branch]."""
+    def _blocks(self, block: int | Sequence[int] | None) -> tuple[int, ...]:
+        """Per-branch block indices: None -> `taps`; an int -> that block in every branch; a sequence -> one each."""
+        if block is None:
+            return self.taps
+        blocks = (block,) * len(self.branches) if isinstance(block, int | np.integer) else tuple(block)
+        if len(blocks) != len(self.branches):
+            raise ValueError(f"{self.name} has {len(self.branches)} branches; got blocks {blocks}")
+        for (name, cfg, _, _), b in zip(self.branches, blocks, strict=True):
+            if not 0 <= int(b) < cfg.depth:
+                raise ValueError(f"block {b} out of range for {name} (depth {cfg.depth}: 0..{cfg.depth - 1})")
+        return tuple(int(b) for b in blocks)
+
+    def block_outputs(self, params: dict, pixels: jax.Array, block: int | Sequence[int] | None = None
+                      ) -> list[jax.Array]:
+        """Each branch's output of its block (all tokens, no final norm): [B, T_branch, D_branch]. `block`: None
+        (each branch's `taps`), one index for every branch, or one index per branch."""
         outs = []
-        for (name, cfg, _, _), x in zip(self.branches, self._split(pixels), strict=True):
-            if not 0 <= block < cfg.depth:
-                raise ValueError(f"block {block} out of range for {name} (depth {cfg.depth})")
-            _, inter = self._module(cfg, stop_after=block).apply({"params": params[name]}, x.astype(self.dtype))
-            outs.append(inter["blocks"][block])
+        blocks = self._blocks(block)
+        for (name, cfg, _, _), x, b in zip(self.branches, self._split(pixels), blocks, strict=True):
+            _, inter = self._module(cfg, stop_after=b).apply({"params": params[name]}, x.astype(self.dtype))
+            outs.append(inter["blocks"][b])
         return outs
 
-    def features(self, params: dict, pixels: jax.Array, block: int | None = None) -> jax.Array:
-        """Patch features [B, 256, D] by the OpenVLA definition: block depth-2 output, prefix tokens dropped,
-        branches concatenated along channels (DINOv2 first)."""
-        block = self.tap if block is None else block
+    def features(self, params: dict, pixels: jax.Array, block: int | Sequence[int] | None = None) -> jax.Array:
+        """Patch features [B, 256, D] by the OpenVLA definition: each branch's own block depth-2 output (`taps`),
+        prefix tokens dropped, branches concatenated along channels (DINOv2 first). `block` as in
+        `block_outputs`."""
         outs = self.block_outputs(params, pixels, block)
         feats = [o[:, cfg.num_prefix:] for o, (_, cfg, _, _) in zip(outs, self.branches, strict=True)]
         return jnp.concatenate(feats, axis=-1).astype(jnp.float32)
@@ -151,7 +166,7 @@ def pool(enc: Encoder, params: dict, pixels: jax.Array, pooling: str) -> jax.Arr
     if pooling not in POOLINGS:
         raise ValueError(f"unknown pooling {pooling!r}; choose one of {POOLINGS}")
     if pooling == "cls":
-        outs = enc.block_outputs(params, pixels, enc.tap)
+        outs = enc.block_outputs(params, pixels)
         if any(cfg.num_cls == 0 for _, cfg, _, _ in enc.branches):
             raise ValueError(f"pooling 'cls' needs a CLS token in every branch; {enc.name} has a SigLIP branch")
         return jnp.concatenate([o[:, 0] for o in outs], -1)

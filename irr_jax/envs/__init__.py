@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 
+from irr_jax.envs import mjx_import  # noqa: F401  (first: imports MJX with its stdout prints captured)
 from irr_jax.envs.config import TASK_IDS, EnvConfig
 from irr_jax.envs.pick_place import Racer3PickPlace
 from irr_jax.envs.termination import Phase, TerminationCause

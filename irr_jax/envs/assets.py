@@ -1,11 +1,14 @@
 """Loading the Racer 3 cell from `assets/racer3/` and naming its parts.
 
-`load_model` assembles scene + robot + gripper with `mujoco.MjSpec` (the Hand-E is attached at the `flange`
-site), applies the physics options of an `EnvConfig` and returns a compiled `mujoco.MjModel`.
+Each scene file is the whole model (MuJoCo Menagerie's convention): `scene.xml` includes `racer3.xml`, which mounts
+`hande.xml` at the flange with MJCF's own `<attach>`, so `mujoco.MjModel.from_xml_path("assets/racer3/scene.xml")`
+and MuJoCo's viewer see the same cell as the env. `load_model` reads that file and only sets what an `EnvConfig`
+changes (timestep, solver iterations, impratio, finger-container contacts) before compiling.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import pathlib
@@ -23,35 +26,50 @@ if not ASSET_DIR.exists():  # installed as a wheel: assets shipped inside the pa
 SCENES = {"cube_to_container": "scene.xml", "cube_to_target_container": "scene_two_containers.xml"}
 ARM_JOINTS = tuple(f"joint{i}" for i in range(1, 7))
 FINGER_JOINTS = ("left_finger", "right_finger")
+# Collision bits (README.md): container walls have conaffinity 4 (they touch the cube's contype 5 only); the finger
+# pads' contype is 1, so adding bit 1 to the walls' conaffinity lets the fingers touch them too.
+CONTAINER_WALL_AFFINITY = 4
+FINGER_CONTACT_BIT = 1
 
 
-def load_model(config: EnvConfig | None = None) -> mujoco.MjModel:
-    """Compile the cell for `config.task` with its timestep, solver iterations and contact options."""
-    config = (config or EnvConfig()).validate()
-    scene = ASSET_DIR / SCENES[config.task]
-    if not scene.exists():
-        raise FileNotFoundError(f"scene file {scene} not found (asset dir {ASSET_DIR})")
-    spec = mujoco.MjSpec.from_file(str(scene))
-    gripper = mujoco.MjSpec.from_file(str(ASSET_DIR / "hande.xml"))
-    spec.option.timestep = config.sim_dt
-    spec.option.iterations = config.solver_iterations
-    spec.option.ls_iterations = config.solver_ls_iterations
-    spec.option.impratio = config.impratio
-    # An empty prefix keeps the documented names (left_finger, tcp, ...); MuJoCo warns that such a spec may
-    # not round-trip through XML, which load_model never does, so that one warning is silenced.
+@contextlib.contextmanager
+def _quiet_mujoco_warnings():
+    """MuJoCo warns on every load that an empty attach prefix may not round-trip through XML (racer3.xml mounts
+    the Hand-E without one so its names stay `tcp`, `left_finger`, ...). Nothing here saves XML: silence that."""
     previous = mujoco.get_mju_user_warning()
     mujoco.set_mju_user_warning(lambda msg: None)
     try:
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message="Attaching a spec with an empty prefix")
-            spec.attach(gripper, site=spec.site("flange"), prefix="")
-            model = spec.compile()
+            yield
     finally:
         mujoco.set_mju_user_warning(previous)
-    if config.finger_container_contacts:
-        for g in range(model.ngeom):
-            if model.geom_conaffinity[g] == 4:
-                model.geom_conaffinity[g] = 5
+
+
+def scene_path(task: str) -> pathlib.Path:
+    """The MJCF file of `task`'s cell."""
+    if task not in SCENES:
+        raise ValueError(f"unknown task {task!r}; scenes exist for {sorted(SCENES)}")
+    path = ASSET_DIR / SCENES[task]
+    if not path.exists():
+        raise FileNotFoundError(f"scene file {path} not found (asset dir {ASSET_DIR})")
+    return path
+
+
+def load_model(config: EnvConfig | None = None) -> mujoco.MjModel:
+    """Compile the cell for `config.task` with its timestep, solver iterations and contact options."""
+    config = (config or EnvConfig()).validate()
+    with _quiet_mujoco_warnings():
+        spec = mujoco.MjSpec.from_file(str(scene_path(config.task)))
+        spec.option.timestep = config.sim_dt
+        spec.option.iterations = config.solver_iterations
+        spec.option.ls_iterations = config.solver_ls_iterations
+        spec.option.impratio = config.impratio
+        if config.finger_container_contacts:
+            for geom in spec.geoms:
+                if geom.conaffinity == CONTAINER_WALL_AFFINITY:
+                    geom.conaffinity = CONTAINER_WALL_AFFINITY | FINGER_CONTACT_BIT
+        model = spec.compile()
     _add_home(model, config)
     return model
 

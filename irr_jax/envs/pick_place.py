@@ -32,6 +32,7 @@ from irr_jax.envs.config import JOINT_RANGE, NUM_TASK_IDS, TABLE_HEIGHT, EnvConf
 from irr_jax.envs.constraints import ACTION_SIZE, FINGER_OPEN, execution_constraints, finger_target
 from irr_jax.envs.fk import FrameModel, Frames
 from irr_jax.envs.layouts import LAYOUT_SIZE, layout_task_id, sample_layout
+from irr_jax.envs.mjx_import import require_warp
 from irr_jax.envs.physics import make_physics
 from irr_jax.envs.randomize import geom_slots, sample_params
 from irr_jax.envs.render import SceneParams, make_renderer
@@ -75,6 +76,8 @@ class Racer3PickPlace(Env):
         self.config = config
         self.mj_model = load_model(config)
         self.ids = model_ids(self.mj_model, config.safety.arm_check_sites)
+        if config.backend == "mjx" and config.mjx_impl == "warp":
+            require_warp()
         self.mjx_model = mjx.put_model(self.mj_model, impl=config.mjx_impl if config.backend == "mjx" else "jax")
         self.frame_model = FrameModel(self.mj_model)
         self.physics = make_physics(config.backend, self.mj_model, self.mjx_model, self.ids.force_sensor_adr,
