@@ -1,9 +1,13 @@
 """The evaluation protocol: N fixed layouts, success with a 95 % Wilson interval, termination-cause counts.
 
-    python -m irr_jax.evaluation --policy imperfect            # the 50-layout protocol, JSON + table
+    python -m irr_jax.evaluation --policy imperfect                      # the 50 evaluation layouts, JSON + table
+    python -m irr_jax.evaluation --policy imperfect --split validation   # the 50 validation layouts
 
-This is the README's main job until the learner lands: it reproduces the seed's imitation baseline table
-(section 3: 28/50 success, 20/50 time limit, 2/50 singularity / emergency stop) for the simulated cell.
+Evaluation layouts report a final policy once; validation layouts (another seed, no layout in common) are for
+tuning and checkpoint selection. The seed's imitation baseline (section 3) is 28/50 success, 20/50 time limit,
+2/50 singularity / emergency stop; the simulated imperfect base gives 28/50 on the evaluation layouts (19 time
+limits, 1 singularity abort, 2 table collisions: docs/benchmarks.md). The JSON goes to standard output alone; the
+table to standard error.
 """
 
 from __future__ import annotations
@@ -18,7 +22,7 @@ import jax
 import numpy as np
 
 from irr_jax.envs import make
-from irr_jax.envs.assets import load_eval_layouts
+from irr_jax.envs.assets import load_layouts
 from irr_jax.envs.layouts import validate_layouts
 from irr_jax.envs.rollout import EpisodeResult, rollout_episodes
 from irr_jax.envs.termination import TerminationCause
@@ -49,20 +53,25 @@ def summarize(result: EpisodeResult) -> dict:
 
 def evaluate(policy: Callable, task: str = "cube_to_container", backend: str = "mujoco", seed: int = 0,
              layouts: np.ndarray | None = None, execute: int = 2, residual: Callable | None = None, env=None,
-             residual_params=None, **env_overrides) -> dict:
-    """Run the protocol (the fixed evaluation layouts unless `layouts` is given) and summarize it.
+             residual_params=None, split: str = "evaluation", **env_overrides) -> dict:
+    """Run the protocol on the fixed layouts of `split` ("evaluation" or "validation"; `layouts` overrides) and
+    summarize it.
 
-    With `residual` (see `rollout_episodes`), the report is of the combined controller (base + residual).
+    With `residual` (see `rollout_episodes`), the report is of the combined controller (base + residual). An
+    image-conditioned residual runs through the same call: the observations carry the image when the env renders.
     """
     env = env if env is not None else make(task, backend=backend, **env_overrides)
-    layouts = load_eval_layouts(task) if layouts is None else np.asarray(layouts, np.float32)
+    task = env.config.task
+    layouts_given = layouts is not None
+    layouts = load_layouts(task, split) if layouts is None else np.asarray(layouts, np.float32)
     validate_layouts(layouts, env.config)
     start = time.perf_counter()
     result = rollout_episodes(env, policy, jax.numpy.asarray(layouts), jax.random.PRNGKey(seed), execute=execute,
                               residual=residual, residual_params=residual_params)
     jax.block_until_ready(result.cause)
     summary = summarize(result)
-    summary.update({"task": task, "backend": backend, "seed": seed, "execute": execute,
+    summary.update({"task": task, "backend": env.config.backend, "seed": seed, "execute": execute,
+                    "layouts": "given" if layouts_given else split,
                     "controller": "combined controller (base policy + residual)" if residual else "base policy",
                     "wall_s": time.perf_counter() - start})
     return summary
@@ -91,8 +100,8 @@ def _print_table(summary: dict) -> None:
         from rich.table import Table
     except ImportError:  # rich is a dependency, but keep the JSON path alive without it
         return
-    t = Table(title=f"{summary['policy']} on {summary['task']} ({summary['episodes']} layouts, "
-                    f"{summary['backend']} backend)")
+    t = Table(title=f"{summary['policy']} on {summary['task']} ({summary['episodes']} {summary['layouts']} "
+                    f"layouts, {summary['backend']} backend)")
     t.add_column("measure")
     t.add_column("value", justify="right")
     lo, hi = summary["wilson95"]
@@ -113,10 +122,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--task", default="cube_to_container")
     ap.add_argument("--backend", default="mujoco", choices=["mujoco", "mjx"])
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--split", default="evaluation", choices=["evaluation", "validation"],
+                    help="which fixed 50-layout set (validation: for tuning and selection)")
     ap.add_argument("--execute", type=int, default=2, help="actions executed per chunk (OFT: 2 of 5)")
     ap.add_argument("--out", help="also write the JSON summary here")
     args = ap.parse_args(argv)
-    summary = evaluate(POLICIES[args.policy], args.task, args.backend, args.seed, execute=args.execute)
+    summary = evaluate(POLICIES[args.policy], args.task, args.backend, args.seed, execute=args.execute,
+                       split=args.split)
     summary["policy"] = args.policy
     _print_table(summary)
     text = json.dumps(summary, indent=2)

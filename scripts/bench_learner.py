@@ -1,4 +1,4 @@
-"""Learner speed of the residual SAC (issue 6): gradient updates/s at given batch sizes and env steps/s of the
+"""Learner speed of the residual SAC: gradient updates/s at given batch sizes and env steps/s of the
 whole compiled iteration (step every env + insert + updates). Prints JSON.
 
     python scripts/bench_learner.py --backend mjx --envs 2048 --batches 4096,8192      # GPU

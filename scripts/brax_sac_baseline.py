@@ -1,5 +1,5 @@
 """brax's SAC (`brax.training.agents.sac`) on the Racer 3 cell, no base policy and no residual: the peer
-baseline that the residual learner's wall clock is compared with (issue 6). Prints JSON.
+baseline that the residual learner's wall clock is compared with. Prints JSON.
 
     python scripts/brax_sac_baseline.py --backend mjx --envs 2048 --steps 2000000 --out runs/brax_sac.json  # GPU
     python scripts/brax_sac_baseline.py --quick                                                            # CPU

@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
-# The GPU measurements owed by issues 2-6, in one or two device calls (each phase fits one 10-minute call).
-#   bash scripts/gpu_session.sh bench    # issues 2-5: env, render, reward, encoder benchmarks
-#   bash scripts/gpu_session.sh learn    # issue 6: learner speed, a training run, brax SAC side by side
+# The owed GPU measurements, in a few device calls (each phase fits one 10-minute call).
+#   bash scripts/gpu_session.sh bench    # env, render, reward, encoder benchmarks
+#   bash scripts/gpu_session.sh learn    # learner speed, a training run, brax SAC side by side
 #   bash scripts/gpu_session.sh mini     # a short budget: reward, render and env headline numbers only
-#   bash scripts/gpu_session.sh speed    # issue 6 without the training run: learner speed, brax SAC, env speed
-#   TRAIN_ENVS=1024 TRAIN_UTD=4 TRAIN_BUDGET=420 bash scripts/gpu_session.sh train   # issue 6: the proof run alone
+#   bash scripts/gpu_session.sh speed    # learner speed, brax SAC, env speed (no training run)
+#   TRAIN_ENVS=1024 TRAIN_UTD=4 TRAIN_BUDGET=420 bash scripts/gpu_session.sh train   # the residual training run alone
 # Expects the wheels from ../shared/device/prepare-wheels.sh in .whl and the GL loaders in .gl (carried).
 # Every result lands in $OUT as JSON plus the log of each step; a step past its time limit is cut, not fatal.
 set -u
@@ -29,12 +29,12 @@ case "${1:-bench}" in
     MUJOCO_GL=egl step render 110 python3 scripts/bench_render.py --out "$OUT/render.json"
     step env 150 python3 scripts/bench_env.py --envs 1024,4096,16384 --mujoco-envs 1024,4096 --out "$OUT/env.json"
     ;;
-  mini)  # what fits a short remaining device budget: the headline number of issues 5, 3 and 2
+  mini)  # what fits a short remaining device budget: reward, render and env headline numbers
     step reward 50 python3 scripts/bench_reward.py --out "$OUT/reward.json"
     MUJOCO_GL=egl step render 100 python3 scripts/bench_render.py --out "$OUT/render.json"
     step env 120 python3 scripts/bench_env.py --envs 4096 --mujoco-envs 4096 --out "$OUT/env.json"
     ;;
-  learn)  # issue 6 in one call: learner speed, a 200 s training run, brax SAC on the same env
+  learn)  # learner speed, a 200 s training run, brax SAC on the same env, in one call
     step learner 110 python3 scripts/bench_learner.py --backend mjx --envs 2048 --batches 4096,8192 --updates 100 \
       --iterations 10 --out "$OUT/learner.json"
     step train $((${TRAIN_BUDGET:-200} + 130)) python3 scripts/train_residual.py --backend mjx --envs 1024 \

@@ -1,17 +1,23 @@
 """Train the residual SAC on the Racer 3 cell over the imperfect base policy; evaluate the combined controller.
 
     python scripts/train_residual.py --backend mjx --envs 1024 --utd 8 --batch 4096 --out runs/residual  # GPU
-    python scripts/train_residual.py --envs 64 --batch 512 --time-budget 1800 --out runs/cpu              # CPU
+    python scripts/train_residual.py --envs 64 --batch 512 --eval-every 10 --no-replay-ckpt \
+        --time-budget 1500 --out runs/cpu                                                 # CPU: ~27 min, > 90 %
     python scripts/train_residual.py --envs 16 --epochs 2 --iterations 20 --out runs/smoke               # smoke
     python scripts/train_residual.py ... --resume                                                        # continue
 
 Reward: the oracle terminal reward (1 for verified success on the window; stands for the paper's human
 outcome reward) or the dense geometric window reward (--reward geometric). Features: privileged poses
 (sim-only, flagged), proprio, task, the attempt clock (unless --no-time-feature) and a0.
-Writes progress.jsonl (env steps, wall clock, training metrics, evaluation success with its Wilson interval),
-curve.png (success vs env steps and vs wall clock), summary.json (with `final_eval`: the final policy pooled
-over --final-seeds draws of the base's noise, the figure to report), and orbax checkpoints in ckpt/ after every
-evaluation (periodic + best-so-far by success; the replay buffer too unless --no-replay-ckpt).
+Evaluation hygiene: the periodic evaluations and the best-so-far selection use the 50 *validation* layouts; the
+zero residual (the base policy alone, the initial state) is the first candidate, so ckpt/best/ is never below the
+base on validation. The 50 *evaluation* layouts are used once, at the end: the final policy and the selected
+(best/) one, each pooled over --final-seeds draws of the base's noise, beside the base alone on the same seeds.
+Writes progress.jsonl (env steps, wall clock, training metrics, validation success with its Wilson interval),
+curve.png (validation success vs env steps and vs wall clock), summary.json (`final_eval`, `selected_eval`,
+`base_eval`; `residual_beats_base` says whether selection ever found a residual better than the base), and orbax
+checkpoints in ckpt/ after every evaluation (periodic + best-so-far; the replay buffer too unless
+--no-replay-ckpt).
 It runs `ResidualSAC.epoch` itself (as `irr_jax.agents.sac.train` does) so it can evaluate between epochs.
 """
 
@@ -30,6 +36,7 @@ from irr_jax.agents.rewards import geometric_reward
 from irr_jax.agents.sac import ResidualSAC, SACConfig
 from irr_jax.envs import make
 from irr_jax.evaluation import evaluate, evaluate_seeds
+from irr_jax.experiments import RunSchedule, final_report, train_with_selection
 from irr_jax.policies import imperfect_policy
 
 
@@ -37,11 +44,12 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--backend", default="mujoco", choices=["mujoco", "mjx"])
     ap.add_argument("--envs", type=int, default=64)
-    ap.add_argument("--epochs", type=int, default=10)
+    ap.add_argument("--epochs", type=int, default=1000, help="upper bound; --time-budget usually stops the run")
     ap.add_argument("--iterations", type=int, default=100, help="iterations per compiled epoch")
     ap.add_argument("--utd", type=int, default=2)
-    ap.add_argument("--batch", type=int, default=1024)
-    ap.add_argument("--eval-every", type=int, default=5, help="epochs between evaluations on the 50 layouts")
+    ap.add_argument("--batch", type=int, default=512)
+    ap.add_argument("--eval-every", type=int, default=10,
+                    help="epochs between evaluations on the 50 validation layouts")
     ap.add_argument("--n-step", type=int, default=5)
     ap.add_argument("--gamma", type=float, default=0.99)
     ap.add_argument("--devices", type=int, default=1, help="data-parallel devices (0 = all)")
@@ -78,49 +86,28 @@ def main() -> None:
     init, epoch = sac.compiled()
     ts = init(jax.random.PRNGKey(cfg.seed))
     ckpt = Checkpoints(out / "ckpt", save_replay=not args.no_replay_ckpt)
-    resume = args.resume and ckpt.latest_step() is not None
-    if resume:  # the base policy's evaluation is row 0 of the run's progress log
-        ts = ckpt.restore(like=ts)
-        rows = [json.loads(line) for line in open(out / "progress.jsonl")]
-        start -= rows[-1]["wall_s"]
-    else:
-        base = evaluate(imperfect_policy, env=env)
-        rows = [{"env_steps": 0, "wall_s": 0.0, "success": base["success_rate"], "wilson95": base["wilson95"]}]
-    log = open(out / "progress.jsonl", "a" if resume else "w")
-    if not resume:
-        log.write(json.dumps(rows[-1]) + "\n")
     meta = {"env_config": env.config, "env": "cube_to_container", "base_policy": "imperfect_policy",
-            "reward": args.reward, "encoder": None}
-    for e in range(args.epochs):
-        ts, info = epoch(ts)
-        row = {"env_steps": int(ts.env_steps), "wall_s": time.perf_counter() - start, **jax.tree.map(float, info)}
-        last = e + 1 == args.epochs or (args.time_budget > 0 and row["wall_s"] > args.time_budget)
-        if (e + 1) % args.eval_every == 0 or last:
-            ev = evaluate(imperfect_policy, env=env, residual=sac.residual_apply,
-                          residual_params=sac.policy_params(ts))
-            row.update({"success": ev["success_rate"], "wilson95": ev["wilson95"], "causes": ev["causes"]})
-            row["best"] = ckpt.save(int(ts.env_steps), ts, cfg, meta=meta, metrics={"success": ev["success_rate"]})
-        rows.append(row)
-        log.write(json.dumps(row) + "\n")
-        log.flush()
-        print(json.dumps(row), flush=True)
-        if last:
-            break
-    log.close()
+            "reward": args.reward, "encoder": None, "selection_layouts": "validation"}
+    combined = lambda params: {} if params is None else {"residual": sac.residual_apply, "residual_params": params}
+    validate = lambda params: evaluate(imperfect_policy, env=env, split="validation", **combined(params))
+    seeds = [int(v) for v in args.final_seeds.split(",") if v.strip()]
+    report = (lambda params: evaluate_seeds(imperfect_policy, seeds, env=env, **combined(params))["pooled"]) \
+        if seeds else None
+    schedule = RunSchedule(args.epochs, args.eval_every, args.time_budget)
+    rows, ts = train_with_selection(sac, epoch, ts, validate, ckpt, schedule, out / "progress.jsonl", cfg, meta,
+                                    resume=args.resume and ckpt.latest_step() is not None,
+                                    echo=lambda row: print(json.dumps(row), flush=True))
     final = rows[-1]
     summary = {"controller": "combined controller (imperfect base + residual)", "sim_only_features": True,
                "reward": args.reward, "n_step": args.n_step, "utd": args.utd, "time_feature": cfg.time_feature,
                "B": {"translation_m": cfg.residual.translation, "rotation_rad": cfg.residual.rotation},
-               "envs": args.envs, "batch": args.batch,
-               "device": str(jax.devices()[0].device_kind), "best_success": ckpt.best_value(),
-               "base_success": rows[0]["success"], "final_success": final.get("success"),
-               "final_wilson95": final.get("wilson95"), "env_steps": int(ts.env_steps), "updates": int(ts.updates),
-               "wall_s": time.perf_counter() - start,
-               "env_steps_per_s": int(ts.env_steps) / max(1e-9, final["wall_s"])}
-    seeds = [int(v) for v in args.final_seeds.split(",") if v.strip()]
-    if seeds:  # the final policy on several draws of the base's noise: the figure to report, not the best row
-        summary["final_eval"] = evaluate_seeds(imperfect_policy, seeds, env=env, residual=sac.residual_apply,
-                                               residual_params=sac.policy_params(ts))["pooled"]
+               "envs": args.envs, "batch": args.batch, "device": str(jax.devices()[0].device_kind),
+               "base_validation_success": rows[0]["success"], "final_validation_success": final.get("success"),
+               "final_validation_wilson95": final.get("wilson95"), "env_steps": int(ts.env_steps),
+               "updates": int(ts.updates), "env_steps_per_s": int(ts.env_steps) / max(1e-9, final["wall_s"]),
+               "train_wall_s": final["wall_s"], "eval_seeds": seeds}
+    summary.update(final_report(sac, ts, ckpt, report))
+    summary["wall_s"] = time.perf_counter() - start
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     _plot(rows, out / "curve.png")
     print(json.dumps(summary, indent=2))
@@ -140,7 +127,7 @@ def _plot(rows, path):
                        alpha=0.2)
         a.axhline(rows[0]["success"], color="gray", ls="--", lw=1, label="base policy alone")
         a.axhline(0.9, color="green", ls=":", lw=1, label="90 % target")
-        a.set(xlabel=label, ylabel="success (50 layouts, combined controller)", ylim=(0, 1))
+        a.set(xlabel=label, ylabel="success (50 validation layouts, combined controller)", ylim=(0, 1))
         a.legend(loc="lower right")
     fig.tight_layout()
     fig.savefig(path, dpi=120)

@@ -1,4 +1,4 @@
-"""Residual SAC pieces: eq. 6 bounds, replay fidelity (the sampled delta survives S's clipping), SAC losses
+"""Residual SAC pieces: eq. 7 bounds, replay fidelity (the sampled delta survives S's clipping), SAC losses
 against hand-computed values, truncation vs terminal targets, the tanh-Gaussian density."""
 
 from __future__ import annotations
@@ -36,20 +36,36 @@ def test_residual_bounds_and_gripper():
         residual_action(a0, jnp.zeros(7), cfg)
 
 
-def test_replay_keeps_sampled_delta_when_S_clips(env, env_step, env_reset, eval_layouts):
-    """The policy's delta goes to replay unchanged; the executed (clipped) action is stored beside it."""
-    s = env_reset(eval_layouts[0], jax.random.PRNGKey(0))
-    a0 = jnp.array([0.025, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0])
-    delta = jnp.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0])
-    cmd = residual_action(a0, delta, ResidualConfig(translation=0.02))  # 0.045 m > S's 0.03 m bound
-    s2 = env_step(s, cmd)
-    assert bool(s2.pipeline_state.clipped)
-    tr = {"obs": s.obs, "delta": delta, "a0": a0, "a_exec": s2.pipeline_state.a_exec,
-          "clipped": s2.pipeline_state.clipped, "reward": s2.reward, "terminal": s2.done}
-    buf = replay_insert(replay_init(tr, 4), jax.tree.map(lambda x: x[None], tr))
-    got = replay_sample(buf, jax.random.PRNGKey(0), 1)
-    np.testing.assert_array_equal(np.asarray(got["delta"][0]), np.asarray(delta))
-    assert float(got["a_exec"][0, 0]) == pytest.approx(0.03, abs=1e-6) and bool(got["clipped"][0])
+def test_replay_keeps_sampled_delta_when_S_clips(env):
+    """The learner's own env step on the real cell, with a residual that S must clip: replay holds the sampled
+    delta (not the clipped command), the executed action is S's clipped one, and the clip flag is set."""
+    from irr_jax.agents.networks import tanh_gaussian_sample
+    from irr_jax.agents.sac import ResidualSAC, SACConfig, features
+    from irr_jax.policies import imperfect_policy
+
+    # B = 50 mm per step on translation, above S's 30 mm bound; the actor is pushed to delta_x ~ +1
+    cfg = SACConfig(num_envs=2, batch_size=2, buffer_capacity=8, hidden=(8,), init_log_std=-3.0,
+                    residual=ResidualConfig(translation=0.05, rotation=0.1))
+    sac = ResidualSAC(env, imperfect_policy, cfg)
+    ts = jax.jit(sac.init)(jax.random.PRNGKey(0))
+    out = ts.actor["params"]["mlp"]["out"]
+    ts = ts.replace(actor={"params": {**ts.actor["params"], "mlp": {
+        **ts.actor["params"]["mlp"], "out": {**out, "bias": out["bias"].at[0].set(3.0)}}}})
+    # the delta the step must sample, recomputed from the same key, features and actor
+    _, k_act, *_ = jax.random.split(ts.rng, 5)
+    a0 = ts.chunk[jnp.arange(2), ts.chunk_index]
+    x = ts.normalizer(features(ts.obs, a0, cfg.sim_only_features, cfg.time_feature))
+    mean, log_std = sac.actor.apply(ts.actor, x)
+    want_delta, _ = tanh_gaussian_sample(mean, log_std, k_act)
+    ts2, _ = jax.jit(sac._env_step)(ts)
+    d = jax.tree.map(np.asarray, ts2.replay.data)
+    np.testing.assert_allclose(d["delta"][0], np.asarray(want_delta), atol=1e-6)
+    assert np.all(d["delta"][0][:, 0] > 0.99)  # the policy asked for ~ +50 mm ...
+    np.testing.assert_allclose(d["a0"][0], np.asarray(a0), atol=1e-7)
+    assert np.all(d["clipped"][0])  # ... S clipped it ...
+    assert np.all(np.abs(d["a_exec"][0][:, 0] - 0.03) < 1e-6)  # ... to its 30 mm bound, which was executed
+    cmd = np.asarray(residual_action(a0, want_delta, cfg.residual))
+    assert np.all(cmd[:, 0] > 0.045)  # the command (a0 + B delta) was not what got stored as executed
 
 
 def test_replay_ring_wraps_and_bf16():

@@ -158,3 +158,28 @@ def test_autoreset_draws_fresh_layout(env):
     assert np.all(np.asarray(s.done) == 1.0)
     assert int(s.pipeline_state.step[0]) == 0  # already reset
     assert not np.allclose(np.asarray(s.pipeline_state.layout), first)
+
+
+@pytest.mark.parametrize("task", ["cube_to_container", "cube_to_target_container"])
+def test_validation_and_evaluation_layouts_are_disjoint(task):
+    """Tuning and selection use the validation set; the evaluation set reports once: 50 each, none shared."""
+    from irr_jax.envs.assets import load_layouts
+    from irr_jax.envs.layouts import validate_layouts
+
+    ev, val = load_layouts(task, "evaluation"), load_layouts(task, "validation")
+    assert ev.shape == val.shape == (50, LAYOUT_SIZE)
+    validate_layouts(val, EnvConfig(task=task))
+    gaps = np.linalg.norm(ev[:, None, :2] - val[None, :, :2], axis=-1)  # cube positions, every pair
+    assert gaps.min() > 1e-4
+    with pytest.raises(ValueError, match="unknown layout split"):
+        load_layouts(task, "test")
+
+
+def test_package_import_prints_nothing_on_stdout():
+    """Commands print their JSON on stdout; MJX's import-time Warp messages must not land there."""
+    import subprocess
+    import sys
+
+    res = subprocess.run([sys.executable, "-c", "import irr_jax.envs, irr_jax.evaluation, irr_jax.agents.sac"],
+                         capture_output=True, text=True, check=True)
+    assert res.stdout == "", res.stdout

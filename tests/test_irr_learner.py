@@ -1,5 +1,6 @@
-"""The IRR reward and image features plug into the learner on the real rendering env, and such a policy
-(no privileged features) exports and runs in the NumPy runtime with the same z."""
+"""The IRR reward and image features plug into the learner on the real rendering env (r_T recomputed from the
+window's own frames), an image-conditioned residual is evaluated through the standard protocol call, and such a
+policy (no privileged features) exports and runs in the NumPy runtime with the same z."""
 
 from __future__ import annotations
 
@@ -8,11 +9,15 @@ import jax.numpy as jnp
 import numpy as np
 
 from irr_jax.agents.export import export_residual
+from irr_jax.agents.residual import residual_action
 from irr_jax.agents.rewards import irr_reward
 from irr_jax.agents.sac import ResidualSAC, SACConfig
 from irr_jax.encoders import EmbeddingSpec
-from irr_jax.envs import make
+from irr_jax.envs import TerminationCause, make
+from irr_jax.envs.assets import load_eval_layouts
+from irr_jax.evaluation import evaluate
 from irr_jax.policies import imperfect_policy
+from irr_jax.rewards import terminal_reward
 from irr_jax.runtime import ResidualController
 
 D = 16
@@ -25,31 +30,68 @@ def _embed(img: jax.Array) -> jax.Array:
     return z / jnp.linalg.norm(z)
 
 
+def _np_irr(window_z: np.ndarray, bank: np.ndarray, k: int, tau: float) -> float:
+    """Eq. 3-5 in float64 NumPy: min over the window of exp(-mean of the k smallest squared distances / tau)."""
+    d = ((window_z[:, None, :] - bank[None]) ** 2).sum(-1)
+    return float(np.exp(-np.sort(d, axis=-1)[:, :k].mean(-1) / tau).min())
+
+
 def test_irr_reward_and_image_features_through_learner_and_export(tmp_path):
     # 1 s attempts: the deadline ends each episode after 5 control steps, then the 3-frame window
     env = make("cube_to_container", render=True, render_size=16, render_shadows=False, episode_time=1.0)
     bank = jax.vmap(_embed)(jax.random.randint(jax.random.PRNGKey(0), (8, 16, 16, 3), 0, 255).astype(jnp.uint8))
+    k, tau = 2, 0.5
     cfg = SACConfig(num_envs=2, iterations_per_epoch=20, batch_size=2, buffer_capacity=2 * 24, hidden=(8,),
                     sim_only_features=False)
-    sac = ResidualSAC(env, imperfect_policy, cfg, reward=irr_reward(_embed, bank, k=2, tau=0.5), embed=_embed)
+    sac = ResidualSAC(env, imperfect_policy, cfg, reward=irr_reward(_embed, bank, k=k, tau=tau), embed=_embed)
     init, epoch = sac.compiled()
-    ts, _ = epoch(init(jax.random.PRNGKey(0)))
+    ts0 = init(jax.random.PRNGKey(0))
+    ts, _ = epoch(ts0)
     assert ts.normalizer.mean.shape == (D + 20 + 4 + 7,)
     d = jax.tree.map(np.asarray, ts.replay.data)
-    done = d["done"][:20] > 0
+    done = d["done"][:20] > 0  # [slot, env]
     assert done.sum() >= 2  # every env finished an episode
-    r_end, r_mid = d["reward"][:20][done], d["reward"][:20][~done]
-    assert np.all(r_mid == 0.0) and np.all((r_end > 0.0) & (r_end <= 1.0))  # timeouts are not aborts: q_T = 1
+    assert np.all(d["reward"][:20][~done] == 0.0)
     # the window's frames are held still by the env: those transitions are flagged as interventions
     assert np.all(d["intervention"][:20][done]) and not np.all(d["intervention"][:20])
+
+    # r_T recomputed independently: replay the stored commands S(a0 + B delta) from the initial states, embed each
+    # window frame's image, and evaluate eq. 5 in float64 (and with terminal_reward) on those embeddings.
+    first = done.argmax(0)  # each env's first episode end (slot)
+    step = jax.jit(jax.vmap(env.step))
+    s, window = ts0.env_state, [[] for _ in range(cfg.num_envs)]
+    for t in range(int(first.max()) + 1):
+        s = step(s, residual_action(jnp.asarray(d["a0"][t]), jnp.asarray(d["delta"][t]), cfg.residual))
+        for i in range(cfg.num_envs):
+            if t <= first[i] and float(s.info["window_frame"][i]) > 0:
+                window[i].append(np.asarray(_embed(s.obs["image"][i]), np.float64))
+    bank64 = np.asarray(bank, np.float64)
+    for i in range(cfg.num_envs):
+        assert int(d["cause"][first[i], i]) == TerminationCause.TIMEOUT  # a timeout is not an abort: q_T = 1
+        wz = np.stack(window[i])
+        assert wz.shape == (env.config.window_steps, D)
+        ref = _np_irr(wz, bank64, k, tau)
+        assert 0.01 < ref < 0.99  # a value that tells a wrong window or bank apart
+        got = float(d["reward"][first[i], i])
+        np.testing.assert_allclose(got, ref, rtol=1e-4)
+        via_eq = terminal_reward(jnp.asarray(wz, jnp.float32), jnp.ones(len(wz), bool), bank, k, tau)
+        np.testing.assert_allclose(got, float(via_eq), rtol=1e-5)
 
     # give the zero-initialised output layer weights so the parity below is not a0 == a0
     ts = ts.replace(actor=jax.tree.map(lambda v: v + 0.3 * jax.random.normal(jax.random.PRNGKey(1), v.shape),
                                        ts.actor))
+    # the image-conditioned combined controller runs through the same evaluation call as a privileged one (its
+    # residual reads obs["image"], which the protocol's observations carry when the env renders)
+    layouts = jnp.asarray(load_eval_layouts("cube_to_container")[:2])
+    summary = evaluate(imperfect_policy, env=env, layouts=layouts, residual=sac.residual_apply,
+                       residual_params=sac.policy_params(ts))
+    assert summary["episodes"] == 2 and summary["controller"].startswith("combined")
+    assert sum(summary["causes"].values()) == 2
+
     spec = EmbeddingSpec("stand_in", "0" * 8, "mean", "none", 16, 1e-6, D)
     ctrl = ResidualController.load(export_residual(sac, ts, tmp_path / "exp", encoder_spec=spec))
     state = jax.tree.map(lambda v: v[0], ts.env_state)
-    obs = {**env.policy_obs(state), "image": state.obs["image"]}
+    obs = env.policy_obs(state)
     a0 = jnp.array([0.004, -0.002, 0.001, 0.0, 0.01, 0.0, -1.0])
     ref = np.asarray(sac.residual_policy(ts)(obs, a0, None))
     z = np.asarray(_embed(obs["image"]))

@@ -177,14 +177,45 @@ def test_parity_with_mujoco_renderer(env, env_step, env_reset, eval_layouts):
             assert np.quantile(np.abs(ours["depth"][both] - depth[both]), 0.95) < 2e-3
 
 
-def test_env_observation_carries_image():
+def _mujoco_rgb_and_seg(m, d, size):
+    """MuJoCo's own renderer (OSMesa here) on the state in mjx.Data d: rgb uint8 [size, size, 3], geom ids."""
+    md = mujoco.MjData(m)
+    md.qpos[:], md.mocap_pos[:], md.mocap_quat[:] = np.asarray(d.qpos), np.asarray(d.mocap_pos), \
+        np.asarray(d.mocap_quat)
+    mujoco.mj_forward(m, md)
+    with mujoco.Renderer(m, size, size) as mr:
+        mr.update_scene(md, "third_person")
+        rgb = mr.render().copy()
+        mr.enable_segmentation_rendering()
+        mr.update_scene(md, "third_person")
+        seg = mr.render()
+    return rgb, np.where(seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM), seg[..., 0], -1)
+
+
+def test_env_observation_carries_image(eval_layouts):
+    """The image in the observation is the camera image of that state, checked against MuJoCo's own renderer
+    (an independent implementation): closer to MuJoCo's image of the same state than of another layout's, and
+    the pixels where MuJoCo sees the cube are the cube's green."""
     from irr_jax.envs import make
 
-    env = make("cube_to_container", render=True, render_size=16)
-    s = jax.jit(env.reset)(jax.random.PRNGKey(0))
-    assert env.observation_size == {"state": (24,), "image": (16, 16, 3)}
-    assert s.obs["image"].shape == (16, 16, 3) and s.obs["image"].dtype == jnp.uint8
-    frame = env.render(s)
-    np.testing.assert_array_equal(np.asarray(frame["rgb"]), np.asarray(s.obs["image"]))
+    size = 48
+    env = make("cube_to_container", render=True, render_size=size)
+    assert env.observation_size == {"state": (24,), "image": (size, size, 3)}
+    reset = jax.jit(env.reset_to_layout)
+    states = [reset(eval_layouts[i], jax.random.PRNGKey(0)) for i in (0, 7)]
+    refs = [_mujoco_rgb_and_seg(env.mj_model, s.pipeline_state.data, size) for s in states]
+    cube = mujoco.mj_name2id(env.mj_model, mujoco.mjtObj.mjOBJ_GEOM, "cube")
+    moved = refs[0][1] != refs[1][1]  # pixels where the two layouts differ (cube, container)
+    assert moved.sum() >= 20
+    for i, s in enumerate(states):
+        img = np.asarray(s.obs["image"])
+        assert img.shape == (size, size, 3) and img.dtype == np.uint8
+        assert np.abs(img.astype(float) - refs[i][0].astype(float)).mean() < 20.0  # grey levels, whole image
+        err = [np.abs(img[moved].astype(float) - ref[moved].astype(float)).mean() for ref, _ in refs]
+        assert err[i] < 0.5 * err[1 - i], err  # it is this state's image, not another's
+        seen = refs[i][1] == cube
+        assert seen.sum() >= 2
+        px = img[seen].astype(int)
+        assert np.all((px[:, 1] > px[:, 0]) & (px[:, 1] > px[:, 2]))  # the cube is green where MuJoCo sees it
     with pytest.raises(ValueError, match="rendering is off"):
-        make("cube_to_container").render(s)
+        make("cube_to_container").render(states[0])

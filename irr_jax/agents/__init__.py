@@ -1,4 +1,5 @@
-"""Residual SAC pieces: eq. 6, the device replay buffer, networks and losses (the learner loop is issue 6)."""
+"""Residual SAC pieces: eq. 7 (the bounded residual), the device replay buffer, networks and losses; the learner
+loop is `irr_jax.agents.sac` (`ResidualSAC`, `train`)."""
 
 from irr_jax.agents.losses import actor_loss, alpha_loss, critic_loss
 from irr_jax.agents.networks import Actor, DoubleCritic, deterministic, tanh_gaussian_sample

@@ -1,4 +1,4 @@
-"""Eq. 6 of the seed paper: the bounded residual on the base policy's Cartesian command.
+"""Eq. 7 of the seed paper: the bounded residual on the base policy's Cartesian command.
 
     a_exec = S(a0 + B * delta),   delta ~ pi_theta(. | z, p, g, a0),   delta in [-1, 1]^6
 
@@ -18,7 +18,7 @@ import jax.numpy as jnp
 
 @dataclasses.dataclass(frozen=True)
 class ResidualConfig:
-    """B of eq. 6: the largest correction per axis and control step."""
+    """B of eq. 7: the largest correction per axis and control step."""
 
     translation: float = 0.01  # m per step on each of x, y, z (the imperfect base moves at most 6 mm per step)
     rotation: float = 0.1  # rad per step on each rotation-vector component (the base's drift reaches 0.08)
@@ -29,7 +29,7 @@ class ResidualConfig:
 
 
 def residual_action(a0: jax.Array, delta: jax.Array, config: ResidualConfig) -> jax.Array:
-    """Eq. 6 before S: a0 [..., 7] + B * delta [..., 6] on the Cartesian part; gripper from a0. -> [..., 7].
+    """Eq. 7 before S: a0 [..., 7] + B * delta [..., 6] on the Cartesian part; gripper from a0. -> [..., 7].
 
     delta is the policy's choice in [-1, 1] (it is clipped here so B really bounds the correction).
     """

@@ -4,7 +4,7 @@
     sac, ts = train(env, base_policy, SACConfig(num_envs=4096, devices=0), reward=irr_reward(...))  # all GPUs
 
 The base policy pi_0 predicts chunks (OFT: `horizon` actions, `execute` of them run before the next query);
-at every control step the actor picks delta ~ pi_theta(. | features) and the env runs S(a0 + B delta) (eq. 6).
+at every control step the actor picks delta ~ pi_theta(. | features) and the env runs S(a0 + B delta) (eq. 7).
 Features: [privileged (sim-only stand-in for z_t) | proprio p_t | task one-hot g | a0], normalized by running
 statistics that are part of the training state. Replay stores the sampled delta (never the clipped command),
 the executed action, a0, whether S clipped, whether the env intervened (automatic retreat or window hold: the
@@ -170,9 +170,7 @@ class ResidualSAC:
 
     def _observe(self, env_state, embed: bool = True) -> dict:
         """Per env: policy_obs (+ image when rendering, + z when embedding and `embed`)."""
-        obs = jax.vmap(self.env.policy_obs)(env_state)
-        if isinstance(env_state.obs, dict) and "image" in env_state.obs:
-            obs["image"] = env_state.obs["image"]
+        obs = jax.vmap(self.env.policy_obs)(env_state)  # carries "image" when the env renders
         if embed and self.embed is not None:
             obs["z"] = jax.vmap(self.embed)(obs["image"])
         return obs

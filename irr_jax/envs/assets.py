@@ -171,12 +171,22 @@ def _arm_geoms(model: mujoco.MjModel) -> tuple[int, ...]:
     return tuple(out)
 
 
-def load_eval_layouts(task: str) -> np.ndarray:
-    """The fixed evaluation layouts of `task`: float32 [50, F] (see `irr_jax.envs.layouts`)."""
-    path = ASSET_DIR / "eval_layouts.json"
+def load_layouts(task: str, split: str = "evaluation") -> np.ndarray:
+    """A fixed layout set of `task`: float32 [50, F] (see `irr_jax.envs.layouts`). split "evaluation" (reports a
+    final policy once) or "validation" (tuning and checkpoint selection)."""
+    from irr_jax.envs.layouts import SPLITS
+
+    if split not in SPLITS:
+        raise ValueError(f"unknown layout split {split!r}; choose one of {sorted(SPLITS)}")
+    path = ASSET_DIR / SPLITS[split][0]
     if not path.exists():
-        raise FileNotFoundError(f"{path} missing: run scripts/make_eval_layouts.py")
+        raise FileNotFoundError(f"{path} missing: run scripts/make_layouts.py --split {split}")
     table = json.loads(path.read_text())
     if task not in table:
-        raise KeyError(f"no evaluation layouts for task {task!r}; have {sorted(table)}")
+        raise KeyError(f"no {split} layouts for task {task!r}; have {sorted(table)}")
     return np.asarray(table[task]["layouts"], np.float32)
+
+
+def load_eval_layouts(task: str) -> np.ndarray:
+    """The fixed evaluation layouts of `task`: float32 [50, F] (`load_layouts(task, "evaluation")`)."""
+    return load_layouts(task, "evaluation")

@@ -42,7 +42,7 @@ JOINT_MAX_SPEED = tuple(math.radians(v) for v in (420.0, 450.0, 480.0, 600.0, 60
 
 @dataclasses.dataclass(frozen=True)
 class ConstraintConfig:
-    """The execution constraint layer S (paper eq. 6): per-step bounds, workspace box, joint margins."""
+    """The execution constraint layer S (paper eq. 7): per-step bounds, workspace box, joint margins."""
 
     max_translation: float = 0.03  # m per control step, per axis (0.15 m/s at 5 Hz)
     max_rotation: float = 0.15  # rad per control step, per axis

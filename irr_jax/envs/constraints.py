@@ -1,4 +1,4 @@
-"""The execution constraint layer S of the seed paper (eq. 6) and the Cartesian controller under it.
+"""The execution constraint layer S of the seed paper (eq. 7) and the Cartesian controller under it.
 
 Action layout (7,): [dx, dy, dz] TCP translation increment in m, [rx, ry, rz] TCP rotation increment as a
 rotation vector in rad (both in the base frame, applied over one control step), [g] gripper command in

@@ -11,8 +11,10 @@ Training layouts: `sample_layout(rng, config)`: cube and container centres unifo
 valid one (a pure function of the key: same seed, same layout). The target container of
 cube_to_target_container is a fair coin.
 
-Evaluation layouts: a fixed list of 50 per task in `assets/racer3/eval_layouts.json`, written once by
-`scripts/make_eval_layouts.py` from this sampler with seed 20260331 and never regenerated.
+Fixed layout sets, 50 per task, written once by `scripts/make_layouts.py` from this sampler and never regenerated:
+- evaluation (`assets/racer3/eval_layouts.json`, seed `EVAL_SEED`): reports a final policy, once;
+- validation (`assets/racer3/validation_layouts.json`, seed `VALIDATION_SEED`): tuning and checkpoint selection.
+The two sets share no layout (`tests/test_env.py`).
 """
 
 from __future__ import annotations
@@ -24,7 +26,9 @@ from irr_jax.envs.config import TASK_IDS, EnvConfig
 
 LAYOUT_SIZE = 10
 EVAL_SEED = 20260331
+VALIDATION_SEED = 20261215
 N_EVAL_LAYOUTS = 50
+SPLITS = {"evaluation": ("eval_layouts.json", EVAL_SEED), "validation": ("validation_layouts.json", VALIDATION_SEED)}
 _CANDIDATES = 64
 
 

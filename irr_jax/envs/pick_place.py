@@ -323,8 +323,13 @@ class Racer3PickPlace(Env):
     def policy_obs(self, state: State) -> dict[str, jax.Array]:
         """What a controller sees: proprio [20], task one-hot [4], privileged [17] (sim stand-in for
         perception), time [1] = control steps since reset * ctrl_dt / episode_time (the attempt clock as a
-        fraction of the deadline; a real controller knows it too)."""
+        fraction of the deadline; a real controller knows it too), and image [H, W, 3] uint8 when the env renders
+        (the state's camera frame, rendered once per step): every consumer (base policy, residual, reward)
+        sees the same observation in training and in evaluation."""
         cs = state.pipeline_state
         clock = cs.step.astype(jnp.float32) * (self.config.ctrl_dt / self.config.episode_time)
-        return {"proprio": self.proprio(cs), "task": jax.nn.one_hot(cs.task_id, NUM_TASK_IDS),
-                "privileged": self._privileged(cs), "time": clock[None]}
+        obs = {"proprio": self.proprio(cs), "task": jax.nn.one_hot(cs.task_id, NUM_TASK_IDS),
+               "privileged": self._privileged(cs), "time": clock[None]}
+        if isinstance(state.obs, dict) and "image" in state.obs:
+            obs["image"] = state.obs["image"]
+        return obs

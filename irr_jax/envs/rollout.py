@@ -22,7 +22,7 @@ from irr_jax.envs.pick_place import Racer3PickPlace
 from irr_jax.envs.wrappers import where_done
 
 Policy = Callable[[dict, jax.Array], jax.Array]
-# (obs_dict, a0 [7], rng) -> action [7]: a per-step correction of the chunk's action (eq. 6's combined controller)
+# (obs_dict, a0 [7], rng) -> action [7]: a per-step correction of the chunk's action (eq. 7's combined controller)
 Residual = Callable[[dict, jax.Array, jax.Array], jax.Array]
 
 
@@ -55,7 +55,7 @@ def rollout_episodes(env: Racer3PickPlace, policy: Policy, layouts: jax.Array, r
     """Run len(layouts) episodes to completion. layouts [N, LAYOUT_SIZE]; rng a PRNG key.
 
     With `residual`, each executed chunk action a0 becomes residual(obs, a0, key) at that step (the combined
-    controller of eq. 6; S is applied inside env.step). With `residual_params` (a traced pytree) it is called
+    controller of eq. 7; S is applied inside env.step). With `residual_params` (a traced pytree) it is called
     as residual(residual_params, obs, a0, key), so new weights reuse the compiled rollout.
     """
     n = layouts.shape[0]

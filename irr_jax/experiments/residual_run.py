@@ -1,0 +1,104 @@
+"""A residual training run with honest selection: validate on one layout set, report once on another.
+
+    rows, ts = train_with_selection(sac, epoch, ts, validate, ckpt, RunSchedule(eval_every=10), log_path)
+    summary = final_report(sac, ts, ckpt, report)
+
+- `validate(params)` scores a combined controller on the *validation* layouts (params None: the base policy
+  alone) and returns a summary with "success_rate", "wilson95" and "causes" (`irr_jax.evaluation.evaluate`).
+- The zero residual is the first candidate of best-so-far selection: a fresh run saves its initial state (the
+  actor's output layer starts at zero, so the combined controller is the base) with the base's validation
+  success, and a later checkpoint becomes best only by beating it. So `best/` is never a controller that scored
+  below the base on validation, and a run stopped early hands out the base rather than a worse policy.
+- `report(params)` scores a controller on the *evaluation* layouts (pooled over base seeds; params None: the
+  base); `final_report` calls it once each for the final policy, the selected one and the base.
+Python only loops over epochs; each epoch is one compiled call.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import pathlib
+import sys
+import time
+from collections.abc import Callable
+
+import jax
+
+from irr_jax.agents.checkpoint import Checkpoints
+
+
+@dataclasses.dataclass(frozen=True)
+class RunSchedule:
+    epochs: int = 1000  # upper bound on compiled epochs
+    eval_every: int = 10  # epochs between validation evaluations (and checkpoints)
+    time_budget_s: float = 0.0  # > 0: stop after the epoch that crosses it
+
+    def __post_init__(self):
+        if self.epochs < 1 or self.eval_every < 1:
+            raise ValueError(f"epochs ({self.epochs}) and eval_every ({self.eval_every}) must be >= 1")
+        if self.time_budget_s < 0:
+            raise ValueError(f"time_budget_s must be >= 0 s, got {self.time_budget_s}")
+
+
+def _validation_row(ev: dict) -> dict:
+    return {"success": ev["success_rate"], "wilson95": ev["wilson95"], "causes": ev["causes"],
+            "layouts": "validation"}
+
+
+def train_with_selection(sac, epoch: Callable, ts, validate: Callable, ckpt: Checkpoints, schedule: RunSchedule,
+                         log_path, config=None, meta: dict | None = None, resume: bool = False,
+                         echo: Callable[[dict], None] | None = None) -> tuple[list[dict], object]:
+    """Run epochs, validate and checkpoint every `eval_every` (and at the end); returns (rows, final state).
+
+    Row 0 of the log (`log_path`, JSON lines) is the base alone on validation; with `resume`, the newest
+    checkpoint and the existing log continue (wall clock included)."""
+    log_path = pathlib.Path(log_path)
+    start = time.perf_counter()
+    if resume:
+        if ckpt.latest_step() is None or not log_path.exists():
+            raise FileNotFoundError(f"nothing to resume: no checkpoint in {ckpt.dir} or no log {log_path}")
+        ts = ckpt.restore(like=ts)
+        rows = [json.loads(line) for line in log_path.read_text().splitlines() if line.strip()]
+        start -= rows[-1]["wall_s"]
+    else:
+        rows = [{"env_steps": 0, "wall_s": 0.0, **_validation_row(validate(None))}]
+        rows[0]["best"] = ckpt.save(0, ts, config, meta=meta, metrics={"success": rows[0]["success"]})
+    with open(log_path, "a" if resume else "w") as log:
+        if not resume:
+            log.write(json.dumps(rows[0]) + "\n")
+        for e in range(schedule.epochs):
+            ts, info = epoch(ts)
+            row = {"env_steps": int(ts.env_steps), "wall_s": time.perf_counter() - start,
+                   **jax.tree.map(float, info)}
+            last = e + 1 == schedule.epochs or 0 < schedule.time_budget_s < row["wall_s"]
+            if (e + 1) % schedule.eval_every == 0 or last:
+                row.update(_validation_row(validate(sac.policy_params(ts))))
+                row["best"] = ckpt.save(int(ts.env_steps), ts, config, meta=meta, metrics={"success": row["success"]})
+            rows.append(row)
+            log.write(json.dumps(row) + "\n")
+            log.flush()
+            if echo is not None:
+                echo(row)
+            if last:
+                break
+    return rows, ts
+
+
+def final_report(sac, ts, ckpt: Checkpoints, report: Callable | None) -> dict:
+    """Selection outcome and the one use of the evaluation layouts: the final policy, the selected (best/) one
+    and the base alone, each through `report` (skipped when report is None)."""
+    best_step = ckpt.latest_step(best=True)
+    if best_step is None:
+        raise FileNotFoundError(f"no best checkpoint in {ckpt.dir}: train_with_selection saves one first")
+    out = {"selection_layouts": "validation", "best_step": best_step,
+           "best_validation_success": ckpt.best_value(), "residual_beats_base": best_step > 0}
+    if best_step == 0:
+        out["note"] = ("no residual has beaten the base policy on the validation layouts yet: best/ holds the zero "
+                       "residual (the base alone); train longer")
+        print(out["note"], file=sys.stderr)
+    if report is not None:
+        out["final_eval"] = report(sac.policy_params(ts))
+        out["selected_eval"] = {"step": best_step, **report(sac.policy_params(ckpt.restore(like=ts, best=True)))}
+        out["base_eval"] = report(None)
+    return out

@@ -1,0 +1,58 @@
+"""Write a fixed layout set (50 per task) into assets/racer3/: the evaluation or the validation layouts.
+
+    python scripts/make_layouts.py --split validation     # assets/racer3/validation_layouts.json
+
+Each set is written once and is then part of the protocol: the script refuses to overwrite an existing file (a
+changed sampler would silently change the set). Seeds: irr_jax.envs.layouts.SPLITS (evaluation 20260331,
+validation 20261215); tune and select on validation, report once on evaluation.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+import jax
+import numpy as np
+
+from irr_jax.envs.assets import ASSET_DIR
+from irr_jax.envs.config import EnvConfig
+from irr_jax.envs.layouts import N_EVAL_LAYOUTS, SPLITS, sample_layout
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--split", required=True, choices=sorted(SPLITS))
+    args = ap.parse_args(argv)
+    name, seed = SPLITS[args.split]
+    path = ASSET_DIR / name
+    if path.exists():
+        print(f"{path} exists: a fixed layout set is never regenerated (delete it by hand if you mean to)",
+              file=sys.stderr)
+        return 2
+    table = {}
+    for i, task in enumerate(("cube_to_container", "cube_to_target_container")):
+        config = EnvConfig(task=task)
+        keys = jax.random.split(jax.random.fold_in(jax.random.PRNGKey(seed), i), N_EVAL_LAYOUTS)
+        layouts = np.asarray(jax.vmap(lambda k, c=config: sample_layout(k, c))(keys))
+        table[task] = {
+            "split": args.split,
+            "columns": ["cube_x", "cube_y", "cube_yaw", "c0_x", "c0_y", "c0_yaw", "c1_x", "c1_y", "c1_yaw",
+                        "target"],
+            "units": "m, m, rad, m, m, rad, m, m, rad, index",
+            "seed": seed,
+            "layouts": [[round(float(v), 5) for v in row] for row in layouts],
+        }
+    # One layout per line: the file is read by people as well as by load_layouts.
+    text = json.dumps(table, indent=1)
+    for rows in (t["layouts"] for t in table.values()):
+        for row in rows:
+            text = text.replace(json.dumps(row, indent=1).replace("\n", "\n   "), json.dumps(row), 1)
+    path.write_text(text + "\n")
+    print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

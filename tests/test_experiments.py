@@ -1,0 +1,86 @@
+"""Selection on validation layouts: the zero residual (the base alone) is the first best-so-far candidate, so a
+run whose residual has not beaten the base hands out the base; the evaluation layouts are used once at the end."""
+
+from __future__ import annotations
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from test_agents import _biased_base, _ToyReach
+
+from irr_jax.agents.checkpoint import Checkpoints
+from irr_jax.agents.sac import ResidualSAC, SACConfig
+from irr_jax.experiments import RunSchedule, final_report, train_with_selection
+
+CFG = SACConfig(num_envs=4, iterations_per_epoch=5, batch_size=8, buffer_capacity=64, hidden=(8,), execute=1,
+                actor_warmup_updates=0)
+
+
+def _fake_validation(scores):
+    """A validation function that returns the given successes in turn (None: the base alone, scored 0.5)."""
+    seen = []
+
+    def validate(params):
+        seen.append(params)
+        s = 0.5 if params is None else scores[len([p for p in seen if p is not None]) - 1]
+        return {"success_rate": s, "wilson95": [max(0.0, s - 0.1), min(1.0, s + 0.1)], "causes": {"success": 1}}
+
+    return validate, seen
+
+
+def _out_kernel(actor):
+    return np.asarray(actor["params"]["mlp"]["out"]["kernel"])
+
+
+@pytest.fixture(scope="module")
+def toy():
+    sac = ResidualSAC(_ToyReach(), _biased_base, CFG)
+    return sac, jax.jit(sac.init), jax.jit(sac.epoch)
+
+
+def test_best_is_the_base_until_a_residual_beats_it(toy, tmp_path):
+    sac, init, epoch = toy
+    validate, seen = _fake_validation([0.3, 0.4, 0.5])  # every residual below or equal to the base's 0.5
+    ckpt = Checkpoints(tmp_path / "ckpt")
+    rows, ts = train_with_selection(sac, epoch, init(jax.random.PRNGKey(0)), validate, ckpt,
+                                    RunSchedule(epochs=3, eval_every=1), tmp_path / "log.jsonl", CFG)
+    assert seen[0] is None and len(seen) == 4  # the base first, then one validation per epoch
+    assert rows[0]["success"] == 0.5 and rows[0]["best"] and not any(r["best"] for r in rows[1:])
+    assert np.abs(_out_kernel(ts.actor)).max() > 0  # the residual did train ...
+    reported = []
+    summary = final_report(sac, ts, ckpt, lambda params: reported.append(params) or {"success_rate": 0.0})
+    assert summary["best_step"] == 0 and summary["residual_beats_base"] is False and "base alone" in summary["note"]
+    # ... but the selected controller is the zero residual: the combined controller is exactly the base
+    best = ckpt.restore(like=ts, best=True)
+    assert np.all(_out_kernel(best.actor) == 0)
+    obs = {"proprio": jnp.ones(6), "task": jnp.zeros(1), "privileged": jnp.zeros(6)}
+    a0 = _biased_base(obs, None)[0]
+    np.testing.assert_array_equal(np.asarray(sac.residual_policy(best)(obs, a0, None)), np.asarray(a0))
+    # the evaluation layouts were used once for each of: the final policy, the selected one, the base
+    assert len(reported) == 3 and reported[2] is None
+    assert np.abs(_out_kernel(reported[0]["actor"])).max() > 0 and np.all(_out_kernel(reported[1]["actor"]) == 0)
+    log = [json.loads(line) for line in (tmp_path / "log.jsonl").read_text().splitlines()]
+    assert [r["layouts"] for r in log] == ["validation"] * 4
+
+
+def test_a_residual_that_beats_the_base_is_selected_and_resume_continues(toy, tmp_path):
+    sac, init, epoch = toy
+    validate, _ = _fake_validation([0.4, 0.8, 0.6, 0.7])
+    ckpt = Checkpoints(tmp_path / "ckpt")
+    rows, ts = train_with_selection(sac, epoch, init(jax.random.PRNGKey(0)), validate, ckpt,
+                                    RunSchedule(epochs=2, eval_every=1), tmp_path / "log.jsonl", CFG)
+    assert [r["best"] for r in rows] == [True, False, True]
+    rows2, ts2 = train_with_selection(sac, epoch, init(jax.random.PRNGKey(0)), validate, ckpt,
+                                      RunSchedule(epochs=2, eval_every=1), tmp_path / "log.jsonl", CFG, resume=True)
+    assert int(ts2.env_steps) == 2 * int(ts.env_steps) and len(rows2) == 5
+    summary = final_report(sac, ts2, ckpt, None)
+    assert summary["residual_beats_base"] and summary["best_step"] == int(ts.env_steps)
+    assert summary["best_validation_success"] == 0.8
+    with pytest.raises(ValueError, match="eval_every"):
+        RunSchedule(eval_every=0)
+    with pytest.raises(FileNotFoundError, match="nothing to resume"):
+        train_with_selection(sac, epoch, ts, validate, Checkpoints(tmp_path / "empty"), RunSchedule(epochs=1),
+                             tmp_path / "none.jsonl", CFG, resume=True)
