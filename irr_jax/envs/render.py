@@ -24,12 +24,9 @@ import mujoco
 import numpy as np
 from flax import struct
 
+from irr_jax.envs import raycast
 from irr_jax.envs.fk import FrameModel, quat_to_mat_np
-
-_BIG = 1e10
-PLANE, SPHERE, CAPSULE, ELLIPSOID, CYLINDER, BOX = (
-    int(mujoco.mjtGeom.mjGEOM_PLANE), int(mujoco.mjtGeom.mjGEOM_SPHERE), int(mujoco.mjtGeom.mjGEOM_CAPSULE),
-    int(mujoco.mjtGeom.mjGEOM_ELLIPSOID), int(mujoco.mjtGeom.mjGEOM_CYLINDER), int(mujoco.mjtGeom.mjGEOM_BOX))
+from irr_jax.envs.raycast import BIG, PLANE, SUPPORTED
 
 
 @struct.dataclass
@@ -76,10 +73,9 @@ class Renderer:
                              f"{[mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(m.ncam)]})")
         if height < 1 or width < 1:
             raise ValueError(f"image size must be positive, got {height} x {width}")
-        supported = (PLANE, BOX, SPHERE, CAPSULE, CYLINDER, ELLIPSOID)
         rgba = _geom_colors(m)
         vis = [g for g in range(m.ngeom) if m.geom_group[g] in groups and rgba[g, 3] > 0]
-        bad = [g for g in vis if int(m.geom_type[g]) not in supported]
+        bad = [g for g in vis if int(m.geom_type[g]) not in SUPPORTED]
         if bad:
             raise ValueError(f"geoms {bad} have types {[int(m.geom_type[g]) for g in bad]} this renderer cannot "
                              "draw (mesh, hfield, sdf)")
@@ -89,6 +85,8 @@ class Renderer:
         self.sizes = m.geom_size[self.geoms].astype(np.float32)
         self.rgb = rgba[self.geoms, :3].astype(np.float32)
         self.checker = [_checker(m, g) if texture else None for g in self.geoms]
+        # slots grouped by geom type (each group is one loop over geoms with one intersection routine)
+        self.groups = [(int(t), np.flatnonzero(self.types == t).astype(np.int32)) for t in np.unique(self.types)]
         self.frames = FrameModel(m)
         self.cam_body, self.cam_pos = int(m.cam_bodyid[cam]), m.cam_pos[cam].astype(np.float32)
         self.cam_rot = quat_to_mat_np(m.cam_quat[cam]).astype(np.float32)
@@ -106,7 +104,7 @@ class Renderer:
         xs = ((np.arange(width) + 0.5) / width * 2 - 1) * self.tan * aspect
         ys = (1 - (np.arange(height) + 0.5) / height * 2) * self.tan
         gx, gy = np.meshgrid(xs, ys)
-        self.rays_cam = np.stack([gx, gy, -np.ones_like(gx)], -1).reshape(-1, 3).astype(np.float32)
+        self.rays_cam = (gx.reshape(-1).astype(np.float32), gy.reshape(-1).astype(np.float32))
 
     def default_params(self) -> SceneParams:
         return SceneParams(geom_rgb=jnp.asarray(self.rgb), light_dir=jnp.asarray(self.light_dir),
@@ -125,44 +123,98 @@ class Renderer:
         params = self.default_params() if params is None else params
         fr = self.frames(d.qpos, d.mocap_pos, d.mocap_quat)
         origin, rot = self.camera_pose(fr, params)
-        dirs = jnp.asarray(self.rays_cam) @ rot.T  # [P, 3] world, axial length 1
+        rc = self.rays_cam  # camera frame (x, y, -1): the hit parameter t is the axial depth
+        dirs = tuple(rot[i, 0] * rc[0] + rot[i, 1] * rc[1] - rot[i, 2] for i in range(3))
         pos, mat = fr.geom_xpos[self.geoms], fr.geom_xmat[self.geoms]
-        t_best, best, n_local = _intersect_all(origin[None], dirs, pos, mat, self.types, self.sizes)
-        hit = t_best < _BIG
-        seg = jnp.where(hit, jnp.asarray(self.geoms)[best], -1)
-        depth = jnp.where(hit, t_best, self.far)
-        normal = jnp.einsum("pij,pj->pi", mat[best], n_local)
-        normal = normal / (jnp.linalg.norm(normal, axis=-1, keepdims=True) + 1e-9)
-        normal = jnp.where(jnp.sum(normal * dirs, -1, keepdims=True) > 0, -normal, normal)  # face the camera
-        point = origin[None] + t_best[:, None] * dirs
-        base = params.geom_rgb[best]
+        t_best, best = self._nearest(origin, dirs, pos, mat)
+        hit = t_best < BIG
+        point = tuple(origin[i] + t_best * dirs[i] for i in range(3))
+        normal, base = self._surface(point, best, pos, mat, params.geom_rgb)
+        facing = sum(normal[i] * dirs[i] for i in range(3)) > 0
+        normal = tuple(jnp.where(facing, -n, n) for n in normal)  # face the camera
         base = self._textured(base, best, point, pos, mat)
-        light = params.ambient[None] + self.head_diffuse[None] * jnp.maximum(
-            0.0, -jnp.sum(normal * (dirs / jnp.linalg.norm(dirs, axis=-1, keepdims=True)), -1, keepdims=True))
-        for i in range(self.light_dir.shape[0]):
-            to_light = -params.light_dir[i] / jnp.linalg.norm(params.light_dir[i])
-            lambert = jnp.maximum(0.0, normal @ to_light)
-            if self.shadows and self.light_shadow[i]:
-                o2 = point + normal * 1e-3
-                ts, _, _ = _intersect_all(o2, jnp.broadcast_to(to_light, o2.shape), pos, mat, self.types,
-                                          self.sizes)
-                lambert = jnp.where(ts < _BIG, 0.0, lambert)
-            light = light + params.light_diffuse[i][None] * lambert[:, None]
-        color = jnp.where(hit[:, None], base * light, jnp.zeros(3))
-        rgb = jnp.clip(jnp.round(color * 255.0), 0, 255).astype(jnp.uint8)
+        inv_len = jax.lax.rsqrt(sum(v * v for v in dirs))
+        head = jnp.maximum(0.0, -sum(normal[i] * dirs[i] for i in range(3)) * inv_len)
+        light = [params.ambient[c] + self.head_diffuse[c] * head for c in range(3)]
+        for li in range(self.light_dir.shape[0]):
+            to_light = -params.light_dir[li] / jnp.linalg.norm(params.light_dir[li])
+            lambert = jnp.maximum(0.0, sum(normal[i] * to_light[i] for i in range(3)))
+            if self.shadows and self.light_shadow[li]:
+                o2 = tuple(point[i] + normal[i] * 1e-3 for i in range(3))
+                lambert = jnp.where(self._occluded(o2, to_light, pos, mat), 0.0, lambert)
+            light = [light[c] + params.light_diffuse[li, c] * lambert for c in range(3)]
+        rgb = [jnp.where(hit, base[c] * light[c], 0.0) for c in range(3)]
+        rgb = jnp.clip(jnp.floor(jnp.stack(rgb, -1) * 255.0 + 0.5), 0, 255).astype(jnp.uint8)
         h, w = self.height, self.width
-        return {"rgb": rgb.reshape(h, w, 3), "depth": depth.reshape(h, w).astype(jnp.float32),
+        seg = jnp.where(hit, jnp.asarray(self.geoms)[best], -1)
+        return {"rgb": rgb.reshape(h, w, 3), "depth": jnp.where(hit, t_best, self.far).reshape(h, w),
                 "segmentation": seg.reshape(h, w).astype(jnp.int32)}
+
+    # Each pass loops over the geoms of one type with lax.fori_loop: a loop body is its own fused kernel, so XLA
+    # cannot fuse a long unrolled chain into every consumer and recompute it there (which it does on a CPU,
+    # where an unrolled running minimum over 23 geoms cost 10x the arithmetic it needs).
+    def _type_loop(self, body, carry):
+        for typ, slots in self.groups:
+            sizes, ids = jnp.asarray(self.sizes[slots]), jnp.asarray(slots)
+            step = lambda k, c, typ=typ, sizes=sizes, ids=ids: body(int(typ), ids[k], sizes[k], c)
+            carry = jax.lax.fori_loop(0, len(slots), step, carry)
+        return carry
+
+    @staticmethod
+    def _to_local(v, p, r, point: bool):
+        """A world point (minus the geom position p) or direction into the frame of rotation r: r^T (v - p)."""
+        w = tuple(v[i] - p[i] for i in range(3)) if point else v
+        return tuple(r[0, j] * w[0] + r[1, j] * w[1] + r[2, j] * w[2] for j in range(3))
+
+    def _nearest(self, origin, dirs, pos, mat):
+        """Primary rays from one origin: nearest t [P] and geom slot [P]."""
+        def body(typ, gi, size, carry):
+            t_best, best = carry
+            r, p = mat[gi], pos[gi]
+            t = raycast.intersect(typ, self._to_local(origin, p, r, True), self._to_local(dirs, p, r, False), size)
+            closer = t < t_best
+            return jnp.where(closer, t, t_best), jnp.where(closer, gi, best)
+
+        return self._type_loop(body, (jnp.full(dirs[0].shape, BIG), jnp.zeros(dirs[0].shape, jnp.int32)))
+
+    def _occluded(self, origins, to_light, pos, mat):
+        """Shadow rays from each point toward one directional light: does any geom block it?"""
+        def body(typ, gi, size, blocked):
+            r, p = mat[gi], pos[gi]
+            t = raycast.intersect(typ, self._to_local(origins, p, r, True), self._to_local(to_light, p, r, False),
+                                  size)
+            return blocked | (t < BIG)
+
+        return self._type_loop(body, jnp.zeros(origins[0].shape, bool))
+
+    def _surface(self, point, best, pos, mat, geom_rgb):
+        """World unit normal and base colour of each pixel's hit: the winning geom's, selected geom by geom
+        (elementwise; a gather by slot is an order of magnitude slower on a CPU)."""
+        def body(typ, gi, size, carry):
+            n, base = carry
+            r, p = mat[gi], pos[gi]
+            local = raycast.local_normal(typ, self._to_local(point, p, r, True), size)
+            world = tuple(r[i, 0] * local[0] + r[i, 1] * local[1] + r[i, 2] * local[2] for i in range(3))
+            mine = best == gi
+            return (tuple(jnp.where(mine, world[i], n[i]) for i in range(3)),
+                    tuple(jnp.where(mine, geom_rgb[gi, c], base[c]) for c in range(3)))
+
+        zero = jnp.zeros_like(point[0])
+        n, base = self._type_loop(body, ((zero, zero, zero + 1.0), (zero, zero, zero)))
+        inv = jax.lax.rsqrt(sum(v * v for v in n) + 1e-18)
+        return tuple(v * inv for v in n), base
 
     def _textured(self, base, best, point, pos, mat):
         for gi, chk in enumerate(self.checker):
             if chk is None or int(self.types[gi]) != PLANE:
                 continue
             c1, c2, rep = chk
-            local = jnp.einsum("ij,pj->pi", mat[gi].T, point - pos[gi])
-            cells = jnp.floor(local[:, 0] * rep * 4) + jnp.floor(local[:, 1] * rep * 4)
-            tex = jnp.where((jnp.mod(cells, 2) == 0)[:, None], jnp.asarray(c1), jnp.asarray(c2))
-            base = jnp.where((best == gi)[:, None], base * tex.astype(jnp.float32), base)
+            local = self._to_local(point, pos[gi], mat[gi], True)
+            cells = jnp.floor(local[0] * rep * 4) + jnp.floor(local[1] * rep * 4)
+            even = jnp.mod(cells, 2) == 0
+            mine = best == gi
+            base = tuple(jnp.where(mine, base[c] * jnp.where(even, c1[c], c2[c]).astype(jnp.float32), base[c])
+                         for c in range(3))
         return base
 
 
@@ -170,96 +222,3 @@ def make_renderer(mj_model: mujoco.MjModel, camera: str | int = "third_person", 
                   width: int = 224, **options) -> Renderer:
     """The renderer of `camera` at height x width (options: shadows, texture, groups)."""
     return Renderer(mj_model, camera, height, width, **options)
-
-
-def _intersect_all(o, d, pos, mat, types, sizes):
-    """Nearest hit of rays o + t d over all geoms: t [P] (BIG where missed), geom slot [P], local normal [P, 3].
-
-    A running minimum over geoms: memory stays O(P), not O(P x G).
-    """
-    t_best = jnp.full(d.shape[:1], _BIG)
-    slot = jnp.zeros(d.shape[:1], jnp.int32)
-    n_best = jnp.zeros_like(d)
-    for gi, (typ, size) in enumerate(zip(types, sizes, strict=True)):
-        ol = (o - pos[gi]) @ mat[gi]  # R^T (o - p) for row vectors
-        dl = d @ mat[gi]
-        t, n = _intersect(jnp.broadcast_to(ol, dl.shape), dl, int(typ), size)
-        closer = t < t_best
-        t_best = jnp.where(closer, t, t_best)
-        slot = jnp.where(closer, gi, slot)
-        n_best = jnp.where(closer[:, None], n, n_best)
-    return t_best, slot, n_best
-
-
-def _first_positive(t0, t1, ok):
-    eps = 1e-6
-    t = jnp.where(t0 > eps, t0, jnp.where(t1 > eps, t1, _BIG))
-    return jnp.where(ok, t, _BIG)
-
-
-def _sphere(o, d, r, center=None):
-    oc = o if center is None else o - center
-    a = jnp.sum(d * d, -1)
-    b = jnp.sum(oc * d, -1)
-    c = jnp.sum(oc * oc, -1) - r * r
-    disc = b * b - a * c
-    sq = jnp.sqrt(jnp.maximum(disc, 0.0))
-    return _first_positive((-b - sq) / a, (-b + sq) / a, disc >= 0)
-
-
-def _intersect(o, d, typ, size):
-    """Rays [P, 3] in the geom frame against one primitive: t [P], normal [P, 3] (local)."""
-    safe = lambda x: jnp.where(jnp.abs(x) < 1e-12, 1e-12, x)
-    if typ == PLANE:
-        t = -o[:, 2] / safe(d[:, 2])
-        p = o + t[:, None] * d
-        inside = jnp.ones_like(t, bool)
-        if size[0] > 0:
-            inside &= jnp.abs(p[:, 0]) <= size[0]
-        if size[1] > 0:
-            inside &= jnp.abs(p[:, 1]) <= size[1]
-        t = jnp.where((t > 1e-6) & inside, t, _BIG)
-        return t, jnp.broadcast_to(jnp.array([0.0, 0.0, 1.0]), o.shape)
-    if typ == SPHERE or typ == ELLIPSOID:
-        r = size if typ == ELLIPSOID else np.full(3, size[0], np.float32)
-        t = _sphere(o / r, d / r, 1.0)
-        p = o + t[:, None] * d
-        return t, p / (r * r)
-    if typ == BOX:
-        inv = 1.0 / safe(d)
-        t1, t2 = (-size[None] - o) * inv, (size[None] - o) * inv
-        tmin, tmax = jnp.minimum(t1, t2), jnp.maximum(t1, t2)
-        t_near, t_far = jnp.max(tmin, -1), jnp.min(tmax, -1)
-        t = _first_positive(t_near, t_far, t_near <= t_far)
-        p = o + t[:, None] * d
-        axis = jnp.argmax(jnp.abs(p) / size[None], -1)
-        n = jax.nn.one_hot(axis, 3) * jnp.sign(jnp.take_along_axis(p, axis[:, None], 1))
-        return t, n
-    if typ in (CYLINDER, CAPSULE):
-        r, h = size[0], size[1]
-        a = d[:, 0] ** 2 + d[:, 1] ** 2
-        b = o[:, 0] * d[:, 0] + o[:, 1] * d[:, 1]
-        c = o[:, 0] ** 2 + o[:, 1] ** 2 - r * r
-        disc = b * b - a * c
-        sq = jnp.sqrt(jnp.maximum(disc, 0.0))
-        ts = [(-b - sq) / safe(a), (-b + sq) / safe(a)]
-        cands = [jnp.where((disc >= 0) & (jnp.abs(o[:, 2] + t * d[:, 2]) <= h) & (t > 1e-6), t, _BIG) for t in ts]
-        if typ == CYLINDER:
-            for zc in (h, -h):
-                t = (zc - o[:, 2]) / safe(d[:, 2])
-                p = o + t[:, None] * d
-                cands.append(jnp.where((t > 1e-6) & (p[:, 0] ** 2 + p[:, 1] ** 2 <= r * r), t, _BIG))
-        else:
-            for zc in (h, -h):
-                cands.append(_sphere(o, d, r, jnp.array([0.0, 0.0, zc])))
-        t = jnp.min(jnp.stack(cands, -1), -1)
-        p = o + t[:, None] * d
-        side = jnp.stack([p[:, 0], p[:, 1], jnp.zeros_like(t)], -1)
-        if typ == CYLINDER:
-            cap = jnp.abs(p[:, 2]) >= h - 1e-5
-            n = jnp.where(cap[:, None], jnp.stack([0 * t, 0 * t, jnp.sign(p[:, 2])], -1), side)
-        else:
-            zc = jnp.clip(p[:, 2], -h, h)
-            n = p - jnp.stack([0 * t, 0 * t, zc], -1)
-        return t, n
-    raise ValueError(f"unsupported geom type {typ}")
