@@ -138,7 +138,8 @@ def test_randomization_changes_only_what_it_should(env, cell):
 
 
 def test_parity_with_mujoco_renderer(env, env_step, env_reset, eval_layouts):
-    """Segmentation agreement >= 97 %; depth within 2 mm at the 95th percentile where both see a geom.
+    """Per-pixel geom-id agreement >= 99.9 % over the frames; depth within 0.5 mm at the 95th percentile where both
+    see a geom.
 
     The residual disagreement is at silhouette edges (one pixel, sampled at different sub-pixel positions)
     and MuJoCo's 24-bit depth buffer quantization (~1e-5 m at 1.3 m with znear 9 mm).
@@ -156,6 +157,7 @@ def test_parity_with_mujoco_renderer(env, env_step, env_reset, eval_layouts):
             states.append(s)
     m = env.mj_model
     md = mujoco.MjData(m)
+    agree, errors = [], []
     with mujoco.Renderer(m, 224, 224) as mr:
         for s in states:
             d = s.pipeline_state.data
@@ -172,9 +174,11 @@ def test_parity_with_mujoco_renderer(env, env_step, env_reset, eval_layouts):
             mr.disable_depth_rendering()
             ref = np.where(seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM), seg[..., 0], -1)
             ours = jax.tree.map(np.asarray, render(d))
-            assert (ours["segmentation"] == ref).mean() >= 0.97
+            agree.append((ours["segmentation"] == ref).mean())
             both = (ref >= 0) & (ours["segmentation"] >= 0)
-            assert np.quantile(np.abs(ours["depth"][both] - depth[both]), 0.95) < 2e-3
+            errors.append(np.abs(ours["depth"][both] - depth[both]))
+    assert np.mean(agree) >= 0.999 and min(agree) >= 0.998, agree
+    assert np.quantile(np.concatenate(errors), 0.95) <= 5e-4
 
 
 def _mujoco_rgb_and_seg(m, d, size):

@@ -76,9 +76,17 @@ def _side(o, d, r, h):
 
 
 def capsule(o, d, r, h):
+    """The side plus the two end spheres, which share |d|^2 and its reciprocal (one division, not two)."""
     t = _side(o, d, r, h)
+    a = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+    inv = 1.0 / _safe(a)
+    b_xy, c_xy = o[0] * d[0] + o[1] * d[1], o[0] * o[0] + o[1] * o[1] - r * r
     for zc in (h, -h):
-        t = jnp.minimum(t, ellipsoid(o, d, (r, r, r), zc))
+        oz = o[2] - zc
+        b, c = b_xy + oz * d[2], c_xy + oz * oz
+        disc = b * b - a * c
+        sq = jnp.sqrt(jnp.maximum(disc, 0.0))
+        t = jnp.minimum(t, _first_positive((-b - sq) * inv, (-b + sq) * inv, disc >= 0))
     return t
 
 
