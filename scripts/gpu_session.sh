@@ -26,12 +26,13 @@ case "${1:-bench}" in
   bench)
     step reward 60 python3 scripts/bench_reward.py --out "$OUT/reward.json"
     step encoder 120 python3 scripts/bench_encoder.py --out "$OUT/encoder.json"
-    MUJOCO_GL=egl step render 110 python3 scripts/bench_render.py --out "$OUT/render.json"
+    MUJOCO_GL=egl step render 150 python3 scripts/bench_render.py --envs 1024,4096 --sizes 64,128,224 \
+      --out "$OUT/render.json"
     step env 150 python3 scripts/bench_env.py --envs 1024,4096,16384 --mujoco-envs 1024,4096 --out "$OUT/env.json"
     ;;
   mini)  # what fits a short remaining device budget: reward, render and env headline numbers
     step reward 50 python3 scripts/bench_reward.py --out "$OUT/reward.json"
-    MUJOCO_GL=egl step render 100 python3 scripts/bench_render.py --out "$OUT/render.json"
+    MUJOCO_GL=egl step render 100 python3 scripts/bench_render.py --envs 4096 --sizes 64,224 --out "$OUT/render.json"
     step env 120 python3 scripts/bench_env.py --envs 4096 --mujoco-envs 4096 --out "$OUT/env.json"
     ;;
   learn)  # learner speed, a 200 s training run, brax SAC on the same env, in one call

@@ -121,15 +121,14 @@ def test_fused_halves_equal_each_branch_alone():
     fused, dino, siglip = create("tiny_dinosiglip"), create("tiny_dinov2"), create("tiny_siglip")
     params = fused.init(jax.random.PRNGKey(7))
     x = jnp.asarray(np.random.default_rng(8).normal(size=(2, 56, 56, 3)), jnp.float32)
-    feats = np.asarray(fused.features(params, jnp.concatenate([x, x], -1)))
-    alone_dino = np.asarray(dino.features({"dino": params["dino"]}, x))
-    alone_siglip = np.asarray(siglip.features({"siglip": params["siglip"]}, x))
-    np.testing.assert_allclose(feats[..., :32], alone_dino, rtol=1e-5, atol=1e-5)
-    np.testing.assert_allclose(feats[..., 32:], alone_siglip, rtol=1e-5, atol=1e-5)
+    run = lambda enc, p, px, block=None: np.asarray(jax.jit(enc.features, static_argnames="block")(p, px, block=block))
+    feats = run(fused, params, jnp.concatenate([x, x], -1))
+    np.testing.assert_allclose(feats[..., :32], run(dino, {"dino": params["dino"]}, x), rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(feats[..., 32:], run(siglip, {"siglip": params["siglip"]}, x), rtol=1e-5, atol=1e-5)
     # an explicit block: one index for every branch, or one per branch; out of range is a clear error
-    both = np.asarray(fused.features(params, jnp.concatenate([x, x], -1), block=(1, 4)))
-    np.testing.assert_allclose(both[..., 32:], np.asarray(siglip.features({"siglip": params["siglip"]}, x, block=4)),
-                               rtol=1e-5, atol=1e-5)
+    both = run(fused, params, jnp.concatenate([x, x], -1), block=(1, 4))
+    np.testing.assert_allclose(both[..., 32:], run(siglip, {"siglip": params["siglip"]}, x, block=4), rtol=1e-5,
+                               atol=1e-5)
     with pytest.raises(ValueError, match="out of range"):
         fused.features(params, jnp.concatenate([x, x], -1), block=4)  # DINOv2 has blocks 0..3
 

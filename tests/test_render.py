@@ -113,12 +113,13 @@ def test_cell_segmentation_ids_and_batch(env, cell):
 
 def test_randomization_changes_only_what_it_should(env, cell):
     r, data = cell
+    render = jax.jit(r)  # one compile: SceneParams is a pytree of the same structure whatever it holds
     d = jax.tree.map(lambda x: x[0], data)
     slots = geom_slots(r, env.mj_model)
     base = r.default_params()
-    plain = jax.tree.map(np.asarray, r(d))
+    plain = jax.tree.map(np.asarray, render(d, base))
     colours = sample_params(jax.random.PRNGKey(1), base, RandomizationConfig(object_color_std=0.2), slots)
-    out = jax.tree.map(np.asarray, r(d, colours))
+    out = jax.tree.map(np.asarray, render(d, colours))
     np.testing.assert_array_equal(out["segmentation"], plain["segmentation"])
     np.testing.assert_array_equal(out["depth"], plain["depth"])
     cube = mujoco.mj_name2id(env.mj_model, mujoco.mjtObj.mjOBJ_GEOM, "cube")
@@ -127,11 +128,11 @@ def test_randomization_changes_only_what_it_should(env, cell):
     assert (out["rgb"][on_cube] != plain["rgb"][on_cube]).any()
     np.testing.assert_array_equal(out["rgb"][on_table], plain["rgb"][on_table])
     lights = sample_params(jax.random.PRNGKey(1), base, RandomizationConfig(light_intensity_range=(0.5, 0.6)), slots)
-    dim = jax.tree.map(np.asarray, r(d, lights))
+    dim = jax.tree.map(np.asarray, render(d, lights))
     np.testing.assert_array_equal(dim["segmentation"], plain["segmentation"])
     assert dim["rgb"][on_table].mean() < plain["rgb"][on_table].mean()
     view = sample_params(jax.random.PRNGKey(1), base, RandomizationConfig(camera_pos_std=0.05), slots)
-    assert not np.array_equal(np.asarray(r(d, view)["depth"]), plain["depth"])
+    assert not np.array_equal(np.asarray(render(d, view)["depth"]), plain["depth"])
     same = sample_params(jax.random.PRNGKey(1), base, RandomizationConfig(camera_pos_std=0.05), slots)
     np.testing.assert_array_equal(np.asarray(same.cam_offset), np.asarray(view.cam_offset))  # same key, same scene
     assert sample_params(jax.random.PRNGKey(1), base, RandomizationConfig(), slots) is base
