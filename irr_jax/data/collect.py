@@ -1,0 +1,214 @@
+"""Collect simulated teleoperated demonstrations in sessions, as on the real robot, and write them as a dataset.
+
+    python -m irr_jax.data.collect --out data/demos                      # 5 sessions x 49 = 245 demos, 96 px
+    python -m irr_jax.data.collect --out runs/tiny --sessions 1 --per-session 4 --image-size 32
+
+A session is one sitting of the operator: one draw of the lighting, the camera-pose jitter and the appearance
+(`CollectConfig.session_randomization`, sampled from the session's key with `irr_jax.envs.randomize`), shared by
+all its demonstrations, so splits by session (`irr_jax.rewards.split_episodes`) mean what they mean on a robot.
+Each demonstration: a fresh training layout (`sample_layout`), a fresh operator style (`irr_jax.data.teleop`),
+the camera image, proprioception, commanded and executed action, S's clip report and the time stamp at every
+5 Hz step, to the end of the m window frames after the attempt. Failed attempts are kept and labelled.
+Everything is a function of `CollectConfig.seed`: the same seed gives the same demonstrations.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import functools
+import json
+import pathlib
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from irr_jax.data.lerobot_format import DatasetWriter, EpisodeRecord
+from irr_jax.data.teleop import TeleopConfig, TeleopState, sample_style, teleop_step
+from irr_jax.envs import TASK_IDS, TerminationCause, make
+from irr_jax.envs.layouts import layout_task_id, sample_layout
+from irr_jax.envs.randomize import sample_params
+from irr_jax.envs.randomize_config import RandomizationConfig
+
+INSTRUCTIONS = {"cube_to_container": "put the green cube into the container",
+                "cube_to_target_container": ("put the green cube into the blue container",
+                                             "put the green cube into the orange container")}
+
+
+def instruction(task: str, target: int = 0) -> str:
+    """The task's instruction text (for two containers: the one the layout's target names)."""
+    text = INSTRUCTIONS.get(task)
+    if text is None:
+        raise ValueError(f"no instruction for task {task!r}; have {sorted(INSTRUCTIONS)}")
+    return text if isinstance(text, str) else text[int(target)]
+
+
+@dataclasses.dataclass(frozen=True)
+class CollectConfig:
+    task: str = "cube_to_container"
+    sessions: int = 5
+    per_session: int = 49  # demonstrations per session (collected in parallel)
+    image_size: int = 96  # px, square third-person camera images
+    seed: int = 0
+    teleop: TeleopConfig = TeleopConfig()
+    # a sitting's conditions: light, camera jitter, colours (drawn once per session)
+    session_randomization: RandomizationConfig = RandomizationConfig(
+        light_dir_std=0.08, light_intensity_range=(0.85, 1.15), camera_pos_std=0.01, camera_rot_std=0.01,
+        object_color_std=0.03, table_color_std=0.03)
+
+    def validate(self) -> CollectConfig:
+        if self.task not in TASK_IDS or self.task not in INSTRUCTIONS:
+            raise ValueError(f"task must be one of {sorted(INSTRUCTIONS)}, got {self.task!r}")
+        if self.sessions < 1 or self.per_session < 1:
+            raise ValueError(f"sessions ({self.sessions}) and per_session ({self.per_session}) must be >= 1")
+        if self.image_size < 8:
+            raise ValueError(f"image_size must be >= 8 px, got {self.image_size}")
+        self.teleop.validate()
+        return self
+
+
+def make_env(config: CollectConfig):
+    return make(config.task, render=True, render_size=config.image_size)
+
+
+def _session_fn(env, config: CollectConfig):
+    """Compiled: one session's demonstrations from its key: the reset observations, per-step records [T, N, ...]
+    of the command and of the state it led to, the layouts and the operator styles."""
+    n, steps = config.per_session, env.config.max_episode_steps
+
+    def run(key):
+        k_scene, k_layout, k_style, k_noise, k_run = jax.random.split(key, 5)
+        scene = sample_params(k_scene, env.renderer.default_params(), config.session_randomization, env._slots)
+        layouts = jax.vmap(lambda k: sample_layout(k, env.config))(jax.random.split(k_layout, n))
+        styles = jax.vmap(lambda k: sample_style(k, config.teleop))(jax.random.split(k_style, n))
+        state = jax.vmap(env.reset_to_layout)(layouts, jax.random.split(k_noise, n))
+        cs = state.pipeline_state.replace(scene=jax.tree.map(lambda v: jnp.broadcast_to(v, (n,) + v.shape), scene))
+        state = state.replace(pipeline_state=cs)
+        state = state.replace(obs={**state.obs, "image": jax.vmap(env.render)(state)["rgb"]})
+        first = jax.vmap(env.policy_obs)(state)
+        ops = jax.vmap(lambda _: TeleopState.initial())(jnp.arange(n))
+
+        def step(carry, k):
+            state, ops = carry
+            ops2, action = jax.vmap(lambda s, o, st, kk: teleop_step(s, o, st, kk, config.teleop))(
+                ops, jax.vmap(env.policy_obs)(state), styles, jax.random.split(k, n))
+            new = jax.vmap(env.step)(state, action)
+            live = state.done == 0
+            after = jax.vmap(env.policy_obs)(new)
+            cs = new.pipeline_state
+            rec = {"action": action, "executed_action": cs.a_exec, "clipped": cs.clipped, "live": live,
+                   "image": after["image"], "state": after["proprio"], "window_frame": new.info["window_frame"] > 0,
+                   "phase": cs.phase, "cause": cs.cause}
+            keep = lambda a, b: jnp.where(jnp.reshape(live, live.shape + (1,) * (a.ndim - 1)), a, b)
+            return (jax.tree.map(keep, new, state), jax.tree.map(keep, ops2, ops)), rec
+
+        _, recs = jax.lax.scan(step, (state, ops), jax.random.split(k_run, steps))
+        return {"image": first["image"], "state": first["proprio"], "phase": state.pipeline_state.phase}, recs, \
+            layouts, styles
+
+    return jax.jit(run)
+
+
+def _episode(first: dict, recs: dict, i: int) -> dict:
+    """Rows of demo i: the reset observation and each state after a command, with the command issued at it (the
+    terminal row, after the last window frame, gets a motionless command that keeps the gripper's)."""
+    live = recs["live"][:, i]
+    steps = int(live.sum())
+    if steps == 0 or not live[:steps].all():
+        raise RuntimeError(f"demo {i}: the record is not one contiguous episode")
+    obs = lambda key: np.concatenate([first[key][i][None], recs[key][:steps, i]])
+    act = recs["action"][:steps, i]
+    hold = np.zeros((1, act.shape[1]), act.dtype)
+    hold[0, 6] = act[-1, 6]
+    return {"frames": obs("image"), "state": obs("state"), "phase": obs("phase").astype(np.int64),
+            "window_frame": np.concatenate([[False], recs["window_frame"][:steps, i]]),
+            "action": np.concatenate([act, hold]),
+            "executed_action": np.concatenate([recs["executed_action"][:steps, i], np.zeros_like(hold)]),
+            "clipped": np.concatenate([recs["clipped"][:steps, i], [False]]),
+            "cause": TerminationCause(int(recs["cause"][steps - 1, i]))}
+
+
+@functools.lru_cache(maxsize=2)
+def _compiled(config: CollectConfig):
+    """(env, compiled session function) for the parts of a config that shape the computation (not seed, sessions)."""
+    env = make_env(config)
+    return env, _session_fn(env, config)
+
+
+def collect(config: CollectConfig, out, progress: bool = True, overwrite: bool = False) -> dict:
+    """Collect every session into the dataset at `out` (LeRobot layout); returns a summary."""
+    config = config.validate()
+    env, run = _compiled(dataclasses.replace(config, seed=0, sessions=1))
+    writer = DatasetWriter(out, fps=round(1.0 / env.config.ctrl_dt), image_size=config.image_size,
+                           robot_type="comau_racer3_hande", overwrite=overwrite,
+                           extra_info={"irr_jax": {"collect_config": _jsonable(config), "env_task": config.task,
+                                                   "window_steps": env.config.window_steps}})
+    root = jax.random.PRNGKey(config.seed)
+    causes, lengths, t0 = [], [], time.perf_counter()
+    bar = _progress(config.sessions * config.per_session, progress)
+    for s in range(config.sessions):
+        first, recs, layouts, styles = jax.tree.map(np.asarray, run(jax.random.fold_in(root, s)))
+        for i in range(config.per_session):
+            ep = _episode(first, recs, i)
+            cause = ep.pop("cause")
+            layout = layouts[i].astype(np.float32)
+            target = int(round(float(layout[9])))
+            writer.add_episode(EpisodeRecord(
+                **ep, task=instruction(config.task, target),
+                env_task_id=int(layout_task_id(jnp.asarray(layout), env.config)), session=s, seed=config.seed,
+                layout=layout, cause=cause.name.lower(), success=cause == TerminationCause.SUCCESS,
+                extra={"teleop_speed_m_per_step": float(styles.speed[i]),
+                       "teleop_misgrasp": bool(styles.misgrasp[i])}))
+            causes.append(cause.name.lower())
+            lengths.append(len(ep["frames"]))
+            bar(1)
+    writer.close()
+    bar(None)
+    dt = env.config.ctrl_dt
+    return {"episodes": len(causes), "sessions": config.sessions, "successes": causes.count("success"),
+            "causes": {c: causes.count(c) for c in sorted(set(causes))},
+            "length_s": {"mean": float(np.mean(lengths)) * dt, "min": float(np.min(lengths)) * dt,
+                         "max": float(np.max(lengths)) * dt},
+            "frames": int(np.sum(lengths)), "wall_s": time.perf_counter() - t0,
+            "bytes_on_disk": sum(f.stat().st_size for f in pathlib.Path(out).rglob("*") if f.is_file())}
+
+
+def _jsonable(obj):
+    return json.loads(json.dumps(dataclasses.asdict(obj), default=str))
+
+
+def _progress(total: int, on: bool):
+    if not on:
+        return lambda k: None
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, unit="demo", file=sys.stderr)
+    return lambda k: bar.close() if k is None else bar.update(k)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", required=True, help="dataset directory (LeRobot v3.0 layout)")
+    ap.add_argument("--task", default="cube_to_container", choices=sorted(INSTRUCTIONS))
+    ap.add_argument("--sessions", type=int, default=5)
+    ap.add_argument("--per-session", type=int, default=49)
+    ap.add_argument("--image-size", type=int, default=96, help="px, square")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--overwrite", action="store_true", help="replace an existing dataset at --out")
+    args = ap.parse_args(argv)
+    cfg = CollectConfig(task=args.task, sessions=args.sessions, per_session=args.per_session,
+                        image_size=args.image_size, seed=args.seed)
+    try:
+        summary = collect(cfg, args.out, overwrite=args.overwrite)
+    except (ValueError, FileExistsError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
