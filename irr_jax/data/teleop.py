@@ -39,7 +39,7 @@ class TeleopConfig:
     place_offset_m: float = 0.015  # max |offset| of the release point inside the container (x, y)
     pause_rate: tuple[float, float] = (0.0, 0.06)  # chance per step to start a pause
     pause_steps: tuple[int, int] = (1, 6)  # length of a pause, control steps
-    misgrasp_probability: float = 0.15  # demonstrations whose first grasp closes 40 mm short of the cube (toward the robot)
+    misgrasp_probability: float = 0.15  # demos whose first grasp closes 40 mm short of the cube, toward the robot
     speed_jitter: float = 0.25  # per-step relative jitter of the speed
 
     def validate(self) -> TeleopConfig:
