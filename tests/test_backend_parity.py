@@ -5,6 +5,9 @@ scripted expert, arm joint angles agree to 1e-4 rad and the TCP to 1e-4 m (measu
 rounding; the two differ in float32 vs float64 arithmetic and in the solver's warm start, which the C backend
 restarts each control step). Once the pads grasp the cube, contacts amplify such differences, so over whole
 episodes only the outcome (termination cause) must match.
+
+Both tests share one run per backend: a step compiled once (MJX's compile dominates this file's time), the expert
+queried at every step until the episode is done.
 """
 
 from __future__ import annotations
@@ -14,35 +17,42 @@ import numpy as np
 import pytest
 
 from irr_jax.envs import make
-from irr_jax.envs.rollout import rollout_episodes
 from irr_jax.policies import scripted_expert
 
 
-@pytest.fixture(scope="module")
-def mjx_env():
-    return make("cube_to_container", backend="mjx")
-
-
-def _trajectory(env, layout, steps=5):
-    step = jax.jit(lambda s, a: env.step(s, a))
+def _episodes(env, layouts, max_steps=400):
+    """Per-step observations [T, 24] of each layout's episode and the termination causes [N] of the expert (one
+    unbatched step compiled once: MJX's compile of a batched step costs twice as long on a CPU)."""
+    step = jax.jit(env.step)
     policy = jax.jit(lambda s: scripted_expert(env.policy_obs(s), jax.random.PRNGKey(0))[0])
-    s = jax.jit(env.reset_to_layout)(layout, jax.random.PRNGKey(0))
-    out = []
-    for _ in range(steps):
-        s = step(s, policy(s))
-        out.append(np.asarray(s.obs))
-    return np.stack(out)
+    reset = jax.jit(env.reset_to_layout)
+    trajectories, causes = [], []
+    for layout in layouts:
+        s, obs = reset(layout, jax.random.PRNGKey(0)), []
+        for _ in range(max_steps):
+            s = step(s, policy(s))
+            obs.append(np.asarray(s.obs))
+            if float(s.done) > 0:
+                break
+        trajectories.append(np.stack(obs))
+        causes.append(int(s.pipeline_state.cause))
+    return trajectories, np.asarray(causes)
 
 
-def test_short_horizon_trajectories_agree(env, mjx_env, eval_layouts):
-    a, b = _trajectory(env, eval_layouts[0]), _trajectory(mjx_env, eval_layouts[0])
-    assert np.abs(a[:, :6] - b[:, :6]).max() < 1e-4  # joint angles, rad
-    assert np.abs(a[:, 12:15] - b[:, 12:15]).max() < 1e-4  # TCP, m
-
-
-def test_expert_outcomes_agree(env, mjx_env, eval_layouts):
+@pytest.fixture(scope="module")
+def runs(env, eval_layouts):
     layouts = eval_layouts[:3]
-    a = rollout_episodes(env, scripted_expert, layouts, jax.random.PRNGKey(0))
-    b = rollout_episodes(mjx_env, scripted_expert, layouts, jax.random.PRNGKey(0))
-    np.testing.assert_array_equal(np.asarray(a.cause), np.asarray(b.cause))
-    assert np.all(np.asarray(b.success))
+    return _episodes(env, layouts), _episodes(make("cube_to_container", backend="mjx"), layouts)
+
+
+def test_short_horizon_trajectories_agree(runs):
+    (a, _), (b, _) = runs
+    for ta, tb in zip(a, b, strict=True):
+        assert np.abs(ta[:5, :6] - tb[:5, :6]).max() < 1e-4  # joint angles, rad
+        assert np.abs(ta[:5, 12:15] - tb[:5, 12:15]).max() < 1e-4  # TCP, m
+
+
+def test_expert_outcomes_agree(runs):
+    (_, cause_c), (_, cause_mjx) = runs
+    np.testing.assert_array_equal(cause_c, cause_mjx)
+    assert np.all(cause_mjx == 1)  # SUCCESS
