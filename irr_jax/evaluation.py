@@ -118,7 +118,9 @@ def _print_table(summary: dict) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--policy", default="imperfect", choices=sorted(POLICIES))
+    ap.add_argument("--policy", default="imperfect", choices=sorted(POLICIES) + ["visual"],
+                    help="base policy: scripted (privileged poses) or the imitation-trained visual pi_0")
+    ap.add_argument("--checkpoint", help="visual policy directory (default: the shipped assets/policies/visual_pi0)")
     ap.add_argument("--task", default="cube_to_container")
     ap.add_argument("--backend", default="mujoco", choices=["mujoco", "mjx"])
     ap.add_argument("--seed", type=int, default=0)
@@ -127,8 +129,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--execute", type=int, default=2, help="actions executed per chunk (OFT: 2 of 5)")
     ap.add_argument("--out", help="also write the JSON summary here")
     args = ap.parse_args(argv)
-    summary = evaluate(POLICIES[args.policy], args.task, args.backend, args.seed, execute=args.execute,
-                       split=args.split)
+    if args.policy == "visual":  # the imitation-trained pi_0: the env renders at its encoder's resolution
+        from irr_jax.policies.visual import VisualPolicy, default_checkpoint
+
+        try:
+            policy = VisualPolicy.load(args.checkpoint or default_checkpoint())
+        except (FileNotFoundError, ValueError) as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        env = make(args.task, backend=args.backend, **policy.env_overrides)
+    else:
+        policy, env = POLICIES[args.policy], None
+    summary = evaluate(policy, args.task, args.backend, args.seed, execute=args.execute, split=args.split, env=env)
     summary["policy"] = args.policy
     _print_table(summary)
     text = json.dumps(summary, indent=2)

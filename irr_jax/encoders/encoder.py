@@ -41,9 +41,10 @@ PRESETS: dict[str, tuple[tuple[str, ViTConfig, tuple, tuple], ...]] = {
     "dinosiglip_224": (("dino", _dino(1024, 24, 16, 4096), DINO_MEAN, DINO_STD),
                        ("siglip", _siglip(1152, 27, 16, 4304), SIGLIP_MEAN, SIGLIP_STD)),
     # the visual base policy's own encoder (phi of the simulated cell): a small DINOv2-style ViT (CLS + 4 registers,
-    # LayerScale) at 96 px with 8 px patches (a 12 x 12 grid, so the 2 x 2 and 4 x 4 poolings apply), trained from
-    # scratch on the project's demonstrations by `python -m irr_jax.policies.train`
-    "vit_cell96_p8": (("dino", _dino(128, 6, 4, 256, image=96, patch=8), DINO_MEAN, DINO_STD),),
+    # LayerScale) at 96 px with 12 px patches (an 8 x 8 grid, so the 2 x 2 and 4 x 4 poolings apply), trained from
+    # scratch on the project's demonstrations by `python -m irr_jax.policies.train` (141 samples/s of training on
+    # the 2-core CPU, against 50 with 8 px patches)
+    "vit_cell96_p12": (("dino", _dino(128, 6, 4, 256, image=96, patch=12), DINO_MEAN, DINO_STD),),
     # tiny configs of the same architectures, for tests; the SigLIP branch is deeper than the DINOv2 one, as in
     # the full fused preset (27 vs 24 blocks), so each branch's own tap is exercised
     "tiny_dinov2": (("dino", _dino(32, 4, 2, 64, image=56), DINO_MEAN, DINO_STD),),

@@ -1,0 +1,246 @@
+"""Train the visual base policy pi_0 by imitation (L1 on 5-action chunks) from a demonstration dataset.
+
+    python -m irr_jax.policies.train --data data/demos --out runs/pi0                 # ~25 min on the 2-core CPU
+    python -m irr_jax.policies.train --data data/demos --out runs/pi0_50 --max-episodes 50    # data efficiency
+    python -m irr_jax.policies.train ... --resume                                     # continue a stopped run
+
+Splits by session, as on a robot: the held-out `--val-sessions` give the validation loss that selects the
+checkpoint (`OUT/policy`, the lowest validation loss); the rest train. Successful demonstrations are imitated
+(failures stay in the dataset, labelled). Random-shift augmentation (+-4 px), AdamW with warm-up and cosine decay,
+a progress bar, orbax checkpoints every epoch (`OUT/ckpt`, --resume continues), and at the end the combined
+evaluation: the selected policy on the 50 validation layouts (the number to tune on) and, with --final-eval, once
+on the 50 evaluation layouts. Writes OUT/summary.json and OUT/progress.jsonl.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import pathlib
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from irr_jax.data import DemoDataset
+from irr_jax.policies.visual import Normalization, VisualPolicy, VisualPolicyConfig
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    epochs: int = 40  # upper bound; time_budget_s usually ends the run
+    time_budget_s: float = 1500.0  # stop after the epoch that crosses it (0: no limit)
+    batch_size: int = 64
+    learning_rate: float = 5e-4
+    weight_decay: float = 1e-4
+    warmup_steps: int = 200
+    shift_px: int = 4  # random-shift augmentation
+    val_sessions: tuple[int, ...] = (4,)
+    max_episodes: int | None = None  # use only the first N training episodes (data-efficiency curve)
+    successful_only: bool = True
+    seed: int = 0
+
+    def validate(self) -> TrainConfig:
+        if self.batch_size < 1 or self.epochs < 1:
+            raise ValueError(f"batch_size ({self.batch_size}) and epochs ({self.epochs}) must be >= 1")
+        if self.max_episodes is not None and self.max_episodes < 1:
+            raise ValueError(f"max_episodes must be >= 1, got {self.max_episodes}")
+        return self
+
+
+def chunk_targets(actions: np.ndarray, horizon: int) -> np.ndarray:
+    """[T, A] -> [T, horizon, A]: the actions from each row on, the episode's last action repeated past its end."""
+    t = len(actions)
+    idx = np.minimum(np.arange(t)[:, None] + np.arange(horizon)[None], t - 1)
+    return actions[idx]
+
+
+def load_rows(ds: DemoDataset, episodes: list[int], horizon: int, task_dim: int) -> dict:
+    """Training rows of the given episodes: frames, proprio, task one-hot, chunk targets (acting frames only)."""
+    cols = {"frames": [], "state": [], "task": [], "target": [], "episode": []}
+    for e in episodes:
+        ep = ds.episode(e)
+        keep = np.ones(len(ep["action"]), bool) if "phase" not in ep else ep["phase"] == 0
+        task = np.zeros(task_dim, np.float32)
+        task[int(ep["meta"].get("env_task_id", 0) or 0)] = 1.0
+        cols["frames"].append(ep["frames"][keep])
+        cols["state"].append(ep["observation.state"][keep].astype(np.float32))
+        cols["target"].append(chunk_targets(ep["action"].astype(np.float32), horizon)[keep])
+        cols["task"].append(np.tile(task, (int(keep.sum()), 1)))
+        cols["episode"].append(np.full(int(keep.sum()), e))
+    return {k: np.concatenate(v) for k, v in cols.items()}
+
+
+def split(ds: DemoDataset, cfg: TrainConfig) -> tuple[list[int], list[int]]:
+    ok = [r for r in ds.episodes if r.get("success", True) or not cfg.successful_only]
+    val = [r["episode_index"] for r in ok if r.get("session", 0) in cfg.val_sessions]
+    train = [r["episode_index"] for r in ok if r.get("session", 0) not in cfg.val_sessions]
+    if cfg.max_episodes is not None:
+        train = train[: cfg.max_episodes]
+    if not train or not val:
+        raise ValueError(f"{ds.root}: {len(train)} training and {len(val)} validation episodes (val sessions "
+                         f"{cfg.val_sessions}); both must be non-empty")
+    return train, val
+
+
+def _shift(images: jax.Array, key: jax.Array, pad: int) -> jax.Array:
+    """Random translation by up to `pad` px per image (edge padding, then a crop)."""
+    if pad == 0:
+        return images
+    b, h, w, c = images.shape
+    padded = jnp.pad(images, ((0, 0), (pad, pad), (pad, pad), (0, 0)), mode="edge")
+    off = jax.random.randint(key, (b, 2), 0, 2 * pad + 1)
+    return jax.vmap(lambda im, o: jax.lax.dynamic_slice(im, (o[0], o[1], 0), (h, w, c)))(padded, off)
+
+
+def train(data, out, cfg: TrainConfig | None = None, pcfg: VisualPolicyConfig | None = None,
+          resume: bool = False, progress: bool = True, evaluate_layouts: tuple[str, ...] = ("validation",)) -> dict:
+    """Train, select by validation loss, save OUT/policy, evaluate; returns the summary (also OUT/summary.json)."""
+    import orbax.checkpoint as ocp
+
+    cfg = (cfg or TrainConfig()).validate()
+    pcfg = pcfg or VisualPolicyConfig()
+    out = pathlib.Path(out).absolute()
+    out.mkdir(parents=True, exist_ok=True)
+    ds = DemoDataset(data)
+    t0 = time.perf_counter()
+    train_eps, val_eps = split(ds, cfg)
+    tr = load_rows(ds, train_eps, pcfg.horizon, pcfg.task_dim)
+    va = load_rows(ds, val_eps, pcfg.horizon, pcfg.task_dim)
+    if tr["frames"].shape[1] != pcfg.image_size:
+        raise ValueError(f"{data}: frames are {tr['frames'].shape[1]} px; encoder {pcfg.encoder} takes "
+                         f"{pcfg.image_size} px (collect at that size)")
+    acts = tr["target"][:, 0]
+    norm = Normalization(tr["state"].mean(0), tr["state"].std(0) + 1e-3, acts.mean(0), acts.std(0) + 1e-3)
+    policy = VisualPolicy(pcfg, {}, norm)
+    steps_per_epoch = max(1, len(tr["frames"]) // cfg.batch_size)
+    schedule = optax.warmup_cosine_decay_schedule(0.0, cfg.learning_rate, cfg.warmup_steps,
+                                                  max(cfg.warmup_steps + 1, cfg.epochs * steps_per_epoch))
+    opt = optax.chain(optax.clip_by_global_norm(1.0), optax.adamw(schedule, weight_decay=cfg.weight_decay))
+    target_n = lambda t: (t - norm.action_mean) / norm.action_std
+
+    def loss(params, images, state, task, target):
+        return jnp.abs(policy.apply_normalized(params, images, state, task) - target_n(target)).mean()
+
+    @jax.jit
+    def step(params, opt_state, batch, key):
+        images = _shift(batch["frames"], key, cfg.shift_px)
+        value, grads = jax.value_and_grad(loss)(params, images, batch["state"], batch["task"], batch["target"])
+        updates, opt_state = opt.update(grads, opt_state, params)
+        return optax.apply_updates(params, updates), opt_state, value
+
+    eval_loss = jax.jit(loss)
+    key = jax.random.PRNGKey(cfg.seed)
+    params = VisualPolicy.init_params(pcfg, jax.random.fold_in(key, 1))
+    state = {"params": params, "opt": opt.init(params), "epoch": 0, "best": float("inf")}
+    mgr = ocp.CheckpointManager(out / "ckpt", options=ocp.CheckpointManagerOptions(max_to_keep=2, create=True))
+    rows = []
+    if resume and mgr.latest_step() is not None:
+        state = mgr.restore(mgr.latest_step(), args=ocp.args.StandardRestore(state))
+        rows = [json.loads(line) for line in (out / "progress.jsonl").read_text().splitlines() if line.strip()]
+        t0 -= rows[-1]["wall_s"] if rows else 0.0
+    rng = np.random.default_rng(cfg.seed + int(state["epoch"]))
+    bar = _bar(cfg.epochs * steps_per_epoch, int(state["epoch"]) * steps_per_epoch, progress)
+    with open(out / "progress.jsonl", "a" if resume else "w") as log:
+        for epoch in range(int(state["epoch"]), cfg.epochs):
+            order, losses = rng.permutation(len(tr["frames"])), []
+            for i in range(steps_per_epoch):
+                idx = np.sort(order[i * cfg.batch_size:(i + 1) * cfg.batch_size])
+                batch = {k: jnp.asarray(tr[k][idx]) for k in ("frames", "state", "task", "target")}
+                state["params"], state["opt"], value = step(state["params"], state["opt"], batch,
+                                                            jax.random.fold_in(key, epoch * steps_per_epoch + i))
+                losses.append(float(value))
+                bar(1)
+            val = _mean_loss(eval_loss, state["params"], va, cfg.batch_size)
+            row = {"epoch": epoch + 1, "train_l1": float(np.mean(losses)), "val_l1": val,
+                   "wall_s": time.perf_counter() - t0}
+            if val < state["best"]:
+                state["best"] = val
+                VisualPolicy(pcfg, state["params"], norm).save(out / "policy", _made(data, cfg, epoch + 1, val))
+                row["best"] = True
+            state["epoch"] = epoch + 1
+            mgr.save(epoch + 1, args=ocp.args.StandardSave(state))
+            mgr.wait_until_finished()
+            log.write(json.dumps(row) + "\n")
+            log.flush()
+            rows.append(row)
+            if 0 < cfg.time_budget_s < row["wall_s"]:
+                break
+    bar(None)
+    summary = {"train_episodes": len(train_eps), "val_episodes": len(val_eps), "train_frames": len(tr["frames"]),
+               "epochs": int(state["epoch"]), "best_val_l1": state["best"], "train_wall_s": rows[-1]["wall_s"],
+               "policy": str(out / "policy"), "config": dataclasses.asdict(cfg)}
+    best = VisualPolicy.load(out / "policy")
+    for layouts in evaluate_layouts:
+        summary[f"{layouts}_eval"] = evaluate_policy(best, layouts)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    return summary
+
+
+def evaluate_policy(policy: VisualPolicy, split: str = "validation", seed: int = 0, task: str = "cube_to_container"
+                    ) -> dict:
+    """The 50-layout protocol for the visual policy (the env renders at the policy's resolution)."""
+    from irr_jax.envs import make
+    from irr_jax.evaluation import evaluate
+
+    env = make(task, **policy.env_overrides)
+    return evaluate(policy, env=env, split=split, seed=seed)
+
+
+def _mean_loss(fn, params, rows, batch) -> float:
+    vals, n = [], len(rows["frames"])
+    for i in range(0, n - batch + 1, batch):  # whole batches only: one compiled shape
+        b = {k: jnp.asarray(rows[k][i:i + batch]) for k in ("frames", "state", "task", "target")}
+        vals.append(float(fn(params, b["frames"], b["state"], b["task"], b["target"])))
+    if not vals:
+        raise ValueError(f"validation set of {n} rows is smaller than one batch ({batch})")
+    return float(np.mean(vals))
+
+
+def _made(data, cfg: TrainConfig, epoch: int, val: float) -> dict:
+    return {"trained_on": str(data), "train_config": dataclasses.asdict(cfg), "epoch": epoch, "val_l1": val,
+            "command": "python -m irr_jax.policies.train " + " ".join(sys.argv[1:])}
+
+
+def _bar(total: int, initial: int, on: bool):
+    if not on:
+        return lambda k: None
+    from tqdm import tqdm
+
+    b = tqdm(total=total, initial=initial, unit="step", file=sys.stderr)
+    return lambda k: b.close() if k is None else b.update(k)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", required=True, help="demonstration dataset (LeRobot v3.0 layout)")
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--epochs", type=int, default=TrainConfig.epochs)
+    ap.add_argument("--time-budget", type=float, default=TrainConfig.time_budget_s, help="s (0: no limit)")
+    ap.add_argument("--batch", type=int, default=TrainConfig.batch_size)
+    ap.add_argument("--lr", type=float, default=TrainConfig.learning_rate)
+    ap.add_argument("--val-sessions", default="4", help="comma-separated held-out sessions")
+    ap.add_argument("--max-episodes", type=int, help="train on the first N training episodes only")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--final-eval", action="store_true", help="also evaluate once on the 50 evaluation layouts")
+    ap.add_argument("--resume", action="store_true")
+    args = ap.parse_args(argv)
+    cfg = TrainConfig(epochs=args.epochs, time_budget_s=args.time_budget, batch_size=args.batch,
+                      learning_rate=args.lr, val_sessions=tuple(int(s) for s in args.val_sessions.split(",")),
+                      max_episodes=args.max_episodes, seed=args.seed)
+    layouts = ("validation", "evaluation") if args.final_eval else ("validation",)
+    try:
+        summary = train(args.data, args.out, cfg, resume=args.resume, evaluate_layouts=layouts)
+    except (ValueError, FileNotFoundError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,200 @@
+"""The imitation-trained visual base policy pi_0 of the simulated cell, OFT-style, and its frozen encoder phi.
+
+    policy = VisualPolicy.load("assets/policies/visual_pi0")     # the shipped checkpoint (or your own)
+    chunk = policy(obs, rng)            # obs: image uint8 [H, W, 3], proprio [20], task [4] -> chunk [5, 7]
+    z = policy.embed(images)            # eq. 1 with phi = the policy's own encoder (frozen), pooling "mean"
+    spec = policy.embedding_spec()      # what a reference bank built with phi records
+
+The image goes through an `irr_jax.encoders` ViT (the `vit_cell96_p12` preset: the same `features`, `embed` and
+poolings as OpenVLA's encoder port), whose patch features at block depth - 2 (OpenVLA's feature definition) are
+reduced per token and flattened, fused with the normalized proprioception p_t and the task one-hot, and an MLP head
+predicts a chunk of `horizon` actions in parallel (normalized; trained with L1 regression by
+`irr_jax.policies.train`). The rollout executes 2 of the 5 (`irr_jax.envs.rollout`). The policy is a pure function
+of what a robot has: it reads obs["image"], obs["proprio"] and obs["task"], never obs["privileged"].
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import pathlib
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from irr_jax.encoders import EmbeddingSpec, create, params_hash
+
+FORMAT = "irr_jax.visual_policy/1"
+
+
+def default_checkpoint() -> pathlib.Path:
+    """The shipped checkpoint, `assets/policies/visual_pi0` (made by `python -m irr_jax.policies.train`)."""
+    from irr_jax.envs.assets import ASSET_DIR
+
+    return ASSET_DIR.parent / "policies" / "visual_pi0"
+
+
+@dataclasses.dataclass(frozen=True)
+class VisualPolicyConfig:
+    encoder: str = "vit_cell96_p12"  # an `irr_jax.encoders` preset
+    token_dim: int = 16  # each patch token is reduced to this many channels before flattening
+    proprio_embed: int = 64
+    hidden: tuple[int, ...] = (512, 512)
+    horizon: int = 5  # actions predicted per query (OFT: 5, of which the rollout executes 2)
+    action_dim: int = 7
+    proprio_dim: int = 20
+    task_dim: int = 4
+
+    @property
+    def image_size(self) -> int:
+        return create(self.encoder).image_size
+
+
+class ChunkHead(nn.Module):
+    """(patch features [B, N, D], normalized proprio [B, P], task [B, G]) -> normalized chunk [B, H, A]."""
+
+    config: VisualPolicyConfig
+
+    @nn.compact
+    def __call__(self, feats, proprio, task):
+        c = self.config
+        tokens = nn.Dense(c.token_dim, name="token_reduce")(nn.LayerNorm(name="token_norm")(feats))
+        x = jnp.concatenate([tokens.reshape(tokens.shape[0], -1),
+                             nn.relu(nn.Dense(c.proprio_embed, name="proprio")(proprio)), task], -1)
+        for i, h in enumerate(c.hidden):
+            x = nn.relu(nn.LayerNorm(name=f"norm_{i}")(nn.Dense(h, name=f"dense_{i}")(x)))
+        y = nn.Dense(c.horizon * c.action_dim, name="out")(x)
+        return y.reshape(-1, c.horizon, c.action_dim)
+
+
+@dataclasses.dataclass(frozen=True)
+class Normalization:
+    """Per-dimension statistics of the training demonstrations (float32 arrays)."""
+
+    state_mean: np.ndarray
+    state_std: np.ndarray
+    action_mean: np.ndarray
+    action_std: np.ndarray
+
+    def to_json(self) -> dict:
+        return {k: np.asarray(v, np.float32).tolist() for k, v in dataclasses.asdict(self).items()}
+
+    @staticmethod
+    def from_json(d: dict) -> Normalization:
+        return Normalization(**{k: np.asarray(d[k], np.float32) for k in
+                                ("state_mean", "state_std", "action_mean", "action_std")})
+
+
+class VisualPolicy:
+    """A trained pi_0: config, parameters {"encoder", "head"} and the demonstrations' normalization."""
+
+    def __init__(self, config: VisualPolicyConfig, params: dict, norm: Normalization, meta: dict | None = None):
+        self.config, self.params, self.norm, self.meta = config, params, norm, dict(meta or {})
+        self.encoder = create(config.encoder)
+        self.head = ChunkHead(config)
+
+    # --- the network -----------------------------------------------------------------------------------
+    @staticmethod
+    def init_params(config: VisualPolicyConfig, rng: jax.Array) -> dict:
+        enc = create(config.encoder)
+        k_enc, k_head = jax.random.split(rng)
+        enc_params = enc.init(k_enc)
+        feats = jax.eval_shape(enc.features, enc_params, jnp.zeros((1, enc.image_size, enc.image_size,
+                                                                      enc.channels)))
+        head = ChunkHead(config).init(k_head, jnp.zeros(feats.shape), jnp.zeros((1, config.proprio_dim)),
+                                      jnp.zeros((1, config.task_dim)))
+        return {"encoder": enc_params, "head": head["params"]}
+
+    def features(self, encoder_params: dict, images: jax.Array) -> jax.Array:
+        """Patch features [B, N, D] of uint8 images [B, H, W, 3] (the encoder's preprocessing)."""
+        return self.encoder.features(encoder_params, self.encoder.preprocess(images))
+
+    def apply_normalized(self, params: dict, images, proprio, task) -> jax.Array:
+        """The network: normalized chunk [B, H, A] from uint8 images, raw proprio [B, P] and task [B, G]."""
+        p = (proprio - self.norm.state_mean) / self.norm.state_std
+        return self.head.apply({"params": params["head"]}, self.features(params["encoder"], images), p, task)
+
+    def actions(self, params: dict, images, proprio, task) -> jax.Array:
+        """Chunks [B, H, A] in the env's action units."""
+        y = self.apply_normalized(params, images, proprio, task)
+        return y * self.norm.action_std + self.norm.action_mean
+
+    def __call__(self, obs: dict, rng: jax.Array) -> jax.Array:
+        """The base-policy contract `(obs, rng) -> chunk [H, 7]` for one env (vmapped by the rollout)."""
+        del rng  # deterministic, as OFT's L1 regression head
+        if "image" not in obs:
+            raise ValueError("the visual policy needs obs['image']: build the env with render=True and "
+                             f"render_size={self.config.image_size}")
+        chunk = self.actions(self.params, obs["image"][None], obs["proprio"][None], obs["task"][None])[0]
+        return chunk.at[:, 6].set(jnp.clip(chunk[:, 6], -1.0, 1.0))
+
+    @property
+    def env_overrides(self) -> dict:
+        """What an env needs to serve this policy: the camera image at the encoder's resolution."""
+        return {"render": True, "render_size": self.config.image_size}
+
+    # --- phi: the frozen encoder -------------------------------------------------------------------------
+    def embed(self, images: jax.Array, pooling: str = "mean") -> jax.Array:
+        """Eq. 1 with phi = this policy's encoder: uint8 [B, H, W, 3] -> z [B, d], L2-normalized."""
+        return self.encoder.embed(self.params["encoder"], self.encoder.preprocess(images), pooling)
+
+    def embedding_spec(self, pooling: str = "mean") -> EmbeddingSpec:
+        return self.encoder.spec(self.params["encoder"], pooling)
+
+    # --- files -------------------------------------------------------------------------------------------
+    def save(self, directory, extra_meta: dict | None = None) -> pathlib.Path:
+        """policy.safetensors (encoder + head, "/"-joined paths) and policy.json (config, normalization, phi's
+        spec, file hash, and `extra_meta`: how it was made)."""
+        from safetensors.numpy import save_file
+
+        d = pathlib.Path(directory)
+        d.mkdir(parents=True, exist_ok=True)
+        flat = {"/".join(str(getattr(k, "key", k)) for k in path): np.ascontiguousarray(np.asarray(v, np.float32))
+                for path, v in jax.tree_util.tree_flatten_with_path(self.params)[0]}
+        save_file(flat, str(d / "policy.safetensors"))
+        digest = hashlib.sha256((d / "policy.safetensors").read_bytes()).hexdigest()
+        spec = dataclasses.asdict(self.embedding_spec())
+        meta = {"format": FORMAT, "config": dataclasses.asdict(self.config), "normalization": self.norm.to_json(),
+                "phi": {"spec": spec, "encoder_params_hash": params_hash(self.params["encoder"])},
+                "weights_sha256": digest, **self.meta, **(extra_meta or {})}
+        (d / "policy.json").write_text(json.dumps(meta, indent=2))
+        return d
+
+    @classmethod
+    def load(cls, directory) -> VisualPolicy:
+        from safetensors.numpy import load_file
+
+        d = pathlib.Path(directory)
+        for name in ("policy.json", "policy.safetensors"):
+            if not (d / name).exists():
+                raise FileNotFoundError(f"{d / name} missing (a visual policy directory holds policy.json and "
+                                        "policy.safetensors)")
+        meta = json.loads((d / "policy.json").read_text())
+        if meta.get("format") != FORMAT:
+            raise ValueError(f"{d / 'policy.json'}: format {meta.get('format')!r}, expected {FORMAT!r}")
+        digest = hashlib.sha256((d / "policy.safetensors").read_bytes()).hexdigest()
+        if digest != meta["weights_sha256"]:
+            raise ValueError(f"{d / 'policy.safetensors'}: SHA-256 {digest[:12]}... differs from policy.json's "
+                             f"{meta['weights_sha256'][:12]}... (edited or truncated)")
+        c = dict(meta["config"])
+        c["hidden"] = tuple(c["hidden"])
+        config = VisualPolicyConfig(**c)
+        like = jax.eval_shape(lambda k: cls.init_params(config, k), jax.random.PRNGKey(0))
+        flat = load_file(str(d / "policy.safetensors"))
+        leaves = []
+        for path, shape in jax.tree_util.tree_flatten_with_path(like)[0]:
+            key = "/".join(str(getattr(k, "key", k)) for k in path)
+            if key not in flat or flat[key].shape != shape.shape:
+                raise ValueError(f"{d / 'policy.safetensors'}: tensor {key!r} missing or of another shape "
+                                 f"(want {shape.shape})")
+            leaves.append(jnp.asarray(flat[key]))
+        params = jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(like), leaves)
+        policy = cls(config, params, Normalization.from_json(meta["normalization"]),
+                     {k: v for k, v in meta.items() if k not in ("config", "normalization", "format")})
+        want = meta["phi"]["encoder_params_hash"]
+        if params_hash(params["encoder"]) != want:
+            raise ValueError(f"{d}: encoder weights hash {params_hash(params['encoder'])} != recorded {want}")
+        return policy

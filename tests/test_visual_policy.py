@@ -1,0 +1,99 @@
+"""The visual base policy pi_0: a pure function of image, proprioception and task (never the privileged state),
+files that round-trip and refuse tampering, imitation training on a small dataset, phi's embedding spec."""
+
+from __future__ import annotations
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from irr_jax.data import DatasetWriter, EpisodeRecord
+from irr_jax.policies.train import TrainConfig, chunk_targets, train
+from irr_jax.policies.visual import Normalization, VisualPolicy, VisualPolicyConfig
+
+TINY = VisualPolicyConfig(encoder="tiny_dinov2", token_dim=4, proprio_embed=8, hidden=(32,))
+
+
+def _policy(seed=0):
+    params = VisualPolicy.init_params(TINY, jax.random.PRNGKey(seed))
+    norm = Normalization(np.zeros(20, np.float32), np.ones(20, np.float32), np.zeros(7, np.float32),
+                         np.full(7, 0.01, np.float32))
+    return VisualPolicy(TINY, params, norm)
+
+
+def _obs(rng):
+    return {"image": jnp.asarray(rng.integers(0, 255, (56, 56, 3)), jnp.uint8),
+            "proprio": jnp.asarray(rng.normal(size=20), jnp.float32), "task": jnp.zeros(4).at[0].set(1.0),
+            "privileged": jnp.asarray(rng.normal(size=17), jnp.float32), "time": jnp.zeros(1)}
+
+
+def test_policy_reads_no_privileged_state_and_needs_the_image():
+    policy, rng = _policy(), np.random.default_rng(0)
+    obs = _obs(rng)
+    act = jax.jit(policy.__call__)
+    a = np.asarray(act(obs, jax.random.PRNGKey(0)))
+    assert a.shape == (5, 7) and np.all(np.isfinite(a))
+    poisoned = {**obs, "privileged": jnp.full(17, jnp.nan)}
+    np.testing.assert_array_equal(np.asarray(act(poisoned, jax.random.PRNGKey(1))), a)
+    # the image and proprioception do matter
+    assert not np.array_equal(np.asarray(act({**obs, "image": obs["image"][::-1]}, jax.random.PRNGKey(0))), a)
+    with pytest.raises(ValueError, match="render=True"):
+        policy({k: v for k, v in obs.items() if k != "image"}, jax.random.PRNGKey(0))
+    assert policy.env_overrides == {"render": True, "render_size": 56}
+
+
+def test_save_load_round_trip_spec_and_tampering(tmp_path):
+    policy, rng = _policy(3), np.random.default_rng(1)
+    d = policy.save(tmp_path / "pi0", {"note": "test"})
+    again = VisualPolicy.load(d)
+    obs = _obs(rng)
+    np.testing.assert_allclose(np.asarray(again(obs, None)), np.asarray(policy(obs, None)), atol=1e-6)
+    spec = again.embedding_spec()
+    assert spec == policy.embedding_spec() and spec.encoder == "tiny_dinov2" and spec.dim == 32
+    meta = json.loads((d / "policy.json").read_text())
+    assert meta["phi"]["spec"]["weights_hash"] == spec.weights_hash and meta["note"] == "test"
+    z = np.asarray(again.embed(obs["image"][None]))
+    np.testing.assert_allclose(np.linalg.norm(z, axis=-1), 1.0, atol=1e-5)
+    raw = (d / "policy.safetensors").read_bytes()
+    (d / "policy.safetensors").write_bytes(raw[:-8] + b"\0" * 8)
+    with pytest.raises(ValueError, match="SHA-256"):
+        VisualPolicy.load(d)
+    with pytest.raises(FileNotFoundError):
+        VisualPolicy.load(tmp_path / "nothing")
+
+
+def test_chunk_targets_repeat_the_last_action():
+    a = np.arange(4 * 7, dtype=np.float32).reshape(4, 7)
+    c = chunk_targets(a, 5)
+    assert c.shape == (4, 5, 7)
+    np.testing.assert_array_equal(c[1, :3], a[1:4])
+    np.testing.assert_array_equal(c[2, 2:], np.repeat(a[3:4], 3, 0))
+
+
+def test_imitation_training_fits_and_selects_by_held_out_session(tmp_path):
+    """A tiny dataset whose action is a function of the image: training lowers the held-out L1, saves the best."""
+    rng = np.random.default_rng(2)
+    with DatasetWriter(tmp_path / "ds", fps=5, image_size=56) as w:
+        for e in range(6):
+            t = 12
+            bright = rng.uniform(0.2, 0.8, t)
+            frames = (np.ones((t, 56, 56, 3)) * bright[:, None, None, None] * 255).astype(np.uint8)
+            action = np.zeros((t, 7), np.float32)
+            action[:, 0] = 0.01 * (bright - 0.5)  # move along x in proportion to the image brightness
+            w.add_episode(EpisodeRecord(frames=frames, state=np.zeros((t, 20), np.float32), action=action,
+                                        task="put the green cube into the container", session=e % 3,
+                                        phase=np.zeros(t, np.int64), success=True, cause="success"))
+    cfg = TrainConfig(epochs=6, time_budget_s=0, batch_size=8, learning_rate=3e-3, warmup_steps=5,
+                      val_sessions=(2,), shift_px=0)
+    summary = train(tmp_path / "ds", tmp_path / "run", cfg, TINY, progress=False, evaluate_layouts=())
+    rows = [json.loads(line) for line in (tmp_path / "run/progress.jsonl").read_text().splitlines()]
+    assert len(rows) == 6 and rows[-1]["val_l1"] < 0.7 * rows[0]["val_l1"], rows
+    assert summary["train_episodes"] == 4 and summary["val_episodes"] == 2
+    best = VisualPolicy.load(tmp_path / "run/policy")
+    assert best.meta["val_l1"] == pytest.approx(min(r["val_l1"] for r in rows))
+    with pytest.raises(ValueError, match="validation episodes"):
+        train(tmp_path / "ds", tmp_path / "bad", TrainConfig(val_sessions=(9,)), TINY, progress=False,
+              evaluate_layouts=())
