@@ -9,7 +9,7 @@ import jax
 import numpy as np
 
 
-def median_seconds(f, *args, reps: int = 5) -> float:
+def median_seconds(f, *args, reps: int = 5) -> float:  # reps: timed calls
     """Median wall time of f(*args) after one warm-up call (blocks on the results)."""
     jax.block_until_ready(f(*args))
     times = []

@@ -30,23 +30,13 @@ os.environ.setdefault("MUJOCO_GL", "osmesa")
 import jax
 import jax.numpy as jnp
 import numpy as np
-from _report import emit
+from _report import emit, median_seconds
 
 from irr_jax.envs import make
 from irr_jax.envs import raycast as rc
 from irr_jax.envs.render import make_renderer
 
 TEST_FLOPS = {rc.PLANE: 12, rc.BOX: 30, rc.SPHERE: 20, rc.ELLIPSOID: 26, rc.CAPSULE: 55, rc.CYLINDER: 45}
-
-
-def median_seconds(f, *args, reps: int) -> float:
-    jax.block_until_ready(f(*args))
-    times = []
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        jax.block_until_ready(f(*args))
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
 
 
 def ceilings(reps: int) -> dict:

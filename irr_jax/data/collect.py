@@ -26,12 +26,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from irr_jax.cli_support import run_json
 from irr_jax.data.lerobot_format import DatasetWriter, EpisodeRecord
 from irr_jax.data.teleop import TeleopConfig, TeleopState, sample_style, teleop_step
 from irr_jax.envs import TASK_IDS, TerminationCause, make
 from irr_jax.envs.layouts import layout_task_id, sample_layout
 from irr_jax.envs.randomize import sample_params
 from irr_jax.envs.randomize_config import RandomizationConfig
+from irr_jax.progress import progress_bar
 
 INSTRUCTIONS = {"cube_to_container": "put the green cube into the container",
                 "cube_to_target_container": ("put the green cube into the blue container",
@@ -148,7 +150,7 @@ def collect(config: CollectConfig, out, progress: bool = True, overwrite: bool =
                                                    "window_steps": env.config.window_steps}})
     root = jax.random.PRNGKey(config.seed)
     causes, lengths, t0 = [], [], time.perf_counter()
-    bar = _progress(config.sessions * config.per_session, progress)
+    bar = progress_bar(config.sessions * config.per_session, "demo", progress)
     for s in range(config.sessions):
         first, recs, layouts, styles = jax.tree.map(np.asarray, run(jax.random.fold_in(root, s)))
         for i in range(config.per_session):
@@ -180,15 +182,6 @@ def _jsonable(obj):
     return json.loads(json.dumps(dataclasses.asdict(obj), default=str))
 
 
-def _progress(total: int, on: bool):
-    if not on:
-        return lambda k: None
-    from tqdm import tqdm
-
-    bar = tqdm(total=total, unit="demo", file=sys.stderr)
-    return lambda k: bar.close() if k is None else bar.update(k)
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", required=True, help="dataset directory (LeRobot v3.0 layout)")
@@ -201,13 +194,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     cfg = CollectConfig(task=args.task, sessions=args.sessions, per_session=args.per_session,
                         image_size=args.image_size, seed=args.seed)
-    try:
-        summary = collect(cfg, args.out, overwrite=args.overwrite)
-    except (ValueError, FileExistsError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    print(json.dumps(summary, indent=2))
-    return 0
+    return run_json(lambda: collect(cfg, args.out, overwrite=args.overwrite))
 
 
 if __name__ == "__main__":

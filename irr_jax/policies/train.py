@@ -26,8 +26,10 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from irr_jax.cli_support import run_json
 from irr_jax.data import DemoDataset
 from irr_jax.policies.visual import Normalization, VisualPolicy, VisualPolicyConfig
+from irr_jax.progress import progress_bar
 
 
 @dataclasses.dataclass(frozen=True)
@@ -144,7 +146,7 @@ def train(data, out, cfg: TrainConfig | None = None, pcfg: VisualPolicyConfig | 
         rows = [json.loads(line) for line in (out / "progress.jsonl").read_text().splitlines() if line.strip()]
         t0 -= rows[-1]["wall_s"] if rows else 0.0
     rng = np.random.default_rng(cfg.seed + int(state["epoch"]))
-    bar = _bar(cfg.epochs * steps_per_epoch, int(state["epoch"]) * steps_per_epoch, progress)
+    bar = progress_bar(cfg.epochs * steps_per_epoch, "step", progress, int(state["epoch"]) * steps_per_epoch)
     with open(out / "progress.jsonl", "a" if resume else "w") as log:
         for epoch in range(int(state["epoch"]), cfg.epochs):
             order, losses = rng.permutation(len(tr["frames"])), []
@@ -206,15 +208,6 @@ def _made(data, cfg: TrainConfig, epoch: int, val: float) -> dict:
             "command": "python -m irr_jax.policies.train " + " ".join(sys.argv[1:])}
 
 
-def _bar(total: int, initial: int, on: bool):
-    if not on:
-        return lambda k: None
-    from tqdm import tqdm
-
-    b = tqdm(total=total, initial=initial, unit="step", file=sys.stderr)
-    return lambda k: b.close() if k is None else b.update(k)
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", required=True, help="demonstration dataset (LeRobot v3.0 layout)")
@@ -233,13 +226,7 @@ def main(argv: list[str] | None = None) -> int:
                       learning_rate=args.lr, val_sessions=tuple(int(s) for s in args.val_sessions.split(",")),
                       max_episodes=args.max_episodes, seed=args.seed)
     layouts = ("validation", "evaluation") if args.final_eval else ("validation",)
-    try:
-        summary = train(args.data, args.out, cfg, resume=args.resume, evaluate_layouts=layouts)
-    except (ValueError, FileNotFoundError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    print(json.dumps(summary, indent=2))
-    return 0
+    return run_json(lambda: train(args.data, args.out, cfg, resume=args.resume, evaluate_layouts=layouts))
 
 
 if __name__ == "__main__":
