@@ -34,8 +34,8 @@ def main() -> None:
                                                               seed=args.seed))
         ev = summary["validation_eval"]
         rows.append({"train_episodes": summary["train_episodes"], "epochs": epochs,
-                     "best_val_l1": summary["best_val_l1"], "success_rate": ev["success_rate"], "wilson95": ev["wilson95"], "causes": ev["causes"],
-                     "train_wall_s": summary["train_wall_s"]})
+                     "best_val_l1": summary["best_val_l1"], "success_rate": ev["success_rate"],
+                     "wilson95": ev["wilson95"], "causes": ev["causes"], "train_wall_s": summary["train_wall_s"]})
         print(json.dumps(rows[-1]), flush=True)
     report = {"layouts": "validation", "points": rows}
     (out / "data_efficiency.json").write_text(json.dumps(report, indent=2))
