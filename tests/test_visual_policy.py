@@ -24,38 +24,47 @@ def _policy(seed=0):
     return VisualPolicy(TINY, params, norm)
 
 
+@pytest.fixture(scope="module")
+def tiny():
+    """A random tiny policy and one compiled forward pass with its parameters as an argument (shared)."""
+    policy = _policy(3)
+    return policy, jax.jit(policy.actions)
+
+
 def _obs(rng):
     return {"image": jnp.asarray(rng.integers(0, 255, (56, 56, 3)), jnp.uint8),
             "proprio": jnp.asarray(rng.normal(size=20), jnp.float32), "task": jnp.zeros(4).at[0].set(1.0),
             "privileged": jnp.asarray(rng.normal(size=17), jnp.float32), "time": jnp.zeros(1)}
 
 
-def test_policy_reads_no_privileged_state_and_needs_the_image():
-    policy, rng = _policy(), np.random.default_rng(0)
-    obs = _obs(rng)
+def test_policy_reads_no_privileged_state_and_needs_the_image(tiny):
+    policy, _ = tiny
+    obs = _obs(np.random.default_rng(0))
     act = jax.jit(policy.__call__)
     a = np.asarray(act(obs, jax.random.PRNGKey(0)))
     assert a.shape == (5, 7) and np.all(np.isfinite(a))
     poisoned = {**obs, "privileged": jnp.full(17, jnp.nan)}
     np.testing.assert_array_equal(np.asarray(act(poisoned, jax.random.PRNGKey(1))), a)
-    # the image and proprioception do matter
+    # the image does matter
     assert not np.array_equal(np.asarray(act({**obs, "image": obs["image"][::-1]}, jax.random.PRNGKey(0))), a)
     with pytest.raises(ValueError, match="render=True"):
         policy({k: v for k, v in obs.items() if k != "image"}, jax.random.PRNGKey(0))
     assert policy.env_overrides == {"render": True, "render_size": 56}
 
 
-def test_save_load_round_trip_spec_and_tampering(tmp_path):
-    policy, rng = _policy(3), np.random.default_rng(1)
+def test_save_load_round_trip_spec_and_tampering(tiny, tmp_path):
+    policy, actions = tiny
+    obs = _obs(np.random.default_rng(1))
     d = policy.save(tmp_path / "pi0", {"note": "test"})
     again = VisualPolicy.load(d)
-    obs = _obs(rng)
-    np.testing.assert_allclose(np.asarray(again(obs, None)), np.asarray(policy(obs, None)), atol=1e-6)
+    batch = (obs["image"][None], obs["proprio"][None], obs["task"][None])
+    np.testing.assert_allclose(np.asarray(actions(again.params, *batch)), np.asarray(actions(policy.params, *batch)),
+                               atol=1e-6)
     spec = again.embedding_spec()
     assert spec == policy.embedding_spec() and spec.encoder == "tiny_dinov2" and spec.dim == 32
     meta = json.loads((d / "policy.json").read_text())
     assert meta["phi"]["spec"]["weights_hash"] == spec.weights_hash and meta["note"] == "test"
-    z = np.asarray(again.embed(obs["image"][None]))
+    z = np.asarray(jax.jit(again.embed)(obs["image"][None]))
     np.testing.assert_allclose(np.linalg.norm(z, axis=-1), 1.0, atol=1e-5)
     raw = (d / "policy.safetensors").read_bytes()
     (d / "policy.safetensors").write_bytes(raw[:-8] + b"\0" * 8)

@@ -28,6 +28,13 @@ def _dino(width, depth, heads, mlp, image=224, patch=14):
                      layerscale=True)
 
 
+def _cell(width, depth, heads, mlp, image=96, patch=12):
+    """The cell's own encoders: DINOv2's tokens (CLS + 4 registers) without LayerScale, whose 1e-5 initial scale
+    suits long schedules of large models, not a small ViT trained from scratch in minutes."""
+    return ViTConfig(width, depth, heads, mlp, patch=patch, image=image, num_cls=1, num_registers=4,
+                     layerscale=False)
+
+
 def _siglip(width, depth, heads, mlp, image=224, patch=14):
     return ViTConfig(width, depth, heads, mlp, patch=patch, image=image, num_cls=0, map_head=True)
 
@@ -40,11 +47,12 @@ PRESETS: dict[str, tuple[tuple[str, ViTConfig, tuple, tuple], ...]] = {
     "siglip_so400m14_224": (("siglip", _siglip(1152, 27, 16, 4304), SIGLIP_MEAN, SIGLIP_STD),),
     "dinosiglip_224": (("dino", _dino(1024, 24, 16, 4096), DINO_MEAN, DINO_STD),
                        ("siglip", _siglip(1152, 27, 16, 4304), SIGLIP_MEAN, SIGLIP_STD)),
-    # the visual base policy's own encoder (phi of the simulated cell): a small DINOv2-style ViT (CLS + 4 registers,
-    # LayerScale) at 96 px with 12 px patches (an 8 x 8 grid, so the 2 x 2 and 4 x 4 poolings apply), trained from
+    # the visual base policy's own encoder (phi of the simulated cell): a small DINOv2-style ViT (CLS + 4 registers)
+    # at 96 px with 12 px patches (an 8 x 8 grid, so the 2 x 2 and 4 x 4 poolings apply), trained from
     # scratch on the project's demonstrations by `python -m irr_jax.policies.train` (141 samples/s of training on
     # the 2-core CPU, against 50 with 8 px patches)
-    "vit_cell96_p12": (("dino", _dino(128, 6, 4, 256, image=96, patch=12), DINO_MEAN, DINO_STD),),
+    "vit_cell96_p12": (("dino", _cell(128, 6, 4, 256), DINO_MEAN, DINO_STD),),
+    "vit_cell96_p12_small": (("dino", _cell(64, 4, 2, 128), DINO_MEAN, DINO_STD),),
     # tiny configs of the same architectures, for tests; the SigLIP branch is deeper than the DINOv2 one, as in
     # the full fused preset (27 vs 24 blocks), so each branch's own tap is exercised
     "tiny_dinov2": (("dino", _dino(32, 4, 2, 64, image=56), DINO_MEAN, DINO_STD),),
