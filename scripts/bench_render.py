@@ -40,8 +40,10 @@ TEST_FLOPS = {rc.PLANE: 12, rc.BOX: 30, rc.SPHERE: 20, rc.ELLIPSOID: 26, rc.CAPS
 
 
 def ceilings(reps: int) -> dict:
-    """Compute-bound elementwise rate (64 dependent FMAs per element, fused, over 1 M elements) and copy bandwidth."""
-    x = jax.random.normal(jax.random.PRNGKey(0), (1 << 20,), jnp.float32)
+    """Compute-bound elementwise rate (64 dependent FMAs per element, fused, over 1 M elements; 64 M on a GPU) and
+    copy bandwidth (128 MB; 1 GB on a GPU)."""
+    gpu = jax.default_backend() != "cpu"  # a GPU needs large arrays, or both kernels measure launch latency
+    x = jax.random.normal(jax.random.PRNGKey(0), (1 << (26 if gpu else 20),), jnp.float32)
 
     def chain(v):
         for _ in range(64):
@@ -49,7 +51,7 @@ def ceilings(reps: int) -> dict:
         return v
 
     t = median_seconds(jax.jit(chain), x, reps=reps)
-    big = jax.random.normal(jax.random.PRNGKey(1), (1 << 25,), jnp.float32)
+    big = jax.random.normal(jax.random.PRNGKey(1), (1 << (28 if gpu else 25),), jnp.float32)
     tc = median_seconds(jax.jit(lambda a: a + 1.0), big, reps=reps)
     return {"fp32_elementwise_flops_per_s": 2 * 64 * x.size / t, "copy_bytes_per_s": 2 * big.nbytes / tc}
 

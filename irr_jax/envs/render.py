@@ -66,7 +66,7 @@ class Renderer:
     """Compiled description of what to draw; call it on an `mjx.Data` (or vmap it over a batch)."""
 
     def __init__(self, m: mujoco.MjModel, camera: str | int, height: int, width: int, shadows: bool = True,
-                 texture: bool = True, groups: tuple[int, ...] = (0, 1, 2)):
+                 texture: bool = True, groups: tuple[int, ...] = (0, 1, 2), unroll: bool = False):
         cam = camera if isinstance(camera, int) else mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, camera)
         if not 0 <= cam < m.ncam:
             raise ValueError(f"camera {camera!r} not in the model (cameras: "
@@ -87,6 +87,7 @@ class Renderer:
         self.checker = [_checker(m, g) if texture else None for g in self.geoms]
         # slots grouped by geom type (each group is one loop over geoms with one intersection routine)
         self.groups = [(int(t), np.flatnonzero(self.types == t).astype(np.int32)) for t in np.unique(self.types)]
+        self.unroll = bool(unroll)  # geoms unrolled in Python (one fused kernel on a GPU) instead of fori_loops
         self.frames = FrameModel(m)
         self.cam_body, self.cam_pos = int(m.cam_bodyid[cam]), m.cam_pos[cam].astype(np.float32)
         self.cam_rot = quat_to_mat_np(m.cam_quat[cam]).astype(np.float32)
@@ -154,6 +155,11 @@ class Renderer:
     # cannot fuse a long unrolled chain into every consumer and recompute it there (which it does on a CPU,
     # where an unrolled running minimum over 23 geoms cost 10x the arithmetic it needs).
     def _type_loop(self, body, carry):
+        if self.unroll:
+            for typ, slots in self.groups:
+                for gi in slots:
+                    carry = body(int(typ), int(gi), jnp.asarray(self.sizes[gi]), carry)
+            return carry
         for typ, slots in self.groups:
             sizes, ids = jnp.asarray(self.sizes[slots]), jnp.asarray(slots)
             step = lambda k, c, typ=typ, sizes=sizes, ids=ids: body(int(typ), ids[k], sizes[k], c)
