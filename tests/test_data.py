@@ -110,7 +110,7 @@ def test_corrupted_and_truncated_files_are_clear_errors(tmp_path):
 def test_collect_sessions_on_the_cell(tmp_path):
     """Collection on the real rendering env: per-step records, sessions with their own conditions, failures kept,
     the window frames labelled, the same seed giving the same demonstrations."""
-    from irr_jax.data.collect import CollectConfig, collect
+    from irr_jax.data.collect import CollectConfig, collect, collect_in_memory
 
     cfg = CollectConfig(sessions=2, per_session=2, image_size=32, seed=5)
     summary = collect(cfg, tmp_path / "a", progress=False)
@@ -132,10 +132,20 @@ def test_collect_sessions_on_the_cell(tmp_path):
     first = [ds.episode(i)["frames"][0].astype(float) for i in range(4)]
     table = (slice(20, 32), slice(0, 32))
     assert np.abs(first[0][table] - first[1][table]).mean() < np.abs(first[0][table] - first[2][table]).mean()
-    again = collect(cfg, tmp_path / "b", progress=False)
+    # the same seed again, into memory: the same demonstrations behind the same reader interface
+    demos, again = collect_in_memory(cfg, progress=False)
     assert again["causes"] == summary["causes"] and again["frames"] == summary["frames"]
-    np.testing.assert_array_equal(DemoDataset(tmp_path / "b").episode(3, images=False)["action"],
-                                  ds.episode(3, images=False)["action"])
+    for i in range(4):
+        for key in ("session", "cause", "success", "window_frames", "env_task_id", "teleop_misgrasp"):
+            assert demos.episodes[i][key] == ds.episodes[i][key], key
+        mem, disk = demos.episode(i), ds.episode(i)
+        for key in ("observation.state", "action", "phase", "window_frame"):
+            np.testing.assert_array_equal(mem[key], disk[key])
+        # raw vs H.264 (crf 15, yuv420p chroma) of a textured table at 32 px
+        assert np.abs(mem["frames"].astype(int) - disk["frames"]).mean() < 6.0
+        np.testing.assert_array_equal(demos.window_frames(i), mem["frames"][mem["window_frame"]])
+    with pytest.raises(IndexError):
+        demos.episode(4)
 
 
 def test_teleop_is_slower_and_human_like():

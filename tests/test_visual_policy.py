@@ -3,6 +3,7 @@ files that round-trip and refuse tampering, imitation training on a small datase
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import jax
@@ -11,6 +12,7 @@ import numpy as np
 import pytest
 
 from irr_jax.data import DatasetWriter, EpisodeRecord
+from irr_jax.data.memory import InMemoryDemos
 from irr_jax.policies.train import TrainConfig, chunk_targets, train
 from irr_jax.policies.visual import Normalization, VisualPolicy, VisualPolicyConfig
 
@@ -85,16 +87,19 @@ def test_chunk_targets_repeat_the_last_action():
 def test_imitation_training_fits_and_selects_by_held_out_session(tmp_path):
     """A tiny dataset whose action is a function of the image: training lowers the held-out L1, saves the best."""
     rng = np.random.default_rng(2)
+    records = []
+    for e in range(6):
+        t = 12
+        bright = rng.uniform(0.2, 0.8, t)
+        frames = (np.ones((t, 56, 56, 3)) * bright[:, None, None, None] * 255).astype(np.uint8)
+        action = np.zeros((t, 7), np.float32)
+        action[:, 0] = 0.01 * (bright - 0.5)  # move along x in proportion to the image brightness
+        records.append(EpisodeRecord(frames=frames, state=np.zeros((t, 20), np.float32), action=action,
+                                     task="put the green cube into the container", session=e % 3,
+                                     phase=np.zeros(t, np.int64), success=True, cause="success"))
     with DatasetWriter(tmp_path / "ds", fps=5, image_size=56) as w:
-        for e in range(6):
-            t = 12
-            bright = rng.uniform(0.2, 0.8, t)
-            frames = (np.ones((t, 56, 56, 3)) * bright[:, None, None, None] * 255).astype(np.uint8)
-            action = np.zeros((t, 7), np.float32)
-            action[:, 0] = 0.01 * (bright - 0.5)  # move along x in proportion to the image brightness
-            w.add_episode(EpisodeRecord(frames=frames, state=np.zeros((t, 20), np.float32), action=action,
-                                        task="put the green cube into the container", session=e % 3,
-                                        phase=np.zeros(t, np.int64), success=True, cause="success"))
+        for rec in records:
+            w.add_episode(rec)
     cfg = TrainConfig(epochs=6, time_budget_s=0, batch_size=8, learning_rate=3e-3, warmup_steps=5,
                       val_sessions=(2,), shift_px=0)
     summary = train(tmp_path / "ds", tmp_path / "run", cfg, TINY, progress=False, evaluate_layouts=())
@@ -103,6 +108,15 @@ def test_imitation_training_fits_and_selects_by_held_out_session(tmp_path):
     assert summary["train_episodes"] == 4 and summary["val_episodes"] == 2
     best = VisualPolicy.load(tmp_path / "run/policy")
     assert best.meta["val_l1"] == pytest.approx(min(r["val_l1"] for r in rows))
+    # the same demonstrations held in memory (raw frames; the file's are H.264, a grey level or two off) fit alike
+    train(InMemoryDemos(records, fps=5), tmp_path / "mem", cfg, TINY,
+          progress=False, evaluate_layouts=())
+    mem = [json.loads(line) for line in (tmp_path / "mem/progress.jsonl").read_text().splitlines()]
+    assert mem[-1]["val_l1"] < 0.7 * mem[0]["val_l1"], mem
+    np.testing.assert_allclose([r["val_l1"] for r in mem], [r["val_l1"] for r in rows], rtol=0.1)
+    with pytest.raises(ValueError, match="fewer than one batch"):
+        train(InMemoryDemos(records, fps=5), tmp_path / "big", dataclasses.replace(cfg, batch_size=1000), TINY,
+              progress=False, evaluate_layouts=())
     with pytest.raises(ValueError, match="validation episodes"):
         train(tmp_path / "ds", tmp_path / "bad", TrainConfig(val_sessions=(9,)), TINY, progress=False,
               evaluate_layouts=())

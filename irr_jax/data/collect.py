@@ -140,16 +140,11 @@ def _compiled(config: CollectConfig):
     return env, _session_fn(env, config)
 
 
-def collect(config: CollectConfig, out, progress: bool = True, overwrite: bool = False) -> dict:
-    """Collect every session into the dataset at `out` (LeRobot layout); returns a summary."""
+def episode_records(config: CollectConfig, progress: bool = True):
+    """Yield every demonstration of every session as an `EpisodeRecord`, in order (session by session)."""
     config = config.validate()
     env, run = _compiled(dataclasses.replace(config, seed=0, sessions=1))
-    writer = DatasetWriter(out, fps=round(1.0 / env.config.ctrl_dt), image_size=config.image_size,
-                           robot_type="comau_racer3_hande", overwrite=overwrite,
-                           extra_info={"irr_jax": {"collect_config": _jsonable(config), "env_task": config.task,
-                                                   "window_steps": env.config.window_steps}})
     root = jax.random.PRNGKey(config.seed)
-    causes, lengths, t0 = [], [], time.perf_counter()
     bar = progress_bar(config.sessions * config.per_session, "demo", progress)
     for s in range(config.sessions):
         first, recs, layouts, styles = jax.tree.map(np.asarray, run(jax.random.fold_in(root, s)))
@@ -158,24 +153,62 @@ def collect(config: CollectConfig, out, progress: bool = True, overwrite: bool =
             cause = ep.pop("cause")
             layout = layouts[i].astype(np.float32)
             target = int(round(float(layout[9])))
-            writer.add_episode(EpisodeRecord(
+            yield EpisodeRecord(
                 **ep, task=instruction(config.task, target),
                 env_task_id=int(layout_task_id(jnp.asarray(layout), env.config)), session=s, seed=config.seed,
                 layout=layout, cause=cause.name.lower(), success=cause == TerminationCause.SUCCESS,
                 extra={"teleop_speed_m_per_step": float(styles.speed[i]),
-                       "teleop_misgrasp": bool(styles.misgrasp[i])}))
-            causes.append(cause.name.lower())
-            lengths.append(len(ep["frames"]))
+                       "teleop_misgrasp": bool(styles.misgrasp[i])})
             bar(1)
-    writer.close()
     bar(None)
-    dt = env.config.ctrl_dt
-    return {"episodes": len(causes), "sessions": config.sessions, "successes": causes.count("success"),
+
+
+def collect(config: CollectConfig, out, progress: bool = True, overwrite: bool = False) -> dict:
+    """Collect every session into the dataset at `out` (LeRobot layout); returns a summary."""
+    config = config.validate()
+    env, _ = _compiled(dataclasses.replace(config, seed=0, sessions=1))
+    writer = DatasetWriter(out, fps=round(1.0 / env.config.ctrl_dt), image_size=config.image_size,
+                           robot_type="comau_racer3_hande", overwrite=overwrite,
+                           extra_info={"irr_jax": {"collect_config": _jsonable(config), "env_task": config.task,
+                                                   "window_steps": env.config.window_steps}})
+    t0 = time.perf_counter()
+    records = []
+    for rec in episode_records(config, progress):
+        writer.add_episode(rec)
+        records.append(_summary_row(rec))
+    writer.close()
+    summary = summarize(records, env.config.ctrl_dt, time.perf_counter() - t0, config.sessions)
+    summary["bytes_on_disk"] = sum(f.stat().st_size for f in pathlib.Path(out).rglob("*") if f.is_file())
+    return summary
+
+
+def collect_in_memory(config: CollectConfig, progress: bool = True):
+    """Collect into memory (no files; for machines without pyarrow/PyAV): (`InMemoryDemos`, summary)."""
+    from irr_jax.data.memory import InMemoryDemos
+
+    env, _ = _compiled(dataclasses.replace(config.validate(), seed=0, sessions=1))
+    t0 = time.perf_counter()
+    records = list(episode_records(config, progress))
+    demos = InMemoryDemos(records, fps=round(1.0 / env.config.ctrl_dt),
+                          name=f"<in memory: {config.sessions} x {config.per_session} demos, seed {config.seed}>")
+    summary = summarize([_summary_row(r) for r in records], env.config.ctrl_dt, time.perf_counter() - t0,
+                        config.sessions)
+    summary["bytes_in_memory"] = int(sum(r.frames.nbytes + r.state.nbytes + r.action.nbytes for r in records))
+    return demos, summary
+
+
+def _summary_row(rec: EpisodeRecord) -> tuple[str, int]:
+    return rec.cause, len(rec.frames)
+
+
+def summarize(rows: list[tuple[str, int]], dt: float, wall_s: float, sessions: int) -> dict:
+    """Counts, causes and lengths (s) of collected demos [(cause, frames)]."""
+    causes, lengths = [c for c, _ in rows], [n for _, n in rows]
+    return {"episodes": len(causes), "sessions": sessions, "successes": causes.count("success"),
             "causes": {c: causes.count(c) for c in sorted(set(causes))},
             "length_s": {"mean": float(np.mean(lengths)) * dt, "min": float(np.min(lengths)) * dt,
                          "max": float(np.max(lengths)) * dt},
-            "frames": int(np.sum(lengths)), "wall_s": time.perf_counter() - t0,
-            "bytes_on_disk": sum(f.stat().st_size for f in pathlib.Path(out).rglob("*") if f.is_file())}
+            "frames": int(np.sum(lengths)), "wall_s": wall_s}
 
 
 def _jsonable(obj):

@@ -53,6 +53,8 @@ PRESETS: dict[str, tuple[tuple[str, ViTConfig, tuple, tuple], ...]] = {
     # the 2-core CPU, against 50 with 8 px patches)
     "vit_cell96_p12": (("dino", _cell(128, 6, 4, 256), DINO_MEAN, DINO_STD),),
     "vit_cell96_p12_small": (("dino", _cell(64, 4, 2, 128), DINO_MEAN, DINO_STD),),
+    # 128 px with 8 px patches (a 16 x 16 grid): the cube spans about a patch; a GPU-sized schedule
+    "vit_cell128_p8": (("dino", _cell(192, 6, 3, 768, image=128, patch=8), DINO_MEAN, DINO_STD),),
     # tiny configs of the same architectures, for tests; the SigLIP branch is deeper than the DINOv2 one, as in
     # the full fused preset (27 vs 24 blocks), so each branch's own tap is exercised
     "tiny_dinov2": (("dino", _dino(32, 4, 2, 64, image=56), DINO_MEAN, DINO_STD),),

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import json
 import pathlib
 import sys
@@ -45,6 +46,7 @@ class TrainConfig:
     max_episodes: int | None = None  # use only the first N training episodes (data-efficiency curve)
     successful_only: bool = True
     seed: int = 0
+    steps_per_call: int = 50  # optimizer steps per compiled scan (the progress bar moves between calls)
 
     def validate(self) -> TrainConfig:
         if self.batch_size < 1 or self.epochs < 1:
@@ -108,18 +110,20 @@ def train(data, out, cfg: TrainConfig | None = None, pcfg: VisualPolicyConfig | 
     pcfg = pcfg or VisualPolicyConfig()
     out = pathlib.Path(out).absolute()
     out.mkdir(parents=True, exist_ok=True)
-    ds = DemoDataset(data)
+    ds = data if hasattr(data, "episode") else DemoDataset(data)  # a dataset directory or InMemoryDemos
     t0 = time.perf_counter()
     train_eps, val_eps = split(ds, cfg)
     tr = load_rows(ds, train_eps, pcfg.horizon, pcfg.task_dim)
     va = load_rows(ds, val_eps, pcfg.horizon, pcfg.task_dim)
     if tr["frames"].shape[1] != pcfg.image_size:
-        raise ValueError(f"{data}: frames are {tr['frames'].shape[1]} px; encoder {pcfg.encoder} takes "
+        raise ValueError(f"{ds.root}: frames are {tr['frames'].shape[1]} px; encoder {pcfg.encoder} takes "
                          f"{pcfg.image_size} px (collect at that size)")
     acts = tr["target"][:, 0]
     norm = Normalization(tr["state"].mean(0), tr["state"].std(0) + 1e-3, acts.mean(0), acts.std(0) + 1e-3)
     policy = VisualPolicy(pcfg, {}, norm)
-    steps_per_epoch = max(1, len(tr["frames"]) // cfg.batch_size)
+    if len(tr["frames"]) < cfg.batch_size:
+        raise ValueError(f"{len(tr['frames'])} training rows is fewer than one batch ({cfg.batch_size})")
+    steps_per_epoch = len(tr["frames"]) // cfg.batch_size
     schedule = optax.warmup_cosine_decay_schedule(0.0, cfg.learning_rate, cfg.warmup_steps,
                                                   max(cfg.warmup_steps + 1, cfg.epochs * steps_per_epoch))
     opt = optax.chain(optax.clip_by_global_norm(1.0), optax.adamw(schedule, weight_decay=cfg.weight_decay))
@@ -128,12 +132,24 @@ def train(data, out, cfg: TrainConfig | None = None, pcfg: VisualPolicyConfig | 
     def loss(params, images, state, task, target):
         return jnp.abs(policy.apply_normalized(params, images, state, task) - target_n(target)).mean()
 
-    @jax.jit
-    def step(params, opt_state, batch, key):
-        images = _shift(batch["frames"], key, cfg.shift_px)
-        value, grads = jax.value_and_grad(loss)(params, images, batch["state"], batch["task"], batch["target"])
-        updates, opt_state = opt.update(grads, opt_state, params)
-        return optax.apply_updates(params, updates), opt_state, value
+    fields = ("frames", "state", "task", "target")
+    train_dev = {k: jnp.asarray(tr[k]) for k in fields}  # on the accelerator once; batches are gathered there
+
+    @functools.partial(jax.jit, donate_argnums=(0, 1))
+    def run_steps(params, opt_state, data, idx, steps):
+        """len(steps) optimizer steps; idx [S, B] rows of `data`, steps [S] global step numbers (augmentation keys)."""
+        def body(carry, x):
+            params, opt_state = carry
+            rows, n = x
+            batch = {k: v[rows] for k, v in data.items()}
+            images = _shift(batch["frames"], jax.random.fold_in(key, n), cfg.shift_px)
+            value, grads = jax.value_and_grad(loss)(params, images, batch["state"], batch["task"],
+                                                    batch["target"])
+            updates, opt_state = opt.update(grads, opt_state, params)
+            return (optax.apply_updates(params, updates), opt_state), value
+
+        (params, opt_state), values = jax.lax.scan(body, (params, opt_state), (idx, steps))
+        return params, opt_state, values
 
     eval_loss = jax.jit(loss)
     key = jax.random.PRNGKey(cfg.seed)
@@ -147,22 +163,25 @@ def train(data, out, cfg: TrainConfig | None = None, pcfg: VisualPolicyConfig | 
         t0 -= rows[-1]["wall_s"] if rows else 0.0
     rng = np.random.default_rng(cfg.seed + int(state["epoch"]))
     bar = progress_bar(cfg.epochs * steps_per_epoch, "step", progress, int(state["epoch"]) * steps_per_epoch)
+    chunk = min(cfg.steps_per_call, steps_per_epoch)
     with open(out / "progress.jsonl", "a" if resume else "w") as log:
         for epoch in range(int(state["epoch"]), cfg.epochs):
-            order, losses = rng.permutation(len(tr["frames"])), []
-            for i in range(steps_per_epoch):
-                idx = np.sort(order[i * cfg.batch_size:(i + 1) * cfg.batch_size])
-                batch = {k: jnp.asarray(tr[k][idx]) for k in ("frames", "state", "task", "target")}
-                state["params"], state["opt"], value = step(state["params"], state["opt"], batch,
-                                                            jax.random.fold_in(key, epoch * steps_per_epoch + i))
-                losses.append(float(value))
-                bar(1)
+            order = rng.permutation(len(tr["frames"]))[: steps_per_epoch * cfg.batch_size]
+            order = np.sort(order.reshape(steps_per_epoch, cfg.batch_size), axis=1)
+            losses = []
+            for i in range(0, steps_per_epoch, chunk):  # one compiled scan per chunk (and one for the remainder)
+                idx = order[i:i + chunk]
+                steps = epoch * steps_per_epoch + i + np.arange(len(idx))
+                state["params"], state["opt"], values = run_steps(state["params"], state["opt"], train_dev,
+                                                                  jnp.asarray(idx), jnp.asarray(steps))
+                losses.append(values)
+                bar(len(idx))
             val = _mean_loss(eval_loss, state["params"], va, cfg.batch_size)
-            row = {"epoch": epoch + 1, "train_l1": float(np.mean(losses)), "val_l1": val,
+            row = {"epoch": epoch + 1, "train_l1": float(jnp.concatenate(losses).mean()), "val_l1": val,
                    "wall_s": time.perf_counter() - t0}
             if val < state["best"]:
                 state["best"] = val
-                VisualPolicy(pcfg, state["params"], norm).save(out / "policy", _made(data, cfg, epoch + 1, val))
+                VisualPolicy(pcfg, state["params"], norm).save(out / "policy", _made(ds.root, cfg, epoch + 1, val))
                 row["best"] = True
             state["epoch"] = epoch + 1
             mgr.save(epoch + 1, args=ocp.args.StandardSave(state))
@@ -197,10 +216,10 @@ def _mean_loss(fn, params, rows, batch) -> float:
     vals, n = [], len(rows["frames"])
     for i in range(0, n - batch + 1, batch):  # whole batches only: one compiled shape
         b = {k: jnp.asarray(rows[k][i:i + batch]) for k in ("frames", "state", "task", "target")}
-        vals.append(float(fn(params, b["frames"], b["state"], b["task"], b["target"])))
+        vals.append(fn(params, b["frames"], b["state"], b["task"], b["target"]))
     if not vals:
         raise ValueError(f"validation set of {n} rows is smaller than one batch ({batch})")
-    return float(np.mean(vals))
+    return float(jnp.stack(vals).mean())
 
 
 def _made(data, cfg: TrainConfig, epoch: int, val: float) -> dict:

@@ -1,0 +1,106 @@
+"""The visual base policy end to end in one process: collect the demos, train pi_0 on them, evaluate, as JSON.
+
+    python scripts/pi0_pipeline.py --out runs/pi0                                         # the CPU defaults
+    python scripts/pi0_pipeline.py --out $OUT/pi0 --image-size 128 --encoder vit_cell128_p8 --batch 256 \\
+        --lr 1e-3 --epochs 80 --time-budget 240 --final-eval                              # one GPU
+    python scripts/pi0_pipeline.py ... --counts 25,50,100 --time-budget 60                # data efficiency
+
+The demonstrations are collected into memory (`irr_jax.data.collect.collect_in_memory`: the same seeded sessions as
+`python -m irr_jax.data.collect`, without the dataset files, so it runs where pyarrow and PyAV are not installed;
+`--write-dataset DIR` also writes them in the LeRobot layout), then `irr_jax.policies.train` trains on the
+training sessions and selects by the held-out session's validation loss. Each count in `--counts` trains on the
+first N training episodes (the full set when absent) and is evaluated on the 50 validation layouts; the full set
+also once on the 50 evaluation layouts with `--final-eval`. Prints the timings the visual policy's targets name
+(collect, train, 50-layout evaluation) and the results as one JSON object (also OUT/pipeline.json).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import pathlib
+import sys
+import time
+
+import jax
+
+from irr_jax.cli_support import run_json
+from irr_jax.data.collect import CollectConfig, collect_in_memory
+from irr_jax.policies.train import TrainConfig, evaluate_policy, split, train
+from irr_jax.policies.visual import VisualPolicy, VisualPolicyConfig
+
+
+def pipeline(args) -> dict:
+    out = pathlib.Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    pcfg = VisualPolicyConfig(encoder=args.encoder, token_dim=args.token_dim)
+    if pcfg.image_size != args.image_size:
+        raise ValueError(f"--image-size {args.image_size} but encoder {args.encoder} takes {pcfg.image_size} px")
+    ccfg = CollectConfig(sessions=args.sessions, per_session=args.per_session, image_size=args.image_size,
+                         seed=args.data_seed)
+    report = {"device": str(jax.devices()[0].device_kind), "backend": jax.default_backend(),
+              "collect_config": {"sessions": ccfg.sessions, "per_session": ccfg.per_session,
+                                 "image_size": ccfg.image_size, "seed": ccfg.seed},
+              "policy_config": dataclasses.asdict(pcfg)}
+    demos, report["collect"] = collect_in_memory(ccfg, progress=args.progress)
+    if args.write_dataset:
+        from irr_jax.data import DatasetWriter
+
+        t0 = time.perf_counter()
+        with DatasetWriter(args.write_dataset, fps=demos.fps, image_size=args.image_size,
+                           robot_type="comau_racer3_hande") as writer:
+            for rec in demos.records:
+                writer.add_episode(rec)
+        report["collect"]["write_dataset_s"] = time.perf_counter() - t0
+    tcfg = TrainConfig(epochs=args.epochs, time_budget_s=args.time_budget, batch_size=args.batch,
+                       learning_rate=args.lr, seed=args.seed,
+                       val_sessions=tuple(int(v) for v in args.val_sessions.split(",")))
+    n_train = len(split(demos, tcfg)[0])
+    counts = sorted({min(int(c), n_train) for c in args.counts.split(",")}) if args.counts else [n_train]
+    report["points"] = []
+    for n in counts:
+        cfg = dataclasses.replace(tcfg, max_episodes=None if n == n_train else n)
+        t0 = time.perf_counter()
+        summary = train(demos, out / f"n{n}", cfg, pcfg, progress=args.progress, evaluate_layouts=())
+        train_s = time.perf_counter() - t0
+        policy = VisualPolicy.load(out / f"n{n}" / "policy")
+        point = {"train_episodes": summary["train_episodes"], "train_frames": summary["train_frames"],
+                 "epochs": summary["epochs"], "best_val_l1": summary["best_val_l1"], "train_s": train_s}
+        layouts = ("validation", "evaluation") if (args.final_eval and n == n_train) else ("validation",)
+        for split_name in layouts:
+            t0 = time.perf_counter()
+            ev = evaluate_policy(policy, split_name)
+            point[f"{split_name}_eval"] = {k: ev[k] for k in ("success_rate", "successes", "episodes", "wilson95",
+                                                              "causes") if k in ev}
+            point[f"{split_name}_eval_s"] = time.perf_counter() - t0
+        report["points"].append(point)
+        print(json.dumps(point), file=sys.stderr, flush=True)
+        (out / "pipeline.json").write_text(json.dumps(report, indent=2))
+    return report
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--sessions", type=int, default=CollectConfig.sessions)
+    ap.add_argument("--per-session", type=int, default=CollectConfig.per_session)
+    ap.add_argument("--image-size", type=int, default=CollectConfig.image_size, help="px, square")
+    ap.add_argument("--data-seed", type=int, default=CollectConfig.seed, help="the demonstrations' seed")
+    ap.add_argument("--encoder", default=VisualPolicyConfig.encoder, help="an irr_jax.encoders preset")
+    ap.add_argument("--token-dim", type=int, default=VisualPolicyConfig.token_dim)
+    ap.add_argument("--epochs", type=int, default=TrainConfig.epochs)
+    ap.add_argument("--time-budget", type=float, default=TrainConfig.time_budget_s, help="s per point (0: none)")
+    ap.add_argument("--batch", type=int, default=TrainConfig.batch_size)
+    ap.add_argument("--lr", type=float, default=TrainConfig.learning_rate)
+    ap.add_argument("--seed", type=int, default=TrainConfig.seed, help="the training seed")
+    ap.add_argument("--val-sessions", default="4", help="comma-separated held-out sessions")
+    ap.add_argument("--counts", default="", help="comma-separated training-episode counts (default: all)")
+    ap.add_argument("--final-eval", action="store_true", help="the full set also on the 50 evaluation layouts")
+    ap.add_argument("--write-dataset", help="also write the demos as a LeRobot dataset here")
+    ap.add_argument("--no-progress", dest="progress", action="store_false")
+    return run_json(lambda: pipeline(ap.parse_args(argv)))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
