@@ -34,7 +34,7 @@ from irr_jax.policies.visual import VisualPolicy, VisualPolicyConfig
 def pipeline(args) -> dict:
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    pcfg = VisualPolicyConfig(encoder=args.encoder, token_dim=args.token_dim)
+    pcfg = VisualPolicyConfig(encoder=args.encoder, token_dim=args.token_dim, keypoints=args.keypoints)
     if pcfg.image_size != args.image_size:
         raise ValueError(f"--image-size {args.image_size} but encoder {args.encoder} takes {pcfg.image_size} px")
     ccfg = CollectConfig(sessions=args.sessions, per_session=args.per_session, image_size=args.image_size,
@@ -89,6 +89,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--data-seed", type=int, default=CollectConfig.seed, help="the demonstrations' seed")
     ap.add_argument("--encoder", default=VisualPolicyConfig.encoder, help="an irr_jax.encoders preset")
     ap.add_argument("--token-dim", type=int, default=VisualPolicyConfig.token_dim)
+    ap.add_argument("--keypoints", type=int, default=VisualPolicyConfig.keypoints, help="spatial-softmax keypoints")
     ap.add_argument("--epochs", type=int, default=TrainConfig.epochs)
     ap.add_argument("--time-budget", type=float, default=TrainConfig.time_budget_s, help="s per point (0: none)")
     ap.add_argument("--batch", type=int, default=TrainConfig.batch_size)

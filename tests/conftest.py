@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import os
+import shutil
+import tempfile
 
 # torch's triton must load its LLVM before MuJoCo's OSMesa (Mesa llvmpipe) loads another one, or the process
 # segfaults at the first triton import; preload it when torch is installed (the encoder tests use it).
@@ -12,6 +15,14 @@ with contextlib.suppress(ImportError):
     import triton.runtime.autotuner  # noqa: F401
 
 os.environ.setdefault("MUJOCO_GL", "osmesa")  # MuJoCo's own renderer for the parity test (Debian libosmesa6)
+
+# One persistent XLA compilation cache per test run, made by the first process that loads this file (pytest, or
+# xdist's controller) and inherited through the environment by the workers and by the tests' own subprocesses:
+# the same env step or learner compiled in two workers or two processes is compiled once. Removed at exit.
+if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = tempfile.mkdtemp(prefix="irr_jax_test_xla_")
+    atexit.register(shutil.rmtree, os.environ["JAX_COMPILATION_CACHE_DIR"], True)
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
 
 import jax
 import jax.numpy as jnp

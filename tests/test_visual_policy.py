@@ -14,9 +14,9 @@ import pytest
 from irr_jax.data import DatasetWriter, EpisodeRecord
 from irr_jax.data.memory import InMemoryDemos
 from irr_jax.policies.train import TrainConfig, chunk_targets, train
-from irr_jax.policies.visual import Normalization, VisualPolicy, VisualPolicyConfig
+from irr_jax.policies.visual import Normalization, VisualPolicy, VisualPolicyConfig, spatial_keypoints
 
-TINY = VisualPolicyConfig(encoder="tiny_dinov2", token_dim=4, proprio_embed=8, hidden=(32,))
+TINY = VisualPolicyConfig(encoder="tiny_dinov2", token_dim=4, keypoints=4, proprio_embed=8, hidden=(32,))
 
 
 def _policy(seed=0):
@@ -76,6 +76,19 @@ def test_save_load_round_trip_spec_and_tampering(tiny, tmp_path):
         VisualPolicy.load(tmp_path / "nothing")
 
 
+def test_spatial_keypoints_find_the_peaked_patch():
+    g = 4
+    logits = np.full((2, g * g, 3), -50.0, np.float32)
+    logits[0, 1 * g + 3, 0] = 50.0  # row 1, column 3: x = 1, y = -1/3
+    logits[1, 3 * g + 0, 2] = 50.0  # row 3, column 0: x = -1, y = 1
+    kp = np.asarray(spatial_keypoints(jnp.asarray(logits))).reshape(2, 3, 2)
+    np.testing.assert_allclose(kp[0, 0], [1.0, -1.0 / 3], atol=1e-5)
+    np.testing.assert_allclose(kp[1, 2], [-1.0, 1.0], atol=1e-5)
+    np.testing.assert_allclose(kp[0, 1], [0.0, 0.0], atol=1e-5)  # flat logits: the grid's centre
+    with pytest.raises(ValueError, match="square"):
+        spatial_keypoints(jnp.zeros((1, 12, 2)))
+
+
 def test_chunk_targets_repeat_the_last_action():
     a = np.arange(4 * 7, dtype=np.float32).reshape(4, 7)
     c = chunk_targets(a, 5)
@@ -108,12 +121,8 @@ def test_imitation_training_fits_and_selects_by_held_out_session(tmp_path):
     assert summary["train_episodes"] == 4 and summary["val_episodes"] == 2
     best = VisualPolicy.load(tmp_path / "run/policy")
     assert best.meta["val_l1"] == pytest.approx(min(r["val_l1"] for r in rows))
-    # the same demonstrations held in memory (raw frames; the file's are H.264, a grey level or two off) fit alike
-    train(InMemoryDemos(records, fps=5), tmp_path / "mem", cfg, TINY,
-          progress=False, evaluate_layouts=())
-    mem = [json.loads(line) for line in (tmp_path / "mem/progress.jsonl").read_text().splitlines()]
-    assert mem[-1]["val_l1"] < 0.7 * mem[0]["val_l1"], mem
-    np.testing.assert_allclose([r["val_l1"] for r in mem], [r["val_l1"] for r in rows], rtol=0.1)
+    # demonstrations held in memory load the same way (test_data checks they read as the files do); a training
+    # set smaller than one batch is refused
     with pytest.raises(ValueError, match="fewer than one batch"):
         train(InMemoryDemos(records, fps=5), tmp_path / "big", dataclasses.replace(cfg, batch_size=1000), TINY,
               progress=False, evaluate_layouts=())

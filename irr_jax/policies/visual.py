@@ -7,7 +7,8 @@
 
 The image goes through an `irr_jax.encoders` ViT (the `vit_cell96_p12` preset: the same `features`, `embed` and
 poolings as OpenVLA's encoder port), whose patch features at block depth - 2 (OpenVLA's feature definition) are
-reduced per token and flattened, fused with the normalized proprioception p_t and the task one-hot, and an MLP head
+reduced per token and flattened, and summarized by spatial-softmax keypoints (where on the patch grid each learned
+feature is: the robomimic / diffusion-policy way to make positions easy to read off), fused with the normalized proprioception p_t and the task one-hot, and an MLP head
 predicts a chunk of `horizon` actions in parallel (normalized; trained with L1 regression by
 `irr_jax.policies.train`). The rollout executes 2 of the 5 (`irr_jax.envs.rollout`). The policy is a pure function
 of what a robot has: it reads obs["image"], obs["proprio"] and obs["task"], never obs["privileged"].
@@ -41,6 +42,7 @@ def default_checkpoint() -> pathlib.Path:
 class VisualPolicyConfig:
     encoder: str = "vit_cell96_p12"  # an `irr_jax.encoders` preset
     token_dim: int = 16  # each patch token is reduced to this many channels before flattening
+    keypoints: int = 32  # spatial-softmax keypoints over the patch grid (expected x, y in [-1, 1]); 0: none
     proprio_embed: int = 64
     hidden: tuple[int, ...] = (512, 512)
     horizon: int = 5  # actions predicted per query (OFT: 5, of which the rollout executes 2)
@@ -53,6 +55,19 @@ class VisualPolicyConfig:
         return create(self.encoder).image_size
 
 
+def spatial_keypoints(logits: jax.Array) -> jax.Array:
+    """Spatial soft-argmax over a square patch grid: logits [B, N, K] -> [B, 2K], each keypoint's expected (x, y)
+    in [-1, 1] under softmax(logits) over the N = g x g patches (where in the image each learned feature is)."""
+    b, n, k = logits.shape
+    g = int(round(n ** 0.5))
+    if g * g != n:
+        raise ValueError(f"spatial keypoints need a square patch grid; got {n} tokens")
+    coords = jnp.linspace(-1.0, 1.0, g)
+    xy = jnp.stack(jnp.meshgrid(coords, coords, indexing="xy"), -1).reshape(n, 2)  # token order: row-major
+    attn = jax.nn.softmax(logits, axis=1)
+    return jnp.einsum("bnk,nc->bkc", attn, xy).reshape(b, 2 * k)
+
+
 class ChunkHead(nn.Module):
     """(patch features [B, N, D], normalized proprio [B, P], task [B, G]) -> normalized chunk [B, H, A]."""
 
@@ -61,9 +76,12 @@ class ChunkHead(nn.Module):
     @nn.compact
     def __call__(self, feats, proprio, task):
         c = self.config
-        tokens = nn.Dense(c.token_dim, name="token_reduce")(nn.LayerNorm(name="token_norm")(feats))
-        x = jnp.concatenate([tokens.reshape(tokens.shape[0], -1),
-                             nn.relu(nn.Dense(c.proprio_embed, name="proprio")(proprio)), task], -1)
+        normed = nn.LayerNorm(name="token_norm")(feats)
+        tokens = nn.Dense(c.token_dim, name="token_reduce")(normed)
+        parts = [tokens.reshape(tokens.shape[0], -1)]
+        if c.keypoints:
+            parts.append(spatial_keypoints(nn.Dense(c.keypoints, name="keypoint_logits")(normed)))
+        x = jnp.concatenate(parts + [nn.relu(nn.Dense(c.proprio_embed, name="proprio")(proprio)), task], -1)
         for i, h in enumerate(c.hidden):
             x = nn.relu(nn.LayerNorm(name=f"norm_{i}")(nn.Dense(h, name=f"dense_{i}")(x)))
         y = nn.Dense(c.horizon * c.action_dim, name="out")(x)
