@@ -46,7 +46,6 @@ class TrainConfig:
     max_episodes: int | None = None  # use only the first N training episodes (data-efficiency curve)
     successful_only: bool = True
     seed: int = 0
-    steps_per_call: int = 50  # optimizer steps per compiled scan (the progress bar moves between calls)
 
     def validate(self) -> TrainConfig:
         if self.batch_size < 1 or self.epochs < 1:
@@ -136,20 +135,14 @@ def train(data, out, cfg: TrainConfig | None = None, pcfg: VisualPolicyConfig | 
     train_dev = {k: jnp.asarray(tr[k]) for k in fields}  # on the accelerator once; batches are gathered there
 
     @functools.partial(jax.jit, donate_argnums=(0, 1))
-    def run_steps(params, opt_state, data, idx, steps):
-        """len(steps) optimizer steps; idx [S, B] rows of `data`, steps [S] global step numbers (augmentation keys)."""
-        def body(carry, x):
-            params, opt_state = carry
-            rows, n = x
-            batch = {k: v[rows] for k, v in data.items()}
-            images = _shift(batch["frames"], jax.random.fold_in(key, n), cfg.shift_px)
-            value, grads = jax.value_and_grad(loss)(params, images, batch["state"], batch["task"],
-                                                    batch["target"])
-            updates, opt_state = opt.update(grads, opt_state, params)
-            return (optax.apply_updates(params, updates), opt_state), value
-
-        (params, opt_state), values = jax.lax.scan(body, (params, opt_state), (idx, steps))
-        return params, opt_state, values
+    def step(params, opt_state, data, rows, n):
+        """One optimizer step on the rows `rows` of `data` (gathered on the device); n: the global step number
+        (the augmentation's key). One call per step: XLA's CPU backend runs a scan over steps ~3x slower."""
+        batch = {k: v[rows] for k, v in data.items()}
+        images = _shift(batch["frames"], jax.random.fold_in(key, n), cfg.shift_px)
+        value, grads = jax.value_and_grad(loss)(params, images, batch["state"], batch["task"], batch["target"])
+        updates, opt_state = opt.update(grads, opt_state, params)
+        return optax.apply_updates(params, updates), opt_state, value
 
     eval_loss = jax.jit(loss)
     key = jax.random.PRNGKey(cfg.seed)
@@ -163,21 +156,18 @@ def train(data, out, cfg: TrainConfig | None = None, pcfg: VisualPolicyConfig | 
         t0 -= rows[-1]["wall_s"] if rows else 0.0
     rng = np.random.default_rng(cfg.seed + int(state["epoch"]))
     bar = progress_bar(cfg.epochs * steps_per_epoch, "step", progress, int(state["epoch"]) * steps_per_epoch)
-    chunk = min(cfg.steps_per_call, steps_per_epoch)
     with open(out / "progress.jsonl", "a" if resume else "w") as log:
         for epoch in range(int(state["epoch"]), cfg.epochs):
             order = rng.permutation(len(tr["frames"]))[: steps_per_epoch * cfg.batch_size]
-            order = np.sort(order.reshape(steps_per_epoch, cfg.batch_size), axis=1)
+            order = jnp.asarray(np.sort(order.reshape(steps_per_epoch, cfg.batch_size), axis=1))
             losses = []
-            for i in range(0, steps_per_epoch, chunk):  # one compiled scan per chunk (and one for the remainder)
-                idx = order[i:i + chunk]
-                steps = epoch * steps_per_epoch + i + np.arange(len(idx))
-                state["params"], state["opt"], values = run_steps(state["params"], state["opt"], train_dev,
-                                                                  jnp.asarray(idx), jnp.asarray(steps))
-                losses.append(values)
-                bar(len(idx))
+            for i in range(steps_per_epoch):  # no host sync inside the epoch: the losses stay on the device
+                state["params"], state["opt"], value = step(state["params"], state["opt"], train_dev, order[i],
+                                                            epoch * steps_per_epoch + i)
+                losses.append(value)
+                bar(1)
             val = _mean_loss(eval_loss, state["params"], va, cfg.batch_size)
-            row = {"epoch": epoch + 1, "train_l1": float(jnp.concatenate(losses).mean()), "val_l1": val,
+            row = {"epoch": epoch + 1, "train_l1": float(jnp.stack(losses).mean()), "val_l1": val,
                    "wall_s": time.perf_counter() - t0}
             if val < state["best"]:
                 state["best"] = val

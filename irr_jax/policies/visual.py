@@ -8,9 +8,10 @@
 The image goes through an `irr_jax.encoders` ViT (the `vit_cell96_p12` preset: the same `features`, `embed` and
 poolings as OpenVLA's encoder port), whose patch features at block depth - 2 (OpenVLA's feature definition) are
 reduced per token and flattened, and summarized by spatial-softmax keypoints (where on the patch grid each learned
-feature is: the robomimic / diffusion-policy way to make positions easy to read off), fused with the normalized proprioception p_t and the task one-hot, and an MLP head
-predicts a chunk of `horizon` actions in parallel (normalized; trained with L1 regression by
-`irr_jax.policies.train`). The rollout executes 2 of the 5 (`irr_jax.envs.rollout`). The policy is a pure function
+feature is: the robomimic / diffusion-policy way to make positions easy to read off), fused with the normalized
+proprioception p_t and the task one-hot; an MLP head predicts a chunk of `horizon` actions in parallel
+(normalized; trained with L1 regression by `irr_jax.policies.train`). The rollout executes 2 of the 5
+(`irr_jax.envs.rollout`). The policy is a pure function
 of what a robot has: it reads obs["image"], obs["proprio"] and obs["task"], never obs["privileged"].
 """
 
