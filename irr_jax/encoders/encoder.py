@@ -53,6 +53,8 @@ PRESETS: dict[str, tuple[tuple[str, ViTConfig, tuple, tuple], ...]] = {
     # the 2-core CPU, against 50 with 8 px patches)
     "vit_cell96_p12": (("dino", _cell(128, 6, 4, 256), DINO_MEAN, DINO_STD),),
     "vit_cell96_p12_small": (("dino", _cell(64, 4, 2, 128), DINO_MEAN, DINO_STD),),
+    # 96 px with 8 px patches (a 12 x 12 grid): patches of about 8 cm on the table instead of 12
+    "vit_cell96_p8_small": (("dino", _cell(64, 4, 2, 128, patch=8), DINO_MEAN, DINO_STD),),
     # 128 px with 8 px patches (a 16 x 16 grid): the cube spans about a patch; a GPU-sized schedule
     "vit_cell128_p8": (("dino", _cell(192, 6, 3, 768, image=128, patch=8), DINO_MEAN, DINO_STD),),
     # tiny configs of the same architectures, for tests; the SigLIP branch is deeper than the DINOv2 one, as in
