@@ -120,7 +120,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--policy", default="imperfect", choices=sorted(POLICIES) + ["visual"],
                     help="base policy: scripted (privileged poses) or the imitation-trained visual pi_0")
-    ap.add_argument("--checkpoint", help="visual policy directory (default: the shipped assets/policies/visual_pi0)")
+    ap.add_argument("--checkpoint", help="visual policy directory (default: assets/policies/visual_pi0, where the "
+                    "project's trained checkpoint is to ship; none does yet: train one with irr_jax.policies.train)")
     ap.add_argument("--task", default="cube_to_container")
     ap.add_argument("--backend", default="mujoco", choices=["mujoco", "mjx"])
     ap.add_argument("--seed", type=int, default=0)
@@ -135,7 +136,9 @@ def main(argv: list[str] | None = None) -> int:
         try:
             policy = VisualPolicy.load(args.checkpoint or default_checkpoint())
         except (FileNotFoundError, ValueError) as e:
-            print(f"error: {e}", file=sys.stderr)
+            hint = ("; no visual policy ships yet: train one (python -m irr_jax.policies.train) and pass --checkpoint"
+                    if args.checkpoint is None and isinstance(e, FileNotFoundError) else "")
+            print(f"error: {e}{hint}", file=sys.stderr)
             return 2
         env = make(args.task, backend=args.backend, **policy.env_overrides)
     else:

@@ -1,6 +1,6 @@
 """The imitation-trained visual base policy pi_0 of the simulated cell, OFT-style, and its frozen encoder phi.
 
-    policy = VisualPolicy.load("assets/policies/visual_pi0")     # the shipped checkpoint (or your own)
+    policy = VisualPolicy.load("runs/pi0/policy")     # a trained checkpoint (assets/policies/visual_pi0 once one ships)
     chunk = policy(obs, rng)            # obs: image uint8 [H, W, 3], proprio [20], task [4] -> chunk [5, 7]
     z = policy.embed(images)            # eq. 1 with phi = the policy's own encoder (frozen), pooling "mean"
     spec = policy.embedding_spec()      # what a reference bank built with phi records
@@ -33,7 +33,7 @@ FORMAT = "irr_jax.visual_policy/1"
 
 
 def default_checkpoint() -> pathlib.Path:
-    """The shipped checkpoint, `assets/policies/visual_pi0` (made by `python -m irr_jax.policies.train`)."""
+    """Where the project's trained checkpoint ships, `assets/policies/visual_pi0` (none does yet)."""
     from irr_jax.envs.assets import ASSET_DIR
 
     return ASSET_DIR.parent / "policies" / "visual_pi0"
