@@ -232,11 +232,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--encoder", default=VisualPolicyConfig.encoder, help="an irr_jax.encoders preset")
     ap.add_argument("--token-dim", type=int, default=VisualPolicyConfig.token_dim)
     ap.add_argument("--keypoints", type=int, default=VisualPolicyConfig.keypoints, help="spatial-softmax keypoints")
+    ap.add_argument("--shift-px", type=int, default=TrainConfig.shift_px, help="random-shift augmentation, px")
     ap.add_argument("--resume", action="store_true")
     args = ap.parse_args(argv)
     cfg = TrainConfig(epochs=args.epochs, time_budget_s=args.time_budget, batch_size=args.batch,
                       learning_rate=args.lr, val_sessions=tuple(int(s) for s in args.val_sessions.split(",")),
-                      max_episodes=args.max_episodes, seed=args.seed)
+                      max_episodes=args.max_episodes, seed=args.seed, shift_px=args.shift_px)
     layouts = ("validation", "evaluation") if args.final_eval else ("validation",)
     pcfg = VisualPolicyConfig(encoder=args.encoder, token_dim=args.token_dim, keypoints=args.keypoints)
     return run_json(lambda: train(args.data, args.out, cfg, pcfg, resume=args.resume, evaluate_layouts=layouts))
