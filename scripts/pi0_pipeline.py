@@ -1,8 +1,8 @@
 """The visual base policy end to end in one process: collect the demos, train pi_0 on them, evaluate, as JSON.
 
     python scripts/pi0_pipeline.py --out runs/pi0                                         # the CPU defaults
-    python scripts/pi0_pipeline.py --out $OUT/pi0 --image-size 128 --encoder vit_cell128_p8 --batch 256 \\
-        --lr 1e-3 --epochs 80 --time-budget 240 --final-eval                              # one GPU
+    python scripts/pi0_pipeline.py --out $OUT --image-size 128 --encoder vit_cell128_p8 --token-dim 8 \\
+        --batch 256 --lr 1e-3 --epochs 100 --time-budget 220 --final-eval                 # one GPU
     python scripts/pi0_pipeline.py ... --counts 25,50,100 --time-budget 60                # data efficiency
 
 The demonstrations are collected into memory (`irr_jax.data.collect.collect_in_memory`: the same seeded sessions as
@@ -26,7 +26,7 @@ import time
 import jax
 
 from irr_jax.cli_support import run_json
-from irr_jax.data.collect import CollectConfig, collect_in_memory
+from irr_jax.data.collect import CollectConfig, collect_in_memory, dataset_writer
 from irr_jax.policies.train import TrainConfig, evaluate_policy, split, train
 from irr_jax.policies.visual import VisualPolicy, VisualPolicyConfig
 
@@ -45,11 +45,8 @@ def pipeline(args) -> dict:
               "policy_config": dataclasses.asdict(pcfg)}
     demos, report["collect"] = collect_in_memory(ccfg, progress=args.progress)
     if args.write_dataset:
-        from irr_jax.data import DatasetWriter
-
         t0 = time.perf_counter()
-        with DatasetWriter(args.write_dataset, fps=demos.fps, image_size=args.image_size,
-                           robot_type="comau_racer3_hande") as writer:
+        with dataset_writer(ccfg, args.write_dataset) as writer:  # the same files and metadata as collect's
             for rec in demos.records:
                 writer.add_episode(rec)
         report["collect"]["write_dataset_s"] = time.perf_counter() - t0

@@ -140,6 +140,11 @@ def _compiled(config: CollectConfig):
     return env, _session_fn(env, config)
 
 
+def _env(config: CollectConfig):
+    """The (cached) env that collects `config`'s demos."""
+    return _compiled(dataclasses.replace(config, seed=0, sessions=1))[0]
+
+
 def episode_records(config: CollectConfig, progress: bool = True):
     """Yield every demonstration of every session as an `EpisodeRecord`, in order (session by session)."""
     config = config.validate()
@@ -163,14 +168,20 @@ def episode_records(config: CollectConfig, progress: bool = True):
     bar(None)
 
 
+def dataset_writer(config: CollectConfig, out, overwrite: bool = False) -> DatasetWriter:
+    """The LeRobot-layout writer for demos of `config` (its fps, image size, and the collection's own metadata)."""
+    env = _env(config.validate())
+    return DatasetWriter(out, fps=round(1.0 / env.config.ctrl_dt), image_size=config.image_size,
+                         robot_type="comau_racer3_hande", overwrite=overwrite,
+                         extra_info={"irr_jax": {"collect_config": _jsonable(config), "env_task": config.task,
+                                                 "window_steps": env.config.window_steps}})
+
+
 def collect(config: CollectConfig, out, progress: bool = True, overwrite: bool = False) -> dict:
     """Collect every session into the dataset at `out` (LeRobot layout); returns a summary."""
     config = config.validate()
-    env, _ = _compiled(dataclasses.replace(config, seed=0, sessions=1))
-    writer = DatasetWriter(out, fps=round(1.0 / env.config.ctrl_dt), image_size=config.image_size,
-                           robot_type="comau_racer3_hande", overwrite=overwrite,
-                           extra_info={"irr_jax": {"collect_config": _jsonable(config), "env_task": config.task,
-                                                   "window_steps": env.config.window_steps}})
+    env = _env(config)
+    writer = dataset_writer(config, out, overwrite)
     t0 = time.perf_counter()
     records = []
     for rec in episode_records(config, progress):
@@ -186,7 +197,7 @@ def collect_in_memory(config: CollectConfig, progress: bool = True):
     """Collect into memory (no files; for machines without pyarrow/PyAV): (`InMemoryDemos`, summary)."""
     from irr_jax.data.memory import InMemoryDemos
 
-    env, _ = _compiled(dataclasses.replace(config.validate(), seed=0, sessions=1))
+    env = _env(config.validate())
     t0 = time.perf_counter()
     records = list(episode_records(config, progress))
     demos = InMemoryDemos(records, fps=round(1.0 / env.config.ctrl_dt),

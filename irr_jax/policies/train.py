@@ -32,6 +32,8 @@ from irr_jax.data import DemoDataset
 from irr_jax.policies.visual import Normalization, VisualPolicy, VisualPolicyConfig
 from irr_jax.progress import progress_bar
 
+FIELDS = ("frames", "state", "task", "target")  # the training rows' columns, in the loss's argument order
+
 
 @dataclasses.dataclass(frozen=True)
 class TrainConfig:
@@ -131,8 +133,8 @@ def train(data, out, cfg: TrainConfig | None = None, pcfg: VisualPolicyConfig | 
     def loss(params, images, state, task, target):
         return jnp.abs(policy.apply_normalized(params, images, state, task) - target_n(target)).mean()
 
-    fields = ("frames", "state", "task", "target")
-    train_dev = {k: jnp.asarray(tr[k]) for k in fields}  # on the accelerator once; batches are gathered there
+    train_dev = {k: jnp.asarray(tr[k]) for k in FIELDS}  # on the accelerator once; batches are gathered there
+    val_dev = {k: jnp.asarray(va[k]) for k in FIELDS}
 
     @functools.partial(jax.jit, donate_argnums=(0, 1))
     def step(params, opt_state, data, rows, n):
@@ -166,7 +168,7 @@ def train(data, out, cfg: TrainConfig | None = None, pcfg: VisualPolicyConfig | 
                                                             epoch * steps_per_epoch + i)
                 losses.append(value)
                 bar(1)
-            val = _mean_loss(eval_loss, state["params"], va, cfg.batch_size)
+            val = _mean_loss(eval_loss, state["params"], val_dev, cfg.batch_size)
             row = {"epoch": epoch + 1, "train_l1": float(jnp.stack(losses).mean()), "val_l1": val,
                    "wall_s": time.perf_counter() - t0}
             if val < state["best"]:
@@ -205,8 +207,7 @@ def evaluate_policy(policy: VisualPolicy, split: str = "validation", seed: int =
 def _mean_loss(fn, params, rows, batch) -> float:
     vals, n = [], len(rows["frames"])
     for i in range(0, n - batch + 1, batch):  # whole batches only: one compiled shape
-        b = {k: jnp.asarray(rows[k][i:i + batch]) for k in ("frames", "state", "task", "target")}
-        vals.append(fn(params, b["frames"], b["state"], b["task"], b["target"]))
+        vals.append(fn(params, *(rows[k][i:i + batch] for k in FIELDS)))
     if not vals:
         raise ValueError(f"validation set of {n} rows is smaller than one batch ({batch})")
     return float(jnp.stack(vals).mean())
