@@ -13,7 +13,7 @@ import pytest
 
 from irr_jax.data import DatasetWriter, EpisodeRecord
 from irr_jax.data.memory import InMemoryDemos
-from irr_jax.policies.train import TrainConfig, chunk_targets, train
+from irr_jax.policies.train import TrainConfig, chunk_targets, goal_offset_targets, train
 from irr_jax.policies.visual import Normalization, VisualPolicy, VisualPolicyConfig, spatial_keypoints
 
 TINY = VisualPolicyConfig(encoder="tiny_dinov2", token_dim=4, keypoints=4, proprio_embed=8, hidden=(32,))
@@ -97,6 +97,38 @@ def test_chunk_targets_repeat_the_last_action():
     np.testing.assert_array_equal(c[2, 2:], np.repeat(a[3:4], 3, 0))
 
 
+def test_goal_offsets_label_the_grasp_that_held_and_its_release():
+    """A demo with a regrasp: closes at 3, opens at 5 (missed), closes at 7 (held), opens at 10 (release)."""
+    t = 12
+    state = np.zeros((t, 20), np.float32)
+    state[:, 12] = 0.01 * np.arange(t)  # TCP x moves 1 cm per step
+    state[:, 14] = 0.3
+    g = -np.ones(t, np.float32)
+    g[3:5] = 1.0
+    g[7:10] = 1.0
+    action = np.zeros((t, 7), np.float32)
+    action[:, 6] = g
+    off = goal_offset_targets(state, action) * 0.1  # m
+    np.testing.assert_allclose(off[:, 0], 0.07 - 0.01 * np.arange(t), atol=1e-6)  # grasp at step 7
+    np.testing.assert_allclose(off[:, 3], 0.10 - 0.01 * np.arange(t), atol=1e-6)  # release at step 10
+    np.testing.assert_allclose(off[:, [1, 2, 4, 5]], 0.0, atol=1e-6)
+    # never closed: both points are the last step
+    action[:, 6] = -1.0
+    np.testing.assert_allclose(goal_offset_targets(state, action)[0, [0, 3]] * 0.1, [0.11, 0.11], atol=1e-6)
+
+
+def test_goal_offsets_are_read_from_the_image_and_refused_without_the_head(tiny):
+    policy, _ = tiny
+    obs = _obs(np.random.default_rng(4))
+    off = np.asarray(policy.goal_offsets(obs["image"][None], obs["proprio"][None], obs["task"][None]))
+    assert off.shape == (1, 2, 3) and np.all(np.isfinite(off))
+    plain = dataclasses.replace(TINY, goal_offsets=False)
+    bare = VisualPolicy(plain, VisualPolicy.init_params(plain, jax.random.PRNGKey(0)), policy.norm)
+    with pytest.raises(ValueError, match="without goal offsets"):
+        bare.goal_offsets(obs["image"][None], obs["proprio"][None], obs["task"][None])
+    assert bare.apply_with_offsets(bare.params, obs["image"][None], obs["proprio"][None], obs["task"][None])[1] is None
+
+
 def test_imitation_training_fits_and_selects_by_held_out_session(tmp_path):
     """A tiny dataset whose action is a function of the image: training lowers the held-out L1, saves the best."""
     rng = np.random.default_rng(2)
@@ -118,6 +150,7 @@ def test_imitation_training_fits_and_selects_by_held_out_session(tmp_path):
     summary = train(tmp_path / "ds", tmp_path / "run", cfg, TINY, progress=False, evaluate_layouts=())
     rows = [json.loads(line) for line in (tmp_path / "run/progress.jsonl").read_text().splitlines()]
     assert len(rows) == 6 and rows[-1]["val_l1"] < 0.7 * rows[0]["val_l1"], rows
+    assert all(np.isfinite(r["val_goal_offset_cm"]) for r in rows)
     assert summary["train_episodes"] == 4 and summary["val_episodes"] == 2
     best = VisualPolicy.load(tmp_path / "run/policy")
     assert best.meta["val_l1"] == pytest.approx(min(r["val_l1"] for r in rows))

@@ -29,10 +29,11 @@ import optax
 
 from irr_jax.cli_support import run_json
 from irr_jax.data import DemoDataset
-from irr_jax.policies.visual import Normalization, VisualPolicy, VisualPolicyConfig
+from irr_jax.policies.visual import GOAL_OFFSET_SCALE, Normalization, VisualPolicy, VisualPolicyConfig
 from irr_jax.progress import progress_bar
 
-FIELDS = ("frames", "state", "task", "target")  # the training rows' columns, in the loss's argument order
+FIELDS = ("frames", "state", "task", "target", "offsets")  # the training rows' columns, the loss's argument order
+TCP_POS = slice(12, 15)  # p_t's TCP position (m), see irr_jax.envs.pick_place
 
 
 @dataclasses.dataclass(frozen=True)
@@ -44,6 +45,7 @@ class TrainConfig:
     weight_decay: float = 1e-4
     warmup_steps: int = 200
     shift_px: int = 4  # random-shift augmentation
+    offset_weight: float = 1.0  # weight of the goal-offset L1 (units of 0.1 m) beside the action L1
     val_sessions: tuple[int, ...] = (4,)
     max_episodes: int | None = None  # use only the first N training episodes (data-efficiency curve)
     successful_only: bool = True
@@ -64,9 +66,24 @@ def chunk_targets(actions: np.ndarray, horizon: int) -> np.ndarray:
     return actions[idx]
 
 
+def goal_offset_targets(state: np.ndarray, action: np.ndarray) -> np.ndarray:
+    """Hindsight labels from the demo itself (what a real robot's recording has too, no privileged state):
+    [T, 6] = (TCP at the last grasp onset - TCP_t, TCP at the release after it - TCP_t), in m / 0.1.
+
+    The grasp onset is the last step whose gripper command turns closed (> 0) (after a regrasp: the grasp that
+    held); the release is the first open command after it (the episode's last step if none)."""
+    closed = action[:, 6] > 0
+    onsets = np.flatnonzero(closed & ~np.concatenate([[False], closed[:-1]]))
+    tcp = state[:, TCP_POS]
+    grasp = int(onsets[-1]) if len(onsets) else len(tcp) - 1
+    opened = np.flatnonzero(~closed[grasp:])
+    release = grasp + int(opened[0]) if len(opened) else len(tcp) - 1
+    return (np.concatenate([tcp[grasp] - tcp, tcp[release] - tcp], 1) / GOAL_OFFSET_SCALE).astype(np.float32)
+
+
 def load_rows(ds: DemoDataset, episodes: list[int], horizon: int, task_dim: int) -> dict:
     """Training rows of the given episodes: frames, proprio, task one-hot, chunk targets (acting frames only)."""
-    cols = {"frames": [], "state": [], "task": [], "target": [], "episode": []}
+    cols = {"frames": [], "state": [], "task": [], "target": [], "offsets": [], "episode": []}
     for e in episodes:
         ep = ds.episode(e)
         keep = np.ones(len(ep["action"]), bool) if "phase" not in ep else ep["phase"] == 0
@@ -75,6 +92,7 @@ def load_rows(ds: DemoDataset, episodes: list[int], horizon: int, task_dim: int)
         cols["frames"].append(ep["frames"][keep])
         cols["state"].append(ep["observation.state"][keep].astype(np.float32))
         cols["target"].append(chunk_targets(ep["action"].astype(np.float32), horizon)[keep])
+        cols["offsets"].append(goal_offset_targets(ep["observation.state"], ep["action"])[keep])
         cols["task"].append(np.tile(task, (int(keep.sum()), 1)))
         cols["episode"].append(np.full(int(keep.sum()), e))
     return {k: np.concatenate(v) for k, v in cols.items()}
@@ -130,8 +148,15 @@ def train(data, out, cfg: TrainConfig | None = None, pcfg: VisualPolicyConfig | 
     opt = optax.chain(optax.clip_by_global_norm(1.0), optax.adamw(schedule, weight_decay=cfg.weight_decay))
     target_n = lambda t: (t - norm.action_mean) / norm.action_std
 
-    def loss(params, images, state, task, target):
-        return jnp.abs(policy.apply_normalized(params, images, state, task) - target_n(target)).mean()
+    def losses(params, images, state, task, target, offsets):
+        """(action L1 on normalized chunks, goal-offset L1 in 0.1 m or 0 without the offset head)."""
+        chunk, pred = policy.apply_with_offsets(params, images, state, task)
+        off = jnp.zeros(()) if pred is None else jnp.abs(pred - offsets).mean()
+        return jnp.abs(chunk - target_n(target)).mean(), off
+
+    def loss(params, *batch):
+        act, off = losses(params, *batch)
+        return act + cfg.offset_weight * off
 
     train_dev = {k: jnp.asarray(tr[k]) for k in FIELDS}  # on the accelerator once; batches are gathered there
     val_dev = {k: jnp.asarray(va[k]) for k in FIELDS}
@@ -142,11 +167,11 @@ def train(data, out, cfg: TrainConfig | None = None, pcfg: VisualPolicyConfig | 
         (the augmentation's key). One call per step: XLA's CPU backend runs a scan over steps ~3x slower."""
         batch = {k: v[rows] for k, v in data.items()}
         images = _shift(batch["frames"], jax.random.fold_in(key, n), cfg.shift_px)
-        value, grads = jax.value_and_grad(loss)(params, images, batch["state"], batch["task"], batch["target"])
+        value, grads = jax.value_and_grad(loss)(params, images, *(batch[k] for k in FIELDS[1:]))
         updates, opt_state = opt.update(grads, opt_state, params)
         return optax.apply_updates(params, updates), opt_state, value
 
-    eval_loss = jax.jit(loss)
+    eval_loss = jax.jit(losses)
     key = jax.random.PRNGKey(cfg.seed)
     params = VisualPolicy.init_params(pcfg, jax.random.fold_in(key, 1))
     state = {"params": params, "opt": opt.init(params), "epoch": 0, "best": float("inf")}
@@ -162,15 +187,15 @@ def train(data, out, cfg: TrainConfig | None = None, pcfg: VisualPolicyConfig | 
         for epoch in range(int(state["epoch"]), cfg.epochs):
             order = rng.permutation(len(tr["frames"]))[: steps_per_epoch * cfg.batch_size]
             order = jnp.asarray(np.sort(order.reshape(steps_per_epoch, cfg.batch_size), axis=1))
-            losses = []
+            step_losses = []
             for i in range(steps_per_epoch):  # no host sync inside the epoch: the losses stay on the device
                 state["params"], state["opt"], value = step(state["params"], state["opt"], train_dev, order[i],
                                                             epoch * steps_per_epoch + i)
-                losses.append(value)
+                step_losses.append(value)
                 bar(1)
-            val = _mean_loss(eval_loss, state["params"], val_dev, cfg.batch_size)
-            row = {"epoch": epoch + 1, "train_l1": float(jnp.stack(losses).mean()), "val_l1": val,
-                   "wall_s": time.perf_counter() - t0}
+            val, val_off = _mean_loss(eval_loss, state["params"], val_dev, cfg.batch_size)
+            row = {"epoch": epoch + 1, "train_loss": float(jnp.stack(step_losses).mean()), "val_l1": val,
+                   "val_goal_offset_cm": val_off * 100 * GOAL_OFFSET_SCALE, "wall_s": time.perf_counter() - t0}
             if val < state["best"]:
                 state["best"] = val
                 VisualPolicy(pcfg, state["params"], norm).save(out / "policy", _made(ds.root, cfg, epoch + 1, val))
@@ -204,13 +229,15 @@ def evaluate_policy(policy: VisualPolicy, split: str = "validation", seed: int =
     return evaluate(policy, env=env, split=split, seed=seed)
 
 
-def _mean_loss(fn, params, rows, batch) -> float:
+def _mean_loss(fn, params, rows, batch) -> tuple[float, float]:
+    """The validation (action L1, goal-offset L1) over whole batches (one compiled shape)."""
     vals, n = [], len(rows["frames"])
-    for i in range(0, n - batch + 1, batch):  # whole batches only: one compiled shape
-        vals.append(fn(params, *(rows[k][i:i + batch] for k in FIELDS)))
+    for i in range(0, n - batch + 1, batch):
+        vals.append(jnp.stack(fn(params, *(rows[k][i:i + batch] for k in FIELDS))))
     if not vals:
         raise ValueError(f"validation set of {n} rows is smaller than one batch ({batch})")
-    return float(jnp.stack(vals).mean())
+    act, off = np.asarray(jnp.stack(vals).mean(0))
+    return float(act), float(off)
 
 
 def _made(data, cfg: TrainConfig, epoch: int, val: float) -> dict:
@@ -234,13 +261,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--token-dim", type=int, default=VisualPolicyConfig.token_dim)
     ap.add_argument("--keypoints", type=int, default=VisualPolicyConfig.keypoints, help="spatial-softmax keypoints")
     ap.add_argument("--shift-px", type=int, default=TrainConfig.shift_px, help="random-shift augmentation, px")
+    ap.add_argument("--offset-weight", type=float, default=TrainConfig.offset_weight,
+                    help="weight of the goal-offset loss")
+    ap.add_argument("--no-goal-offsets", action="store_true", help="no goal-offset head (actions alone)")
     ap.add_argument("--resume", action="store_true")
     args = ap.parse_args(argv)
     cfg = TrainConfig(epochs=args.epochs, time_budget_s=args.time_budget, batch_size=args.batch,
                       learning_rate=args.lr, val_sessions=tuple(int(s) for s in args.val_sessions.split(",")),
-                      max_episodes=args.max_episodes, seed=args.seed, shift_px=args.shift_px)
+                      max_episodes=args.max_episodes, seed=args.seed, shift_px=args.shift_px,
+                      offset_weight=args.offset_weight)
     layouts = ("validation", "evaluation") if args.final_eval else ("validation",)
-    pcfg = VisualPolicyConfig(encoder=args.encoder, token_dim=args.token_dim, keypoints=args.keypoints)
+    pcfg = VisualPolicyConfig(encoder=args.encoder, token_dim=args.token_dim, keypoints=args.keypoints,
+                              goal_offsets=not args.no_goal_offsets)
     return run_json(lambda: train(args.data, args.out, cfg, pcfg, resume=args.resume, evaluate_layouts=layouts))
 
 

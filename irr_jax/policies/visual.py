@@ -44,6 +44,8 @@ class VisualPolicyConfig:
     encoder: str = "vit_cell96_p12"  # an `irr_jax.encoders` preset
     token_dim: int = 16  # each patch token is reduced to this many channels before flattening
     keypoints: int = 32  # spatial-softmax keypoints over the patch grid (expected x, y in [-1, 1]); 0: none
+    goal_offsets: bool = True  # also predict where the grasp and the release happen, relative to the TCP (m / 0.1),
+    #                            and act on that prediction (the demos label it in hindsight: no privileged state)
     proprio_embed: int = 64
     hidden: tuple[int, ...] = (512, 512)
     horizon: int = 5  # actions predicted per query (OFT: 5, of which the rollout executes 2)
@@ -69,8 +71,13 @@ def spatial_keypoints(logits: jax.Array) -> jax.Array:
     return jnp.einsum("bnk,nc->bkc", attn, xy).reshape(b, 2 * k)
 
 
+GOAL_OFFSET_DIM = 6  # (grasp point - TCP, release point - TCP), m / GOAL_OFFSET_SCALE
+GOAL_OFFSET_SCALE = 0.1  # m: the offsets' unit inside the network
+
+
 class ChunkHead(nn.Module):
-    """(patch features [B, N, D], normalized proprio [B, P], task [B, G]) -> normalized chunk [B, H, A]."""
+    """(patch features [B, N, D], normalized proprio [B, P], task [B, G]) -> (normalized chunk [B, H, A],
+    goal offsets [B, 6] in units of 0.1 m, or None without `goal_offsets`)."""
 
     config: VisualPolicyConfig
 
@@ -83,10 +90,15 @@ class ChunkHead(nn.Module):
         if c.keypoints:
             parts.append(spatial_keypoints(nn.Dense(c.keypoints, name="keypoint_logits")(normed)))
         x = jnp.concatenate(parts + [nn.relu(nn.Dense(c.proprio_embed, name="proprio")(proprio)), task], -1)
+        offsets = None
+        if c.goal_offsets:  # predict-then-act: the chunk MLP reads the predicted offsets as well
+            h = nn.relu(nn.LayerNorm(name="offset_norm")(nn.Dense(c.hidden[0], name="offset_hidden")(x)))
+            offsets = nn.Dense(GOAL_OFFSET_DIM, name="offset_out")(h)
+            x = jnp.concatenate([x, offsets], -1)
         for i, h in enumerate(c.hidden):
             x = nn.relu(nn.LayerNorm(name=f"norm_{i}")(nn.Dense(h, name=f"dense_{i}")(x)))
         y = nn.Dense(c.horizon * c.action_dim, name="out")(x)
-        return y.reshape(-1, c.horizon, c.action_dim)
+        return y.reshape(-1, c.horizon, c.action_dim), offsets
 
 
 @dataclasses.dataclass(frozen=True)
@@ -131,10 +143,22 @@ class VisualPolicy:
         """Patch features [B, N, D] of uint8 images [B, H, W, 3] (the encoder's preprocessing)."""
         return self.encoder.features(encoder_params, self.encoder.preprocess(images))
 
-    def apply_normalized(self, params: dict, images, proprio, task) -> jax.Array:
-        """The network: normalized chunk [B, H, A] from uint8 images, raw proprio [B, P] and task [B, G]."""
+    def apply_with_offsets(self, params: dict, images, proprio, task) -> tuple[jax.Array, jax.Array | None]:
+        """The network: (normalized chunk [B, H, A], goal offsets [B, 6] in 0.1 m or None) from uint8 images, raw
+        proprio [B, P] and task [B, G]."""
         p = (proprio - self.norm.state_mean) / self.norm.state_std
         return self.head.apply({"params": params["head"]}, self.features(params["encoder"], images), p, task)
+
+    def apply_normalized(self, params: dict, images, proprio, task) -> jax.Array:
+        """The normalized chunk [B, H, A] alone."""
+        return self.apply_with_offsets(params, images, proprio, task)[0]
+
+    def goal_offsets(self, images, proprio, task) -> jax.Array:
+        """Where this policy thinks the grasp and the release happen, relative to the TCP: [B, 2, 3] in m."""
+        if not self.config.goal_offsets:
+            raise ValueError("this policy was trained without goal offsets (VisualPolicyConfig.goal_offsets=False)")
+        off = self.apply_with_offsets(self.params, images, proprio, task)[1]
+        return off.reshape(-1, 2, 3) * GOAL_OFFSET_SCALE
 
     def actions(self, params: dict, images, proprio, task) -> jax.Array:
         """Chunks [B, H, A] in the env's action units."""
@@ -200,6 +224,7 @@ class VisualPolicy:
                              f"{meta['weights_sha256'][:12]}... (edited or truncated)")
         c = dict(meta["config"])
         c["hidden"] = tuple(c["hidden"])
+        c.setdefault("goal_offsets", False)  # checkpoints from before the field
         config = VisualPolicyConfig(**c)
         like = jax.eval_shape(lambda k: cls.init_params(config, k), jax.random.PRNGKey(0))
         flat = load_file(str(d / "policy.safetensors"))

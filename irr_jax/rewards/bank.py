@@ -6,7 +6,7 @@ selects its bank, so an endpoint valid for one task never rewards another. `Embe
 embeddings were made (encoder, weights hash, pooling, preprocessing, image size, eps); querying with
 embeddings of another spec is an error.
 
-Files: `<path>.safetensors` (arrays) + `<path>.json` (spec, episode and session ids, tau per task).
+Files: `<path>.safetensors` (arrays) + `<path>.json` (spec, episode and session ids, tau and eta per task).
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ class ReferenceBank:
     episode_ids: tuple[tuple[str, ...], ...]  # per task, per valid row
     session_ids: tuple[tuple[str, ...], ...]
     tau: tuple[float, ...] | None = None  # per task, fixed before learning (see calibration.select_tau)
+    eta: tuple[float, ...] | None = None  # per task, eq. 6's threshold (see calibration.threshold_*), if chosen
 
     @staticmethod
     def from_endpoints(embeddings, task_ids, episode_ids, session_ids, spec: EmbeddingSpec,
@@ -98,6 +99,12 @@ class ReferenceBank:
             raise ValueError(f"need one tau > 0 per task ({self.num_tasks}), got {tau}")
         return dataclasses.replace(self, tau=tau)
 
+    def with_eta(self, eta) -> ReferenceBank:
+        eta = tuple(float(t) for t in np.atleast_1d(eta))
+        if len(eta) != self.num_tasks or not all(0 <= t <= 1 for t in eta):
+            raise ValueError(f"need one eta in [0, 1] per task ({self.num_tasks}), got {eta}")
+        return dataclasses.replace(self, eta=eta)
+
     def save(self, path: str | pathlib.Path) -> None:
         from safetensors.numpy import save_file
 
@@ -105,7 +112,7 @@ class ReferenceBank:
         save_file({"embeddings": self.embeddings, "mask": self.mask.astype(np.uint8)},
                   str(path.with_suffix(".safetensors")))
         meta = {"spec": dataclasses.asdict(self.spec), "episode_ids": self.episode_ids,
-                "session_ids": self.session_ids, "tau": self.tau, "format": "irr_jax.ReferenceBank/1"}
+                "session_ids": self.session_ids, "tau": self.tau, "eta": self.eta, "format": "irr_jax.ReferenceBank/1"}
         path.with_suffix(".json").write_text(json.dumps(meta, indent=1))
 
     @staticmethod
@@ -124,9 +131,10 @@ class ReferenceBank:
         if emb.shape[:2] != mask.shape:
             raise ValueError(f"{path}: embeddings {emb.shape} and mask {mask.shape} disagree")
         tau = tuple(meta["tau"]) if meta.get("tau") is not None else None
+        eta = tuple(meta["eta"]) if meta.get("eta") is not None else None
         return ReferenceBank(emb, mask, EmbeddingSpec(**meta["spec"]),
                              tuple(tuple(e) for e in meta["episode_ids"]),
-                             tuple(tuple(s) for s in meta["session_ids"]), tau)
+                             tuple(tuple(s) for s in meta["session_ids"]), tau, eta)
 
 
 def split_episodes(episode_ids, session_ids, fractions=(0.6, 0.2, 0.2), by: str = "session",

@@ -1,0 +1,161 @@
+"""Eq. 2's reference bank from demonstration endpoints, embedded by phi, with tau and a positive-only eta.
+
+    python -m irr_jax.rewards.demo_bank --data data/demos --policy runs/pi0/policy --out runs/banks/pi0
+    bank, report = build_demo_bank(demos, policy, DemoBankConfig())     # demos: a DemoDataset or InMemoryDemos
+
+Any dataset in the project's demo format works (a user's real demonstrations included): the successful episodes
+of the bank sessions give one endpoint each (the last frame of their observation window: after the release, the
+arm still), embedded by phi through its own preprocessing (eq. 1; `phi.embed`, `phi.embedding_spec`: a
+`VisualPolicy` or anything with those two methods). tau per task from leave-one-out distances among the bank
+(`select_tau`); eta per task positive-only: the eq. 5 reward of the held-out sessions' successful windows, at the
+acceptance rate asked (`threshold_positive_only`; no failure labels). The held-out failures' rewards are
+reported beside it, for information only: they choose nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import pathlib
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from irr_jax.rewards.bank import ReferenceBank
+from irr_jax.rewards.calibration import select_tau, threshold_positive_only
+from irr_jax.rewards.knn import terminal_reward
+
+
+@dataclasses.dataclass(frozen=True)
+class DemoBankConfig:
+    k: int = 5  # neighbours in eq. 3
+    tau_quantile: float = 0.5  # the bank entry at this leave-one-out quantile scores 0.5 (eq. 4)
+    acceptance: float = 0.9  # positive-only eta accepts this fraction of held-out successes (eq. 6)
+    holdout_sessions: tuple[int, ...] = (4,)  # sessions that choose eta and never enter the bank
+    pooling: str = "mean"  # eq. 1's P
+    batch: int = 64  # images per embedding call (one compiled shape)
+
+    def validate(self) -> DemoBankConfig:
+        if self.k < 1 or self.batch < 1:
+            raise ValueError(f"k ({self.k}) and batch ({self.batch}) must be >= 1")
+        if not 0 < self.acceptance <= 1:
+            raise ValueError(f"acceptance must be in (0, 1], got {self.acceptance}")
+        return self
+
+
+def embed_images(phi, images: np.ndarray, pooling: str, batch: int) -> np.ndarray:
+    """uint8 [n, H, W, 3] -> z [n, d] in fixed-size batches (the last one padded), one compiled call."""
+    fn = jax.jit(lambda x: phi.embed(x, pooling))
+    n = len(images)
+    out = []
+    for i in range(0, n, batch):
+        part = images[i:i + batch]
+        pad = batch - len(part)
+        if pad:
+            part = np.concatenate([part, np.repeat(part[-1:], pad, 0)])
+        out.append(np.asarray(fn(jnp.asarray(part)))[: batch - pad])
+    return np.concatenate(out) if out else np.zeros((0, phi.embedding_spec(pooling).dim), np.float32)
+
+
+def _windows(demos, episodes: list[int], size: int) -> np.ndarray:
+    """[n, m, H, W, 3]: each episode's observation-window frames (all of one length m)."""
+    wins = [demos.window_frames(e) for e in episodes]
+    lengths = {len(w) for w in wins}
+    if len(lengths) > 1 or 0 in lengths:
+        raise ValueError(f"window lengths {sorted(lengths)} across episodes: need one m > 0 for every episode")
+    if wins and wins[0].shape[1] != size:
+        raise ValueError(f"demo frames are {wins[0].shape[1]} px; phi takes {size} px (collect at that size)")
+    return np.stack(wins)
+
+
+def build_demo_bank(demos, phi, config: DemoBankConfig = DemoBankConfig()) -> tuple[ReferenceBank, dict]:
+    """(bank with tau and eta per task, report) from the demos' successful endpoints; see the module docstring."""
+    cfg = config.validate()
+    spec = phi.embedding_spec(cfg.pooling)
+    rows = demos.episodes
+    ok = [r for r in rows if r.get("success", False)]
+    bank_rows = [r for r in ok if r.get("session", 0) not in cfg.holdout_sessions]
+    held = [r for r in rows if r.get("session", 0) in cfg.holdout_sessions]
+    if not bank_rows:
+        raise ValueError(f"{demos.root}: no successful episodes outside the held-out sessions {cfg.holdout_sessions}")
+    if not any(r.get("success", False) for r in held):
+        raise ValueError(f"{demos.root}: no successful episode in the held-out sessions {cfg.holdout_sessions} "
+                         "(positive-only eta needs some)")
+    tasks = np.array([int(r.get("env_task_id", 0) or 0) for r in bank_rows])
+    num_tasks = int(tasks.max()) + 1
+    ends = _windows(demos, [r["episode_index"] for r in bank_rows], spec.image_size)[:, -1]
+    z = embed_images(phi, ends, cfg.pooling, cfg.batch)
+    bank = ReferenceBank.from_endpoints(z, tasks, [str(r["episode_index"]) for r in bank_rows],
+                                        [str(r.get("session", 0)) for r in bank_rows], spec, num_tasks)
+    taus = []
+    for g in range(num_tasks):
+        if bank.size(g) <= cfg.k:
+            raise ValueError(f"task {g} has {bank.size(g)} bank endpoints; tau needs more than k={cfg.k}")
+        emb, mask = bank.task_bank(g)
+        taus.append(select_tau(emb, cfg.k, mask, cfg.tau_quantile))
+    bank = bank.with_tau(taus)
+    wins = _windows(demos, [r["episode_index"] for r in held], spec.image_size)
+    n, m = wins.shape[:2]
+    zw = embed_images(phi, wins.reshape(n * m, *wins.shape[2:]), cfg.pooling, cfg.batch).reshape(n, m, -1)
+    held_tasks = np.array([int(r.get("env_task_id", 0) or 0) for r in held])
+    rewards = np.zeros(n, np.float32)
+    for g in np.unique(held_tasks):
+        emb, mask = bank.task_bank(int(g))
+        sel = held_tasks == g
+        rewards[sel] = np.asarray(terminal_reward(jnp.asarray(zw[sel]), jnp.ones((int(sel.sum()), m), bool), emb,
+                                                  cfg.k, bank.tau[g], mask))
+    success = np.array([bool(r.get("success", False)) for r in held])
+    etas, per_task = [], {}
+    for g in range(num_tasks):
+        sel = success & (held_tasks == g)
+        if not sel.any():
+            raise ValueError(f"task {g}: no held-out successful episode to choose eta from")
+        th = threshold_positive_only(rewards[sel], cfg.acceptance)
+        etas.append(th.eta)
+        fails = rewards[~success & (held_tasks == g)]
+        per_task[str(g)] = {"bank_endpoints": bank.size(g), "tau": bank.tau[g], "eta": th.eta, "rule": th.rule,
+                            "labels_used": th.labels_used, "heldout_successes": int(sel.sum()),
+                            "heldout_success_reward_median": float(np.median(rewards[sel])),
+                            "heldout_failures": int(len(fails)),
+                            "heldout_failures_accepted": int((fails >= th.eta).sum())}
+    bank = bank.with_eta(etas)
+    report = {"data": str(demos.root), "spec": dataclasses.asdict(spec), "config": dataclasses.asdict(cfg),
+              "window_frames": m, "tasks": per_task}
+    return bank, report
+
+
+def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli_support import run_json
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", required=True, help="demo dataset directory (the project's LeRobot layout)")
+    ap.add_argument("--policy", required=True, help="a visual policy directory: its frozen encoder is phi")
+    ap.add_argument("--out", required=True, help="bank path (writes OUT.safetensors, OUT.json, OUT.report.json)")
+    ap.add_argument("--k", type=int, default=DemoBankConfig.k)
+    ap.add_argument("--acceptance", type=float, default=DemoBankConfig.acceptance)
+    ap.add_argument("--holdout-sessions", default="4", help="comma-separated sessions that choose eta")
+    ap.add_argument("--pooling", default=DemoBankConfig.pooling)
+    args = ap.parse_args(argv)
+
+    def run() -> dict:
+        from irr_jax.data import DemoDataset
+        from irr_jax.policies.visual import VisualPolicy
+
+        cfg = DemoBankConfig(k=args.k, acceptance=args.acceptance, pooling=args.pooling,
+                             holdout_sessions=tuple(int(s) for s in args.holdout_sessions.split(",")))
+        bank, report = build_demo_bank(DemoDataset(args.data), VisualPolicy.load(args.policy), cfg)
+        out = pathlib.Path(args.out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        bank.save(out)
+        report["policy"] = str(args.policy)
+        pathlib.Path(str(out) + ".report.json").write_text(json.dumps(report, indent=2))
+        return report
+
+    return run_json(run)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,98 @@
+"""Eq. 2's bank from demonstration endpoints: one endpoint per successful bank-session demo, embedded by phi, tau
+from the bank, eta positive-only from the held-out sessions (checked against a float64 NumPy recomputation), the
+files round-trip, and bad inputs are refused with the reason."""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import numpy as np
+import pytest
+
+from irr_jax.data import EpisodeRecord
+from irr_jax.data.memory import InMemoryDemos
+from irr_jax.policies.visual import Normalization, VisualPolicy, VisualPolicyConfig
+from irr_jax.rewards import ReferenceBank
+from irr_jax.rewards.demo_bank import DemoBankConfig, build_demo_bank, embed_images
+
+TINY = VisualPolicyConfig(encoder="tiny_dinov2", token_dim=4, keypoints=4, proprio_embed=8, hidden=(32,))
+M = 3
+
+
+def _phi():
+    norm = Normalization(np.zeros(20, np.float32), np.ones(20, np.float32), np.zeros(7, np.float32),
+                         np.ones(7, np.float32))
+    return VisualPolicy(TINY, VisualPolicy.init_params(TINY, jax.random.PRNGKey(0)), norm)
+
+
+def _records(rng, sessions=3, per_session=8):
+    """Successes end on a bright scene with a small random patch; failures on a dark one."""
+    out = []
+    for s in range(sessions):
+        for i in range(per_session):
+            t = 6
+            success = i % 4 != 3
+            frames = rng.integers(0, 40, (t, 56, 56, 3)).astype(np.uint8)
+            if success:
+                frames[-M:] += 150
+            y, x = rng.integers(0, 48, 2)
+            frames[-M:, y:y + 8, x:x + 8] = rng.integers(0, 255, 3).astype(np.uint8)
+            window = np.zeros(t, bool)
+            window[-M:] = True
+            out.append(EpisodeRecord(frames=frames, state=np.zeros((t, 20), np.float32),
+                                     action=np.zeros((t, 7), np.float32), task="put the green cube into the container",
+                                     session=s, window_frame=window, success=success,
+                                     cause="success" if success else "timeout"))
+    return out
+
+
+def _np_reward(zw: np.ndarray, bank: np.ndarray, k: int, tau: float) -> float:
+    d = ((zw[:, None, :].astype(np.float64) - bank[None].astype(np.float64)) ** 2).sum(-1)
+    return float(np.exp(-np.sort(d, axis=-1)[:, :k].mean(-1) / tau).min())
+
+
+def test_bank_from_demo_endpoints_tau_and_positive_only_eta(tmp_path):
+    rng = np.random.default_rng(0)
+    records = _records(rng)
+    demos = InMemoryDemos(records, fps=5)
+    phi = _phi()
+    cfg = DemoBankConfig(k=3, holdout_sessions=(2,), acceptance=0.8, batch=8)
+    bank, report = build_demo_bank(demos, phi, cfg)
+    bank_eps = [e for e, r in enumerate(records) if r.success and r.session != 2]
+    assert bank.num_tasks == 1 and bank.size(0) == len(bank_eps) == 12
+    assert bank.episode_ids[0] == tuple(str(e) for e in bank_eps)
+    assert bank.spec == phi.embedding_spec("mean")
+    # the endpoints are the last window frames, embedded by phi
+    z_ends = embed_images(phi, np.stack([records[e].frames[-1] for e in bank_eps]), "mean", 5)
+    np.testing.assert_allclose(bank.embeddings[0, :12], z_ends, atol=1e-5)
+    # eta: the positive-only quantile of the held-out successes' eq. 5 rewards, recomputed in float64
+    held = [e for e, r in enumerate(records) if r.session == 2]
+    rewards = {e: _np_reward(embed_images(phi, records[e].frames[-M:], "mean", 8), z_ends, 3, bank.tau[0])
+               for e in held}
+    ok = np.sort([rewards[e] for e in held if records[e].success])[::-1]
+    want_eta = ok[math.ceil(0.8 * len(ok)) - 1]
+    assert bank.eta[0] == pytest.approx(want_eta, abs=1e-5)
+    t = report["tasks"]["0"]
+    assert t["labels_used"] == 0 and t["heldout_successes"] == len(ok) == 6 and t["heldout_failures"] == 2
+    assert t["heldout_failures_accepted"] == sum(rewards[e] >= bank.eta[0] for e in held if not records[e].success)
+    assert bank.tau[0] > 0 and report["window_frames"] == M
+    bank.save(tmp_path / "bank")
+    again = ReferenceBank.load(tmp_path / "bank")
+    assert again.eta == bank.eta and again.tau == bank.tau and again.spec == bank.spec
+
+
+def test_bank_refuses_what_it_cannot_build_from():
+    rng = np.random.default_rng(1)
+    records = _records(rng)
+    phi = _phi()
+    with pytest.raises(ValueError, match="no successful episode in the held-out sessions"):
+        build_demo_bank(InMemoryDemos(records, fps=5), phi, DemoBankConfig(k=3, holdout_sessions=(7,)))
+    with pytest.raises(ValueError, match="tau needs more than k=20"):
+        build_demo_bank(InMemoryDemos(records, fps=5), phi, DemoBankConfig(k=20, holdout_sessions=(2,)))
+    small = [r for r in records]
+    small[0] = EpisodeRecord(**{**small[0].__dict__, "window_frame": np.zeros(6, bool)})
+    with pytest.raises(ValueError, match="window lengths"):
+        build_demo_bank(InMemoryDemos(small, fps=5), phi, DemoBankConfig(k=3, holdout_sessions=(2,)))
+    with pytest.raises(ValueError, match="acceptance"):
+        DemoBankConfig(acceptance=0.0).validate()
