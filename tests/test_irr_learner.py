@@ -7,6 +7,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from irr_jax.agents.export import export_residual
 from irr_jax.agents.residual import residual_action
@@ -100,3 +101,29 @@ def test_irr_reward_and_image_features_through_learner_and_export(tmp_path):
                    encoder={k: getattr(spec, k) for k in keys})
     assert info["used_residual"] and np.abs(ref - np.asarray(a0)).max() > 1e-3
     np.testing.assert_allclose(info["a_cmd"], ref, atol=1e-5)
+
+
+def test_window_frames_rendered_on_demand_match_every_step_rendering():
+    """camera=True renders only the envs on a window frame (gathered, or all in a crowded step); their records
+    equal those of the same states rendered into every observation."""
+    kw = dict(render_size=16, render_shadows=False, episode_time=1.0)
+    env_all, env_cam = make("cube_to_container", render=True, **kw), make("cube_to_container", camera=True, **kw)
+    n = 16
+    bank = jax.vmap(_embed)(jax.random.randint(jax.random.PRNGKey(0), (8, 16, 16, 3), 0, 255).astype(jnp.uint8))
+    reward = irr_reward(_embed, bank, k=2, tau=0.5)
+    cfg = SACConfig(num_envs=n, batch_size=n, buffer_capacity=4 * n, hidden=(8,))
+    sac = ResidualSAC(env_cam, imperfect_policy, cfg, reward=reward)
+    keys = jax.random.split(jax.random.PRNGKey(3), n)
+    s_all, s_cam = jax.vmap(env_all.reset)(keys), jax.vmap(env_cam.reset)(keys)
+    assert "image" not in jax.vmap(env_cam.policy_obs)(s_cam)
+    want = np.asarray(jax.vmap(reward.frame)(jax.vmap(env_all.policy_obs)(s_all)))
+    records = jax.jit(sac._frame_records)
+    obs_cam = jax.vmap(env_cam.policy_obs)(s_cam)
+    for on in ([5], [2, 11], [0, 3, 9], list(range(n))):  # n / 8 = 2 envs gathered; more: all rendered
+        frame = np.isin(np.arange(n), on)
+        got = np.asarray(records(s_cam, obs_cam, jnp.asarray(frame)))
+        np.testing.assert_allclose(got[frame], want[frame], atol=1e-6)
+    ts = sac.init(jax.random.PRNGKey(0))
+    assert ts.window.shape == (n, env_cam.config.window_steps, D)
+    with pytest.raises(ValueError, match="camera=True"):
+        ResidualSAC(make("cube_to_container", **kw), imperfect_policy, cfg, reward=reward)

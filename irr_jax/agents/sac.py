@@ -144,9 +144,13 @@ class ResidualSAC:
             raise ValueError(f"batch_size {c.batch_size} must be a multiple or a divisor of num_envs {c.num_envs}")
         if c.n_step < 1:
             raise ValueError(f"n_step must be >= 1, got {c.n_step}")
-        renders = getattr(getattr(env, "config", None), "render", False)
-        if (embed is not None or (reward is not None and reward.needs_image)) and not renders:
-            raise ValueError("the embedding / reward needs camera images: build the env with render=True")
+        env_cfg = getattr(env, "config", None)
+        renders = getattr(env_cfg, "render", False)
+        if embed is not None and not renders:
+            raise ValueError("the embedding z_t needs camera images: build the env with render=True")
+        if reward is not None and reward.needs_image and not (renders or getattr(env_cfg, "camera", False)):
+            raise ValueError("the reward needs camera images: build the env with render=True (every step) or "
+                             "camera=True (the window frames alone)")
         if embed is not None and c.sim_only_features:
             raise ValueError("embed is given but sim_only_features=True: z_t would be ignored")
         self.mesh = data_mesh(c.devices) if c.devices != 1 else None
@@ -180,9 +184,28 @@ class ResidualSAC:
         base_obs = {k: v for k, v in obs.items() if k != "z"}
         return jax.vmap(self.base)(base_obs, jax.random.split(rng, obs["proprio"].shape[0]))
 
-    def _record(self, obs: dict, frame: jax.Array, window, count):
+    def _frame_records(self, stepped, obs: dict, frame: jax.Array):
+        """The reward's frame records [N, ...] (rows of envs not on a window frame are not used). From the
+        observation's image when the env renders every step; otherwise the camera renders only the envs on a window
+        frame, gathered (at most N/8 per step; all envs in the rare step with more)."""
+        f = jax.vmap(self.reward.frame)
+        if not self.reward.needs_image or "image" in obs:
+            return f(obs)
+        n = frame.shape[0]
+        k = max(1, n // 8)
+        render = jax.vmap(lambda st: self.env.render(st)["rgb"])
+
+        def few(_):
+            idx = jnp.nonzero(frame, size=k, fill_value=0)[0]  # padding repeats env 0: the same record
+            sub = jax.tree.map(lambda v: v[idx], (stepped, obs))
+            rec = f({**sub[1], "image": render(sub[0])})
+            return jax.tree.map(lambda r: jnp.zeros((n,) + r.shape[1:], r.dtype).at[idx].set(r), rec)
+
+        return jax.lax.cond(jnp.sum(frame) > k, lambda _: f({**obs, "image": render(stepped)}), few, None)
+
+    def _record(self, stepped, obs: dict, frame: jax.Array, window, count):
         """Write the reward's frame records of the envs whose new state is a window frame."""
-        rec = jax.vmap(self.reward.frame)(obs)
+        rec = self._frame_records(stepped, obs, frame)
         m = self.window_steps
         slot = jax.nn.one_hot(jnp.minimum(count, m - 1), m, dtype=bool) & frame[:, None]  # [N, m]
         put = lambda w, r: jnp.where(slot.reshape(slot.shape + (1,) * (r.ndim - 1)), r[:, None], w)
@@ -191,6 +214,9 @@ class ResidualSAC:
     def _window_init(self, obs: dict):
         if self.reward is None:
             return jnp.zeros((self.c.num_envs, 0)), jnp.zeros(self.c.num_envs, jnp.int32)
+        if self.reward.needs_image and "image" not in obs:  # on-demand camera: the image the window will have
+            size = self.env.config.render_size
+            obs = {**obs, "image": jax.ShapeDtypeStruct((self.c.num_envs, size, size, 3), jnp.uint8)}
         shape = jax.eval_shape(jax.vmap(self.reward.frame), obs)
         window = jax.tree.map(lambda s: jnp.zeros((s.shape[0], self.window_steps) + s.shape[1:], s.dtype), shape)
         return window, jnp.zeros(self.c.num_envs, jnp.int32)
@@ -253,7 +279,7 @@ class ResidualSAC:
         reward = stepped.reward
         if self.reward is not None:  # r_T of the terminal window replaces the env's reward
             frame = stepped.info.get("window_frame", stepped.done) > 0
-            window, count = self._record(stepped_obs, frame, window, count)
+            window, count = self._record(stepped, stepped_obs, frame, window, count)
             valid = jnp.arange(self.window_steps)[None] < count[:, None]
             r_t = jax.vmap(self.reward.window)(window, valid, cs.cause)
             reward = jnp.where(done, r_t, 0.0)

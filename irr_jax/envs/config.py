@@ -121,6 +121,8 @@ class EnvConfig:
     home_noise: float = 0.0  # rad, uniform joint noise at reset (training only)
     mujoco_threads: int = 0  # threads for the MuJoCo C backend; 0 = all cores
     render: bool = False  # put the camera image in the observation (obs becomes {"state", "image"})
+    camera: bool = False  # build the camera (per-episode appearance, `env.render(state)`) without rendering every
+    #                       observation: for consumers that need only some frames (e.g. a reward's window)
     render_camera: str = "third_person"
     render_size: int = 224  # px, square images
     render_shadows: bool = True

@@ -85,7 +85,7 @@ class Racer3PickPlace(Env):
         self._data0 = mjx.make_data(self.mjx_model)
         self._two = len(self.ids.containers) == 2
         self.renderer = None
-        if config.render:
+        if config.render or config.camera:
             self.renderer = make_renderer(self.mj_model, config.render_camera, config.render_size,
                                           config.render_size, shadows=config.render_shadows)
             self._slots = geom_slots(self.renderer, self.mj_model)
@@ -94,7 +94,7 @@ class Racer3PickPlace(Env):
     @property
     def observation_size(self) -> int | dict[str, tuple[int, ...]]:
         n = PROPRIO_SIZE + NUM_TASK_IDS
-        if self.renderer is None:
+        if not self.config.render:
             return n
         s = self.config.render_size
         return {"state": (n,), "image": (s, s, 3)}
@@ -294,14 +294,14 @@ class Racer3PickPlace(Env):
 
     def _obs(self, cs: CellState, frames: Frames | None = None) -> jax.Array | dict[str, jax.Array]:
         vec = jnp.concatenate([self.proprio(cs, frames), jax.nn.one_hot(cs.task_id, NUM_TASK_IDS)])
-        if self.renderer is None:
+        if not self.config.render:
             return vec
         return {"state": vec, "image": self.renderer(cs.data, cs.scene)["rgb"]}
 
     def render(self, state: State) -> dict[str, jax.Array]:
         """Camera frame of `state` (e.g. the post-attempt window): rgb uint8 [H, W, 3], depth, segmentation."""
         if self.renderer is None:
-            raise ValueError("rendering is off: build the env with render=True")
+            raise ValueError("rendering is off: build the env with render=True or camera=True")
         cs = state.pipeline_state
         return self.renderer(cs.data, cs.scene)
 
