@@ -7,7 +7,9 @@
     python scripts/train_residual.py ... --resume                                                        # continue
 
 Reward: the oracle terminal reward (1 for verified success on the window; stands for the paper's human
-outcome reward) or the dense geometric window reward (--reward geometric). Features: privileged poses
+outcome reward), the dense geometric window reward (--reward geometric), or IRR (--reward irr --bank B --phi P:
+eq. 5 on the window frames embedded by the frozen encoder of the visual policy P, against the demo bank B; the
+camera renders the window frames alone). Features: privileged poses
 (sim-only, flagged), proprio, task, the attempt clock (unless --no-time-feature) and a0.
 Evaluation hygiene: the periodic evaluations and the best-so-far selection use the 50 *validation* layouts; the
 zero residual (the base policy alone, the initial state) is the first candidate, so ckpt/best/ is never below the
@@ -24,6 +26,7 @@ It runs `ResidualSAC.epoch` itself (as `irr_jax.agents.sac.train` does) so it ca
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import pathlib
 import time
@@ -53,7 +56,10 @@ def main() -> None:
     ap.add_argument("--n-step", type=int, default=5)
     ap.add_argument("--gamma", type=float, default=0.99)
     ap.add_argument("--devices", type=int, default=1, help="data-parallel devices (0 = all)")
-    ap.add_argument("--reward", default="oracle", choices=["oracle", "geometric"])
+    ap.add_argument("--reward", default="oracle", choices=["oracle", "geometric", "irr"])
+    ap.add_argument("--bank", help="--reward irr: a reference bank (irr_jax.rewards.demo_bank) with tau")
+    ap.add_argument("--phi", help="--reward irr: the visual policy directory whose frozen encoder made the bank")
+    ap.add_argument("--k", type=int, default=5, help="--reward irr: neighbours of eq. 3")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--init-log-std", type=float, default=-2.0,
                     help="pre-tanh exploration std at the start (exp(-1) noise halves the base's training success)")
@@ -72,7 +78,22 @@ def main() -> None:
     args = ap.parse_args()
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    env = make("cube_to_container", backend=args.backend)
+    reward, encoder = None, None  # None: the env's own oracle reward
+    env_kw = {}
+    if args.reward == "irr":
+        if not (args.bank and args.phi):
+            ap.error("--reward irr needs --bank and --phi")
+        from irr_jax.agents.rewards import irr_bank_reward
+        from irr_jax.policies.visual import VisualPolicy
+        from irr_jax.rewards import ReferenceBank
+
+        phi = VisualPolicy.load(args.phi)
+        reward = irr_bank_reward(phi, ReferenceBank.load(args.bank), k=args.k)
+        encoder = dataclasses.asdict(phi.embedding_spec())
+        env_kw = {"camera": True, "render_size": phi.config.image_size}  # renders the window frames alone
+    elif args.reward == "geometric":
+        reward = geometric_reward()
+    env = make("cube_to_container", backend=args.backend, **env_kw)
     cfg = SACConfig(num_envs=args.envs, epochs=1, iterations_per_epoch=args.iterations,
                     updates_per_iteration=args.utd, batch_size=args.batch,
                     buffer_capacity=max(args.batch, 4 * args.envs, 1_000_000 // max(1, args.envs) * args.envs),
@@ -81,13 +102,12 @@ def main() -> None:
                     seed=args.seed, init_log_std=args.init_log_std, actor_warmup_updates=args.warmup,
                     residual_l2=args.residual_l2, time_feature=not args.no_time_feature)
     start = time.perf_counter()
-    reward = geometric_reward() if args.reward == "geometric" else None  # None: the env's own oracle reward
     sac = ResidualSAC(env, imperfect_policy, cfg, reward=reward)
     init, epoch = sac.compiled()
     ts = init(jax.random.PRNGKey(cfg.seed))
     ckpt = Checkpoints(out / "ckpt", save_replay=not args.no_replay_ckpt)
     meta = {"env_config": env.config, "env": "cube_to_container", "base_policy": "imperfect_policy",
-            "reward": args.reward, "encoder": None, "selection_layouts": "validation"}
+            "reward": args.reward, "encoder": encoder, "bank": args.bank, "selection_layouts": "validation"}
     combined = lambda params: {} if params is None else {"residual": sac.residual_apply, "residual_params": params}
     validate = lambda params: evaluate(imperfect_policy, env=env, split="validation", **combined(params))
     seeds = [int(v) for v in args.final_seeds.split(",") if v.strip()]

@@ -76,7 +76,12 @@ def test_bank_from_demo_endpoints_tau_and_positive_only_eta(tmp_path):
     t = report["tasks"]["0"]
     assert t["labels_used"] == 0 and t["heldout_successes"] == len(ok) == 6 and t["heldout_failures"] == 2
     assert t["heldout_failures_accepted"] == sum(rewards[e] >= bank.eta[0] for e in held if not records[e].success)
-    assert bank.tau[0] > 0 and report["window_frames"] == M
+    # tau: the median distance to the 3 nearest endpoints of the *other* session, over ln 2 (float64)
+    sess = np.array([records[e].session for e in bank_eps])
+    d = ((z_ends[:, None].astype(np.float64) - z_ends[None]) ** 2).sum(-1)
+    d[sess[:, None] == sess[None]] = np.inf
+    assert bank.tau[0] == pytest.approx(np.median(np.sort(d, 1)[:, :3].mean(1)) / math.log(2), rel=1e-4)
+    assert report["window_frames"] == M
     bank.save(tmp_path / "bank")
     again = ReferenceBank.load(tmp_path / "bank")
     assert again.eta == bank.eta and again.tau == bank.tau and again.spec == bank.spec

@@ -3,6 +3,7 @@
     reward = oracle_reward()                                     # privileged success (stands for the human label)
     reward = geometric_reward(sigma=0.05)                        # dense: how close the cube came to resting inside
     reward = irr_reward(embed, bank, k=5, tau=tau)               # the seed's eq. 5 on the window's embeddings
+    reward = irr_bank_reward(phi, ReferenceBank.load(path), k=5)  # eq. 5, the episode's task selecting its bank
 
 A `TerminalReward` has two pure functions, both for one env (the learner vmaps them):
 - `frame(obs) -> record`: applied to each window frame's observation dict (`proprio` [20], `task` [4],
@@ -35,6 +36,7 @@ class TerminalReward:
     frame: Callable[[dict], object]
     window: Callable[[object, jax.Array, jax.Array], jax.Array]
     needs_image: bool = False  # the env must render (obs["image"]) for `frame`
+    eta: float | None = None  # eq. 6's threshold, when the reward has one: the learner counts r_T >= eta
 
 
 def _aborted(cause: jax.Array) -> jax.Array:
@@ -78,3 +80,31 @@ def irr_reward(embed: Callable[[jax.Array], jax.Array], bank: jax.Array, k: int,
         return terminal_reward(rec, valid, bank, k, tau, mask, aborted=_aborted(cause))
 
     return TerminalReward("irr", frame=lambda obs: embed(obs["image"]), window=window, needs_image=True)
+
+
+def irr_bank_reward(phi, bank, k: int, pooling: str = "mean") -> TerminalReward:
+    """Eq. 5 with a task-conditioned `ReferenceBank` (eq. 2): the episode's task id (obs["task"]) selects the bank
+    and its tau inside the jitted window reward; a task without references rewards 0.
+
+    phi: the frozen encoder (a `VisualPolicy` or anything with `embed(images, pooling)` and
+    `embedding_spec(pooling)`); its spec must match the bank's (checked here, once). bank.tau is required;
+    bank.eta (eq. 6), if recorded, is the reward's `eta` when every task with references shares it."""
+    bank.spec.check_matches(phi.embedding_spec(pooling))
+    if bank.tau is None:
+        raise ValueError("the bank has no tau (build it with irr_jax.rewards.demo_bank or set it with with_tau)")
+    emb, mask = jnp.asarray(bank.embeddings), jnp.asarray(bank.mask)
+    taus = jnp.asarray(bank.tau, jnp.float32)
+    num = bank.num_tasks
+
+    def frame(obs):
+        return {"z": phi.embed(obs["image"][None], pooling)[0], "task": jnp.argmax(obs["task"]).astype(jnp.int32)}
+
+    def window(rec, valid, cause):
+        g = rec["task"][0]
+        known = g < num
+        g = jnp.minimum(g, num - 1)
+        r = terminal_reward(rec["z"], valid, emb[g], k, taus[g], mask[g], aborted=_aborted(cause))
+        return jnp.where(known & jnp.any(mask[g]), r, 0.0)
+
+    etas = {e for e, n in zip(bank.eta or (), bank.mask.sum(1), strict=False) if n}
+    return TerminalReward("irr", frame, window, needs_image=True, eta=etas.pop() if len(etas) == 1 else None)

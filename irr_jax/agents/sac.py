@@ -294,8 +294,14 @@ class ResidualSAC:
         ts = ts.replace(env_state=env_state, obs=obs, chunk=chunk, chunk_index=index, window=window,
                         window_count=count, rng=rng, replay=replay_insert(ts.replay, tr),
                         normalizer=ts.normalizer.update(x), env_steps=ts.env_steps + n)
-        successes = jnp.sum(done & (cs.cause == 1)).astype(jnp.float32)
-        return ts, {"reward": reward.mean(), "episodes": stepped.done.sum(), "successes": successes}
+        success = done & (cs.cause == 1)
+        info = {"reward": reward.mean(), "episodes": stepped.done.sum(), "successes": success.sum().astype(jnp.float32),
+                "terminal_reward_sum": jnp.where(done, reward, 0.0).sum()}
+        if self.reward is not None and self.reward.eta is not None:  # eq. 6's y-hat against verified success (a
+            accepted = done & (reward >= self.reward.eta)  # log only: verified success never enters an update)
+            info.update(accepted=accepted.sum().astype(jnp.float32),
+                        accepted_successes=(accepted & success).sum().astype(jnp.float32))
+        return ts, info
 
     def _terminal_features(self, stepped_obs: dict, done, truncated, chunk, nxt, rng) -> jax.Array:
         """x' [N, F] of the terminal states from their observation without z (rows of envs that did not finish
@@ -368,8 +374,9 @@ class ResidualSAC:
 
     def epoch(self, ts: TrainState) -> tuple[TrainState, dict]:
         ts, infos = jax.lax.scan(lambda t, _: self.iteration(t), ts, None, length=self.c.iterations_per_epoch)
-        return ts, {"reward": infos["reward"].mean(), "episodes": infos["episodes"].sum(),
-                    "successes": infos["successes"].sum(), "critic_loss": infos["critic_loss"][-1],
+        sums = {k: infos[k].sum() for k in ("episodes", "successes", "terminal_reward_sum", "accepted",
+                                            "accepted_successes") if k in infos}
+        return ts, {"reward": infos["reward"].mean(), **sums, "critic_loss": infos["critic_loss"][-1],
                     "actor_loss": infos["actor_loss"][-1], "alpha": infos["alpha"][-1]}
 
     def residual_apply(self, params, obs: dict, a0: jax.Array, rng) -> jax.Array:

@@ -28,11 +28,11 @@ def _dino(width, depth, heads, mlp, image=224, patch=14):
                      layerscale=True)
 
 
-def _cell(width, depth, heads, mlp, image=96, patch=12):
+def _cell(width, depth, heads, mlp, image=96, patch=12, conv_stem=()):
     """The cell's own encoders: DINOv2's tokens (CLS + 4 registers) without LayerScale, whose 1e-5 initial scale
     suits long schedules of large models, not a small ViT trained from scratch in minutes."""
     return ViTConfig(width, depth, heads, mlp, patch=patch, image=image, num_cls=1, num_registers=4,
-                     layerscale=False)
+                     layerscale=False, conv_stem=conv_stem)
 
 
 def _siglip(width, depth, heads, mlp, image=224, patch=14):
@@ -53,6 +53,10 @@ PRESETS: dict[str, tuple[tuple[str, ViTConfig, tuple, tuple], ...]] = {
     # the 2-core CPU, against 50 with 8 px patches)
     "vit_cell96_p12": (("dino", _cell(128, 6, 4, 256), DINO_MEAN, DINO_STD),),
     "vit_cell96_p12_small": (("dino", _cell(64, 4, 2, 128), DINO_MEAN, DINO_STD),),
+    # the small one with a convolutional stem (3x3 stride-2 convs to 24 x 24, then 3 px patches: the same 8 x 8
+    # grid): weights shared across positions read a 3-pixel cube where a 12 px linear patch embedding must learn it
+    # at every offset
+    "vit_cell96_p12_conv_small": (("dino", _cell(64, 4, 2, 128, conv_stem=(24, 48)), DINO_MEAN, DINO_STD),),
     # 96 px with 8 px patches (a 12 x 12 grid): patches of about 8 cm on the table instead of 12
     "vit_cell96_p8_small": (("dino", _cell(64, 4, 2, 128, patch=8), DINO_MEAN, DINO_STD),),
     # 128 px with 8 px patches (a 16 x 16 grid): the cube spans about a patch; a GPU-sized schedule

@@ -28,6 +28,12 @@ class ViTConfig:
     layerscale: bool = False  # DINOv2
     map_head: bool = False  # SigLIP's attention-pool head (never used by the features)
     ln_eps: float = 1e-6
+    conv_stem: tuple[int, ...] = ()  # channels of 3x3 stride-2 convolutions (LayerNorm, GELU) before the patch
+    #                                   embedding ("early convolutions", Xiao et al. 2021); each halves the patch kernel
+
+    def __post_init__(self):
+        if self.patch % (2 ** len(self.conv_stem)):
+            raise ValueError(f"patch {self.patch} must divide by 2 ** {len(self.conv_stem)} conv-stem layers")
 
     @property
     def grid(self) -> int:
@@ -111,7 +117,12 @@ class ViT(nn.Module):
     @nn.compact
     def __call__(self, pixels):
         c = self.cfg
-        x = nn.Conv(c.width, (c.patch, c.patch), (c.patch, c.patch), padding="VALID", dtype=self.dtype,
+        for i, ch in enumerate(c.conv_stem):
+            pixels = nn.Conv(ch, (3, 3), (2, 2), padding="SAME", dtype=self.dtype, name=f"stem_conv_{i}")(pixels)
+            pixels = nn.gelu(nn.LayerNorm(c.ln_eps, dtype=self.dtype, name=f"stem_norm_{i}")(pixels),
+                             approximate=False)
+        kernel = c.patch // 2 ** len(c.conv_stem)
+        x = nn.Conv(c.width, (kernel, kernel), (kernel, kernel), padding="VALID", dtype=self.dtype,
                     name="patch_embed")(pixels)
         b = x.shape[0]
         x = x.reshape(b, -1, c.width)  # row-major over (H, W), as timm's flatten(2)

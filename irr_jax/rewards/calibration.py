@@ -30,23 +30,35 @@ class Threshold:
     false_positive_rate: float | None  # on the data it was chosen from (None without negatives)
 
 
-def loo_distances(bank: jax.Array, k: int, mask: jax.Array | None = None) -> jax.Array:
-    """Leave-one-out eq. 3 distance of each valid bank row to its k nearest *other* valid rows. [N]."""
+def loo_distances(bank: jax.Array, k: int, mask: jax.Array | None = None, groups=None) -> jax.Array:
+    """Leave-one-out eq. 3 distance of each valid bank row to its k nearest *other* valid rows. [N].
+
+    groups [N] (e.g. collection sessions): leave the row's whole group out, so the distance is to references of
+    other groups only (what a new session's endpoint meets)."""
     n = bank.shape[0]
     valid = jnp.ones(n, bool) if mask is None else mask
-    if int(np.asarray(valid).sum()) <= k:
-        raise ValueError(f"leave-one-out needs more than k={k} valid references, have {int(np.asarray(valid).sum())}")
+    left_out = jnp.eye(n, dtype=bool)
+    if groups is not None:
+        g = np.asarray(groups).astype(str)
+        if g.shape != (n,):
+            raise ValueError(f"groups must have shape ({n},), got {g.shape}")
+        left_out = jnp.asarray(g[:, None] == g[None, :])
+    others = np.asarray(valid[None, :] & ~left_out).sum(1)[np.asarray(valid)]
+    if others.size == 0 or others.min() < k:
+        raise ValueError(f"leave-one-out needs at least k={k} other valid references per row, the fewest is "
+                         f"{int(others.min()) if others.size else 0}")
     d = _sq_dists(bank, bank, valid)
-    d = jnp.where(jnp.eye(n, dtype=bool), jnp.inf, d)
+    d = jnp.where(left_out, jnp.inf, d)
     neg, _ = jax.lax.top_k(-d, k)
     return jnp.where(valid, jnp.mean(-neg, axis=-1), jnp.nan)
 
 
-def select_tau(bank: jax.Array, k: int, mask: jax.Array | None = None, quantile: float = 0.5) -> float:
-    """tau = quantile(d_LOO) / ln 2: the bank entry at that quantile scores 0.5 under eq. 4."""
+def select_tau(bank: jax.Array, k: int, mask: jax.Array | None = None, quantile: float = 0.5, groups=None) -> float:
+    """tau = quantile(d_LOO) / ln 2: the bank entry at that quantile scores 0.5 under eq. 4 (groups: see
+    `loo_distances`)."""
     if not 0 < quantile < 1:
         raise ValueError(f"quantile must be in (0, 1), got {quantile}")
-    d = np.asarray(loo_distances(bank, k, mask))
+    d = np.asarray(loo_distances(bank, k, mask, groups))
     tau = float(np.nanquantile(d, quantile) / math.log(2.0))
     if not tau > 0:
         raise ValueError(f"degenerate bank: leave-one-out distances give tau={tau} (duplicate references?)")

@@ -7,7 +7,9 @@ Any dataset in the project's demo format works (a user's real demonstrations inc
 of the bank sessions give one endpoint each (the last frame of their observation window: after the release, the
 arm still), embedded by phi through its own preprocessing (eq. 1; `phi.embed`, `phi.embedding_spec`: a
 `VisualPolicy` or anything with those two methods). tau per task from leave-one-out distances among the bank
-(`select_tau`); eta per task positive-only: the eq. 5 reward of the held-out sessions' successful windows, at the
+(`select_tau`), by default leaving each entry's whole session out: endpoints of one session share its lighting
+and camera pose and sit far closer to each other than to a new session's, so the plain leave-one-out median
+would put a new session's successes far out on eq. 4's tail; eta per task positive-only: the eq. 5 reward of the held-out sessions' successful windows, at the
 acceptance rate asked (`threshold_positive_only`; no failure labels). The held-out failures' rewards are
 reported beside it, for information only: they choose nothing.
 """
@@ -33,6 +35,8 @@ from irr_jax.rewards.knn import terminal_reward
 class DemoBankConfig:
     k: int = 5  # neighbours in eq. 3
     tau_quantile: float = 0.5  # the bank entry at this leave-one-out quantile scores 0.5 (eq. 4)
+    tau_leave_out: str = "session"  # "session": each entry's distance to other sessions' entries (what an
+    #                                  endpoint of a new session meets); "episode": to every other entry
     acceptance: float = 0.9  # positive-only eta accepts this fraction of held-out successes (eq. 6)
     holdout_sessions: tuple[int, ...] = (4,)  # sessions that choose eta and never enter the bank
     pooling: str = "mean"  # eq. 1's P
@@ -43,6 +47,8 @@ class DemoBankConfig:
             raise ValueError(f"k ({self.k}) and batch ({self.batch}) must be >= 1")
         if not 0 < self.acceptance <= 1:
             raise ValueError(f"acceptance must be in (0, 1], got {self.acceptance}")
+        if self.tau_leave_out not in ("session", "episode"):
+            raise ValueError(f"tau_leave_out must be 'session' or 'episode', got {self.tau_leave_out!r}")
         return self
 
 
@@ -95,7 +101,11 @@ def build_demo_bank(demos, phi, config: DemoBankConfig = DemoBankConfig()) -> tu
         if bank.size(g) <= cfg.k:
             raise ValueError(f"task {g} has {bank.size(g)} bank endpoints; tau needs more than k={cfg.k}")
         emb, mask = bank.task_bank(g)
-        taus.append(select_tau(emb, cfg.k, mask, cfg.tau_quantile))
+        groups = None
+        if cfg.tau_leave_out == "session":  # one row per bank slot (padding rows are masked out)
+            groups = np.full(len(mask), "<pad>", object)
+            groups[: bank.size(g)] = bank.session_ids[g]
+        taus.append(select_tau(emb, cfg.k, mask, cfg.tau_quantile, groups))
     bank = bank.with_tau(taus)
     wins = _windows(demos, [r["episode_index"] for r in held], spec.image_size)
     n, m = wins.shape[:2]
