@@ -1,0 +1,55 @@
+"""Terminal observation windows of whole episodes: roll out, then render only the m window frames.
+
+    result = rollout_windows(env, policy, layouts, rng)        # EpisodeResult with window_qpos and final_state
+    images = render_windows(env, result, batch=32)             # uint8 [N, m, H, W, 3]
+
+The rollout keeps the window frames' joint positions (the arm is held still, the cube may still move), never
+their images; the camera renders them afterwards from those positions, the final state's mocap poses and its
+per-episode scene, in fixed-size batches. The env needs a camera (`camera=True` or `render=True`).
+Labels come from the simulator's verdict on every window frame (`result.success`, `result.cause`).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from irr_jax.envs.rollout import EpisodeResult, rollout_episodes
+
+
+def rollout_windows(env, policy, layouts: jax.Array, rng: jax.Array, execute: int = 2, residual=None,
+                    residual_params=None) -> EpisodeResult:
+    """`rollout_episodes` with the window frames' qpos and the final states (one compiled loop)."""
+    if getattr(env, "renderer", None) is None:
+        raise ValueError("rendering the windows needs the env's camera: make(..., camera=True)")
+    return rollout_episodes(env, policy, jnp.asarray(layouts), rng, execute=execute, residual=residual,
+                            residual_params=residual_params, windows=True)
+
+
+def render_windows(env, result: EpisodeResult, batch: int = 32) -> np.ndarray:
+    """uint8 [N, m, H, W, 3]: each episode's window frames rendered from their recorded qpos."""
+    if result.window_qpos is None or result.final_state is None:
+        raise ValueError("the result has no window frames: use rollout_windows (windows=True)")
+    if batch < 1:
+        raise ValueError(f"batch must be >= 1, got {batch}")
+    cs = result.final_state.pipeline_state
+    n, m, _ = result.window_qpos.shape
+
+    @jax.jit
+    def frames(qpos, data, scene):  # qpos [B, nq]: one window frame per env of the batch
+        d = data.replace(qpos=qpos)
+        return jax.vmap(lambda dd, sc: env.renderer(dd, sc)["rgb"])(d, scene)
+
+    out = []
+    flat_q = result.window_qpos.reshape(n * m, -1)
+    rows = np.repeat(np.arange(n), m)
+    for i in range(0, n * m, batch):
+        idx = rows[i:i + batch]
+        pad = batch - len(idx)
+        sel = np.concatenate([np.arange(i, i + len(idx)), np.full(pad, i + len(idx) - 1)]).astype(int)
+        env_rows = jnp.asarray(rows[sel])
+        data = jax.tree.map(lambda v: v[env_rows], cs.data)
+        scene = jax.tree.map(lambda v: v[env_rows], cs.scene)
+        out.append(np.asarray(frames(flat_q[jnp.asarray(sel)], data, scene))[: len(idx)])
+    return np.concatenate(out).reshape(n, m, *out[0].shape[1:])
