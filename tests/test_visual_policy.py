@@ -111,7 +111,11 @@ def test_goal_offsets_label_the_grasp_that_held_and_its_release():
     off = goal_offset_targets(state, action) * 0.1  # m
     np.testing.assert_allclose(off[:, 0], 0.07 - 0.01 * np.arange(t), atol=1e-6)  # grasp at step 7
     np.testing.assert_allclose(off[:, 3], 0.10 - 0.01 * np.arange(t), atol=1e-6)  # release at step 10
-    np.testing.assert_allclose(off[:, [1, 2, 4, 5]], 0.0, atol=1e-6)
+    np.testing.assert_allclose(off[:, [1, 2, 4, 5, 6]], 0.0, atol=1e-6)
+    # the grasp's yaw relative to the TCP's: the TCP turns about z by 0.05 rad per step (quaternion wxyz)
+    yaw = 0.05 * np.arange(t)
+    state[:, 15], state[:, 18] = np.cos(yaw / 2), np.sin(yaw / 2)
+    np.testing.assert_allclose(goal_offset_targets(state, action)[:, 6] * 0.1, 0.35 - yaw, atol=1e-5)
     # never closed: both points are the last step
     action[:, 6] = -1.0
     np.testing.assert_allclose(goal_offset_targets(state, action)[0, [0, 3]] * 0.1, [0.11, 0.11], atol=1e-6)
@@ -120,8 +124,8 @@ def test_goal_offsets_label_the_grasp_that_held_and_its_release():
 def test_goal_offsets_are_read_from_the_image_and_refused_without_the_head(tiny):
     policy, _ = tiny
     obs = _obs(np.random.default_rng(4))
-    off = np.asarray(policy.goal_offsets(obs["image"][None], obs["proprio"][None], obs["task"][None]))
-    assert off.shape == (1, 2, 3) and np.all(np.isfinite(off))
+    points, yaw = policy.goal_offsets(obs["image"][None], obs["proprio"][None], obs["task"][None])
+    assert points.shape == (1, 2, 3) and yaw.shape == (1,) and np.all(np.isfinite(np.asarray(points)))
     plain = dataclasses.replace(TINY, goal_offsets=False)
     bare = VisualPolicy(plain, VisualPolicy.init_params(plain, jax.random.PRNGKey(0)), policy.norm)
     with pytest.raises(ValueError, match="without goal offsets"):
@@ -150,7 +154,7 @@ def test_imitation_training_fits_and_selects_by_held_out_session(tmp_path):
     summary = train(tmp_path / "ds", tmp_path / "run", cfg, TINY, progress=False, evaluate_layouts=())
     rows = [json.loads(line) for line in (tmp_path / "run/progress.jsonl").read_text().splitlines()]
     assert len(rows) == 6 and rows[-1]["val_l1"] < 0.7 * rows[0]["val_l1"], rows
-    assert all(np.isfinite(r["val_goal_offset_cm"]) for r in rows)
+    assert all(np.isfinite(r["val_offset_l1"]) for r in rows)
     assert summary["train_episodes"] == 4 and summary["val_episodes"] == 2
     best = VisualPolicy.load(tmp_path / "run/policy")
     assert best.meta["val_l1"] == pytest.approx(min(r["val_l1"] for r in rows))

@@ -34,6 +34,7 @@ from irr_jax.progress import progress_bar
 
 FIELDS = ("frames", "state", "task", "target", "offsets")  # the training rows' columns, the loss's argument order
 TCP_POS = slice(12, 15)  # p_t's TCP position (m), see irr_jax.envs.pick_place
+TCP_QUAT = slice(15, 19)  # p_t's TCP orientation (wxyz)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,9 +67,16 @@ def chunk_targets(actions: np.ndarray, horizon: int) -> np.ndarray:
     return actions[idx]
 
 
+def tcp_yaw(quat_wxyz: np.ndarray) -> np.ndarray:
+    """Yaw (rad) of the TCP frame's x axis in the table plane, from p_t's quaternion [..., 4] (wxyz)."""
+    w, x, y, z = np.moveaxis(np.asarray(quat_wxyz, np.float64), -1, 0)
+    return np.arctan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))
+
+
 def goal_offset_targets(state: np.ndarray, action: np.ndarray) -> np.ndarray:
     """Hindsight labels from the demo itself (what a real robot's recording has too, no privileged state):
-    [T, 6] = (TCP at the last grasp onset - TCP_t, TCP at the release after it - TCP_t), in m / 0.1.
+    [T, 7] = (TCP at the last grasp onset - TCP_t, TCP at the release after it - TCP_t) in m / 0.1, and the TCP yaw
+    at that grasp onset - yaw_t (wrapped to [-pi, pi]) in rad / 0.1.
 
     The grasp onset is the last step whose gripper command turns closed (> 0) (after a regrasp: the grasp that
     held); the release is the first open command after it (the episode's last step if none)."""
@@ -78,7 +86,9 @@ def goal_offset_targets(state: np.ndarray, action: np.ndarray) -> np.ndarray:
     grasp = int(onsets[-1]) if len(onsets) else len(tcp) - 1
     opened = np.flatnonzero(~closed[grasp:])
     release = grasp + int(opened[0]) if len(opened) else len(tcp) - 1
-    return (np.concatenate([tcp[grasp] - tcp, tcp[release] - tcp], 1) / GOAL_OFFSET_SCALE).astype(np.float32)
+    yaw = tcp_yaw(state[:, TCP_QUAT])
+    dyaw = np.angle(np.exp(1j * (yaw[grasp] - yaw)))[:, None]
+    return (np.concatenate([tcp[grasp] - tcp, tcp[release] - tcp, dyaw], 1) / GOAL_OFFSET_SCALE).astype(np.float32)
 
 
 def load_rows(ds: DemoDataset, episodes: list[int], horizon: int, task_dim: int) -> dict:
@@ -195,7 +205,7 @@ def train(data, out, cfg: TrainConfig | None = None, pcfg: VisualPolicyConfig | 
                 bar(1)
             val, val_off = _mean_loss(eval_loss, state["params"], val_dev, cfg.batch_size)
             row = {"epoch": epoch + 1, "train_loss": float(jnp.stack(step_losses).mean()), "val_l1": val,
-                   "val_goal_offset_cm": val_off * 100 * GOAL_OFFSET_SCALE, "wall_s": time.perf_counter() - t0}
+                   "val_offset_l1": val_off, "wall_s": time.perf_counter() - t0}
             if val < state["best"]:
                 state["best"] = val
                 VisualPolicy(pcfg, state["params"], norm).save(out / "policy", _made(ds.root, cfg, epoch + 1, val))

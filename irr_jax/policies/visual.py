@@ -42,16 +42,23 @@ def default_checkpoint() -> pathlib.Path:
 @dataclasses.dataclass(frozen=True)
 class VisualPolicyConfig:
     encoder: str = "vit_cell96_p12"  # an `irr_jax.encoders` preset
-    token_dim: int = 16  # each patch token is reduced to this many channels before flattening
+    token_dim: int = 16  # each patch token reduced to this many channels, flattened (0: none, keypoints only)
     keypoints: int = 32  # spatial-softmax keypoints over the patch grid (expected x, y in [-1, 1]); 0: none
-    goal_offsets: bool = True  # also predict where the grasp and the release happen, relative to the TCP (m / 0.1),
-    #                            and act on that prediction (the demos label it in hindsight: no privileged state)
+    goal_offsets: bool = True  # also predict where the grasp and the release happen, relative to the TCP, and the
+    #                            grasp's yaw (the demos label them in hindsight: no privileged state)
+    act_on_offsets: bool = True  # the chunk MLP reads the predicted offsets (not the image features), proprio and
+    #                              task: perception (trained by the offsets' L1) and control (by the actions') apart
     proprio_embed: int = 64
     hidden: tuple[int, ...] = (512, 512)
     horizon: int = 5  # actions predicted per query (OFT: 5, of which the rollout executes 2)
     action_dim: int = 7
     proprio_dim: int = 20
     task_dim: int = 4
+
+    def __post_init__(self):
+        if self.token_dim < 0 or self.keypoints < 0 or not (self.token_dim or self.keypoints):
+            raise ValueError(f"token_dim ({self.token_dim}) and keypoints ({self.keypoints}) must be >= 0 and not "
+                             "both 0 (the head would not see the image)")
 
     @property
     def image_size(self) -> int:
@@ -71,8 +78,8 @@ def spatial_keypoints(logits: jax.Array) -> jax.Array:
     return jnp.einsum("bnk,nc->bkc", attn, xy).reshape(b, 2 * k)
 
 
-GOAL_OFFSET_DIM = 6  # (grasp point - TCP, release point - TCP), m / GOAL_OFFSET_SCALE
-GOAL_OFFSET_SCALE = 0.1  # m: the offsets' unit inside the network
+GOAL_OFFSET_DIM = 7  # grasp point - TCP (3), release point - TCP (3), in m / 0.1; grasp yaw - TCP yaw, in rad / 0.1
+GOAL_OFFSET_SCALE = 0.1  # m (rad for the yaw): the offsets' unit inside the network
 
 
 class ChunkHead(nn.Module):
@@ -85,16 +92,22 @@ class ChunkHead(nn.Module):
     def __call__(self, feats, proprio, task):
         c = self.config
         normed = nn.LayerNorm(name="token_norm")(feats)
-        tokens = nn.Dense(c.token_dim, name="token_reduce")(normed)
-        parts = [tokens.reshape(tokens.shape[0], -1)]
+        parts = []
+        if c.token_dim:  # every patch's reduced token, flattened: position-specific weights downstream
+            tokens = nn.Dense(c.token_dim, name="token_reduce")(normed)
+            parts.append(tokens.reshape(tokens.shape[0], -1))
         if c.keypoints:
             parts.append(spatial_keypoints(nn.Dense(c.keypoints, name="keypoint_logits")(normed)))
         x = jnp.concatenate(parts + [nn.relu(nn.Dense(c.proprio_embed, name="proprio")(proprio)), task], -1)
         offsets = None
-        if c.goal_offsets:  # predict-then-act: the chunk MLP reads the predicted offsets as well
+        if c.goal_offsets:
             h = nn.relu(nn.LayerNorm(name="offset_norm")(nn.Dense(c.hidden[0], name="offset_hidden")(x)))
             offsets = nn.Dense(GOAL_OFFSET_DIM, name="offset_out")(h)
-            x = jnp.concatenate([x, offsets], -1)
+            if c.act_on_offsets:  # control from perception's output alone (no gradient back into perception)
+                x = jnp.concatenate([jax.lax.stop_gradient(offsets),
+                                     nn.relu(nn.Dense(c.proprio_embed, name="act_proprio")(proprio)), task], -1)
+            else:  # predict-then-act on top of the image features
+                x = jnp.concatenate([x, offsets], -1)
         for i, h in enumerate(c.hidden):
             x = nn.relu(nn.LayerNorm(name=f"norm_{i}")(nn.Dense(h, name=f"dense_{i}")(x)))
         y = nn.Dense(c.horizon * c.action_dim, name="out")(x)
@@ -153,12 +166,13 @@ class VisualPolicy:
         """The normalized chunk [B, H, A] alone."""
         return self.apply_with_offsets(params, images, proprio, task)[0]
 
-    def goal_offsets(self, images, proprio, task) -> jax.Array:
-        """Where this policy thinks the grasp and the release happen, relative to the TCP: [B, 2, 3] in m."""
+    def goal_offsets(self, images, proprio, task) -> tuple[jax.Array, jax.Array]:
+        """Where this policy thinks the grasp and the release happen, relative to the TCP, [B, 2, 3] in m, and the
+        grasp's yaw relative to the TCP's, [B] in rad."""
         if not self.config.goal_offsets:
             raise ValueError("this policy was trained without goal offsets (VisualPolicyConfig.goal_offsets=False)")
-        off = self.apply_with_offsets(self.params, images, proprio, task)[1]
-        return off.reshape(-1, 2, 3) * GOAL_OFFSET_SCALE
+        off = self.apply_with_offsets(self.params, images, proprio, task)[1] * GOAL_OFFSET_SCALE
+        return off[:, :6].reshape(-1, 2, 3), off[:, 6]
 
     def actions(self, params: dict, images, proprio, task) -> jax.Array:
         """Chunks [B, H, A] in the env's action units."""
@@ -224,7 +238,8 @@ class VisualPolicy:
                              f"{meta['weights_sha256'][:12]}... (edited or truncated)")
         c = dict(meta["config"])
         c["hidden"] = tuple(c["hidden"])
-        c.setdefault("goal_offsets", False)  # checkpoints from before the field
+        c.setdefault("goal_offsets", False)  # checkpoints from before the fields
+        c.setdefault("act_on_offsets", False)
         config = VisualPolicyConfig(**c)
         like = jax.eval_shape(lambda k: cls.init_params(config, k), jax.random.PRNGKey(0))
         flat = load_file(str(d / "policy.safetensors"))
