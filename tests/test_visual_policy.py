@@ -133,6 +133,23 @@ def test_goal_offsets_are_read_from_the_image_and_refused_without_the_head(tiny)
     assert bare.apply_with_offsets(bare.params, obs["image"][None], obs["proprio"][None], obs["task"][None])[1] is None
 
 
+def test_stem_keypoints_read_the_convolutional_stem():
+    cfg = VisualPolicyConfig(encoder="tiny_conv_stem", token_dim=0, keypoints=0, stem_keypoints=4, proprio_embed=8,
+                             hidden=(32,))
+    policy = VisualPolicy(cfg, VisualPolicy.init_params(cfg, jax.random.PRNGKey(0)), _policy().norm)
+    img = np.random.default_rng(5).integers(0, 255, (2, 56, 56, 3)).astype(np.uint8)
+    stem = policy.encoder.stem_features(policy.params["encoder"], policy.encoder.preprocess(jnp.asarray(img)))
+    assert stem.shape == (2, 14, 14, 16)  # two stride-2 layers: 56 -> 14
+    obs = _obs(np.random.default_rng(6))
+    a = np.asarray(policy.actions(policy.params, jnp.asarray(img[:1]), obs["proprio"][None], obs["task"][None]))
+    b = np.asarray(policy.actions(policy.params, jnp.asarray(img[1:]), obs["proprio"][None], obs["task"][None]))
+    assert a.shape == (1, 5, 7) and not np.allclose(a, b)  # the image reaches the actions through the stem alone
+    with pytest.raises(ValueError, match="convolutional stem"):
+        VisualPolicyConfig(encoder="tiny_dinov2", stem_keypoints=4)
+    with pytest.raises(ValueError, match="not all 0"):
+        VisualPolicyConfig(encoder="tiny_dinov2", token_dim=0, keypoints=0)
+
+
 def test_imitation_training_fits_and_selects_by_held_out_session(tmp_path):
     """A tiny dataset whose action is a function of the image: training lowers the held-out L1, saves the best."""
     rng = np.random.default_rng(2)

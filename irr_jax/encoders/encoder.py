@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from irr_jax.encoders.embedding import EmbeddingSpec, normalize
-from irr_jax.encoders.vit import ViT, ViTConfig
+from irr_jax.encoders.vit import STEM_ONLY, ViT, ViTConfig
 
 DINO_MEAN, DINO_STD = (0.485, 0.456, 0.406), (0.229, 0.224, 0.225)
 SIGLIP_MEAN, SIGLIP_STD = (0.5, 0.5, 0.5), (0.5, 0.5, 0.5)
@@ -64,6 +64,7 @@ PRESETS: dict[str, tuple[tuple[str, ViTConfig, tuple, tuple], ...]] = {
     # tiny configs of the same architectures, for tests; the SigLIP branch is deeper than the DINOv2 one, as in
     # the full fused preset (27 vs 24 blocks), so each branch's own tap is exercised
     "tiny_dinov2": (("dino", _dino(32, 4, 2, 64, image=56), DINO_MEAN, DINO_STD),),
+    "tiny_conv_stem": (("dino", _cell(32, 3, 2, 64, image=56, patch=8, conv_stem=(8, 16)), DINO_MEAN, DINO_STD),),
     "tiny_siglip": (("siglip", _siglip(48, 5, 4, 96, image=56), SIGLIP_MEAN, SIGLIP_STD),),
     "tiny_dinosiglip": (("dino", _dino(32, 4, 2, 64, image=56), DINO_MEAN, DINO_STD),
                         ("siglip", _siglip(48, 5, 4, 96, image=56), SIGLIP_MEAN, SIGLIP_STD)),
@@ -141,6 +142,18 @@ class Encoder:
         outs = self.block_outputs(params, pixels, block)
         feats = [o[:, cfg.num_prefix:] for o, (_, cfg, _, _) in zip(outs, self.branches, strict=True)]
         return jnp.concatenate(feats, axis=-1).astype(jnp.float32)
+
+    def stem_features(self, params: dict, pixels: jax.Array) -> jax.Array:
+        """The convolutional stem's map [B, h, w, C] (stride 2 per stem layer) of a one-branch preset with a stem:
+        a finer grid than the patches, for spatial keypoints."""
+        if len(self.branches) != 1:
+            raise ValueError(f"stem features need a one-branch encoder; {self.name} has {len(self.branches)}")
+        name, cfg, _, _ = self.branches[0]
+        if not cfg.conv_stem:
+            raise ValueError(f"{self.name} has no convolutional stem (ViTConfig.conv_stem)")
+        x, _ = self._module(cfg, stop_after=STEM_ONLY).apply({"params": params[name]},
+                                                             self._split(pixels)[0].astype(self.dtype))
+        return x.astype(jnp.float32)
 
     def preprocess(self, images: jax.Array) -> jax.Array:
         """uint8 [B, H, W, 3] -> normalized float32 [B, S, S, 3 x branches]: "resize-naive" bicubic resize with

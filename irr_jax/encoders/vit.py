@@ -107,12 +107,16 @@ class MAPHead(nn.Module):
         return (y + z)[:, 0]
 
 
+STEM_ONLY = -1  # ViT.stop_after: return the convolutional stem's map
+
+
 class ViT(nn.Module):
     """pixels [B, H, W, C] (normalized) -> (final-normed tokens [B, T, D], {"blocks": [...], "pooled"?})."""
 
     cfg: ViTConfig
     dtype: jnp.dtype = jnp.float32
-    stop_after: int | None = None  # run blocks 0..stop_after only (features need depth-2): saves compute
+    stop_after: int | None = None  # run blocks 0..stop_after only (features need depth-2): saves compute;
+    #                                STEM_ONLY: the convolutional stem's output map alone
 
     @nn.compact
     def __call__(self, pixels):
@@ -121,6 +125,8 @@ class ViT(nn.Module):
             pixels = nn.Conv(ch, (3, 3), (2, 2), padding="SAME", dtype=self.dtype, name=f"stem_conv_{i}")(pixels)
             pixels = nn.gelu(nn.LayerNorm(c.ln_eps, dtype=self.dtype, name=f"stem_norm_{i}")(pixels),
                              approximate=False)
+        if self.stop_after == STEM_ONLY:  # the convolutional stem's map [B, h, w, C] alone
+            return pixels, {"blocks": []}
         kernel = c.patch // 2 ** len(c.conv_stem)
         x = nn.Conv(c.width, (kernel, kernel), (kernel, kernel), padding="VALID", dtype=self.dtype,
                     name="patch_embed")(pixels)

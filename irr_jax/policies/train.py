@@ -270,6 +270,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--encoder", default=VisualPolicyConfig.encoder, help="an irr_jax.encoders preset")
     ap.add_argument("--token-dim", type=int, default=VisualPolicyConfig.token_dim)
     ap.add_argument("--keypoints", type=int, default=VisualPolicyConfig.keypoints, help="spatial-softmax keypoints")
+    ap.add_argument("--stem-keypoints", type=int, default=VisualPolicyConfig.stem_keypoints,
+                    help="keypoints over the encoder's convolutional stem map")
     ap.add_argument("--shift-px", type=int, default=TrainConfig.shift_px, help="random-shift augmentation, px")
     ap.add_argument("--offset-weight", type=float, default=TrainConfig.offset_weight,
                     help="weight of the goal-offset loss")
@@ -282,7 +284,7 @@ def main(argv: list[str] | None = None) -> int:
                       offset_weight=args.offset_weight)
     layouts = ("validation", "evaluation") if args.final_eval else ("validation",)
     pcfg = VisualPolicyConfig(encoder=args.encoder, token_dim=args.token_dim, keypoints=args.keypoints,
-                              goal_offsets=not args.no_goal_offsets)
+                              stem_keypoints=args.stem_keypoints, goal_offsets=not args.no_goal_offsets)
     return run_json(lambda: train(args.data, args.out, cfg, pcfg, resume=args.resume, evaluate_layouts=layouts))
 
 

@@ -44,6 +44,7 @@ class VisualPolicyConfig:
     encoder: str = "vit_cell96_p12"  # an `irr_jax.encoders` preset
     token_dim: int = 16  # each patch token reduced to this many channels, flattened (0: none, keypoints only)
     keypoints: int = 32  # spatial-softmax keypoints over the patch grid (expected x, y in [-1, 1]); 0: none
+    stem_keypoints: int = 0  # spatial-softmax keypoints over the encoder's convolutional stem map (a finer grid)
     goal_offsets: bool = True  # also predict where the grasp and the release happen, relative to the TCP, and the
     #                            grasp's yaw (the demos label them in hindsight: no privileged state)
     act_on_offsets: bool = True  # the chunk MLP reads the predicted offsets (not the image features), proprio and
@@ -56,9 +57,13 @@ class VisualPolicyConfig:
     task_dim: int = 4
 
     def __post_init__(self):
-        if self.token_dim < 0 or self.keypoints < 0 or not (self.token_dim or self.keypoints):
-            raise ValueError(f"token_dim ({self.token_dim}) and keypoints ({self.keypoints}) must be >= 0 and not "
-                             "both 0 (the head would not see the image)")
+        if self.stem_keypoints and not create(self.encoder).branches[0][1].conv_stem:
+            raise ValueError(f"stem_keypoints={self.stem_keypoints} needs an encoder with a convolutional stem; "
+                             f"{self.encoder} has none")
+        if min(self.token_dim, self.keypoints, self.stem_keypoints) < 0 or not (
+                self.token_dim or self.keypoints or self.stem_keypoints):
+            raise ValueError(f"token_dim ({self.token_dim}), keypoints ({self.keypoints}) and stem_keypoints "
+                             f"({self.stem_keypoints}) must be >= 0 and not all 0 (the head would not see the image)")
 
     @property
     def image_size(self) -> int:
@@ -89,10 +94,13 @@ class ChunkHead(nn.Module):
     config: VisualPolicyConfig
 
     @nn.compact
-    def __call__(self, feats, proprio, task):
+    def __call__(self, feats, proprio, task, stem=None):
         c = self.config
         normed = nn.LayerNorm(name="token_norm")(feats)
         parts = []
+        if c.stem_keypoints:  # stem [B, h, w, C]: keypoints on the finer grid
+            flat = nn.LayerNorm(name="stem_norm")(stem.reshape(stem.shape[0], -1, stem.shape[-1]))
+            parts.append(spatial_keypoints(nn.Dense(c.stem_keypoints, name="stem_keypoint_logits")(flat)))
         if c.token_dim:  # every patch's reduced token, flattened: position-specific weights downstream
             tokens = nn.Dense(c.token_dim, name="token_reduce")(normed)
             parts.append(tokens.reshape(tokens.shape[0], -1))
@@ -148,8 +156,11 @@ class VisualPolicy:
         enc_params = enc.init(k_enc)
         feats = jax.eval_shape(enc.features, enc_params, jnp.zeros((1, enc.image_size, enc.image_size,
                                                                       enc.channels)))
+        stem = (jax.eval_shape(enc.stem_features, enc_params, jnp.zeros((1, enc.image_size, enc.image_size,
+                                                                           enc.channels)))
+                if config.stem_keypoints else None)
         head = ChunkHead(config).init(k_head, jnp.zeros(feats.shape), jnp.zeros((1, config.proprio_dim)),
-                                      jnp.zeros((1, config.task_dim)))
+                                      jnp.zeros((1, config.task_dim)), None if stem is None else jnp.zeros(stem.shape))
         return {"encoder": enc_params, "head": head["params"]}
 
     def features(self, encoder_params: dict, images: jax.Array) -> jax.Array:
@@ -160,7 +171,10 @@ class VisualPolicy:
         """The network: (normalized chunk [B, H, A], goal offsets [B, 6] in 0.1 m or None) from uint8 images, raw
         proprio [B, P] and task [B, G]."""
         p = (proprio - self.norm.state_mean) / self.norm.state_std
-        return self.head.apply({"params": params["head"]}, self.features(params["encoder"], images), p, task)
+        pixels = self.encoder.preprocess(images)
+        stem = self.encoder.stem_features(params["encoder"], pixels) if self.config.stem_keypoints else None
+        return self.head.apply({"params": params["head"]}, self.encoder.features(params["encoder"], pixels), p, task,
+                               stem)
 
     def apply_normalized(self, params: dict, images, proprio, task) -> jax.Array:
         """The normalized chunk [B, H, A] alone."""
@@ -240,6 +254,7 @@ class VisualPolicy:
         c["hidden"] = tuple(c["hidden"])
         c.setdefault("goal_offsets", False)  # checkpoints from before the fields
         c.setdefault("act_on_offsets", False)
+        c.setdefault("stem_keypoints", 0)
         config = VisualPolicyConfig(**c)
         like = jax.eval_shape(lambda k: cls.init_params(config, k), jax.random.PRNGKey(0))
         flat = load_file(str(d / "policy.safetensors"))

@@ -1,0 +1,86 @@
+"""How well IRR's y-hat (eq. 6) agrees with verified success on a base policy's own attempts, as JSON.
+
+    python scripts/irr_agreement.py --policy runs/pi0/policy --bank runs/banks/pi0 --split validation
+    python scripts/irr_agreement.py ... --sampled 200 --seed 1     # 200 freshly sampled training layouts
+
+Rolls the scripted imperfect base out on the layouts (one compiled loop), renders the m window frames of each
+attempt afterwards (`irr_jax.benchmarks.windows`), embeds them with phi (the visual policy's frozen encoder),
+and scores eq. 5 against the bank with its tau; y-hat = r_T >= the bank's eta. Prints AUC, sensitivity and FPR at
+eta, the reward by termination cause, and the time. Tune on validation layouts, never on the evaluation ones.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from irr_jax.benchmarks import render_windows, rollout_windows
+from irr_jax.envs import TerminationCause, make
+from irr_jax.envs.assets import load_layouts
+from irr_jax.envs.layouts import sample_layout
+from irr_jax.policies import imperfect_policy
+from irr_jax.policies.visual import VisualPolicy
+from irr_jax.rewards import ReferenceBank, terminal_reward
+from irr_jax.rewards.demo_bank import embed_images
+from irr_jax.rewards.metrics import auc
+from irr_jax.stats import wilson_interval
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--policy", required=True, help="visual policy directory (phi)")
+    ap.add_argument("--bank", required=True, help="reference bank path (with tau and eta)")
+    ap.add_argument("--split", default="validation", choices=["validation", "evaluation"])
+    ap.add_argument("--sampled", type=int, default=0, help="instead: this many sampled training layouts")
+    ap.add_argument("--k", type=int, default=5)
+    ap.add_argument("--pooling", default="mean")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    t0 = time.perf_counter()
+    phi, bank = VisualPolicy.load(args.policy), ReferenceBank.load(args.bank)
+    bank.spec.check_matches(phi.embedding_spec(args.pooling))
+    env = make("cube_to_container", camera=True, render_size=phi.config.image_size)
+    key = jax.random.PRNGKey(args.seed)
+    if args.sampled:
+        layouts = jax.vmap(lambda k: sample_layout(k, env.config))(jax.random.split(key, args.sampled))
+    else:
+        layouts = jnp.asarray(load_layouts("cube_to_container", args.split))
+    res = rollout_windows(env, imperfect_policy, layouts, jax.random.fold_in(key, 1))
+    images = render_windows(env, res)
+    t_roll = time.perf_counter() - t0
+    n, m = images.shape[:2]
+    z = embed_images(phi, images.reshape(n * m, *images.shape[2:]), args.pooling, 64).reshape(n, m, -1)
+    emb, mask = bank.task_bank(0)
+    cause = np.asarray(res.cause)
+    aborted = jnp.asarray(cause >= TerminationCause.ABORT_SINGULARITY)
+    r = np.asarray(terminal_reward(jnp.asarray(z), jnp.ones((n, m), bool), emb, args.k, bank.tau[0], mask,
+                                   aborted=aborted))
+    y = np.asarray(res.success)
+    eta = bank.eta[0] if bank.eta else None
+    out = {"layouts": f"{args.sampled} sampled (seed {args.seed})" if args.sampled else args.split, "episodes": n,
+           "successes": int(y.sum()), "auc": float(auc(jnp.asarray(r), jnp.asarray(y))) if 0 < y.sum() < n else None,
+           "eta": eta, "tau": bank.tau[0], "k": args.k, "pooling": args.pooling,
+           "reward_median_success": float(np.median(r[y])) if y.any() else None,
+           "reward_median_failure": float(np.median(r[~y])) if (~y).any() else None,
+           "rollout_render_s": t_roll, "total_s": time.perf_counter() - t0}
+    if eta is not None:
+        acc = r >= eta
+        out["sensitivity"] = float(acc[y].mean()) if y.any() else None
+        out["fpr"] = float(acc[~y].mean()) if (~y).any() else None
+        out["fpr_wilson95"] = wilson_interval(int(acc[~y].sum()), int((~y).sum())) if (~y).any() else None
+    out["by_cause"] = {TerminationCause(c).name.lower(): {"n": int((cause == c).sum()),
+                                                          "reward_median": float(np.median(r[cause == c])),
+                                                          "accepted": int((r[cause == c] >= (eta or 1.0)).sum())}
+                       for c in np.unique(cause)}
+    print(json.dumps(out, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
