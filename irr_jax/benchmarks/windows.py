@@ -48,8 +48,10 @@ def render_windows(env, result: EpisodeResult, batch: int = 32) -> np.ndarray:
         idx = rows[i:i + batch]
         pad = batch - len(idx)
         sel = np.concatenate([np.arange(i, i + len(idx)), np.full(pad, i + len(idx) - 1)]).astype(int)
-        env_rows = jnp.asarray(rows[sel])
-        data = jax.tree.map(lambda v: v[env_rows], cs.data)
-        scene = jax.tree.map(lambda v: v[env_rows], cs.scene)
+        data, scene = _take((cs.data, cs.scene), jnp.asarray(rows[sel]))
         out.append(np.asarray(frames(flat_q[jnp.asarray(sel)], data, scene))[: len(idx)])
     return np.concatenate(out).reshape(n, m, *out[0].shape[1:])
+
+
+def _take(tree, rows: jax.Array):
+    return jax.tree.map(lambda v: v[rows], tree)

@@ -53,9 +53,8 @@ PRESETS: dict[str, tuple[tuple[str, ViTConfig, tuple, tuple], ...]] = {
     # the 2-core CPU, against 50 with 8 px patches)
     "vit_cell96_p12": (("dino", _cell(128, 6, 4, 256), DINO_MEAN, DINO_STD),),
     "vit_cell96_p12_small": (("dino", _cell(64, 4, 2, 128), DINO_MEAN, DINO_STD),),
-    # the small one with a convolutional stem (3x3 stride-2 convs to 24 x 24, then 3 px patches: the same 8 x 8
-    # grid): weights shared across positions read a 3-pixel cube where a 12 px linear patch embedding must learn it
-    # at every offset
+    # the small one with a convolutional stem (two 2x2 stride-2 convs to a 24 x 24 map, then 3 x 3 patches of it:
+    # the same 8 x 8 grid); the policy can read keypoints off the 24 x 24 map, 4 px cells where the patches are 12
     "vit_cell96_p12_conv_small": (("dino", _cell(64, 4, 2, 128, conv_stem=(24, 48)), DINO_MEAN, DINO_STD),),
     # 96 px with 8 px patches (a 12 x 12 grid): patches of about 8 cm on the table instead of 12
     "vit_cell96_p8_small": (("dino", _cell(64, 4, 2, 128, patch=8), DINO_MEAN, DINO_STD),),

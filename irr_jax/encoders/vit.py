@@ -28,8 +28,9 @@ class ViTConfig:
     layerscale: bool = False  # DINOv2
     map_head: bool = False  # SigLIP's attention-pool head (never used by the features)
     ln_eps: float = 1e-6
-    conv_stem: tuple[int, ...] = ()  # channels of 3x3 stride-2 convolutions (LayerNorm, GELU) before the patch
-    #                                   embedding ("early convolutions", Xiao et al. 2021); each halves the patch kernel
+    conv_stem: tuple[int, ...] = ()  # channels of 2x2 stride-2 convolutions (LayerNorm, GELU) before the patch
+    #                                   embedding (a hierarchical patchify: a finer map for keypoints, matmul-cheap on
+    #                                   a CPU where overlapping 3x3 convolutions were 4x slower); each halves the kernel
 
     def __post_init__(self):
         if self.patch % (2 ** len(self.conv_stem)):
@@ -122,7 +123,7 @@ class ViT(nn.Module):
     def __call__(self, pixels):
         c = self.cfg
         for i, ch in enumerate(c.conv_stem):
-            pixels = nn.Conv(ch, (3, 3), (2, 2), padding="SAME", dtype=self.dtype, name=f"stem_conv_{i}")(pixels)
+            pixels = nn.Conv(ch, (2, 2), (2, 2), padding="VALID", dtype=self.dtype, name=f"stem_conv_{i}")(pixels)
             pixels = nn.gelu(nn.LayerNorm(c.ln_eps, dtype=self.dtype, name=f"stem_norm_{i}")(pixels),
                              approximate=False)
         if self.stop_after == STEM_ONLY:  # the convolutional stem's map [B, h, w, C] alone

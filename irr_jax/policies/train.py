@@ -49,12 +49,14 @@ class TrainConfig:
     offset_weight: float = 1.0  # weight of the goal-offset L1 (units of 0.1 m) beside the action L1
     val_sessions: tuple[int, ...] = (4,)
     max_episodes: int | None = None  # use only the first N training episodes (data-efficiency curve)
+    val_every: int = 1  # epochs between validation passes (and checkpoints); the last epoch always validates
     successful_only: bool = True
     seed: int = 0
 
     def validate(self) -> TrainConfig:
-        if self.batch_size < 1 or self.epochs < 1:
-            raise ValueError(f"batch_size ({self.batch_size}) and epochs ({self.epochs}) must be >= 1")
+        if self.batch_size < 1 or self.epochs < 1 or self.val_every < 1:
+            raise ValueError(f"batch_size ({self.batch_size}), epochs ({self.epochs}) and val_every "
+                             f"({self.val_every}) must be >= 1")
         if self.max_episodes is not None and self.max_episodes < 1:
             raise ValueError(f"max_episodes must be >= 1, got {self.max_episodes}")
         return self
@@ -203,6 +205,9 @@ def train(data, out, cfg: TrainConfig | None = None, pcfg: VisualPolicyConfig | 
                                                             epoch * steps_per_epoch + i)
                 step_losses.append(value)
                 bar(1)
+            over = 0 < cfg.time_budget_s < time.perf_counter() - t0
+            if (epoch + 1) % cfg.val_every and epoch + 1 < cfg.epochs and not over:
+                continue
             val, val_off = _mean_loss(eval_loss, state["params"], val_dev, cfg.batch_size)
             row = {"epoch": epoch + 1, "train_loss": float(jnp.stack(step_losses).mean()), "val_l1": val,
                    "val_offset_l1": val_off, "wall_s": time.perf_counter() - t0}

@@ -9,9 +9,9 @@ arm still), embedded by phi through its own preprocessing (eq. 1; `phi.embed`, `
 `VisualPolicy` or anything with those two methods). tau per task from leave-one-out distances among the bank
 (`select_tau`), by default leaving each entry's whole session out: endpoints of one session share its lighting
 and camera pose and sit far closer to each other than to a new session's, so the plain leave-one-out median
-would put a new session's successes far out on eq. 4's tail; eta per task positive-only: the eq. 5 reward of the held-out sessions' successful windows, at the
-acceptance rate asked (`threshold_positive_only`; no failure labels). The held-out failures' rewards are
-reported beside it, for information only: they choose nothing.
+would put a new session's successes far out on eq. 4's tail. eta per task, positive-only: the eq. 5 reward of
+the held-out sessions' successful windows at the acceptance rate asked (`threshold_positive_only`; no failure
+labels). The held-out failures' rewards are reported beside it, for information only: they choose nothing.
 """
 
 from __future__ import annotations
