@@ -119,9 +119,10 @@ def _print_table(summary: dict) -> None:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--policy", default="imperfect", choices=sorted(POLICIES) + ["visual"],
-                    help="base policy: scripted (privileged poses) or the imitation-trained visual pi_0")
-    ap.add_argument("--checkpoint", help="visual policy directory (default: assets/policies/visual_pi0, where the "
-                    "project's trained checkpoint is to ship; none does yet: train one with irr_jax.policies.train)")
+                    help="base policy: a scripted one (privileged poses; imperfect: the paper's 56 %% regime) or the "
+                    "imitation-trained visual pi_0 (below that regime so far: docs/benchmarks.md)")
+    ap.add_argument("--checkpoint", help="visual policy directory (default: assets/policies/visual_pi0, the "
+                    "project's trained checkpoint)")
     ap.add_argument("--task", default="cube_to_container")
     ap.add_argument("--backend", default="mujoco", choices=["mujoco", "mjx"])
     ap.add_argument("--seed", type=int, default=0)
@@ -136,15 +137,18 @@ def main(argv: list[str] | None = None) -> int:
         try:
             policy = VisualPolicy.load(args.checkpoint or default_checkpoint())
         except (FileNotFoundError, ValueError) as e:
-            hint = ("; no visual policy ships yet: train one (python -m irr_jax.policies.train) and pass --checkpoint"
-                    if args.checkpoint is None and isinstance(e, FileNotFoundError) else "")
-            print(f"error: {e}{hint}", file=sys.stderr)
+            print(f"error: {e}", file=sys.stderr)
             return 2
         env = make(args.task, backend=args.backend, **policy.env_overrides)
+        checkpoint = {"path": str(args.checkpoint or "assets/policies/visual_pi0"),
+                      "weights_sha256": policy.meta["weights_sha256"],
+                      "phi": policy.meta["phi"]["spec"]["encoder"] + "@" + policy.meta["phi"]["encoder_params_hash"]}
     else:
-        policy, env = POLICIES[args.policy], None
+        policy, env, checkpoint = POLICIES[args.policy], None, None
     summary = evaluate(policy, args.task, args.backend, args.seed, execute=args.execute, split=args.split, env=env)
     summary["policy"] = args.policy
+    if checkpoint:
+        summary["checkpoint"] = checkpoint
     _print_table(summary)
     text = json.dumps(summary, indent=2)
     print(text)

@@ -34,7 +34,8 @@ from irr_jax.policies.visual import VisualPolicy, VisualPolicyConfig
 def pipeline(args) -> dict:
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    pcfg = VisualPolicyConfig(encoder=args.encoder, token_dim=args.token_dim, keypoints=args.keypoints)
+    pcfg = VisualPolicyConfig(encoder=args.encoder, token_dim=args.token_dim, keypoints=args.keypoints,
+                              stem_keypoints=args.stem_keypoints)
     if pcfg.image_size != args.image_size:
         raise ValueError(f"--image-size {args.image_size} but encoder {args.encoder} takes {pcfg.image_size} px")
     ccfg = CollectConfig(sessions=args.sessions, per_session=args.per_session, image_size=args.image_size,
@@ -87,6 +88,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--encoder", default=VisualPolicyConfig.encoder, help="an irr_jax.encoders preset")
     ap.add_argument("--token-dim", type=int, default=VisualPolicyConfig.token_dim)
     ap.add_argument("--keypoints", type=int, default=VisualPolicyConfig.keypoints, help="spatial-softmax keypoints")
+    ap.add_argument("--stem-keypoints", type=int, default=VisualPolicyConfig.stem_keypoints,
+                    help="keypoints over the encoder's convolutional stem map")
     ap.add_argument("--epochs", type=int, default=TrainConfig.epochs)
     ap.add_argument("--time-budget", type=float, default=TrainConfig.time_budget_s, help="s per point (0: none)")
     ap.add_argument("--batch", type=int, default=TrainConfig.batch_size)

@@ -183,3 +183,26 @@ def test_imitation_training_fits_and_selects_by_held_out_session(tmp_path):
     with pytest.raises(ValueError, match="validation episodes"):
         train(tmp_path / "ds", tmp_path / "bad", TrainConfig(val_sessions=(9,)), TINY, progress=False,
               evaluate_layouts=())
+
+
+def test_the_shipped_pi0_loads_with_its_recorded_hash_and_spec():
+    """The embedded default (assets/policies/visual_pi0): the weights' SHA-256 is the one its README records (and
+    policy.json, which `load` checks), phi's spec is recorded, it is small, and it acts on a camera image."""
+    import hashlib
+    import re
+
+    from irr_jax.encoders import EmbeddingSpec
+    from irr_jax.policies.visual import default_checkpoint
+
+    d = default_checkpoint()
+    digest = hashlib.sha256((d / "policy.safetensors").read_bytes()).hexdigest()
+    readme = (d / "README.md").read_text()
+    assert re.search(r"sha256[^0-9a-f]*([0-9a-f]{64})", readme).group(1) == digest
+    assert (d / "policy.safetensors").stat().st_size < 20e6
+    policy = VisualPolicy.load(d)
+    meta = json.loads((d / "policy.json").read_text())
+    assert policy.embedding_spec() == EmbeddingSpec(**meta["phi"]["spec"])
+    assert policy.embedding_spec().encoder == policy.config.encoder and policy.config.image_size == 96
+    obs = {"image": jnp.zeros((96, 96, 3), jnp.uint8) + 120, "proprio": jnp.zeros(20).at[14].set(0.35),
+           "task": jnp.zeros(4).at[0].set(1.0)}
+    assert np.all(np.isfinite(np.asarray(jax.jit(policy.__call__)(obs, jax.random.PRNGKey(0)))))

@@ -42,7 +42,7 @@ class TrainConfig:
     epochs: int = 40  # upper bound; time_budget_s usually ends the run
     time_budget_s: float = 1500.0  # stop after the epoch that crosses it (0: no limit)
     batch_size: int = 64
-    learning_rate: float = 5e-4
+    learning_rate: float = 1e-3
     weight_decay: float = 1e-4
     warmup_steps: int = 200
     shift_px: int = 4  # random-shift augmentation

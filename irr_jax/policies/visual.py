@@ -1,18 +1,21 @@
 """The imitation-trained visual base policy pi_0 of the simulated cell, OFT-style, and its frozen encoder phi.
 
-    policy = VisualPolicy.load("runs/pi0/policy")     # a trained checkpoint (assets/policies/visual_pi0 once one ships)
+    policy = VisualPolicy.load("assets/policies/visual_pi0")   # the shipped checkpoint, or a run's OUT/policy
     chunk = policy(obs, rng)            # obs: image uint8 [H, W, 3], proprio [20], task [4] -> chunk [5, 7]
     z = policy.embed(images)            # eq. 1 with phi = the policy's own encoder (frozen), pooling "mean"
     spec = policy.embedding_spec()      # what a reference bank built with phi records
 
-The image goes through an `irr_jax.encoders` ViT (the `vit_cell96_p12` preset: the same `features`, `embed` and
+The image goes through an `irr_jax.encoders` ViT (default `vit_cell96_p12_small`: the same `features`, `embed` and
 poolings as OpenVLA's encoder port), whose patch features at block depth - 2 (OpenVLA's feature definition) are
 reduced per token and flattened, and summarized by spatial-softmax keypoints (where on the patch grid each learned
-feature is: the robomimic / diffusion-policy way to make positions easy to read off), fused with the normalized
-proprioception p_t and the task one-hot; an MLP head predicts a chunk of `horizon` actions in parallel
-(normalized; trained with L1 regression by `irr_jax.policies.train`). The rollout executes 2 of the 5
-(`irr_jax.envs.rollout`). The policy is a pure function
-of what a robot has: it reads obs["image"], obs["proprio"] and obs["task"], never obs["privileged"].
+feature is: the robomimic / diffusion-policy way to make positions easy to read off; optionally also over a
+convolutional stem's finer map). Perception: an MLP on those features, p_t and the task predicts the goal offsets
+(where the demonstration's grasp and release happen relative to the TCP, and the grasp's yaw: labels the demos
+carry in hindsight, `irr_jax.policies.train.goal_offset_targets`). Control: an MLP on the predicted offsets (no
+gradient back into perception), the TCP height and gripper width of p_t and the task predicts a chunk of
+`horizon` actions in parallel (normalized; L1 regression). The rollout executes 2 of the 5
+(`irr_jax.envs.rollout`). The policy is a pure function of what a robot has: it reads obs["image"],
+obs["proprio"] and obs["task"], never obs["privileged"].
 """
 
 from __future__ import annotations
@@ -41,7 +44,7 @@ def default_checkpoint() -> pathlib.Path:
 
 @dataclasses.dataclass(frozen=True)
 class VisualPolicyConfig:
-    encoder: str = "vit_cell96_p12"  # an `irr_jax.encoders` preset
+    encoder: str = "vit_cell96_p12_small"  # an `irr_jax.encoders` preset
     token_dim: int = 16  # each patch token reduced to this many channels, flattened (0: none, keypoints only)
     keypoints: int = 32  # spatial-softmax keypoints over the patch grid (expected x, y in [-1, 1]); 0: none
     stem_keypoints: int = 0  # spatial-softmax keypoints over the encoder's convolutional stem map (a finer grid)
@@ -49,6 +52,7 @@ class VisualPolicyConfig:
     #                            grasp's yaw (the demos label them in hindsight: no privileged state)
     act_on_offsets: bool = True  # the chunk MLP reads the predicted offsets (not the image features), proprio and
     #                              task: perception (trained by the offsets' L1) and control (by the actions') apart
+    relative_control: bool = True  # with act_on_offsets: of p_t, the control MLP reads only CONTROL_PROPRIO
     proprio_embed: int = 64
     hidden: tuple[int, ...] = (512, 512)
     horizon: int = 5  # actions predicted per query (OFT: 5, of which the rollout executes 2)
@@ -85,6 +89,7 @@ def spatial_keypoints(logits: jax.Array) -> jax.Array:
 
 GOAL_OFFSET_DIM = 7  # grasp point - TCP (3), release point - TCP (3), in m / 0.1; grasp yaw - TCP yaw, in rad / 0.1
 GOAL_OFFSET_SCALE = 0.1  # m (rad for the yaw): the offsets' unit inside the network
+CONTROL_PROPRIO = (14, 19)  # p_t's TCP height and gripper width: what relative control reads besides the offsets
 
 
 class ChunkHead(nn.Module):
@@ -94,7 +99,7 @@ class ChunkHead(nn.Module):
     config: VisualPolicyConfig
 
     @nn.compact
-    def __call__(self, feats, proprio, task, stem=None):
+    def __call__(self, feats, proprio, task, stem=None, given_offsets=None):
         c = self.config
         normed = nn.LayerNorm(name="token_norm")(feats)
         parts = []
@@ -111,9 +116,14 @@ class ChunkHead(nn.Module):
         if c.goal_offsets:
             h = nn.relu(nn.LayerNorm(name="offset_norm")(nn.Dense(c.hidden[0], name="offset_hidden")(x)))
             offsets = nn.Dense(GOAL_OFFSET_DIM, name="offset_out")(h)
+            if given_offsets is not None:  # diagnostics: control from offsets given from elsewhere
+                offsets = given_offsets
             if c.act_on_offsets:  # control from perception's output alone (no gradient back into perception)
+                # and, of p_t, the TCP height and the gripper width only: nothing that tells where in the
+                # workspace the arm is, so the control law carries over to layouts the demos never had
+                own = proprio[:, jnp.array(CONTROL_PROPRIO)] if c.relative_control else proprio
                 x = jnp.concatenate([jax.lax.stop_gradient(offsets),
-                                     nn.relu(nn.Dense(c.proprio_embed, name="act_proprio")(proprio)), task], -1)
+                                     nn.relu(nn.Dense(c.proprio_embed, name="act_proprio")(own)), task], -1)
             else:  # predict-then-act on top of the image features
                 x = jnp.concatenate([x, offsets], -1)
         for i, h in enumerate(c.hidden):
@@ -167,14 +177,16 @@ class VisualPolicy:
         """Patch features [B, N, D] of uint8 images [B, H, W, 3] (the encoder's preprocessing)."""
         return self.encoder.features(encoder_params, self.encoder.preprocess(images))
 
-    def apply_with_offsets(self, params: dict, images, proprio, task) -> tuple[jax.Array, jax.Array | None]:
-        """The network: (normalized chunk [B, H, A], goal offsets [B, 6] in 0.1 m or None) from uint8 images, raw
-        proprio [B, P] and task [B, G]."""
+    def apply_with_offsets(self, params: dict, images, proprio, task, given_offsets=None
+                           ) -> tuple[jax.Array, jax.Array | None]:
+        """The network: (normalized chunk [B, H, A], goal offsets [B, 7] in 0.1 m / 0.1 rad or None) from uint8
+        images, raw proprio [B, P] and task [B, G]. given_offsets [B, 7]: act on these instead of the predicted
+        ones (to tell perception's errors from control's)."""
         p = (proprio - self.norm.state_mean) / self.norm.state_std
         pixels = self.encoder.preprocess(images)
         stem = self.encoder.stem_features(params["encoder"], pixels) if self.config.stem_keypoints else None
         return self.head.apply({"params": params["head"]}, self.encoder.features(params["encoder"], pixels), p, task,
-                               stem)
+                               stem, given_offsets)
 
     def apply_normalized(self, params: dict, images, proprio, task) -> jax.Array:
         """The normalized chunk [B, H, A] alone."""
@@ -255,6 +267,7 @@ class VisualPolicy:
         c.setdefault("goal_offsets", False)  # checkpoints from before the fields
         c.setdefault("act_on_offsets", False)
         c.setdefault("stem_keypoints", 0)
+        c.setdefault("relative_control", False)
         config = VisualPolicyConfig(**c)
         like = jax.eval_shape(lambda k: cls.init_params(config, k), jax.random.PRNGKey(0))
         flat = load_file(str(d / "policy.safetensors"))
