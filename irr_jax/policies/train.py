@@ -47,6 +47,8 @@ class TrainConfig:
     warmup_steps: int = 200
     shift_px: int = 4  # random-shift augmentation
     offset_weight: float = 1.0  # weight of the goal-offset L1 (units of 0.1 m) beside the action L1
+    control_noise_m: float = 0.02  # act_on_offsets: control learns from the labels + N(0, this) (m; rad for yaw);
+    #                                 0: from perception's predictions on the training images
     val_sessions: tuple[int, ...] = (4,)
     max_episodes: int | None = None  # use only the first N training episodes (data-efficiency curve)
     val_every: int = 1  # epochs between validation passes (and checkpoints); the last epoch always validates
@@ -160,14 +162,19 @@ def train(data, out, cfg: TrainConfig | None = None, pcfg: VisualPolicyConfig | 
     opt = optax.chain(optax.clip_by_global_norm(1.0), optax.adamw(schedule, weight_decay=cfg.weight_decay))
     target_n = lambda t: (t - norm.action_mean) / norm.action_std
 
-    def losses(params, images, state, task, target, offsets):
-        """(action L1 on normalized chunks, goal-offset L1 in 0.1 m or 0 without the offset head)."""
-        chunk, pred = policy.apply_with_offsets(params, images, state, task)
+    def losses(params, images, state, task, target, offsets, noise_key=None):
+        """(action L1 on normalized chunks, goal-offset L1 in 0.1 m or 0 without the offset head). With
+        `control_noise_m` (training only: noise_key), control is taught on the hindsight labels plus Gaussian
+        noise, not on perception's own training-set predictions, which it would learn to lean on."""
+        given = None
+        if noise_key is not None and pcfg.goal_offsets and pcfg.act_on_offsets:
+            given = offsets + jax.random.normal(noise_key, offsets.shape) * (cfg.control_noise_m / GOAL_OFFSET_SCALE)
+        chunk, pred = policy.apply_with_offsets(params, images, state, task, given)
         off = jnp.zeros(()) if pred is None else jnp.abs(pred - offsets).mean()
         return jnp.abs(chunk - target_n(target)).mean(), off
 
-    def loss(params, *batch):
-        act, off = losses(params, *batch)
+    def loss(params, *batch, noise_key=None):
+        act, off = losses(params, *batch, noise_key=noise_key)
         return act + cfg.offset_weight * off
 
     train_dev = {k: jnp.asarray(tr[k]) for k in FIELDS}  # on the accelerator once; batches are gathered there
@@ -178,8 +185,10 @@ def train(data, out, cfg: TrainConfig | None = None, pcfg: VisualPolicyConfig | 
         """One optimizer step on the rows `rows` of `data` (gathered on the device); n: the global step number
         (the augmentation's key). One call per step: XLA's CPU backend runs a scan over steps ~3x slower."""
         batch = {k: v[rows] for k, v in data.items()}
-        images = _shift(batch["frames"], jax.random.fold_in(key, n), cfg.shift_px)
-        value, grads = jax.value_and_grad(loss)(params, images, *(batch[k] for k in FIELDS[1:]))
+        k_shift, k_noise = jax.random.split(jax.random.fold_in(key, n))
+        images = _shift(batch["frames"], k_shift, cfg.shift_px)
+        value, grads = jax.value_and_grad(loss)(params, images, *(batch[k] for k in FIELDS[1:]),
+                                                noise_key=k_noise if cfg.control_noise_m > 0 else None)
         updates, opt_state = opt.update(grads, opt_state, params)
         return optax.apply_updates(params, updates), opt_state, value
 
@@ -281,12 +290,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--offset-weight", type=float, default=TrainConfig.offset_weight,
                     help="weight of the goal-offset loss")
     ap.add_argument("--no-goal-offsets", action="store_true", help="no goal-offset head (actions alone)")
+    ap.add_argument("--control-noise", type=float, default=TrainConfig.control_noise_m,
+                    help="m: control learns from the hindsight offsets + this Gaussian noise (0: from predictions)")
     ap.add_argument("--resume", action="store_true")
     args = ap.parse_args(argv)
     cfg = TrainConfig(epochs=args.epochs, time_budget_s=args.time_budget, batch_size=args.batch,
                       learning_rate=args.lr, val_sessions=tuple(int(s) for s in args.val_sessions.split(",")),
                       max_episodes=args.max_episodes, seed=args.seed, shift_px=args.shift_px,
-                      offset_weight=args.offset_weight)
+                      offset_weight=args.offset_weight, control_noise_m=args.control_noise)
     layouts = ("validation", "evaluation") if args.final_eval else ("validation",)
     pcfg = VisualPolicyConfig(encoder=args.encoder, token_dim=args.token_dim, keypoints=args.keypoints,
                               stem_keypoints=args.stem_keypoints, goal_offsets=not args.no_goal_offsets)

@@ -116,16 +116,15 @@ class ChunkHead(nn.Module):
         if c.goal_offsets:
             h = nn.relu(nn.LayerNorm(name="offset_norm")(nn.Dense(c.hidden[0], name="offset_hidden")(x)))
             offsets = nn.Dense(GOAL_OFFSET_DIM, name="offset_out")(h)
-            if given_offsets is not None:  # diagnostics: control from offsets given from elsewhere
-                offsets = given_offsets
+            control = offsets if given_offsets is None else given_offsets  # teacher forcing / diagnostics
             if c.act_on_offsets:  # control from perception's output alone (no gradient back into perception)
                 # and, of p_t, the TCP height and the gripper width only: nothing that tells where in the
                 # workspace the arm is, so the control law carries over to layouts the demos never had
                 own = proprio[:, jnp.array(CONTROL_PROPRIO)] if c.relative_control else proprio
-                x = jnp.concatenate([jax.lax.stop_gradient(offsets),
+                x = jnp.concatenate([jax.lax.stop_gradient(control),
                                      nn.relu(nn.Dense(c.proprio_embed, name="act_proprio")(own)), task], -1)
             else:  # predict-then-act on top of the image features
-                x = jnp.concatenate([x, offsets], -1)
+                x = jnp.concatenate([x, control], -1)
         for i, h in enumerate(c.hidden):
             x = nn.relu(nn.LayerNorm(name=f"norm_{i}")(nn.Dense(h, name=f"dense_{i}")(x)))
         y = nn.Dense(c.horizon * c.action_dim, name="out")(x)
@@ -180,8 +179,8 @@ class VisualPolicy:
     def apply_with_offsets(self, params: dict, images, proprio, task, given_offsets=None
                            ) -> tuple[jax.Array, jax.Array | None]:
         """The network: (normalized chunk [B, H, A], goal offsets [B, 7] in 0.1 m / 0.1 rad or None) from uint8
-        images, raw proprio [B, P] and task [B, G]. given_offsets [B, 7]: act on these instead of the predicted
-        ones (to tell perception's errors from control's)."""
+        images, raw proprio [B, P] and task [B, G]. given_offsets [B, 7]: control acts on these instead of the
+        predicted ones (training's teacher forcing; diagnostics); the predicted offsets are returned either way."""
         p = (proprio - self.norm.state_mean) / self.norm.state_std
         pixels = self.encoder.preprocess(images)
         stem = self.encoder.stem_features(params["encoder"], pixels) if self.config.stem_keypoints else None
