@@ -59,8 +59,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.evaluation:
         report = json.loads(pathlib.Path(args.evaluation).read_text())
         lines.append(f"- 50 evaluation layouts (reported once): {_result(report)}")
-    lines += ["", "Load it with `VisualPolicy.load(\"assets/policies/visual_pi0\")`; `python -m irr_jax.evaluation` "
-              "evaluates it by default. `load` checks the SHA-256 above and phi's weights hash."]
+    lines += ["", f"The demonstrations: `python -m irr_jax.data.collect --out {m['trained_on']}` with the seed its "
+              "meta/info.json records (the default collection is seed 0).",
+              "", "Load it with `VisualPolicy.load(\"assets/policies/visual_pi0\")`; `python -m irr_jax.evaluation "
+              "--policy visual` evaluates it. `load` checks the SHA-256 above and phi's weights hash."]
     (dest / "README.md").write_text("\n".join(lines) + "\n")
     print(json.dumps({"dest": str(dest), "weights_sha256": digest, "spec": spec.__dict__}, indent=2))
     return 0
