@@ -47,7 +47,7 @@ class TrainConfig:
     warmup_steps: int = 200
     shift_px: int = 4  # random-shift augmentation
     offset_weight: float = 1.0  # weight of the goal-offset L1 (units of 0.1 m) beside the action L1
-    control_noise_m: float = 0.02  # act_on_offsets: control learns from the labels + N(0, this) (m; rad for yaw);
+    control_noise_m: float = 0.0  # act_on_offsets: control learns from the labels + N(0, this) (m; rad for yaw);
     #                                 0: from perception's predictions on the training images
     val_sessions: tuple[int, ...] = (4,)
     max_episodes: int | None = None  # use only the first N training episodes (data-efficiency curve)

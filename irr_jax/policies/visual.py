@@ -52,7 +52,7 @@ class VisualPolicyConfig:
     #                            grasp's yaw (the demos label them in hindsight: no privileged state)
     act_on_offsets: bool = True  # the chunk MLP reads the predicted offsets (not the image features), proprio and
     #                              task: perception (trained by the offsets' L1) and control (by the actions') apart
-    relative_control: bool = True  # with act_on_offsets: of p_t, the control MLP reads only CONTROL_PROPRIO
+    relative_control: bool = False  # with act_on_offsets: of p_t, the control MLP reads only CONTROL_PROPRIO
     proprio_embed: int = 64
     hidden: tuple[int, ...] = (512, 512)
     horizon: int = 5  # actions predicted per query (OFT: 5, of which the rollout executes 2)
