@@ -16,7 +16,7 @@ import dataclasses
 import json
 import pathlib
 
-from irr_jax.policies.train import TrainConfig, train
+from irr_jax.policies.train import TrainConfig, split, train
 from irr_jax.policies.visual import VisualPolicyConfig
 
 
@@ -46,8 +46,8 @@ def main() -> None:
     for n in counts:
         cfg = TrainConfig(epochs=1, time_budget_s=0, max_episodes=n, seed=args.seed, batch_size=args.batch,
                           learning_rate=args.lr, val_sessions=tuple(int(v) for v in args.val_sessions.split(",")))
-        train_eps = [r for r in ds.episodes if r.get("success", True) and r.get("session", 0) not in cfg.val_sessions]
-        frames = sum(r["length"] for r in train_eps[:n])  # an upper bound on the acting rows
+        train_eps, _ = split(ds, cfg)  # the episodes `train` will use
+        frames = sum(ds.episodes[e]["length"] for e in train_eps)  # an upper bound on the acting rows
         epochs = max(1, round(args.steps * args.batch / frames))
         cfg = dataclasses.replace(cfg, epochs=epochs, val_every=max(1, epochs // 10))
         summary = train(ds, out / f"n{n}", cfg, pcfg, progress=False)

@@ -5,7 +5,8 @@
 
 Rolls the scripted imperfect base out on the layouts (one compiled loop), renders the m window frames of each
 attempt afterwards (`irr_jax.benchmarks.windows`), embeds them with phi (the visual policy's frozen encoder),
-and scores eq. 5 against the bank with its tau; y-hat = r_T >= the bank's eta. Prints AUC, sensitivity and FPR at
+and scores it with the learner's own IRR reward (`irr_bank_reward`: eq. 5 against the bank with its tau, 0 for an
+aborted attempt); y-hat = r_T >= the bank's eta. Prints AUC, sensitivity and FPR at
 eta, the reward by termination cause, and the time. Tune on validation layouts, never on the evaluation ones.
 """
 
@@ -20,14 +21,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from irr_jax.agents.rewards import irr_bank_reward
 from irr_jax.benchmarks import render_windows, rollout_windows
 from irr_jax.envs import TerminationCause, make
 from irr_jax.envs.assets import load_layouts
+from irr_jax.envs.config import NUM_TASK_IDS
 from irr_jax.envs.layouts import sample_layout
 from irr_jax.policies import imperfect_policy
 from irr_jax.policies.visual import VisualPolicy
-from irr_jax.rewards import ReferenceBank, terminal_reward
-from irr_jax.rewards.demo_bank import embed_images
+from irr_jax.rewards import ReferenceBank
 from irr_jax.rewards.metrics import auc
 from irr_jax.stats import wilson_interval
 
@@ -43,8 +45,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
-    phi, bank = VisualPolicy.load(args.policy), ReferenceBank.load(args.bank)
-    bank.spec.check_matches(phi.embedding_spec(args.pooling))
+    phi = VisualPolicy.load(args.policy)
+    reward = irr_bank_reward(phi, ReferenceBank.load(args.bank), k=args.k, pooling=args.pooling)  # the learner's
     env = make("cube_to_container", camera=True, render_size=phi.config.image_size)
     key = jax.random.PRNGKey(args.seed)
     if args.sampled:
@@ -55,17 +57,16 @@ def main(argv: list[str] | None = None) -> int:
     images = render_windows(env, res)
     t_roll = time.perf_counter() - t0
     n, m = images.shape[:2]
-    z = embed_images(phi, images.reshape(n * m, *images.shape[2:]), args.pooling, 64).reshape(n, m, -1)
-    emb, mask = bank.task_bank(0)
     cause = np.asarray(res.cause)
-    aborted = jnp.asarray(cause >= TerminationCause.ABORT_SINGULARITY)
-    r = np.asarray(terminal_reward(jnp.asarray(z), jnp.ones((n, m), bool), emb, args.k, bank.tau[0], mask,
-                                   aborted=aborted))
+    task = jnp.broadcast_to(jax.nn.one_hot(0, NUM_TASK_IDS), (n, m, NUM_TASK_IDS))  # cube_to_container
+    obs = {"image": jnp.asarray(images), "task": task}
+    records = jax.jit(jax.vmap(jax.vmap(reward.frame)))(obs)
+    r = np.asarray(jax.jit(jax.vmap(reward.window))(records, jnp.ones((n, m), bool), jnp.asarray(cause)))
     y = np.asarray(res.success)
-    eta = bank.eta[0] if bank.eta else None
+    eta = reward.eta
     out = {"layouts": f"{args.sampled} sampled (seed {args.seed})" if args.sampled else args.split, "episodes": n,
            "successes": int(y.sum()), "auc": float(auc(jnp.asarray(r), jnp.asarray(y))) if 0 < y.sum() < n else None,
-           "eta": eta, "tau": bank.tau[0], "k": args.k, "pooling": args.pooling,
+           "eta": eta, "k": args.k, "pooling": args.pooling,
            "reward_median_success": float(np.median(r[y])) if y.any() else None,
            "reward_median_failure": float(np.median(r[~y])) if (~y).any() else None,
            "rollout_render_s": t_roll, "total_s": time.perf_counter() - t0}

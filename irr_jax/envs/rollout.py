@@ -68,7 +68,7 @@ def rollout_episodes(env: Racer3PickPlace, policy: Policy, layouts: jax.Array, r
     n_queries = -(-env.config.max_episode_steps // execute)
     m = env.config.window_steps
     nq = state.pipeline_state.data.qpos.shape[1]
-    wq0 = (jnp.zeros((n, m, nq)), jnp.zeros(n, jnp.int32)) if windows else (jnp.zeros((n, 0)), jnp.zeros(n, jnp.int32))
+    wq0 = (jnp.zeros((n, m, nq) if windows else (n, 0)), jnp.zeros(n, jnp.int32))  # (window qpos, frames seen)
 
     def run_chunk(carry):
         state, key, q, clipped, wq = carry

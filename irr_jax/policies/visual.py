@@ -36,7 +36,7 @@ FORMAT = "irr_jax.visual_policy/1"
 
 
 def default_checkpoint() -> pathlib.Path:
-    """Where the project's trained checkpoint ships, `assets/policies/visual_pi0` (none does yet)."""
+    """The shipped checkpoint, `assets/policies/visual_pi0` (made by `scripts/ship_pi0.py`; its README says how)."""
     from irr_jax.envs.assets import ASSET_DIR
 
     return ASSET_DIR.parent / "policies" / "visual_pi0"
@@ -94,7 +94,7 @@ CONTROL_PROPRIO = (14, 19)  # p_t's TCP height and gripper width: what relative 
 
 class ChunkHead(nn.Module):
     """(patch features [B, N, D], normalized proprio [B, P], task [B, G]) -> (normalized chunk [B, H, A],
-    goal offsets [B, 6] in units of 0.1 m, or None without `goal_offsets`)."""
+    goal offsets [B, GOAL_OFFSET_DIM] in units of 0.1 m / 0.1 rad, or None without `goal_offsets`)."""
 
     config: VisualPolicyConfig
 
@@ -171,10 +171,6 @@ class VisualPolicy:
         head = ChunkHead(config).init(k_head, jnp.zeros(feats.shape), jnp.zeros((1, config.proprio_dim)),
                                       jnp.zeros((1, config.task_dim)), None if stem is None else jnp.zeros(stem.shape))
         return {"encoder": enc_params, "head": head["params"]}
-
-    def features(self, encoder_params: dict, images: jax.Array) -> jax.Array:
-        """Patch features [B, N, D] of uint8 images [B, H, W, 3] (the encoder's preprocessing)."""
-        return self.encoder.features(encoder_params, self.encoder.preprocess(images))
 
     def apply_with_offsets(self, params: dict, images, proprio, task, given_offsets=None
                            ) -> tuple[jax.Array, jax.Array | None]:
