@@ -59,12 +59,17 @@ def pipeline(args) -> dict:
     report["points"] = []
     for n in counts:
         cfg = dataclasses.replace(tcfg, max_episodes=None if n == n_train else n)
+        if args.steps:  # the same number of gradient steps at every count (a fair data-efficiency curve)
+            frames = sum(demos.episodes[e]["length"] for e in split(demos, cfg)[0])
+            epochs = max(1, round(args.steps * args.batch / frames))
+            cfg = dataclasses.replace(cfg, epochs=epochs, time_budget_s=0.0, val_every=max(1, epochs // 10))
         t0 = time.perf_counter()
         summary = train(demos, out / f"n{n}", cfg, pcfg, progress=args.progress, evaluate_layouts=())
         train_s = time.perf_counter() - t0
         policy = VisualPolicy.load(out / f"n{n}" / "policy")
         point = {"train_episodes": summary["train_episodes"], "train_frames": summary["train_frames"],
-                 "epochs": summary["epochs"], "best_val_l1": summary["best_val_l1"], "train_s": train_s}
+                 "epochs": summary["epochs"], "steps": summary["epochs"] * (summary["train_frames"] // cfg.batch_size),
+                 "best_val_l1": summary["best_val_l1"], "train_s": train_s}
         layouts = ("validation", "evaluation") if (args.final_eval and n == n_train) else ("validation",)
         for split_name in layouts:
             t0 = time.perf_counter()
@@ -96,6 +101,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--lr", type=float, default=TrainConfig.learning_rate)
     ap.add_argument("--seed", type=int, default=TrainConfig.seed, help="the training seed")
     ap.add_argument("--val-sessions", default="4", help="comma-separated held-out sessions")
+    ap.add_argument("--steps", type=int, default=0,
+                    help="gradient steps per point, epochs set from it, no time budget (0: --epochs/--time-budget)")
     ap.add_argument("--counts", default="", help="comma-separated training-episode counts (default: all)")
     ap.add_argument("--final-eval", action="store_true", help="the full set also on the 50 evaluation layouts")
     ap.add_argument("--write-dataset", help="also write the demos as a LeRobot dataset here")
