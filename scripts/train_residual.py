@@ -88,8 +88,9 @@ def main() -> None:
         from irr_jax.rewards import ReferenceBank
 
         phi = VisualPolicy.load(args.phi)
-        reward = irr_bank_reward(phi, ReferenceBank.load(args.bank), k=args.k)
-        encoder = dataclasses.asdict(phi.embedding_spec())
+        bank = ReferenceBank.load(args.bank)
+        reward = irr_bank_reward(phi, bank, k=args.k)  # eq. 1's pooling: the bank's own
+        encoder = dataclasses.asdict(phi.embedding_spec(bank.spec.pooling))
         env_kw = {"camera": True, "render_size": phi.config.image_size}  # renders the window frames alone
     elif args.reward == "geometric":
         reward = geometric_reward()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import warnings
 
@@ -15,6 +16,7 @@ timm = pytest.importorskip("timm", reason="timm is in the test extra")
 from timm.models.vision_transformer import VisionTransformer  # noqa: E402
 
 from irr_jax.encoders import CheckpointError, create, params_hash  # noqa: E402
+from irr_jax.encoders.encoder import Encoder  # noqa: E402
 
 warnings.filterwarnings("ignore", category=FutureWarning)
 
@@ -232,10 +234,20 @@ def test_hf_transformers_naming():
 @pytest.mark.parametrize("timm_name, preset", [("vit_large_patch14_reg4_dinov2", "dinov2_vitl14_reg4"),
                                                ("vit_so400m_patch14_siglip_224", "siglip_so400m14_224")])
 def test_full_size_parity(timm_name, preset):
-    m = _randomise(timm.create_model(timm_name, pretrained=False, num_classes=0, img_size=224))
+    """The full-size presets: every parameter of timm's full model is in the port (counted exactly: timm's
+    count is linear in depth, so two shallow models give it), and the features agree at full width, heads,
+    patch size, tokens and resolution with the depth cut to 4 blocks (depth only repeats the block)."""
     enc = create(preset)
-    params = enc.load(sd(m), naming="timm")
+    (name, cfg, mean, std), = enc.branches
+    counts = [sum(p.numel() for p in timm.create_model(timm_name, pretrained=False, num_classes=0, img_size=224,
+                                                        depth=d).parameters()) for d in (2, 3)]
+    timm_full = counts[0] + (cfg.depth - 2) * (counts[1] - counts[0])
+    port_full = sum(int(np.prod(v.shape)) for v in jax.tree.leaves(jax.eval_shape(enc.init, jax.random.PRNGKey(0))))
+    assert port_full == timm_full
+    m = _randomise(timm.create_model(timm_name, pretrained=False, num_classes=0, img_size=224, depth=4))
+    short = Encoder(preset, ((name, dataclasses.replace(cfg, depth=4), mean, std),))
+    params = short.load(sd(m), naming="timm")
     x = np.random.default_rng(6).normal(size=(1, 224, 224, 3)).astype(np.float32)
-    got = np.asarray(jax.jit(enc.features)(params, jnp.asarray(x)))
-    assert got.shape == (1, 256, enc.dim)
-    assert_parity(ref_features(m, x, enc.taps[0]), got)
+    got = np.asarray(jax.jit(short.features)(params, jnp.asarray(x)))
+    assert got.shape == (1, 256, enc.dim) and short.taps == (2,)
+    assert_parity(ref_features(m, x, short.taps[0]), got)

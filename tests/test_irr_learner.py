@@ -90,7 +90,7 @@ def test_irr_reward_and_image_features_through_learner_and_export(tmp_path):
     assert sum(summary["causes"].values()) == 2
 
     spec = EmbeddingSpec("stand_in", "0" * 8, "mean", "none", 16, 1e-6, D)
-    ctrl = ResidualController.load(export_residual(sac, ts, tmp_path / "exp", encoder_spec=spec))
+    ctrl = ResidualController.load(export_residual(sac, ts, tmp_path / "exp", encoder_spec=spec, onnx=False))
     state = jax.tree.map(lambda v: v[0], ts.env_state)
     obs = env.policy_obs(state)
     a0 = jnp.array([0.004, -0.002, 0.001, 0.0, 0.01, 0.0, -1.0])

@@ -82,13 +82,15 @@ def irr_reward(embed: Callable[[jax.Array], jax.Array], bank: jax.Array, k: int,
     return TerminalReward("irr", frame=lambda obs: embed(obs["image"]), window=window, needs_image=True)
 
 
-def irr_bank_reward(phi, bank, k: int, pooling: str = "mean") -> TerminalReward:
+def irr_bank_reward(phi, bank, k: int, pooling: str | None = None) -> TerminalReward:
     """Eq. 5 with a task-conditioned `ReferenceBank` (eq. 2): the episode's task id (obs["task"]) selects the bank
     and its tau inside the jitted window reward; a task without references rewards 0.
 
     phi: the frozen encoder (a `VisualPolicy` or anything with `embed(images, pooling)` and
-    `embedding_spec(pooling)`); its spec must match the bank's (checked here, once). bank.tau is required;
+    `embedding_spec(pooling)`); its spec must match the bank's (checked here, once); pooling None: the bank's
+    own (eq. 1's P is part of the spec). bank.tau is required;
     bank.eta (eq. 6), if recorded, is the reward's `eta` when every task with references shares it."""
+    pooling = bank.spec.pooling if pooling is None else pooling
     bank.spec.check_matches(phi.embedding_spec(pooling))
     if bank.tau is None:
         raise ValueError("the bank has no tau (build it with irr_jax.rewards.demo_bank or set it with with_tau)")

@@ -1,0 +1,218 @@
+"""RQ2's report from the residual runs' own logs: learning curves, the gain over the base, IRR's agreement.
+
+    python -m irr_jax.experiments.rq2_report --run oracle=runs/cpu --run irr=runs/irr_cpu --out docs/results/rq2_cpu
+
+Each --run is NAME=DIR (a `scripts/train_residual.py --out` directory: progress.jsonl and summary.json) or
+NAME=FILE.jsonl (a progress log; a summary.json of the same stem, `X_progress.jsonl` -> `X_summary.json`, is read
+if present). The first run named `oracle` is the reference of the gain ratio. Writes OUT/report.md, OUT/curves.png
+and OUT/agreement.png (when any run logged eq. 6's decisions) and prints the table as JSON.
+
+What each number is: validation success is the combined controller (base + residual) on the 50 validation layouts,
+one base-noise seed, as logged during training (what selection saw); the evaluation-layout numbers are each run's
+one final report (summary.json: pooled over its --final-seeds). The gain ratio compares, at the env steps the run
+reached, its validation gain over the base with the oracle's at the same env steps (linear interpolation between
+the oracle's evaluation points). Training-episode columns come from the learner's own episodes (exploration
+noise included): verified successes, the mean terminal reward (r_T: eq. 5 for IRR, 0/1 for the oracle), and for
+IRR the eq. 6 decisions ŷ = [r_T >= eta] against verified success (false positives: accepted failures).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import sys
+
+import numpy as np
+
+from irr_jax.stats import wilson_interval
+
+
+def load_run(spec: str) -> tuple[str, list[dict], dict]:
+    """NAME=PATH -> (name, progress rows, summary or {})."""
+    if "=" not in spec:
+        raise ValueError(f"--run must be NAME=PATH, got {spec!r}")
+    name, path = spec.split("=", 1)
+    p = pathlib.Path(path)
+    if p.is_dir():
+        prog, summ = p / "progress.jsonl", p / "summary.json"
+    else:
+        prog = p
+        summ = p.with_name(p.name.replace("progress.jsonl", "summary.json"))
+    if not prog.is_file():
+        raise FileNotFoundError(f"run {name!r}: no progress log at {prog}")
+    rows = [json.loads(line) for line in prog.read_text().splitlines() if line.strip()]
+    if not rows or "success" not in rows[0]:
+        raise ValueError(f"run {name!r}: {prog} does not start with the base policy's validation row")
+    summary = json.loads(summ.read_text()) if summ.is_file() and summ != prog else {}
+    return name, rows, summary
+
+
+def validation_curve(rows: list[dict]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(env steps, wall s, success) of the validation evaluations (the first is the base alone)."""
+    pts = [r for r in rows if r.get("success") is not None]
+    return (np.array([r["env_steps"] for r in pts], float), np.array([r["wall_s"] for r in pts], float),
+            np.array([r["success"] for r in pts], float))
+
+
+def training_windows(rows: list[dict], per: int = 10) -> list[dict]:
+    """The learner's own episodes summed over `per` consecutive epochs: success rate, mean r_T, eq. 6 counts."""
+    ep = [r for r in rows if r.get("episodes") is not None and "wall_s" in r and r.get("episodes", 0) >= 0]
+    out = []
+    for i in range(0, len(ep) - per + 1, per):
+        chunk = ep[i:i + per]
+        n = sum(r["episodes"] for r in chunk)
+        if n == 0:
+            continue
+        s = sum(r.get("successes", 0) for r in chunk)
+        row = {"env_steps": chunk[-1]["env_steps"], "episodes": int(n), "successes": int(s),
+               "success_rate": s / n}
+        if all("terminal_reward_sum" in r and r["terminal_reward_sum"] is not None for r in chunk):
+            row["mean_r_T"] = sum(r["terminal_reward_sum"] for r in chunk) / n
+        if all("accepted" in r for r in chunk):
+            acc = sum(r["accepted"] for r in chunk)
+            acc_s = sum(r["accepted_successes"] for r in chunk)
+            row.update(accepted=int(acc), false_positives=int(acc - acc_s), failures=int(n - s),
+                       fpr=(acc - acc_s) / (n - s) if n > s else None, sensitivity=acc_s / s if s else None)
+        out.append(row)
+    return out
+
+
+def gain_ratio(run: tuple[np.ndarray, np.ndarray], oracle: tuple[np.ndarray, np.ndarray]) -> dict:
+    """The run's final validation gain over the base against the oracle's at the same env steps."""
+    (steps, succ), (o_steps, o_succ) = run, oracle
+    at = float(steps[-1])
+    if at > o_steps[-1]:
+        return {"env_steps": at, "note": f"the oracle's log ends at {int(o_steps[-1])} env steps"}
+    base = float(succ[0])
+    o_at = float(np.interp(at, o_steps, o_succ))
+    gain, o_gain = float(succ[-1]) - base, o_at - float(o_succ[0])
+    return {"env_steps": at, "success": float(succ[-1]), "oracle_success_interp": o_at, "gain": gain,
+            "oracle_gain": o_gain, "ratio": gain / o_gain if o_gain > 0 else None}
+
+
+def report(runs: list[tuple[str, list[dict], dict]], out: pathlib.Path) -> dict:
+    out.mkdir(parents=True, exist_ok=True)
+    oracle = next(((validation_curve(r)[0], validation_curve(r)[2]) for n, r, _ in runs if n == "oracle"), None)
+    table = []
+    for name, rows, summary in runs:
+        steps, wall, succ = validation_curve(rows)
+        row = {"run": name, "reward": summary.get("reward", name), "env_steps": int(steps[-1]),
+               "wall_s": float(wall[-1]), "base_validation": float(succ[0]), "final_validation": float(succ[-1]),
+               "final_validation_wilson95": list(wilson_interval(round(succ[-1] * 50), 50)),
+               "best_validation": float(succ.max()), "training": training_windows(rows)}
+        for key in ("final_eval", "selected_eval", "base_eval"):
+            if key in summary:
+                ev = summary[key]
+                row[key] = {k: ev[k] for k in ("successes", "episodes", "success_rate", "wilson95") if k in ev}
+        if oracle is not None and name != "oracle":
+            row["gain_vs_oracle"] = gain_ratio((steps, succ), oracle)
+        table.append(row)
+    _plot_curves(runs, out / "curves.png")
+    if any(w.get("fpr") is not None for r in table for w in r["training"]):
+        _plot_agreement(table, out / "agreement.png")
+    (out / "report.md").write_text(_markdown(table, out))
+    result = {"runs": table}
+    (out / "report.json").write_text(json.dumps(result, indent=2))
+    return result
+
+
+def _plot_curves(runs, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(1, 3, figsize=(15, 4))
+    for name, rows, _ in runs:
+        steps, wall, succ = validation_curve(rows)
+        lo, hi = np.array([wilson_interval(round(s * 50), 50) for s in succ]).T
+        for a, x in ((ax[0], steps), (ax[1], wall)):
+            (line,) = a.plot(x, succ, marker="o", ms=3, label=name)
+            a.fill_between(x, lo, hi, alpha=0.15, color=line.get_color())
+        tw = training_windows(rows)
+        if tw and "mean_r_T" in tw[0]:
+            ax[2].plot([w["env_steps"] for w in tw], [w["mean_r_T"] for w in tw], label=f"{name}: mean r_T")
+        ax[2].plot([w["env_steps"] for w in tw], [w["success_rate"] for w in tw], ls="--",
+                   label=f"{name}: verified success")
+    base = validation_curve(runs[0][1])[2][0]
+    for a, xl in ((ax[0], "env steps"), (ax[1], "wall clock (s)")):
+        a.axhline(base, color="gray", ls="--", lw=1, label="base alone")
+        a.set(xlabel=xl, ylabel="validation success (50 layouts, combined)", ylim=(0, 1))
+        a.legend(loc="lower right")
+    ax[2].set(xlabel="env steps", ylabel="training episodes (exploring)", ylim=(0, 1))
+    ax[2].legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _plot_agreement(table, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for r in table:
+        tw = [w for w in r["training"] if w.get("fpr") is not None]
+        if not tw:
+            continue
+        x = [w["env_steps"] for w in tw]
+        ax.plot(x, [w["fpr"] for w in tw], label=f"{r['run']}: FPR (accepted failures)")
+        ax.plot(x, [w["sensitivity"] for w in tw], ls="--", label=f"{r['run']}: sensitivity")
+    ax.set(xlabel="env steps", ylabel="eq. 6 against verified success", ylim=(0, 1.02))
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _pct(ev):
+    return f"{ev['successes']}/{ev['episodes']} = {100 * ev['success_rate']:.1f} % " \
+           f"({100 * ev['wilson95'][0]:.1f}–{100 * ev['wilson95'][1]:.1f})"
+
+
+def _markdown(table, out) -> str:
+    lines = ["# RQ2: residual learning from each reward (written by `python -m irr_jax.experiments.rq2_report`)", "",
+             "Combined controller (base + residual). Validation: 50 layouts, one seed, logged during training;",
+             "evaluation layouts: each run's one final report, pooled over its seeds.", "",
+             "| run | env steps | wall (s) | validation: base → final (best) | gain / oracle's at same steps | "
+             "evaluation layouts: final | base |", "| --- | ---: | ---: | --- | --- | --- | --- |"]
+    for r in table:
+        g = r.get("gain_vs_oracle", {})
+        ratio = f"{g['gain']:+.2f} / {g['oracle_gain']:+.2f} = {g['ratio']:.2f}" if g.get("ratio") is not None \
+            else g.get("note", "—")
+        lines.append(f"| {r['run']} | {r['env_steps']:,} | {r['wall_s']:.0f} | {r['base_validation']:.2f} → "
+                     f"{r['final_validation']:.2f} ({r['best_validation']:.2f}) | {ratio} | "
+                     f"{_pct(r['final_eval']) if 'final_eval' in r else '—'} | "
+                     f"{_pct(r['base_eval']) if 'base_eval' in r else '—'} |")
+    for r in table:
+        tw = [w for w in r["training"] if w.get("fpr") is not None]
+        if tw:
+            acc = sum(w["false_positives"] for w in tw)
+            fails = sum(w["failures"] for w in tw)
+            succ = sum(w["successes"] for w in tw)
+            sens = sum(round(w["sensitivity"] * w["successes"]) for w in tw if w["successes"])
+            lo, hi = wilson_interval(acc, fails) if fails else (0.0, 1.0)
+            lines += ["", f"**{r['run']}**: eq. 6 (ŷ = [r_T ≥ η]) over its {sum(w['episodes'] for w in tw):,} "
+                      f"training episodes: FPR {acc}/{fails} = {100 * acc / max(1, fails):.1f} % "
+                      f"(Wilson {100 * lo:.1f}–{100 * hi:.1f}), sensitivity {sens}/{succ}."]
+    lines += ["", "![curves](curves.png)"]
+    if (out / "agreement.png").exists():
+        lines += ["", "![agreement](agreement.png)"]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli_support import run_json
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--run", action="append", required=True, help="NAME=DIR or NAME=progress.jsonl (repeat)")
+    ap.add_argument("--out", required=True, help="report directory")
+    args = ap.parse_args(argv)
+    return run_json(lambda: report([load_run(s) for s in args.run], pathlib.Path(args.out)))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

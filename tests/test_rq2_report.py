@@ -1,0 +1,57 @@
+"""RQ2's report reads the learner's logs: the gain ratio at matched env steps, eq. 6's agreement counts, files."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from irr_jax.experiments.rq2_report import gain_ratio, load_run, report, training_windows, validation_curve
+
+
+def _log(path, evals, epochs):
+    """evals: [(env_steps, success)]; epochs: [(env_steps, episodes, successes, r_T sum, accepted, acc. succ.)]"""
+    rows = [{"env_steps": s, "wall_s": s / 100, "success": v, "wilson95": [0, 1]} for s, v in evals]
+    for s, n, k, r, a, ak in epochs:
+        row = {"env_steps": s, "wall_s": s / 100, "episodes": n, "successes": k, "terminal_reward_sum": r}
+        if a is not None:
+            row.update(accepted=a, accepted_successes=ak)
+        rows.append(row)
+    rows.sort(key=lambda r: (r["env_steps"], "success" not in r))
+    path.write_text("\n".join(json.dumps(r) for r in rows) + "\n")
+
+
+def test_gain_ratio_agreement_and_report_files(tmp_path):
+    oracle, irr = tmp_path / "oracle", tmp_path / "irr"
+    oracle.mkdir()
+    irr.mkdir()
+    _log(oracle / "progress.jsonl", [(0, 0.5), (100, 0.7), (200, 0.9)], [(100, 10, 6, 6.0, None, None)] * 10)
+    # IRR: at 150 env steps the oracle interpolates to 0.8 (gain 0.3); IRR's gain 0.24 -> ratio 0.8
+    _log(irr / "progress.jsonl", [(0, 0.5), (150, 0.74)],
+         [(150, 10, 4, 5.0, 6, 4)] * 10)  # each epoch: 4 successes all accepted, 2 of 6 failures accepted
+    (irr / "summary.json").write_text(json.dumps({"reward": "irr", "final_eval": {
+        "successes": 150, "episodes": 200, "success_rate": 0.75, "wilson95": [0.69, 0.8]}}))
+    runs = [load_run(f"oracle={oracle}"), load_run(f"irr={irr}")]
+    g = gain_ratio(validation_curve(runs[1][1])[::2], validation_curve(runs[0][1])[::2])
+    assert g["oracle_success_interp"] == pytest.approx(0.8) and g["ratio"] == pytest.approx(0.8)
+    tw = training_windows(runs[1][1])
+    assert len(tw) == 1 and tw[0]["episodes"] == 100 and tw[0]["fpr"] == pytest.approx(20 / 60)
+    assert tw[0]["sensitivity"] == pytest.approx(1.0) and tw[0]["mean_r_T"] == pytest.approx(0.5)
+    out = report(runs, tmp_path / "report")
+    assert out["runs"][1]["gain_vs_oracle"]["ratio"] == pytest.approx(0.8)
+    md = (tmp_path / "report" / "report.md").read_text()
+    assert "FPR 20/60 = 33.3 %" in md and "150/200 = 75.0 %" in md
+    assert (tmp_path / "report" / "curves.png").stat().st_size > 1000
+    assert (tmp_path / "report" / "agreement.png").exists()
+    # beyond the oracle's log: no ratio, and a note that says why
+    assert "note" in gain_ratio(([0, 300], [0.5, 0.9]), ([0, 200], [0.5, 0.9]))
+
+
+def test_bad_run_specs_are_clear_errors(tmp_path):
+    with pytest.raises(ValueError, match="NAME=PATH"):
+        load_run(str(tmp_path))
+    with pytest.raises(FileNotFoundError, match="no progress log"):
+        load_run(f"x={tmp_path}")
+    (tmp_path / "progress.jsonl").write_text(json.dumps({"env_steps": 0, "episodes": 3}) + "\n")
+    with pytest.raises(ValueError, match="base policy's validation row"):
+        load_run(f"x={tmp_path}")
