@@ -9,7 +9,8 @@
 Reward: the oracle terminal reward (1 for verified success on the window; stands for the paper's human
 outcome reward), the dense geometric window reward (--reward geometric), or IRR (--reward irr --bank B --phi P:
 eq. 5 on the window frames embedded by the frozen encoder of the visual policy P, against the demo bank B; the
-camera renders the window frames alone). Features: privileged poses
+camera renders the window frames alone), or calibrated IRR (--reward irr-calibrated: r_T = eq. 6's y-hat with
+the eta that `scripts/irr_agreement.py --calibrate` chose on labelled attempts). Features: privileged poses
 (sim-only, flagged), proprio, task, the attempt clock (unless --no-time-feature) and a0.
 Evaluation hygiene: the periodic evaluations and the best-so-far selection use the 50 *validation* layouts; the
 zero residual (the base policy alone, the initial state) is the first candidate, so ckpt/best/ is never below the
@@ -56,7 +57,7 @@ def main() -> None:
     ap.add_argument("--n-step", type=int, default=5)
     ap.add_argument("--gamma", type=float, default=0.99)
     ap.add_argument("--devices", type=int, default=1, help="data-parallel devices (0 = all)")
-    ap.add_argument("--reward", default="oracle", choices=["oracle", "geometric", "irr"])
+    ap.add_argument("--reward", default="oracle", choices=["oracle", "geometric", "irr", "irr-calibrated"])
     ap.add_argument("--bank", help="--reward irr: a reference bank (irr_jax.rewards.demo_bank) with tau")
     ap.add_argument("--phi", help="--reward irr: the visual policy directory whose frozen encoder made the bank")
     ap.add_argument("--k", type=int, default=5, help="--reward irr: neighbours of eq. 3")
@@ -80,16 +81,17 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     reward, encoder = None, None  # None: the env's own oracle reward
     env_kw = {}
-    if args.reward == "irr":
+    if args.reward in ("irr", "irr-calibrated"):
         if not (args.bank and args.phi):
-            ap.error("--reward irr needs --bank and --phi")
+            ap.error(f"--reward {args.reward} needs --bank and --phi")
         from irr_jax.agents.rewards import irr_bank_reward
         from irr_jax.policies.visual import VisualPolicy
         from irr_jax.rewards import ReferenceBank
 
         phi = VisualPolicy.load(args.phi)
         bank = ReferenceBank.load(args.bank)
-        reward = irr_bank_reward(phi, bank, k=args.k)  # eq. 1's pooling: the bank's own
+        # eq. 1's pooling: the bank's own; irr-calibrated: r_T = y-hat with the bank's (calibrated) eta
+        reward = irr_bank_reward(phi, bank, k=args.k, decision=args.reward == "irr-calibrated")
         encoder = dataclasses.asdict(phi.embedding_spec(bank.spec.pooling))
         env_kw = {"camera": True, "render_size": phi.config.image_size}  # renders the window frames alone
     elif args.reward == "geometric":

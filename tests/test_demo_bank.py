@@ -101,3 +101,52 @@ def test_bank_refuses_what_it_cannot_build_from():
         build_demo_bank(InMemoryDemos(small, fps=5), phi, DemoBankConfig(k=3, holdout_sessions=(2,)))
     with pytest.raises(ValueError, match="acceptance"):
         DemoBankConfig(acceptance=0.0).validate()
+
+
+def test_learner_reward_selects_the_task_bank_and_decides_with_eta():
+    """`irr_bank_reward` (the learner's IRR reward): the episode's task id picks its bank and tau inside the jitted
+    window reward (checked against float64 NumPy), a task without references and an aborted attempt get 0,
+    decision=True gives eq. 6's y-hat with the task's eta, and a bank of another encoder or pooling is refused."""
+    from irr_jax.agents.rewards import irr_bank_reward
+    from irr_jax.envs import TerminationCause
+    from irr_jax.envs.config import NUM_TASK_IDS
+
+    rng = np.random.default_rng(3)
+    phi = _phi()
+    images = rng.integers(0, 255, (12, 56, 56, 3)).astype(np.uint8)
+    z = embed_images(phi, images, "mean", 12)
+    spec = phi.embedding_spec("mean")
+    tasks = np.array([0] * 6 + [1] * 6)
+    bank = ReferenceBank.from_endpoints(z, tasks, [str(i) for i in range(12)], ["0"] * 12, spec, 2)
+    k = 2
+    window = images[[0, 7, 8]]  # one frame among task 0's references, two among task 1's
+    zw = z[[0, 7, 8]]
+
+    def worst_d(g):  # the window's largest eq. 3 distance to task g's bank, float64
+        d = ((zw[:, None].astype(np.float64) - z[tasks == g][None]) ** 2).sum(-1)
+        return np.sort(d, axis=-1)[:, :k].mean(-1).max()
+
+    bank = bank.with_tau([worst_d(0) / -math.log(0.6), worst_d(1) / -math.log(0.3)])  # scores near 0.6 and 0.3
+    want = [_np_reward(zw, z[tasks == g], k, bank.tau[g]) for g in (0, 1)]
+    assert abs(want[0] - want[1]) > 1e-3  # the banks tell the tasks apart
+    reward = irr_bank_reward(phi, bank, k=k)
+    frame = jax.jit(jax.vmap(reward.frame))
+    win = jax.jit(reward.window)
+
+    def r_T(task, cause=TerminationCause.SUCCESS, fn=win, rec_fn=frame):
+        obs = {"image": window, "task": np.broadcast_to(np.eye(NUM_TASK_IDS)[task], (3, NUM_TASK_IDS))}
+        return float(fn(rec_fn(obs), np.ones(3, bool), np.int32(cause)))
+
+    for g in (0, 1):
+        assert r_T(g) == pytest.approx(want[g], rel=1e-4, abs=1e-6)
+    assert r_T(2) == 0.0  # no bank for this task
+    assert r_T(0, TerminationCause.ABORT_FORCE) == 0.0
+    eta = (want[0] + want[1]) / 2  # between the two tasks' scores
+    decided = irr_bank_reward(phi, bank.with_eta([eta, eta]), k=k, decision=True)
+    for g in (0, 1):
+        assert r_T(g, fn=jax.jit(decided.window)) == float(want[g] >= eta)
+    assert decided.name == "irr_decision" and decided.eta == pytest.approx(eta)
+    with pytest.raises(ValueError, match="eta per task"):
+        irr_bank_reward(phi, bank, k=k, decision=True)
+    with pytest.raises(ValueError, match="pooling"):
+        irr_bank_reward(phi, bank, k=k, pooling="cls")

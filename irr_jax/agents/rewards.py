@@ -82,14 +82,19 @@ def irr_reward(embed: Callable[[jax.Array], jax.Array], bank: jax.Array, k: int,
     return TerminalReward("irr", frame=lambda obs: embed(obs["image"]), window=window, needs_image=True)
 
 
-def irr_bank_reward(phi, bank, k: int, pooling: str | None = None) -> TerminalReward:
+def irr_bank_reward(phi, bank, k: int, pooling: str | None = None, decision: bool = False) -> TerminalReward:
     """Eq. 5 with a task-conditioned `ReferenceBank` (eq. 2): the episode's task id (obs["task"]) selects the bank
     and its tau inside the jitted window reward; a task without references rewards 0.
 
     phi: the frozen encoder (a `VisualPolicy` or anything with `embed(images, pooling)` and
     `embedding_spec(pooling)`); its spec must match the bank's (checked here, once); pooling None: the bank's
     own (eq. 1's P is part of the spec). bank.tau is required;
-    bank.eta (eq. 6), if recorded, is the reward's `eta` when every task with references shares it."""
+    bank.eta (eq. 6), if recorded, is the reward's `eta` when every task with references shares it.
+    decision: r_T = y-hat = [eq. 5's score >= eta_g] (eq. 6; the task's own eta, required), the reward of the
+    calibrated variant whose eta was chosen on labelled attempts; otherwise r_T is eq. 5's graded score."""
+    if decision and (bank.eta is None or len(bank.eta) != bank.num_tasks):
+        raise ValueError("decision=True needs an eta per task in the bank (irr_jax.rewards.demo_bank or "
+                         "scripts/irr_agreement.py --calibrate)")
     pooling = bank.spec.pooling if pooling is None else pooling
     bank.spec.check_matches(phi.embedding_spec(pooling))
     if bank.tau is None:
@@ -97,6 +102,7 @@ def irr_bank_reward(phi, bank, k: int, pooling: str | None = None) -> TerminalRe
     emb, mask = jnp.asarray(bank.embeddings), jnp.asarray(bank.mask)
     taus = jnp.asarray(bank.tau, jnp.float32)
     num = bank.num_tasks
+    etas_g = jnp.asarray(bank.eta if decision else [0.0] * num, jnp.float32)
 
     def frame(obs):
         return {"z": phi.embed(obs["image"][None], pooling)[0], "task": jnp.argmax(obs["task"]).astype(jnp.int32)}
@@ -106,7 +112,10 @@ def irr_bank_reward(phi, bank, k: int, pooling: str | None = None) -> TerminalRe
         known = g < num
         g = jnp.minimum(g, num - 1)
         r = terminal_reward(rec["z"], valid, emb[g], k, taus[g], mask[g], aborted=_aborted(cause))
+        if decision:  # eq. 6; an aborted or invalid attempt (r = 0) is never accepted
+            r = ((r >= etas_g[g]) & (r > 0)).astype(jnp.float32)
         return jnp.where(known & jnp.any(mask[g]), r, 0.0)
 
     etas = {e for e, n in zip(bank.eta or (), bank.mask.sum(1), strict=False) if n}
-    return TerminalReward("irr", frame, window, needs_image=True, eta=etas.pop() if len(etas) == 1 else None)
+    return TerminalReward("irr_decision" if decision else "irr", frame, window, needs_image=True,
+                          eta=etas.pop() if len(etas) == 1 else None)
