@@ -9,11 +9,12 @@ import pytest
 from irr_jax.experiments.rq2_report import gain_ratio, load_run, report, training_windows, validation_curve
 
 
-def _log(path, evals, epochs):
-    """evals: [(env_steps, success)]; epochs: [(env_steps, episodes, successes, r_T sum, accepted, acc. succ.)]"""
-    rows = [{"env_steps": s, "wall_s": s / 100, "success": v, "wilson95": [0, 1]} for s, v in evals]
+def _log(path, evals, epochs, s_per_step):
+    """evals: [(env_steps, success)]; epochs: [(env_steps, episodes, successes, r_T sum, accepted, acc. succ.)];
+    wall clock: s_per_step per env step"""
+    rows = [{"env_steps": s, "wall_s": s * s_per_step, "success": v, "wilson95": [0, 1]} for s, v in evals]
     for s, n, k, r, a, ak in epochs:
-        row = {"env_steps": s, "wall_s": s / 100, "episodes": n, "successes": k, "terminal_reward_sum": r}
+        row = {"env_steps": s, "wall_s": s * s_per_step, "episodes": n, "successes": k, "terminal_reward_sum": r}
         if a is not None:
             row.update(accepted=a, accepted_successes=ak)
         rows.append(row)
@@ -25,10 +26,11 @@ def test_gain_ratio_agreement_and_report_files(tmp_path):
     oracle, irr = tmp_path / "oracle", tmp_path / "irr"
     oracle.mkdir()
     irr.mkdir()
-    _log(oracle / "progress.jsonl", [(0, 0.5), (100, 0.7), (200, 0.9)], [(100, 10, 6, 6.0, None, None)] * 10)
-    # IRR: at 150 env steps the oracle interpolates to 0.8 (gain 0.3); IRR's gain 0.24 -> ratio 0.8
-    _log(irr / "progress.jsonl", [(0, 0.5), (150, 0.74)],
-         [(150, 10, 4, 5.0, 6, 4)] * 10)  # each epoch: 4 successes all accepted, 2 of 6 failures accepted
+    _log(oracle / "progress.jsonl", [(0, 0.5), (100, 0.7), (200, 0.9)],
+         [(10 * i, 10, 6, 6.0, None, None) for i in range(1, 11)], 0.01)  # 0.1 s per 10-step epoch
+    # IRR: at 150 env steps the oracle interpolates to 0.8 (gain 0.3); IRR's gain 0.24 -> ratio 0.8. Each epoch:
+    # 4 successes all accepted, 2 of 6 failures accepted; 0.45 s per 15-step epoch
+    _log(irr / "progress.jsonl", [(0, 0.5), (150, 0.74)], [(15 * i, 10, 4, 5.0, 6, 4) for i in range(1, 11)], 0.03)
     (irr / "summary.json").write_text(json.dumps({"reward": "irr", "final_eval": {
         "successes": 150, "episodes": 200, "success_rate": 0.75, "wilson95": [0.69, 0.8]}}))
     runs = [load_run(f"oracle={oracle}"), load_run(f"irr={irr}")]
@@ -39,6 +41,9 @@ def test_gain_ratio_agreement_and_report_files(tmp_path):
     assert tw[0]["sensitivity"] == pytest.approx(1.0) and tw[0]["mean_r_T"] == pytest.approx(0.5)
     out = report(runs, tmp_path / "report")
     assert out["runs"][1]["gain_vs_oracle"]["ratio"] == pytest.approx(0.8)
+    cost = out["runs"][1]["cost"]  # (0.45 - 0.1) s more per epoch of 10 episodes
+    assert cost["reward_ms_per_episode"] == pytest.approx(35.0) and cost["reward_share_of_epoch"] == pytest.approx(
+        0.35 / 0.45)
     md = (tmp_path / "report" / "report.md").read_text()
     assert "FPR 20/60 = 33.3 %" in md and "150/200 = 75.0 %" in md
     assert (tmp_path / "report" / "curves.png").stat().st_size > 1000

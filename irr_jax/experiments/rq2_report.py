@@ -78,6 +78,19 @@ def training_windows(rows: list[dict], per: int = 10) -> list[dict]:
     return out
 
 
+def epoch_cost(rows: list[dict]) -> dict | None:
+    """Median wall time of a training epoch (no evaluation inside it) and its mean number of episodes."""
+    dt, eps = [], []
+    for prev, row in zip(rows, rows[1:], strict=False):
+        if prev.get("success") is None and row.get("success") is None and prev["env_steps"] > 0:
+            dt.append(row["wall_s"] - prev["wall_s"])
+            eps.append(row.get("episodes", 0))
+    if not dt:
+        return None
+    return {"epoch_s": float(np.median(dt)), "episodes_per_epoch": float(np.mean(eps)),
+            "env_steps_per_epoch": float(rows[-1]["env_steps"] - rows[-2]["env_steps"])}
+
+
 def gain_ratio(run: tuple[np.ndarray, np.ndarray], oracle: tuple[np.ndarray, np.ndarray]) -> dict:
     """The run's final validation gain over the base against the oracle's at the same env steps."""
     (steps, succ), (o_steps, o_succ) = run, oracle
@@ -105,9 +118,16 @@ def report(runs: list[tuple[str, list[dict], dict]], out: pathlib.Path) -> dict:
             if key in summary:
                 ev = summary[key]
                 row[key] = {k: ev[k] for k in ("successes", "episodes", "success_rate", "wilson95") if k in ev}
+        row["cost"] = epoch_cost(rows)
         if oracle is not None and name != "oracle":
             row["gain_vs_oracle"] = gain_ratio((steps, succ), oracle)
         table.append(row)
+    ref = next((r["cost"] for r in table if r["run"] == "oracle" and r["cost"]), None)
+    for r in table:  # what the reward adds to the same learner: rendering + phi + kNN of the window frames
+        if ref and r["cost"] and r["cost"]["epoch_s"] > 0 and r["run"] != "oracle":
+            extra = r["cost"]["epoch_s"] - ref["epoch_s"]
+            r["cost"]["reward_ms_per_episode"] = 1e3 * extra / max(1.0, r["cost"]["episodes_per_epoch"])
+            r["cost"]["reward_share_of_epoch"] = extra / r["cost"]["epoch_s"]
     _plot_curves(runs, out / "curves.png")
     if any(w.get("fpr") is not None for r in table for w in r["training"]):
         _plot_agreement(table, out / "agreement.png")
@@ -181,8 +201,12 @@ def _markdown(table, out) -> str:
              "evaluation layouts: final | base |", "| --- | ---: | ---: | --- | --- | --- | --- |"]
     for r in table:
         g = r.get("gain_vs_oracle", {})
-        ratio = f"{g['gain']:+.2f} / {g['oracle_gain']:+.2f} = {g['ratio']:.2f}" if g.get("ratio") is not None \
-            else g.get("note", "—")
+        if g.get("ratio") is not None:
+            ratio = f"{g['gain']:+.2f} / {g['oracle_gain']:+.2f} = {g['ratio']:.2f}"
+        elif "gain" in g:
+            ratio = f"{g['gain']:+.2f} / {g['oracle_gain']:+.2f} (no oracle gain yet)"
+        else:
+            ratio = g.get("note", "—")
         lines.append(f"| {r['run']} | {r['env_steps']:,} | {r['wall_s']:.0f} | {r['base_validation']:.2f} → "
                      f"{r['final_validation']:.2f} ({r['best_validation']:.2f}) | {ratio} | "
                      f"{_pct(r['final_eval']) if 'final_eval' in r else '—'} | "
@@ -198,6 +222,17 @@ def _markdown(table, out) -> str:
             lines += ["", f"**{r['run']}**: eq. 6 (ŷ = [r_T ≥ η]) over its {sum(w['episodes'] for w in tw):,} "
                       f"training episodes: FPR {acc}/{fails} = {100 * acc / max(1, fails):.1f} % "
                       f"(Wilson {100 * lo:.1f}–{100 * hi:.1f}), sensitivity {sens}/{succ}."]
+    costs = [r for r in table if r["cost"] and "reward_ms_per_episode" in r["cost"]]
+    if costs:
+        lines += ["", "Reward cost against the oracle run's epochs (same learner and envs; median epoch without an "
+                  "evaluation, from the logs' wall clock):", "",
+                  "| run | s per epoch | oracle's | episodes per epoch | reward ms per episode | share of the epoch |",
+                  "| --- | ---: | ---: | ---: | ---: | ---: |"]
+        ref = next(r["cost"] for r in table if r["run"] == "oracle")
+        for r in costs:
+            c = r["cost"]
+            lines.append(f"| {r['run']} | {c['epoch_s']:.1f} | {ref['epoch_s']:.1f} | {c['episodes_per_epoch']:.1f} | "
+                         f"{c['reward_ms_per_episode']:.0f} | {100 * c['reward_share_of_epoch']:.0f} % |")
     lines += ["", "![curves](curves.png)"]
     if (out / "agreement.png").exists():
         lines += ["", "![agreement](agreement.png)"]
