@@ -104,8 +104,8 @@ def test_irr_reward_and_image_features_through_learner_and_export(tmp_path):
 
 
 def test_window_frames_rendered_on_demand_match_every_step_rendering():
-    """camera=True renders only the envs on a window frame (gathered, or all in a crowded step); their records
-    equal those of the same states rendered into every observation."""
+    """camera=True renders only the envs on a window frame (gathered into N/8 or N/2 rows, or all in a crowded
+    step); their records equal those of the same states rendered into every observation."""
     kw = dict(render_size=16, render_shadows=False, episode_time=1.0)
     env_all, env_cam = make("cube_to_container", render=True, **kw), make("cube_to_container", camera=True, **kw)
     n = 16
@@ -119,7 +119,7 @@ def test_window_frames_rendered_on_demand_match_every_step_rendering():
     want = np.asarray(jax.vmap(reward.frame)(jax.vmap(env_all.policy_obs)(s_all)))
     records = jax.jit(sac._frame_records)
     obs_cam = jax.vmap(env_cam.policy_obs)(s_cam)
-    for on in ([5], [2, 11], [0, 3, 9], list(range(n))):  # n / 8 = 2 envs gathered; more: all rendered
+    for on in ([], [5], [2, 11], [0, 3, 9], list(range(9)), list(range(n))):  # 2, 8 or all 16 rendered
         frame = np.isin(np.arange(n), on)
         got = np.asarray(records(s_cam, obs_cam, jnp.asarray(frame)))
         np.testing.assert_allclose(got[frame], want[frame], atol=1e-6)

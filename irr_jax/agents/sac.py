@@ -34,6 +34,7 @@ from irr_jax.agents.replay import ReplayState, replay_init, replay_insert, repla
 from irr_jax.agents.residual import ResidualConfig, residual_action
 from irr_jax.agents.rewards import TerminalReward
 from irr_jax.agents.sharding import constrain, data_mesh, state_shardings
+from irr_jax.agents.window_frames import window_frame_records
 from irr_jax.envs.termination import Phase
 
 
@@ -185,23 +186,8 @@ class ResidualSAC:
         return jax.vmap(self.base)(base_obs, jax.random.split(rng, obs["proprio"].shape[0]))
 
     def _frame_records(self, stepped, obs: dict, frame: jax.Array):
-        """The reward's frame records [N, ...] (rows of envs not on a window frame are not used). From the
-        observation's image when the env renders every step; otherwise the camera renders only the envs on a window
-        frame, gathered (at most N/8 per step; all envs in the rare step with more)."""
-        f = jax.vmap(self.reward.frame)
-        if not self.reward.needs_image or "image" in obs:
-            return f(obs)
-        n = frame.shape[0]
-        k = max(1, n // 8)
-        render = jax.vmap(lambda st: self.env.render(st)["rgb"])
-
-        def few(_):
-            idx = jnp.nonzero(frame, size=k, fill_value=0)[0]  # padding repeats env 0: the same record
-            sub = jax.tree.map(lambda v: v[idx], (stepped, obs))
-            rec = f({**sub[1], "image": render(sub[0])})
-            return jax.tree.map(lambda r: jnp.zeros((n,) + r.shape[1:], r.dtype).at[idx].set(r), rec)
-
-        return jax.lax.cond(jnp.sum(frame) > k, lambda _: f({**obs, "image": render(stepped)}), few, None)
+        """The reward's frame records [N, ...] of the envs on a window frame (`window_frame_records`)."""
+        return window_frame_records(self.reward.frame, self.env, stepped, obs, frame, self.reward.needs_image)
 
     def _record(self, stepped, obs: dict, frame: jax.Array, window, count):
         """Write the reward's frame records of the envs whose new state is a window frame."""
