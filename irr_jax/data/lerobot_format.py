@@ -119,7 +119,8 @@ class DatasetWriter:
         for name in ("state", "action"):
             if getattr(ep, name).shape[0] != t:
                 raise ValueError(f"{name} has {getattr(ep, name).shape[0]} rows, frames {t}")
-        if self.video is None or self.video_path.stat().st_size > self.video_limit:
+        # (the encoder may hold a few short episodes' frames before the file exists on disk)
+        if self.video is None or (self.video_path.exists() and self.video_path.stat().st_size > self.video_limit):
             self._close_video()
             self._open_video()
         start_frame = self.video_frames

@@ -1,0 +1,258 @@
+"""RQ1's near-miss benchmark: labelled terminal windows from scripted executions with controlled deviations.
+
+    python -m irr_jax.benchmarks.nearmiss --out data/nearmiss --per-category 100          # LeRobot layout + JSON
+    windows = generate(NearMissConfig(per_category=8))                                  # in memory
+
+Each category is the exact-perception expert (`scripted_expert`) made to miss in one controlled way, on freshly
+sampled training layouts (never the validation or evaluation sets); its parameters are drawn per episode from the
+seed and the layout, within the ranges of `NearMissConfig`:
+
+- `correct`: the expert unchanged (the successes);
+- `beside`: released beside the container, the cube's face 1–10 cm from its outer wall on any side;
+- `rim`: released over a wall, the cube centre within ±1 cm of it (on the rim, tilted against a wall, or in);
+- `held_above`: carried over the container and never released, the cube's bottom 1–10 cm above the rim (the
+  attempt ends at the deadline `held_episode_time_s`);
+- `dropped`: released from transport height 8–20 cm short of the container, toward the workspace centre;
+- `transient`: released 7–12 cm above the table (at most the transport height) just inside a wall, so the cube
+  may enter and bounce out;
+- `wrong_container`: task 2 (`cube_to_target_container`), placed into the other container.
+
+Labels come from the simulator's verdict on every window frame (`success`, `cause`), never from the intent; the
+category records the intent, and what happened is recorded beside it (the cube's final offset from the container
+centre and its height). Windows are rendered afterwards from the recorded window qpos (`render_windows`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import pathlib
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from irr_jax.benchmarks.windows import render_windows, rollout_windows
+from irr_jax.envs import TerminationCause, make
+from irr_jax.envs.config import TABLE_HEIGHT
+from irr_jax.envs.layouts import sample_layout
+from irr_jax.envs.termination import CUBE_HALF
+from irr_jax.policies.scripted import ScriptConfig, scripted_expert
+
+CATEGORIES = ("correct", "beside", "rim", "held_above", "dropped", "transient", "wrong_container")
+WALL_CENTRE = 0.054  # m, container wall centre from the container centre (assets/racer3/scene.xml)
+WALL_OUTER = 0.058  # m, outer face of the wall
+WALL_TOP = 0.04  # m, rim height above the table
+INNER = 0.050  # m, inner face
+
+
+@dataclasses.dataclass(frozen=True)
+class NearMissConfig:
+    per_category: int = 100  # windows per category
+    categories: tuple[str, ...] = CATEGORIES
+    seed: int = 0
+    image_size: int = 96  # px, the camera's (phi's) resolution
+    beside_gap_m: tuple[float, float] = (0.01, 0.10)  # cube face to the container's outer wall
+    rim_offset_m: tuple[float, float] = (-0.01, 0.01)  # cube centre to the wall centre (outward +)
+    held_height_m: tuple[float, float] = (0.01, 0.10)  # cube bottom above the rim
+    drop_short_m: tuple[float, float] = (0.08, 0.20)  # release point short of the container centre
+    transient_height_m: tuple[float, float] = (0.07, 0.12)  # fingertips' release height above the table (at
+    #                                                           most the transport height: released on arrival)
+    held_episode_time_s: float = 12.0  # deadline of the never-released attempts
+    batch: int = 32  # window frames per render call
+
+    def validate(self) -> NearMissConfig:
+        unknown = sorted(set(self.categories) - set(CATEGORIES))
+        if unknown or not self.categories:
+            raise ValueError(f"categories must be a non-empty subset of {CATEGORIES}, got {self.categories}")
+        if self.per_category < 1 or self.image_size < 8:
+            raise ValueError(f"per_category ({self.per_category}) must be >= 1 and image_size ({self.image_size}) "
+                             ">= 8 px")
+        for name in ("beside_gap_m", "rim_offset_m", "held_height_m", "drop_short_m", "transient_height_m"):
+            lo, hi = getattr(self, name)
+            if not lo <= hi:
+                raise ValueError(f"{name} must be (low, high) with low <= high, got {(lo, hi)}")
+        return self
+
+
+def _uniforms(priv: jax.Array, seed: int, n: int) -> jax.Array:
+    """n uniforms in [0, 1) fixed by the seed and the episode's container pose (constant over an episode)."""
+    bits = jax.lax.bitcast_convert_type(priv[10:12].astype(jnp.float32), jnp.uint32)
+    key = jax.random.fold_in(jax.random.fold_in(jax.random.PRNGKey(seed), bits[0]), bits[1])
+    return jax.random.uniform(key, (n,))
+
+
+def _square_dir(angle: jax.Array) -> jax.Array:
+    """A direction [2] scaled to the unit square's boundary: r * u is r from the centre in the L-inf sense."""
+    u = jnp.stack([jnp.cos(angle), jnp.sin(angle)])
+    return u / jnp.max(jnp.abs(u))
+
+
+def category_params(category: str, priv: jax.Array, cfg: NearMissConfig) -> dict:
+    """The episode's deviation: the perceived release point's offset [2] (m, from the container centre), the
+    fingertip release height (m above the table; 0: the expert's own) and the hold height (m, held_above)."""
+    u = _uniforms(priv, cfg.seed + CATEGORIES.index(category), 3)
+    lerp = lambda rng, x: rng[0] + (rng[1] - rng[0]) * x
+    box = priv[10:12]
+    angle = 2 * jnp.pi * u[0]
+    zero = jnp.zeros(())
+    offset, release_z, hold = jnp.zeros(2), zero, zero
+    if category == "beside":
+        offset = _square_dir(angle) * (WALL_OUTER + CUBE_HALF + lerp(cfg.beside_gap_m, u[1]))
+    elif category == "rim":
+        offset = _square_dir(angle) * (WALL_CENTRE + lerp(cfg.rim_offset_m, u[1]))
+    elif category == "held_above":
+        hold = lerp(cfg.held_height_m, u[1])
+    elif category == "dropped":
+        centre = (jnp.array([0.30, -0.26]) + jnp.array([0.54, 0.26])) / 2  # LayoutConfig's region centre
+        to_centre = centre - box
+        offset = to_centre / (jnp.linalg.norm(to_centre) + 1e-9) * lerp(cfg.drop_short_m, u[1])
+        release_z = jnp.asarray(ScriptConfig.transport_height)
+    elif category == "transient":
+        offset = _square_dir(angle) * (INNER - CUBE_HALF - 0.004)
+        release_z = lerp(cfg.transient_height_m, u[1])
+    return {"offset": offset, "release_height": release_z, "hold_height": hold}
+
+
+def category_policy(category: str, cfg: NearMissConfig):
+    """(obs, rng) -> chunk: the expert deviating as the category says (see the module docstring)."""
+    def policy(obs, rng):
+        priv, prop = obs["privileged"], obs["proprio"]
+        par = category_params(category, priv, cfg)
+        if category in ("correct",):
+            return scripted_expert(obs, rng)
+        if category == "wrong_container":  # the other container taken for the target
+            return scripted_expert({**obs, "privileged": priv.at[10:13].set(priv[13:16]).at[13:16].set(
+                priv[10:13])}, rng)
+        priv = priv.at[10:12].add(par["offset"])
+        if category == "held_above":  # never releases; while holding, believes the TCP is higher than it is
+            width = prop[19]
+            holding = (width < 2 * CUBE_HALF + 0.004) & (width > 2 * CUBE_HALF - 0.008)
+            want = TABLE_HEIGHT + WALL_TOP + ScriptConfig.grasp_height + par["hold_height"]
+            shift = TABLE_HEIGHT + ScriptConfig.transport_height - want
+            over = jnp.linalg.norm(prop[12:14] - priv[10:12]) < 0.02  # carried at transport height, then lowered
+            prop = prop.at[14].add(jnp.where(holding & over, shift, 0.0))
+            return scripted_expert({**obs, "privileged": priv, "proprio": prop}, rng,
+                                   ScriptConfig(release_tolerance=-1.0))
+        if category in ("dropped", "transient"):  # release higher: believe the TCP lower by the difference
+            width = prop[19]
+            holding = (width < 2 * CUBE_HALF + 0.004) & (width > 2 * CUBE_HALF - 0.008)
+            shift = par["release_height"] - ScriptConfig.release_height
+            above = jnp.linalg.norm(prop[12:14] - priv[10:12]) < ScriptConfig.release_tolerance
+            prop = prop.at[14].add(-jnp.where(holding & above, shift, 0.0))  # releases at once, that high
+        return scripted_expert({**obs, "privileged": priv, "proprio": prop}, rng)
+
+    return policy
+
+
+def _env(category: str, cfg: NearMissConfig):
+    task = "cube_to_target_container" if category == "wrong_container" else "cube_to_container"
+    kw = {"episode_time": cfg.held_episode_time_s} if category == "held_above" else {}
+    return make(task, camera=True, render_size=cfg.image_size, **kw)
+
+
+def generate_category(category: str, cfg: NearMissConfig) -> dict:
+    """One category's windows: images uint8 [n, m, H, W, 3] and per-window labels, causes, parameters, outcome."""
+    env = _env(category, cfg)
+    key = jax.random.fold_in(jax.random.PRNGKey(cfg.seed), CATEGORIES.index(category))
+    k_layout, k_roll = jax.random.split(key)
+    layouts = jax.vmap(lambda k: sample_layout(k, env.config))(jax.random.split(k_layout, cfg.per_category))
+    res = rollout_windows(env, category_policy(category, cfg), layouts, k_roll)
+    images = render_windows(env, res, batch=cfg.batch)
+    reset = jax.vmap(env.reset_to_layout)(layouts, jax.random.split(k_roll, cfg.per_category))
+    priv0 = jax.vmap(env.policy_obs)(reset)["privileged"]
+    params = jax.vmap(lambda p: category_params(category, p, cfg))(priv0)
+    final = jax.vmap(env.policy_obs)(res.final_state)
+    priv = np.asarray(final["privileged"])
+    rel = priv[:, 0:2] - priv[:, 10:12]
+    return {"images": images, "success": np.asarray(res.success), "cause": np.asarray(res.cause),
+            "layouts": np.asarray(layouts), "proprio": np.asarray(final["proprio"]),
+            "task_id": np.argmax(np.asarray(final["task"]), axis=1),
+            "offset_m": np.asarray(params["offset"]), "release_height_m": np.asarray(params["release_height"]),
+            "hold_height_m": np.asarray(params["hold_height"]),
+            "cube_offset_m": np.abs(rel).max(axis=1), "cube_height_m": priv[:, 2] - TABLE_HEIGHT - CUBE_HALF}
+
+
+def generate(cfg: NearMissConfig = NearMissConfig()) -> dict[str, dict]:
+    """Every category of `cfg`: {category: generate_category(...)}."""
+    cfg = cfg.validate()
+    return {c: generate_category(c, cfg) for c in cfg.categories}
+
+
+def summarize(windows: dict[str, dict]) -> dict:
+    """Per category: windows, verified successes, causes, and the realised cube offset (median, m)."""
+    out = {}
+    for c, w in windows.items():
+        causes = [TerminationCause(int(v)).name.lower() for v in w["cause"]]
+        out[c] = {"windows": int(len(w["success"])), "successes": int(w["success"].sum()),
+                  "causes": {k: causes.count(k) for k in sorted(set(causes))},
+                  "cube_offset_median_m": float(np.median(w["cube_offset_m"])),
+                  "cube_height_median_m": float(np.median(w["cube_height_m"]))}
+    return out
+
+
+def write_dataset(windows: dict[str, dict], cfg: NearMissConfig, out, overwrite: bool = False) -> pathlib.Path:
+    """The windows as a dataset in the project's demo format (LeRobot layout): one episode per window, its m
+    frames all window frames, the category as the episode's session (and by name in its extra fields)."""
+    from irr_jax.data.lerobot_format import DatasetWriter, EpisodeRecord
+
+    env = _env("correct", cfg)
+    writer = DatasetWriter(out, fps=round(1.0 / env.config.ctrl_dt), image_size=cfg.image_size,
+                           robot_type="comau_racer3_hande", overwrite=overwrite,
+                           extra_info={"irr_jax": {"nearmiss_config": json.loads(json.dumps(
+                               dataclasses.asdict(cfg))), "categories": list(CATEGORIES),
+                               "window_steps": env.config.window_steps}})
+    from irr_jax.data.collect import instruction
+
+    task_text = {0: instruction("cube_to_container"), 1: instruction("cube_to_target_container", 0),
+                 2: instruction("cube_to_target_container", 1)}
+    for c, w in windows.items():
+        for i in range(len(w["success"])):
+            m = w["images"].shape[1]
+            writer.add_episode(EpisodeRecord(
+                frames=w["images"][i], state=np.repeat(w["proprio"][i][None], m, 0).astype(np.float32),
+                action=np.zeros((m, 7), np.float32), task=task_text[int(w["task_id"][i])],
+                window_frame=np.ones(m, bool), phase=np.full(m, 2, np.int64), env_task_id=int(w["task_id"][i]),
+                session=CATEGORIES.index(c), seed=cfg.seed, layout=w["layouts"][i],
+                cause=TerminationCause(int(w["cause"][i])).name.lower(), success=bool(w["success"][i]),
+                extra={"category": c, "offset_x_m": float(w["offset_m"][i, 0]),
+                       "offset_y_m": float(w["offset_m"][i, 1]),
+                       "release_height_m": float(w["release_height_m"][i]),
+                       "hold_height_m": float(w["hold_height_m"][i]), "cube_offset_m": float(w["cube_offset_m"][i]),
+                       "cube_height_m": float(w["cube_height_m"][i])}))
+    writer.close()
+    return pathlib.Path(out)
+
+
+def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli_support import run_json
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", required=True, help="dataset directory (LeRobot layout); OUT/summary.json beside")
+    ap.add_argument("--per-category", type=int, default=NearMissConfig.per_category)
+    ap.add_argument("--categories", default=",".join(CATEGORIES))
+    ap.add_argument("--image-size", type=int, default=NearMissConfig.image_size, help="px, square")
+    ap.add_argument("--seed", type=int, default=NearMissConfig.seed)
+    ap.add_argument("--overwrite", action="store_true")
+    args = ap.parse_args(argv)
+
+    def run() -> dict:
+        cfg = NearMissConfig(per_category=args.per_category, categories=tuple(args.categories.split(",")),
+                             image_size=args.image_size, seed=args.seed).validate()
+        t0 = time.perf_counter()
+        windows = generate(cfg)
+        t_gen = time.perf_counter() - t0
+        write_dataset(windows, cfg, args.out, overwrite=args.overwrite)
+        summary = {"config": dataclasses.asdict(cfg), "categories": summarize(windows), "generate_s": t_gen,
+                   "total_s": time.perf_counter() - t0}
+        (pathlib.Path(args.out) / "summary.json").write_text(json.dumps(summary, indent=2))
+        return summary
+
+    return run_json(run)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

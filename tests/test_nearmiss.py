@@ -1,0 +1,70 @@
+"""RQ1's near-miss generator: deviations land where the category says, labels are the simulator's, the windows
+write to the demo format and read back with their categories."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from irr_jax.benchmarks.nearmiss import (
+    CATEGORIES,
+    CUBE_HALF,
+    WALL_OUTER,
+    WALL_TOP,
+    NearMissConfig,
+    generate,
+    summarize,
+    write_dataset,
+)
+from irr_jax.envs import TerminationCause
+
+CFG = NearMissConfig(per_category=3, categories=("beside", "held_above"), image_size=16, batch=8)
+
+
+@pytest.fixture(scope="module")
+def windows():
+    return generate(CFG)
+
+
+def test_beside_and_held_above_miss_as_intended(windows):
+    b, h = windows["beside"], windows["held_above"]
+    for w in (b, h):
+        assert w["images"].shape == (3, 3, 16, 16, 3) and w["images"].dtype == np.uint8
+        assert not w["success"].any()  # the simulator's verdict: no window of either is a success
+    # beside: released outside, the cube's face 1-10 cm (+ the expert's few mm) beyond the outer wall
+    gap = b["cube_offset_m"] - WALL_OUTER - CUBE_HALF
+    assert np.all(gap > 0.005) and np.all(gap < 0.11), gap
+    assert np.all(b["cause"] == TerminationCause.FAILURE)
+    requested = np.max(np.abs(b["offset_m"]), axis=1) - WALL_OUTER - CUBE_HALF
+    assert np.all((requested >= CFG.beside_gap_m[0]) & (requested <= CFG.beside_gap_m[1]))
+    np.testing.assert_allclose(gap, requested, atol=0.012)  # lands where it was sent
+    # held above: never released (the deadline ends it), the cube over the container, above the rim
+    assert np.all(h["cause"] == TerminationCause.TIMEOUT)
+    assert np.all(h["cube_offset_m"] < 0.02)
+    bottom_above_rim = h["cube_height_m"] - WALL_TOP
+    np.testing.assert_allclose(bottom_above_rim, h["hold_height_m"], atol=0.012)
+    assert len(set(np.round(h["hold_height_m"], 4))) == 3  # drawn per episode
+    s = summarize(windows)
+    assert s["beside"]["windows"] == 3 and s["held_above"]["causes"] == {"timeout": 3}
+
+
+def test_windows_write_to_the_demo_format_with_their_categories(windows, tmp_path):
+    from irr_jax.data import DemoDataset
+
+    write_dataset(windows, CFG, tmp_path / "nm")
+    ds = DemoDataset(tmp_path / "nm")
+    assert len(ds.episodes) == 6
+    cats = [r["category"] for r in ds.episodes]
+    assert cats == ["beside"] * 3 + ["held_above"] * 3
+    assert [r["session"] for r in ds.episodes] == [CATEGORIES.index(c) for c in cats]
+    assert not any(r["success"] for r in ds.episodes)
+    frames = ds.window_frames(0)
+    assert frames.shape == (3, 16, 16, 3)
+    assert np.abs(frames.astype(int) - windows["beside"]["images"][0].astype(int)).mean() < 12  # lossy video
+
+
+def test_bad_config_is_refused():
+    with pytest.raises(ValueError, match="categories"):
+        NearMissConfig(categories=("beside", "flying")).validate()
+    with pytest.raises(ValueError, match="low <= high"):
+        NearMissConfig(beside_gap_m=(0.1, 0.01)).validate()
