@@ -68,3 +68,38 @@ def test_bad_config_is_refused():
         NearMissConfig(categories=("beside", "flying")).validate()
     with pytest.raises(ValueError, match="low <= high"):
         NearMissConfig(beside_gap_m=(0.1, 0.01)).validate()
+
+
+class _StubPhi:
+    """A stand-in encoder for 16 px windows: a coarse grid of colours, L2-normalized (eq. 1)."""
+
+    def embed(self, images, pooling):
+        import jax.numpy as jnp
+
+        x = images.astype(jnp.float32)[..., ::4, ::4, :].reshape(images.shape[0], -1)
+        return x / jnp.linalg.norm(x, axis=-1, keepdims=True)
+
+    def embedding_spec(self, pooling):
+        from irr_jax.encoders import EmbeddingSpec
+
+        return EmbeddingSpec("stub", "0" * 8, pooling, "none", 16, 1e-6, 48)
+
+
+def test_irr_scores_every_category_with_each_bank(windows):
+    """score_irr: one bank made of the held-above windows' last frames, eta between the categories' scores: those
+    windows are accepted (false positives: none is a success), the beside ones are not."""
+    import jax.numpy as jnp
+
+    from irr_jax.benchmarks.nearmiss import score_irr
+    from irr_jax.rewards import ReferenceBank
+
+    phi = _StubPhi()
+    ends = windows["held_above"]["images"][:, -1]
+    z = np.asarray(phi.embed(jnp.asarray(ends), "mean"))
+    bank = ReferenceBank.from_endpoints(z, np.zeros(3, int), ["a", "b", "c"], ["0"] * 3, phi.embedding_spec("mean"), 1)
+    bank = bank.with_tau([0.05]).with_eta([0.5])
+    out = score_irr(windows, phi, {"toy": bank}, k=1)
+    held, beside = out["categories"]["held_above"]["toy"], out["categories"]["beside"]["toy"]
+    assert held["r_T_median"] > beside["r_T_median"]
+    assert held["fpr"] == held["accepted"] / 3 and beside["fpr"] == beside["accepted"] / 3
+    assert held["sensitivity"] is None and out["toy_auc"] is None  # no verified success among these windows

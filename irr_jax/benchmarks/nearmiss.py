@@ -1,6 +1,8 @@
 """RQ1's near-miss benchmark: labelled terminal windows from scripted executions with controlled deviations.
 
     python -m irr_jax.benchmarks.nearmiss --out data/nearmiss --per-category 100          # LeRobot layout + JSON
+    python -m irr_jax.benchmarks.nearmiss ... --policy assets/policies/visual_pi0 \
+        --bank positive=runs/banks/pi0_g4 --bank calibrated=runs/banks/pi0_g4_cal                # + IRR's FPR
     windows = generate(NearMissConfig(per_category=8))                                  # in memory
 
 Each category is the exact-perception expert (`scripted_expert`) made to miss in one controlled way, on freshly
@@ -194,6 +196,45 @@ def summarize(windows: dict[str, dict]) -> dict:
     return out
 
 
+def score_irr(windows: dict[str, dict], phi, banks: dict, k: int = 5) -> dict:
+    """IRR on every window (the learner's reward: eq. 5 against each bank with its tau; 0 for an abort) and eq.
+    6's decisions with each bank's eta: per category the windows, verified successes, median r_T, and per bank
+    the accepted windows, FPR (accepted failures / failures) and sensitivity; AUC of r_T over all windows.
+
+    banks: {name: ReferenceBank} (e.g. positive-only and calibrated eta; one embedding pass serves all that
+    share phi's pooling)."""
+    from irr_jax.agents.rewards import irr_bank_reward
+    from irr_jax.envs.config import NUM_TASK_IDS
+    from irr_jax.rewards.metrics import auc
+    from irr_jax.stats import wilson_interval
+
+    out, all_r, all_y = {"categories": {}}, {b: [] for b in banks}, []
+    for c, w in windows.items():
+        imgs = jnp.asarray(w["images"])
+        n, m = imgs.shape[:2]
+        task = jnp.asarray(np.eye(NUM_TASK_IDS, dtype=np.float32)[w["task_id"]])[:, None].repeat(m, 1)
+        row = {"windows": int(n), "successes": int(w["success"].sum())}
+        y = w["success"].astype(bool)
+        all_y.append(y)
+        for b, bank in banks.items():
+            reward = irr_bank_reward(phi, bank, k=k)
+            rec = jax.jit(jax.vmap(jax.vmap(reward.frame)))({"image": imgs, "task": task})
+            r = np.asarray(jax.jit(jax.vmap(reward.window))(rec, jnp.ones((n, m), bool), jnp.asarray(w["cause"])))
+            all_r[b].append(r)
+            acc = r >= reward.eta if reward.eta is not None else np.zeros(n, bool)
+            fails = int((~y).sum())
+            row[b] = {"r_T_median": float(np.median(r)), "eta": reward.eta, "accepted": int(acc.sum()),
+                      "fpr": float(acc[~y].mean()) if fails else None,
+                      "fpr_wilson95": list(wilson_interval(int(acc[~y].sum()), fails)) if fails else None,
+                      "sensitivity": float(acc[y].mean()) if y.any() else None}
+        out["categories"][c] = row
+    y = np.concatenate(all_y)
+    for b in banks:
+        r = np.concatenate(all_r[b])
+        out[f"{b}_auc"] = float(auc(jnp.asarray(r), jnp.asarray(y))) if 0 < y.sum() < len(y) else None
+    return out
+
+
 def write_dataset(windows: dict[str, dict], cfg: NearMissConfig, out, overwrite: bool = False) -> pathlib.Path:
     """The windows as a dataset in the project's demo format (LeRobot layout): one episode per window, its m
     frames all window frames, the category as the episode's session (and by name in its extra fields)."""
@@ -237,6 +278,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--image-size", type=int, default=NearMissConfig.image_size, help="px, square")
     ap.add_argument("--seed", type=int, default=NearMissConfig.seed)
     ap.add_argument("--overwrite", action="store_true")
+    ap.add_argument("--policy", help="score with IRR: the visual policy whose frozen encoder is phi")
+    ap.add_argument("--bank", action="append", default=[], help="NAME=PATH of a bank with tau and eta (repeat)")
+    ap.add_argument("--k", type=int, default=5)
     args = ap.parse_args(argv)
 
     def run() -> dict:
@@ -246,8 +290,19 @@ def main(argv: list[str] | None = None) -> int:
         windows = generate(cfg)
         t_gen = time.perf_counter() - t0
         write_dataset(windows, cfg, args.out, overwrite=args.overwrite)
-        summary = {"config": dataclasses.asdict(cfg), "categories": summarize(windows), "generate_s": t_gen,
-                   "total_s": time.perf_counter() - t0}
+        summary = {"config": dataclasses.asdict(cfg), "categories": summarize(windows), "generate_s": t_gen}
+        if args.policy:
+            from irr_jax.policies.visual import VisualPolicy
+            from irr_jax.rewards import ReferenceBank
+
+            t1 = time.perf_counter()
+            banks = {b.split("=", 1)[0]: ReferenceBank.load(b.split("=", 1)[1]) for b in args.bank}
+            if not banks:
+                raise ValueError("--policy needs at least one --bank NAME=PATH")
+            summary["irr"] = score_irr(windows, VisualPolicy.load(args.policy), banks, args.k)
+            summary["irr"]["policy"], summary["irr"]["banks"] = args.policy, args.bank
+            summary["score_s"] = time.perf_counter() - t1
+        summary["total_s"] = time.perf_counter() - t0
         (pathlib.Path(args.out) / "summary.json").write_text(json.dumps(summary, indent=2))
         return summary
 
