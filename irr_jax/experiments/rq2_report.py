@@ -198,7 +198,8 @@ def _markdown(table, out) -> str:
              "Combined controller (base + residual). Validation: 50 layouts, one seed, logged during training;",
              "evaluation layouts: each run's one final report, pooled over its seeds.", "",
              "| run | env steps | wall (s) | validation: base → final (best) | gain / oracle's at same steps | "
-             "evaluation layouts: final | base |", "| --- | ---: | ---: | --- | --- | --- | --- |"]
+             "evaluation layouts: final | selected on validation | base |",
+             "| --- | ---: | ---: | --- | --- | --- | --- | --- |"]
     for r in table:
         g = r.get("gain_vs_oracle", {})
         if g.get("ratio") is not None:
@@ -210,6 +211,7 @@ def _markdown(table, out) -> str:
         lines.append(f"| {r['run']} | {r['env_steps']:,} | {r['wall_s']:.0f} | {r['base_validation']:.2f} → "
                      f"{r['final_validation']:.2f} ({r['best_validation']:.2f}) | {ratio} | "
                      f"{_pct(r['final_eval']) if 'final_eval' in r else '—'} | "
+                     f"{_pct(r['selected_eval']) if 'selected_eval' in r else '—'} | "
                      f"{_pct(r['base_eval']) if 'base_eval' in r else '—'} |")
     for r in table:
         tw = [w for w in r["training"] if w.get("fpr") is not None]
