@@ -39,10 +39,10 @@ import numpy as np
 
 from irr_jax.benchmarks.windows import render_windows, rollout_windows
 from irr_jax.envs import TerminationCause, make
-from irr_jax.envs.config import TABLE_HEIGHT
+from irr_jax.envs.config import TABLE_HEIGHT, LayoutConfig
 from irr_jax.envs.layouts import sample_layout
 from irr_jax.envs.termination import CUBE_HALF
-from irr_jax.policies.scripted import ScriptConfig, scripted_expert
+from irr_jax.policies.scripted import ScriptConfig, holding_cube, scripted_expert
 
 CATEGORIES = ("correct", "beside", "rim", "held_above", "dropped", "transient", "wrong_container")
 WALL_CENTRE = 0.054  # m, container wall centre from the container centre (assets/racer3/scene.xml)
@@ -109,7 +109,7 @@ def category_params(category: str, priv: jax.Array, cfg: NearMissConfig) -> dict
     elif category == "held_above":
         hold = lerp(cfg.held_height_m, u[1])
     elif category == "dropped":
-        centre = (jnp.array([0.30, -0.26]) + jnp.array([0.54, 0.26])) / 2  # LayoutConfig's region centre
+        centre = (jnp.asarray(LayoutConfig.region_low) + jnp.asarray(LayoutConfig.region_high)) / 2
         to_centre = centre - box
         offset = to_centre / (jnp.linalg.norm(to_centre) + 1e-9) * lerp(cfg.drop_short_m, u[1])
         release_z = jnp.asarray(ScriptConfig.transport_height)
@@ -123,16 +123,15 @@ def category_policy(category: str, cfg: NearMissConfig):
     """(obs, rng) -> chunk: the expert deviating as the category says (see the module docstring)."""
     def policy(obs, rng):
         priv, prop = obs["privileged"], obs["proprio"]
-        par = category_params(category, priv, cfg)
-        if category in ("correct",):
+        if category == "correct":
             return scripted_expert(obs, rng)
         if category == "wrong_container":  # the other container taken for the target
             return scripted_expert({**obs, "privileged": priv.at[10:13].set(priv[13:16]).at[13:16].set(
                 priv[10:13])}, rng)
+        par = category_params(category, priv, cfg)
         priv = priv.at[10:12].add(par["offset"])
+        holding = holding_cube(prop[19])
         if category == "held_above":  # never releases; while holding, believes the TCP is higher than it is
-            width = prop[19]
-            holding = (width < 2 * CUBE_HALF + 0.004) & (width > 2 * CUBE_HALF - 0.008)
             want = TABLE_HEIGHT + WALL_TOP + ScriptConfig.grasp_height + par["hold_height"]
             shift = TABLE_HEIGHT + ScriptConfig.transport_height - want
             over = jnp.linalg.norm(prop[12:14] - priv[10:12]) < 0.02  # carried at transport height, then lowered
@@ -140,8 +139,6 @@ def category_policy(category: str, cfg: NearMissConfig):
             return scripted_expert({**obs, "privileged": priv, "proprio": prop}, rng,
                                    ScriptConfig(release_tolerance=-1.0))
         if category in ("dropped", "transient"):  # release higher: believe the TCP lower by the difference
-            width = prop[19]
-            holding = (width < 2 * CUBE_HALF + 0.004) & (width > 2 * CUBE_HALF - 0.008)
             shift = par["release_height"] - ScriptConfig.release_height
             above = jnp.linalg.norm(prop[12:14] - priv[10:12]) < ScriptConfig.release_tolerance
             prop = prop.at[14].add(-jnp.where(holding & above, shift, 0.0))  # releases at once, that high
@@ -164,10 +161,9 @@ def generate_category(category: str, cfg: NearMissConfig) -> dict:
     layouts = jax.vmap(lambda k: sample_layout(k, env.config))(jax.random.split(k_layout, cfg.per_category))
     res = rollout_windows(env, category_policy(category, cfg), layouts, k_roll)
     images = render_windows(env, res, batch=cfg.batch)
-    reset = jax.vmap(env.reset_to_layout)(layouts, jax.random.split(k_roll, cfg.per_category))
-    priv0 = jax.vmap(env.policy_obs)(reset)["privileged"]
-    params = jax.vmap(lambda p: category_params(category, p, cfg))(priv0)
     final = jax.vmap(env.policy_obs)(res.final_state)
+    # the parameters the policy drew: they depend on the container pose alone, which no step moves (mocap)
+    params = jax.vmap(lambda p: category_params(category, p, cfg))(final["privileged"])
     priv = np.asarray(final["privileged"])
     rel = priv[:, 0:2] - priv[:, 10:12]
     return {"images": images, "success": np.asarray(res.success), "cause": np.asarray(res.cause),
@@ -208,21 +204,25 @@ def score_irr(windows: dict[str, dict], phi, banks: dict, k: int = 5) -> dict:
     from irr_jax.rewards.metrics import auc
     from irr_jax.stats import wilson_interval
 
+    rewards = {b: irr_bank_reward(phi, bank, k=k) for b, bank in banks.items()}
+    windows_fn = {b: jax.jit(jax.vmap(rw.window)) for b, rw in rewards.items()}
+    poolings = {b: bank.spec.pooling for b, bank in banks.items()}
+    frames_fn = {pool: jax.jit(jax.vmap(jax.vmap(next(rewards[b].frame for b in banks if poolings[b] == pool))))
+                 for pool in set(poolings.values())}  # the frame records depend on phi and the pooling alone
     out, all_r, all_y = {"categories": {}}, {b: [] for b in banks}, []
     for c, w in windows.items():
         imgs = jnp.asarray(w["images"])
         n, m = imgs.shape[:2]
         task = jnp.asarray(np.eye(NUM_TASK_IDS, dtype=np.float32)[w["task_id"]])[:, None].repeat(m, 1)
+        records = {pool: fn({"image": imgs, "task": task}) for pool, fn in frames_fn.items()}
         row = {"windows": int(n), "successes": int(w["success"].sum())}
         y = w["success"].astype(bool)
         all_y.append(y)
-        for b, bank in banks.items():
-            reward = irr_bank_reward(phi, bank, k=k)
-            rec = jax.jit(jax.vmap(jax.vmap(reward.frame)))({"image": imgs, "task": task})
-            r = np.asarray(jax.jit(jax.vmap(reward.window))(rec, jnp.ones((n, m), bool), jnp.asarray(w["cause"])))
+        fails = int((~y).sum())
+        for b, reward in rewards.items():
+            r = np.asarray(windows_fn[b](records[poolings[b]], jnp.ones((n, m), bool), jnp.asarray(w["cause"])))
             all_r[b].append(r)
             acc = r >= reward.eta if reward.eta is not None else np.zeros(n, bool)
-            fails = int((~y).sum())
             row[b] = {"r_T_median": float(np.median(r)), "eta": reward.eta, "accepted": int(acc.sum()),
                       "fpr": float(acc[~y].mean()) if fails else None,
                       "fpr_wilson95": list(wilson_interval(int(acc[~y].sum()), fails)) if fails else None,

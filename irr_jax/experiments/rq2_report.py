@@ -48,16 +48,25 @@ def load_run(spec: str) -> tuple[str, list[dict], dict]:
     return name, rows, summary
 
 
+def _evaluations(rows: list[dict]) -> list[dict]:
+    return [r for r in rows if r.get("success") is not None]
+
+
 def validation_curve(rows: list[dict]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(env steps, wall s, success) of the validation evaluations (the first is the base alone)."""
-    pts = [r for r in rows if r.get("success") is not None]
+    pts = _evaluations(rows)
     return (np.array([r["env_steps"] for r in pts], float), np.array([r["wall_s"] for r in pts], float),
             np.array([r["success"] for r in pts], float))
 
 
+def validation_wilson(rows: list[dict]) -> np.ndarray:
+    """[n, 2]: the Wilson 95 % interval the learner logged with each validation evaluation."""
+    return np.array([r["wilson95"] for r in _evaluations(rows)], float)
+
+
 def training_windows(rows: list[dict], per: int = 10) -> list[dict]:
     """The learner's own episodes summed over `per` consecutive epochs: success rate, mean r_T, eq. 6 counts."""
-    ep = [r for r in rows if r.get("episodes") is not None and "wall_s" in r and r.get("episodes", 0) >= 0]
+    ep = [r for r in rows if r.get("episodes") is not None and "wall_s" in r]
     out = []
     for i in range(0, len(ep) - per + 1, per):
         chunk = ep[i:i + per]
@@ -72,7 +81,8 @@ def training_windows(rows: list[dict], per: int = 10) -> list[dict]:
         if all("accepted" in r for r in chunk):
             acc = sum(r["accepted"] for r in chunk)
             acc_s = sum(r["accepted_successes"] for r in chunk)
-            row.update(accepted=int(acc), false_positives=int(acc - acc_s), failures=int(n - s),
+            row.update(accepted=int(acc), accepted_successes=int(acc_s), false_positives=int(acc - acc_s),
+                       failures=int(n - s),
                        fpr=(acc - acc_s) / (n - s) if n > s else None, sensitivity=acc_s / s if s else None)
         out.append(row)
     return out
@@ -106,13 +116,13 @@ def gain_ratio(run: tuple[np.ndarray, np.ndarray], oracle: tuple[np.ndarray, np.
 
 def report(runs: list[tuple[str, list[dict], dict]], out: pathlib.Path) -> dict:
     out.mkdir(parents=True, exist_ok=True)
-    oracle = next(((validation_curve(r)[0], validation_curve(r)[2]) for n, r, _ in runs if n == "oracle"), None)
+    oracle = next((validation_curve(r)[::2] for n, r, _ in runs if n == "oracle"), None)  # (env steps, success)
     table = []
     for name, rows, summary in runs:
         steps, wall, succ = validation_curve(rows)
         row = {"run": name, "reward": summary.get("reward", name), "env_steps": int(steps[-1]),
                "wall_s": float(wall[-1]), "base_validation": float(succ[0]), "final_validation": float(succ[-1]),
-               "final_validation_wilson95": list(wilson_interval(round(succ[-1] * 50), 50)),
+               "final_validation_wilson95": validation_wilson(rows)[-1].tolist(),
                "best_validation": float(succ.max()), "training": training_windows(rows)}
         for key in ("final_eval", "selected_eval", "base_eval"):
             if key in summary:
@@ -146,7 +156,7 @@ def _plot_curves(runs, path):
     fig, ax = plt.subplots(1, 3, figsize=(15, 4))
     for name, rows, _ in runs:
         steps, wall, succ = validation_curve(rows)
-        lo, hi = np.array([wilson_interval(round(s * 50), 50) for s in succ]).T
+        lo, hi = validation_wilson(rows).T
         for a, x in ((ax[0], steps), (ax[1], wall)):
             (line,) = a.plot(x, succ, marker="o", ms=3, label=name)
             a.fill_between(x, lo, hi, alpha=0.15, color=line.get_color())
@@ -219,7 +229,7 @@ def _markdown(table, out) -> str:
             acc = sum(w["false_positives"] for w in tw)
             fails = sum(w["failures"] for w in tw)
             succ = sum(w["successes"] for w in tw)
-            sens = sum(round(w["sensitivity"] * w["successes"]) for w in tw if w["successes"])
+            sens = sum(w["accepted_successes"] for w in tw)
             lo, hi = wilson_interval(acc, fails) if fails else (0.0, 1.0)
             lines += ["", f"**{r['run']}**: eq. 6 (ŷ = [r_T ≥ η]) over its {sum(w['episodes'] for w in tw):,} "
                       f"training episodes: FPR {acc}/{fails} = {100 * acc / max(1, fails):.1f} % "

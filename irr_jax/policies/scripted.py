@@ -72,13 +72,18 @@ def _grasp_yaw(cube_quat: jax.Array) -> jax.Array:
     return jnp.mod(yaw + jnp.pi / 4, jnp.pi / 2) - jnp.pi / 4
 
 
+def holding_cube(width: jax.Array) -> jax.Array:
+    """Whether the gripper holds the cube, judged from the fingers alone (what a gripper reports): stopped at
+    about the cube's width."""
+    return (width < 2 * CUBE_HALF + 0.004) & (width > 2 * CUBE_HALF - 0.008)
+
+
 def _law(tcp, mat, width, cube, yaw, box, cfg: ScriptConfig):
     """One action [7] from the TCP pose, the gripper width and the perceived cube / container."""
     hover_z, grasp_z = TABLE_HEIGHT + cfg.hover_height, TABLE_HEIGHT + cfg.grasp_height
     transport_z, release_z = TABLE_HEIGHT + cfg.transport_height, TABLE_HEIGHT + cfg.release_height
     rel = cube - tcp
-    # Holding is judged from the fingers alone (what a gripper reports): stopped at about the cube's width.
-    in_hand = (width < 2 * CUBE_HALF + 0.004) & (width > 2 * CUBE_HALF - 0.008)
+    in_hand = holding_cube(width)
     at_xy = jnp.linalg.norm(rel[:2]) < cfg.xy_tolerance
     low = tcp[2] < grasp_z + cfg.z_tolerance
     missed = low & (width < 2 * CUBE_HALF - 0.012)  # closed on nothing: open and rise
