@@ -1,68 +1,8 @@
-"""Evaluate a checkpointed residual (combined controller) on the 50 layouts over several base-policy seeds.
+"""`irr-jax eval` as a script (the same arguments): python scripts/eval_residual.py --help."""
 
-    python scripts/eval_residual.py runs/cpu_t1/ckpt --seeds 0,1,2,3          # newest checkpoint
-    python scripts/eval_residual.py runs/cpu_t1/ckpt --best --seeds 0,1,2,3   # best-so-far (selection-biased)
-
-The base policy is stochastic (per-query perception noise, hesitation), so each seed is a new draw of the
-protocol on the same layouts; the residual is the deterministic B * tanh(mean). Prints JSON: per seed success
-and causes, the pooled success with its 95 % Wilson interval, and the base policy's pooled figure on the same
-seeds. The env is the default cell with the checkpoint's timing fields (a mismatch is an error).
-"""
-
-from __future__ import annotations
-
-import argparse
-import dataclasses
-import json
 import sys
 
-from irr_jax.agents.checkpoint import CheckpointError, Checkpoints
-from irr_jax.agents.sac import Normalizer, ResidualSAC, config_from_dict
-from irr_jax.envs import make
-from irr_jax.evaluation import evaluate_seeds
-from irr_jax.policies import imperfect_policy
-
-TIMING = ("ctrl_dt", "sim_dt", "episode_time", "window_steps", "retreat_steps")
-
-
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("checkpoint")
-    pick = ap.add_mutually_exclusive_group()
-    pick.add_argument("--step", type=int)
-    pick.add_argument("--best", action="store_true")
-    ap.add_argument("--seeds", default="0,1,2", help="comma-separated base-policy seeds")
-    ap.add_argument("--backend", default="mujoco", choices=["mujoco", "mjx"])
-    ap.add_argument("--no-base", action="store_true", help="skip the base policy's evaluation")
-    ap.add_argument("--out", help="also write the JSON here")
-    args = ap.parse_args(argv)
-    seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
-    try:
-        policy, config, meta = Checkpoints(args.checkpoint).restore_policy(step=args.step, best=args.best)
-        cfg = config_from_dict(config)
-    except (CheckpointError, ValueError, TypeError) as e:
-        print(f"cannot load {args.checkpoint}: {e}", file=sys.stderr)
-        return 2
-    env = make("cube_to_container", backend=args.backend)
-    saved = meta.get("env_config") or {}
-    bad = {k: (saved[k], getattr(env.config, k)) for k in TIMING if k in saved and saved[k] != getattr(env.config, k)}
-    if bad:
-        print(f"the checkpoint's env differs from the default cell (saved, default): {bad}", file=sys.stderr)
-        return 2
-    sac = ResidualSAC(env, imperfect_policy, dataclasses.replace(cfg, devices=1))
-    params = {"actor": policy["actor"], "normalizer": Normalizer(**policy["normalizer"])}
-    res = evaluate_seeds(imperfect_policy, seeds, env=env, residual=sac.residual_apply, residual_params=params)
-    out = {"controller": "combined controller (imperfect base + residual)", "checkpoint": args.checkpoint,
-           "which": "best" if args.best else (args.step or "newest"), "sim_only_features": cfg.sim_only_features,
-           **res}
-    if not args.no_base:
-        out["base"] = evaluate_seeds(imperfect_policy, seeds, env=env)
-    text = json.dumps(out, indent=1)
-    if args.out:
-        open(args.out, "w").write(text + "\n")
-    print(text)
-    return 0
-
+from irr_jax.cli.evaluate import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -6,8 +6,9 @@ rounding; the two differ in float32 vs float64 arithmetic and in the solver's wa
 restarts each control step). Once the pads grasp the cube, contacts amplify such differences, so over whole
 episodes only the outcome (termination cause) must match.
 
-Both tests share one run per backend: a step compiled once (MJX's compile dominates this file's time), the expert
-queried at every step until the episode is done.
+Both tests share one run per backend: a step compiled once, the expert queried at every step until the episode is
+done. The suite compiles at LLVM's level 0 (conftest), which makes an unbatched MJX step ~10x slower to run; this
+file's time is the MJX episodes' run time, so its step and policy are compiled at full optimisation (per jit).
 """
 
 from __future__ import annotations
@@ -19,12 +20,15 @@ import pytest
 from irr_jax.envs import make
 from irr_jax.policies import scripted_expert
 
+_OPTIMISED = {"xla_backend_optimization_level": 3}
+
 
 def _episodes(env, layouts, max_steps=400):
     """Per-step observations [T, 24] of each layout's episode and the termination causes [N] of the expert (one
     unbatched step compiled once: MJX's compile of a batched step costs twice as long on a CPU)."""
-    step = jax.jit(env.step)
-    policy = jax.jit(lambda s: scripted_expert(env.policy_obs(s), jax.random.PRNGKey(0))[0])
+    step = jax.jit(env.step, compiler_options=_OPTIMISED)
+    policy = jax.jit(lambda s: scripted_expert(env.policy_obs(s), jax.random.PRNGKey(0))[0],
+                     compiler_options=_OPTIMISED)
     reset = jax.jit(env.reset_to_layout)
     trajectories, causes = [], []
     for layout in layouts:

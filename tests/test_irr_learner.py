@@ -59,10 +59,10 @@ def test_irr_reward_and_image_features_through_learner_and_export(tmp_path):
     # r_T recomputed independently: replay the stored commands S(a0 + B delta) from the initial states, embed each
     # window frame's image, and evaluate eq. 5 in float64 (and with terminal_reward) on those embeddings.
     first = done.argmax(0)  # each env's first episode end (slot)
-    step = jax.jit(jax.vmap(env.step))
+    step = jax.jit(lambda s, a: (s2 := jax.vmap(env.step)(s, a), jax.vmap(env.policy_obs)(s2)))
     s, window = ts0.env_state, [[] for _ in range(cfg.num_envs)]
     for t in range(int(first.max()) + 1):
-        s = step(s, residual_action(jnp.asarray(d["a0"][t]), jnp.asarray(d["delta"][t]), cfg.residual))
+        s, replay_obs = step(s, residual_action(jnp.asarray(d["a0"][t]), jnp.asarray(d["delta"][t]), cfg.residual))
         for i in range(cfg.num_envs):
             if t <= first[i] and float(s.info["window_frame"][i]) > 0:
                 window[i].append(np.asarray(_embed(s.obs["image"][i]), np.float64))
@@ -91,8 +91,7 @@ def test_irr_reward_and_image_features_through_learner_and_export(tmp_path):
 
     spec = EmbeddingSpec("stand_in", "0" * 8, "mean", "none", 16, 1e-6, D)
     ctrl = ResidualController.load(export_residual(sac, ts, tmp_path / "exp", encoder_spec=spec, onnx=False))
-    state = jax.tree.map(lambda v: v[0], ts.env_state)
-    obs = env.policy_obs(state)
+    obs = jax.tree.map(lambda v: v[0], replay_obs)  # env 0's observation at the replay's last step
     a0 = jnp.array([0.004, -0.002, 0.001, 0.0, 0.01, 0.0, -1.0])
     ref = np.asarray(sac.residual_policy(ts)(obs, a0, None))
     z = np.asarray(_embed(obs["image"]))
@@ -114,16 +113,16 @@ def test_window_frames_rendered_on_demand_match_every_step_rendering():
     cfg = SACConfig(num_envs=n, batch_size=n, buffer_capacity=4 * n, hidden=(8,))
     sac = ResidualSAC(env_cam, imperfect_policy, cfg, reward=reward)
     keys = jax.random.split(jax.random.PRNGKey(3), n)
-    s_all, s_cam = jax.vmap(env_all.reset)(keys), jax.vmap(env_cam.reset)(keys)
-    assert "image" not in jax.vmap(env_cam.policy_obs)(s_cam)
-    want = np.asarray(jax.vmap(reward.frame)(jax.vmap(env_all.policy_obs)(s_all)))
+    want = np.asarray(jax.jit(lambda k: jax.vmap(reward.frame)(jax.vmap(env_all.policy_obs)(
+        jax.vmap(env_all.reset)(k))))(keys))
+    s_cam, obs_cam = jax.jit(lambda k: (s := jax.vmap(env_cam.reset)(k), jax.vmap(env_cam.policy_obs)(s)))(keys)
+    assert "image" not in obs_cam
     records = jax.jit(sac._frame_records)
-    obs_cam = jax.vmap(env_cam.policy_obs)(s_cam)
     for on in ([], [5], [2, 11], [0, 3, 9], list(range(9)), list(range(n))):  # 2, 8 or all 16 rendered
         frame = np.isin(np.arange(n), on)
         got = np.asarray(records(s_cam, obs_cam, jnp.asarray(frame)))
         np.testing.assert_allclose(got[frame], want[frame], atol=1e-6)
-    ts = sac.init(jax.random.PRNGKey(0))
+    ts = jax.eval_shape(sac.init, jax.random.PRNGKey(0))  # shapes only: no compile of the learner's init
     assert ts.window.shape == (n, env_cam.config.window_steps, D)
     with pytest.raises(ValueError, match="camera=True"):
         ResidualSAC(make("cube_to_container", **kw), imperfect_policy, cfg, reward=reward)

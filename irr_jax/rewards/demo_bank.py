@@ -148,6 +148,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--acceptance", type=float, default=DemoBankConfig.acceptance)
     ap.add_argument("--holdout-sessions", default="4", help="comma-separated sessions that choose eta")
     ap.add_argument("--pooling", default=DemoBankConfig.pooling)
+    ap.add_argument("--tau-quantile", type=float, default=DemoBankConfig.tau_quantile,
+                    help="the leave-one-out distance quantile that scores 0.5 (eq. 4)")
+    ap.add_argument("--tau-leave-out", choices=("session", "episode"), default=DemoBankConfig.tau_leave_out,
+                    help="leave each entry's session out (default) or only the entry itself")
     args = ap.parse_args(argv)
 
     def run() -> dict:
@@ -155,6 +159,7 @@ def main(argv: list[str] | None = None) -> int:
         from irr_jax.policies.visual import VisualPolicy
 
         cfg = DemoBankConfig(k=args.k, acceptance=args.acceptance, pooling=args.pooling,
+                             tau_quantile=args.tau_quantile, tau_leave_out=args.tau_leave_out,
                              holdout_sessions=tuple(int(s) for s in args.holdout_sessions.split(",")))
         bank, report = build_demo_bank(DemoDataset(args.data), VisualPolicy.load(args.policy), cfg)
         out = pathlib.Path(args.out)

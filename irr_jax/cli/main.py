@@ -1,0 +1,113 @@
+"""`irr-jax COMMAND [ARGS]`: every stage of the pipeline behind one console script.
+
+    irr-jax demos --out data/demos                                   # collect the teleoperation stand-in demos
+    irr-jax train-base --data data/demos --out runs/pi0              # imitation-train the visual base policy
+    irr-jax bank --data data/demos --policy assets/policies/visual_pi0 --pooling grid4x4 --out runs/banks/pi0_g4
+    irr-jax calibrate --policy assets/policies/visual_pi0 --bank runs/banks/pi0_g4 --sampled 200 --seed 1 \\
+        --calibrate runs/banks/pi0_g4_cal                            # eq. 6's eta from labelled attempts
+    irr-jax train --reward irr --bank runs/banks/pi0_g4 --phi assets/policies/visual_pi0 --out runs/irr
+    irr-jax eval runs/irr/ckpt --best --seeds 0,1,2,3                # combined controller, evaluation layouts
+    irr-jax eval-base --policy imperfect                             # a base policy alone
+    irr-jax nearmiss --out data/nearmiss --policy assets/policies/visual_pi0 --bank positive=runs/banks/pi0_g4
+    irr-jax report --run oracle=A/progress.jsonl --run irr=B/progress.jsonl --out docs/results/rq2
+    irr-jax export runs/irr/ckpt exported/ --best                    # residual weights for the NumPy runtime
+    irr-jax video --out runs/render --policy imperfect               # an episode as MP4 and frame grids
+
+Each command is its module's own parser (`irr-jax COMMAND --help` lists its flags with units and defaults) and
+keeps its exit codes: 0 done, 2 bad input with a one-line message on stderr. A command given `--out DIR` that
+writes a directory also gets DIR/command.json: the exact command line, the package version, start and end
+times and the exit status, so every run directory says how it was made. The benchmark scripts stay in
+`scripts/` (they measure this checkout, not an installed package).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import importlib
+import json
+import pathlib
+import sys
+
+
+@dataclasses.dataclass(frozen=True)
+class Command:
+    module: str  # the module whose main(argv) -> int runs the command
+    summary: str
+    run_dir: bool = True  # --out names a directory of the run (command.json is written into it)
+
+
+COMMANDS: dict[str, Command] = {
+    "demos": Command("irr_jax.data.collect", "collect demonstrations into the LeRobot layout"),
+    "train-base": Command("irr_jax.policies.train", "imitation-train the visual base policy pi_0 on demos"),
+    "bank": Command("irr_jax.rewards.demo_bank", "reference bank of demo endpoints embedded by phi (eq. 2)",
+                    run_dir=False),
+    "calibrate": Command("irr_jax.experiments.agreement",
+                         "IRR's agreement with verified success; --calibrate: eta from labels (eq. 6)",
+                         run_dir=False),
+    "train": Command("irr_jax.cli.train", "train the residual SAC (oracle | geometric | irr | irr-calibrated)"),
+    "eval": Command("irr_jax.cli.evaluate", "evaluate a checkpointed residual with its base over seeds",
+                    run_dir=False),
+    "eval-base": Command("irr_jax.evaluation", "evaluate a base policy alone on 50 fixed layouts", run_dir=False),
+    "nearmiss": Command("irr_jax.benchmarks.nearmiss", "RQ1's labelled near-miss windows, scored by IRR"),
+    "report": Command("irr_jax.experiments.rq2_report", "RQ2 report: curves, agreement, gain vs the oracle"),
+    "export": Command("irr_jax.export", "export a residual for the robot's NumPy runtime", run_dir=False),
+    "video": Command("irr_jax.cli.video", "render an episode to MP4 and PNG frame grids"),
+}
+
+
+def _usage() -> str:
+    width = max(map(len, COMMANDS))
+    rows = "\n".join(f"  {name:<{width}}  {c.summary}" for name, c in COMMANDS.items())
+    return f"usage: irr-jax COMMAND [ARGS] (irr-jax COMMAND --help for its flags)\n\ncommands:\n{rows}\n"
+
+
+def _out_dir(argv: list[str]) -> pathlib.Path | None:
+    """The value of --out (either spelling), or None."""
+    for i, a in enumerate(argv):
+        if a == "--out" and i + 1 < len(argv):
+            return pathlib.Path(argv[i + 1])
+        if a.startswith("--out="):
+            return pathlib.Path(a.split("=", 1)[1])
+    return None
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("irr-jax")
+    except PackageNotFoundError:
+        return "unknown (not installed)"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Dispatch `irr-jax COMMAND ARGS` to the command's module; returns its exit status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help"):
+        print(_usage(), end="", file=sys.stdout if argv else sys.stderr)
+        return 0 if argv else 2
+    name, rest = argv[0], argv[1:]
+    if name not in COMMANDS:
+        print(f"error: unknown command {name!r}; choose from {', '.join(COMMANDS)}", file=sys.stderr)
+        return 2
+    cmd = COMMANDS[name]
+    started = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
+    module = importlib.import_module(cmd.module)
+    sys.argv[0] = f"irr-jax {name}"  # argparse's usage line names the command as it was typed
+    try:
+        status = module.main(rest)
+    except SystemExit as e:  # argparse: --help (0) and usage errors (2)
+        status = e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
+    status = 0 if status is None else int(status)
+    out = _out_dir(rest) if cmd.run_dir else None
+    if out is not None and out.is_dir() and "--help" not in rest and "-h" not in rest:
+        record = {"command": ["irr-jax", name, *rest], "irr_jax_version": _version(), "started": started,
+                  "finished": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+                  "exit_status": status}
+        (out / "command.json").write_text(json.dumps(record, indent=2) + "\n")
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())

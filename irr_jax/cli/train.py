@@ -1,0 +1,176 @@
+"""Train the residual SAC on the Racer 3 cell over the imperfect base policy; evaluate the combined controller.
+
+    irr-jax train --backend mjx --envs 1024 --utd 8 --batch 4096 --out runs/residual                      # GPU
+    irr-jax train --envs 64 --batch 512 --eval-every 10 --no-replay-ckpt --time-budget 1500 --out runs/cpu
+                                                                                          # CPU: ~27 min, > 90 %
+    irr-jax train --envs 16 --epochs 2 --iterations 20 --out runs/smoke                                  # smoke
+    irr-jax train ... --resume                                                                           # continue
+
+(`python scripts/train_residual.py ...` is the same command.)
+
+Reward: the oracle terminal reward (1 for verified success on the window; stands for the paper's human
+outcome reward), the dense geometric window reward (--reward geometric), or IRR (--reward irr --bank B --phi P:
+eq. 5 on the window frames embedded by the frozen encoder of the visual policy P, against the demo bank B; the
+camera renders the window frames alone), or calibrated IRR (--reward irr-calibrated: r_T = eq. 6's y-hat with
+the eta that `scripts/irr_agreement.py --calibrate` chose on labelled attempts). Features: privileged poses
+(sim-only, flagged), proprio, task, the attempt clock (unless --no-time-feature) and a0.
+Evaluation hygiene: the periodic evaluations and the best-so-far selection use the 50 *validation* layouts; the
+zero residual (the base policy alone, the initial state) is the first candidate, so ckpt/best/ is never below the
+base on validation. The 50 *evaluation* layouts are used once, at the end: the final policy and the selected
+(best/) one, each pooled over --final-seeds draws of the base's noise, beside the base alone on the same seeds.
+Writes config.json (the resolved flags and learner config), progress.jsonl (env steps, wall clock, training
+metrics, validation success with its Wilson interval), curve.png (validation success vs env steps and vs wall
+clock), summary.json (`final_eval`, `selected_eval`,
+`base_eval`; `residual_beats_base` says whether selection ever found a residual better than the base), and orbax
+checkpoints in ckpt/ after every evaluation (periodic + best-so-far; the replay buffer too unless
+--no-replay-ckpt).
+It runs `ResidualSAC.epoch` itself (as `irr_jax.agents.sac.train` does) so it can evaluate between epochs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import pathlib
+import sys
+import time
+
+import jax
+
+from irr_jax.agents.checkpoint import Checkpoints
+from irr_jax.agents.residual import ResidualConfig
+from irr_jax.agents.rewards import geometric_reward
+from irr_jax.agents.sac import ResidualSAC, SACConfig
+from irr_jax.cli_support import BAD_INPUT
+from irr_jax.envs import make
+from irr_jax.evaluation import evaluate, evaluate_seeds
+from irr_jax.experiments import RunSchedule, final_report, train_with_selection
+from irr_jax.policies import imperfect_policy
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--backend", default="mujoco", choices=["mujoco", "mjx"])
+    ap.add_argument("--envs", type=int, default=64, help="parallel envs")
+    ap.add_argument("--epochs", type=int, default=1000, help="upper bound; --time-budget usually stops the run")
+    ap.add_argument("--iterations", type=int, default=100, help="iterations per compiled epoch")
+    ap.add_argument("--utd", type=int, default=2, help="gradient updates per iteration")
+    ap.add_argument("--batch", type=int, default=512, help="transitions per gradient update")
+    ap.add_argument("--eval-every", type=int, default=10,
+                    help="epochs between evaluations on the 50 validation layouts")
+    ap.add_argument("--n-step", type=int, default=5, help="steps of the n-step return")
+    ap.add_argument("--gamma", type=float, default=0.99, help="discount per control step")
+    ap.add_argument("--devices", type=int, default=1, help="data-parallel devices (0 = all)")
+    ap.add_argument("--reward", default="oracle", choices=["oracle", "geometric", "irr", "irr-calibrated"])
+    ap.add_argument("--bank", help="--reward irr: a reference bank (irr_jax.rewards.demo_bank) with tau")
+    ap.add_argument("--phi", help="--reward irr: the visual policy directory whose frozen encoder made the bank")
+    ap.add_argument("--k", type=int, default=5, help="--reward irr: neighbours of eq. 3")
+    ap.add_argument("--seed", type=int, default=0, help="learner seed (envs, exploration, networks)")
+    ap.add_argument("--init-log-std", type=float, default=-2.0,
+                    help="pre-tanh exploration std at the start (exp(-1) noise halves the base's training success)")
+    ap.add_argument("--residual-l2", type=float, default=0.1, help="actor penalty lambda |delta|^2")
+    ap.add_argument("--warmup", type=int, default=500, help="critic-only updates before the actor moves")
+    ap.add_argument("--no-time-feature", action="store_true", help="leave the attempt clock out of the features")
+    ap.add_argument("--bound-translation", type=float, default=ResidualConfig.translation, help="B, m per step")
+    ap.add_argument("--bound-rotation", type=float, default=ResidualConfig.rotation, help="B, rad per step")
+    ap.add_argument("--time-budget", type=float, default=0.0,
+                    help="seconds: stop after the epoch that crosses it (then evaluate and write the summary)")
+    ap.add_argument("--final-seeds", default="0,1,2,3",
+                    help="base-policy seeds of the final evaluation (pooled over the 50 layouts each; '' = skip)")
+    ap.add_argument("--resume", action="store_true", help="continue from the newest checkpoint in OUT/ckpt")
+    ap.add_argument("--no-replay-ckpt", action="store_true", help="checkpoints without the replay buffer")
+    ap.add_argument("--out", default="runs/residual", help="run directory")
+    args = ap.parse_args(argv)
+    try:
+        return _train(args)
+    except BAD_INPUT as e:  # a missing bank or policy, a refused config: one line, exit 2
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+
+
+def _train(args) -> int:
+    out = pathlib.Path(args.out)
+    reward, encoder = None, None  # None: the env's own oracle reward
+    env_kw = {}
+    if args.reward in ("irr", "irr-calibrated"):
+        if not (args.bank and args.phi):
+            raise ValueError(f"--reward {args.reward} needs --bank and --phi")
+        from irr_jax.agents.rewards import irr_bank_reward
+        from irr_jax.policies.visual import VisualPolicy
+        from irr_jax.rewards import ReferenceBank
+
+        phi = VisualPolicy.load(args.phi)
+        bank = ReferenceBank.load(args.bank)
+        # eq. 1's pooling: the bank's own; irr-calibrated: r_T = y-hat with the bank's (calibrated) eta
+        reward = irr_bank_reward(phi, bank, k=args.k, decision=args.reward == "irr-calibrated")
+        encoder = dataclasses.asdict(phi.embedding_spec(bank.spec.pooling))
+        env_kw = {"camera": True, "render_size": phi.config.image_size}  # renders the window frames alone
+    elif args.reward == "geometric":
+        reward = geometric_reward()
+    env = make("cube_to_container", backend=args.backend, **env_kw)
+    cfg = SACConfig(num_envs=args.envs, epochs=1, iterations_per_epoch=args.iterations,
+                    updates_per_iteration=args.utd, batch_size=args.batch,
+                    buffer_capacity=max(args.batch, 4 * args.envs, 1_000_000 // max(1, args.envs) * args.envs),
+                    residual=ResidualConfig(args.bound_translation, args.bound_rotation),
+                    n_step=args.n_step, gamma=args.gamma, devices=args.devices,
+                    seed=args.seed, init_log_std=args.init_log_std, actor_warmup_updates=args.warmup,
+                    residual_l2=args.residual_l2, time_feature=not args.no_time_feature)
+    out.mkdir(parents=True, exist_ok=True)  # after the inputs loaded: a refused run leaves no directory
+    (out / "config.json").write_text(json.dumps({"flags": vars(args), "learner": dataclasses.asdict(cfg)},
+                                                 indent=2, default=str) + "\n")
+    start = time.perf_counter()
+    sac = ResidualSAC(env, imperfect_policy, cfg, reward=reward)
+    init, epoch = sac.compiled()
+    ts = init(jax.random.PRNGKey(cfg.seed))
+    ckpt = Checkpoints(out / "ckpt", save_replay=not args.no_replay_ckpt)
+    meta = {"env_config": env.config, "env": "cube_to_container", "base_policy": "imperfect_policy",
+            "reward": args.reward, "encoder": encoder, "bank": args.bank, "selection_layouts": "validation"}
+    combined = lambda params: {} if params is None else {"residual": sac.residual_apply, "residual_params": params}
+    validate = lambda params: evaluate(imperfect_policy, env=env, split="validation", **combined(params))
+    seeds = [int(v) for v in args.final_seeds.split(",") if v.strip()]
+    report = (lambda params: evaluate_seeds(imperfect_policy, seeds, env=env, **combined(params))["pooled"]) \
+        if seeds else None
+    schedule = RunSchedule(args.epochs, args.eval_every, args.time_budget)
+    rows, ts = train_with_selection(sac, epoch, ts, validate, ckpt, schedule, out / "progress.jsonl", cfg, meta,
+                                    resume=args.resume and ckpt.latest_step() is not None,
+                                    echo=lambda row: print(json.dumps(row), flush=True))
+    final = rows[-1]
+    summary = {"controller": "combined controller (imperfect base + residual)", "sim_only_features": True,
+               "reward": args.reward, "n_step": args.n_step, "utd": args.utd, "time_feature": cfg.time_feature,
+               "B": {"translation_m": cfg.residual.translation, "rotation_rad": cfg.residual.rotation},
+               "envs": args.envs, "batch": args.batch, "device": str(jax.devices()[0].device_kind),
+               "base_validation_success": rows[0]["success"], "final_validation_success": final.get("success"),
+               "final_validation_wilson95": final.get("wilson95"), "env_steps": int(ts.env_steps),
+               "updates": int(ts.updates), "env_steps_per_s": int(ts.env_steps) / max(1e-9, final["wall_s"]),
+               "train_wall_s": final["wall_s"], "eval_seeds": seeds}
+    summary.update(final_report(sac, ts, ckpt, report))
+    summary["wall_s"] = time.perf_counter() - start
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    _plot(rows, out / "curve.png")
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+def _plot(rows, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    pts = [r for r in rows if "success" in r]
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+    for a, key, label in ((ax[0], "env_steps", "env steps"), (ax[1], "wall_s", "wall clock (s)")):
+        a.plot([r[key] for r in pts], [r["success"] for r in pts], marker="o")
+        a.fill_between([r[key] for r in pts], [r["wilson95"][0] for r in pts], [r["wilson95"][1] for r in pts],
+                       alpha=0.2)
+        a.axhline(rows[0]["success"], color="gray", ls="--", lw=1, label="base policy alone")
+        a.axhline(0.9, color="green", ls=":", lw=1, label="90 % target")
+        a.set(xlabel=label, ylabel="success (50 validation layouts, combined controller)", ylim=(0, 1))
+        a.legend(loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,116 @@
+"""How well IRR's y-hat (eq. 6) agrees with verified success on a base policy's own attempts, as JSON.
+
+    irr-jax calibrate --policy runs/pi0/policy --bank runs/banks/pi0 --split validation
+    irr-jax calibrate ... --sampled 200 --seed 1     # 200 freshly sampled training layouts
+    irr-jax calibrate ... --sampled 200 --seed 1 --calibrate runs/banks/pi0_g4_cal   # calibrated eta
+
+Rolls the scripted imperfect base out on the layouts (one compiled loop), renders the m window frames of each
+attempt afterwards (`irr_jax.benchmarks.windows`), embeds them with phi (the visual policy's frozen encoder),
+and scores it with the learner's own IRR reward (`irr_bank_reward`: eq. 5 against the bank with its tau, 0 for an
+aborted attempt); y-hat = r_T >= the bank's eta. Prints AUC, sensitivity and FPR at
+eta, the reward by termination cause, and the time. Tune on validation layouts, never on the evaluation ones.
+--calibrate OUT: the calibrated variant (paper section 4.3): eta chosen on these labelled attempts
+(`threshold_calibrated`: the highest eta that keeps --target-sensitivity), written as a copy of the bank with that
+eta (OUT.safetensors, OUT.json) and OUT.report.json recording the rule and the number of labels it used.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from irr_jax.agents.rewards import irr_bank_reward
+from irr_jax.benchmarks import render_windows, rollout_windows
+from irr_jax.cli_support import BAD_INPUT
+from irr_jax.envs import TerminationCause, make
+from irr_jax.envs.assets import load_layouts
+from irr_jax.envs.config import NUM_TASK_IDS
+from irr_jax.envs.layouts import sample_layout
+from irr_jax.policies import imperfect_policy
+from irr_jax.policies.visual import VisualPolicy
+from irr_jax.rewards import ReferenceBank
+from irr_jax.rewards.calibration import threshold_calibrated
+from irr_jax.rewards.metrics import auc
+from irr_jax.stats import wilson_interval
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--policy", required=True, help="visual policy directory (phi)")
+    ap.add_argument("--bank", required=True, help="reference bank path (with tau and eta)")
+    ap.add_argument("--split", default="validation", choices=["validation", "evaluation"])
+    ap.add_argument("--sampled", type=int, default=0, help="instead: this many sampled training layouts")
+    ap.add_argument("--k", type=int, default=5)
+    ap.add_argument("--pooling", default=None, help="eq. 1's pooling (default: the bank's)")
+    ap.add_argument("--calibrate", help="write the bank with eta calibrated on these attempts here")
+    ap.add_argument("--target-sensitivity", type=float, default=0.9, help="--calibrate: sensitivity kept")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    try:
+        return _agreement(args)
+    except BAD_INPUT as e:  # a missing policy or bank, a refused option: one line, exit 2
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+
+
+def _agreement(args) -> int:
+    t0 = time.perf_counter()
+    phi = VisualPolicy.load(args.policy)
+    bank = ReferenceBank.load(args.bank)
+    reward = irr_bank_reward(phi, bank, k=args.k, pooling=args.pooling)  # the learner's
+    env = make("cube_to_container", camera=True, render_size=phi.config.image_size)
+    key = jax.random.PRNGKey(args.seed)
+    if args.sampled:
+        layouts = jax.vmap(lambda k: sample_layout(k, env.config))(jax.random.split(key, args.sampled))
+    else:
+        layouts = jnp.asarray(load_layouts("cube_to_container", args.split))
+    res = rollout_windows(env, imperfect_policy, layouts, jax.random.fold_in(key, 1))
+    images = render_windows(env, res)
+    t_roll = time.perf_counter() - t0
+    n, m = images.shape[:2]
+    cause = np.asarray(res.cause)
+    task = jnp.broadcast_to(jax.nn.one_hot(0, NUM_TASK_IDS), (n, m, NUM_TASK_IDS))  # cube_to_container
+    obs = {"image": jnp.asarray(images), "task": task}
+    records = jax.jit(jax.vmap(jax.vmap(reward.frame)))(obs)
+    r = np.asarray(jax.jit(jax.vmap(reward.window))(records, jnp.ones((n, m), bool), jnp.asarray(cause)))
+    y = np.asarray(res.success)
+    eta = reward.eta
+    out = {"layouts": f"{args.sampled} sampled (seed {args.seed})" if args.sampled else args.split, "episodes": n,
+           "successes": int(y.sum()), "auc": float(auc(jnp.asarray(r), jnp.asarray(y))) if 0 < y.sum() < n else None,
+           "eta": eta, "k": args.k, "pooling": bank.spec.pooling,
+           "reward_median_success": float(np.median(r[y])) if y.any() else None,
+           "reward_median_failure": float(np.median(r[~y])) if (~y).any() else None,
+           "rollout_render_s": t_roll, "total_s": time.perf_counter() - t0}
+    if eta is not None:
+        acc = r >= eta
+        out["sensitivity"] = float(acc[y].mean()) if y.any() else None
+        out["fpr"] = float(acc[~y].mean()) if (~y).any() else None
+        out["fpr_wilson95"] = wilson_interval(int(acc[~y].sum()), int((~y).sum())) if (~y).any() else None
+    out["by_cause"] = {TerminationCause(c).name.lower(): {"n": int((cause == c).sum()),
+                                                          "reward_median": float(np.median(r[cause == c])),
+                                                          "accepted": int((r[cause == c] >= (eta or 1.0)).sum())}
+                       for c in np.unique(cause)}
+    if args.calibrate:
+        th = threshold_calibrated(r, y, args.target_sensitivity)
+        if bank.num_tasks > 1 and bank.eta is None:
+            raise ValueError("--calibrate: these attempts are task 0's; the bank's other tasks have no eta to keep")
+        etas = list(bank.eta or [th.eta])
+        etas[0] = th.eta  # cube_to_container's; any other task keeps its own
+        bank.with_eta(etas).save(args.calibrate)
+        out["calibrated"] = {"eta": th.eta, "rule": th.rule, "labels_used": th.labels_used,
+                             "sensitivity": th.sensitivity, "fpr": th.false_positive_rate, "bank": args.calibrate,
+                             "from_bank": args.bank, "layouts": out["layouts"]}
+        with open(f"{args.calibrate}.report.json", "w") as f:
+            json.dump(out, f, indent=2)
+    print(json.dumps(out, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,79 @@
+"""`irr-jax`: every command answers --help under its own name, refuses bad input with exit 2 and one line, leaves
+no run directory behind a refusal, and records how a run directory was made."""
+
+from __future__ import annotations
+
+import json
+import pathlib
+import subprocess
+import sys
+
+import pytest
+
+from irr_jax.cli import COMMANDS, main
+
+sys.path.insert(0, str(pathlib.Path(__file__).parent))
+from test_rq2_report import _log  # noqa: E402  (the learner's log format, synthetic)
+
+
+@pytest.mark.parametrize("name", sorted(COMMANDS))
+def test_every_command_has_help_under_its_own_name(name, capsys):
+    assert main([name, "--help"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith(f"usage: irr-jax {name} ")
+    assert "--help" in out
+
+
+def test_dispatcher_lists_commands_and_refuses_unknown_ones(capsys):
+    assert main(["--help"]) == 0
+    listing = capsys.readouterr().out
+    for name in COMMANDS:
+        assert f"\n  {name} " in listing
+    assert main([]) == 2  # no command: the listing on stderr, exit 2
+    assert "commands:" in capsys.readouterr().err
+    assert main(["trian"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"error: unknown command 'trian'; choose from {', '.join(COMMANDS)}"]
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["train", "--reward", "irr"], "error: --reward irr needs --bank and --phi"),
+    (["train", "--reward", "irr-calibrated", "--bank", "{tmp}/nobank", "--phi", "{tmp}/nopolicy"],
+     "error: {tmp}/nopolicy/policy.json missing"),
+    (["calibrate", "--policy", "{tmp}/nopolicy", "--bank", "{tmp}/nobank"], "error: {tmp}/nopolicy/policy.json"),
+    (["bank", "--data", "{tmp}/nodata", "--policy", "{tmp}/nopolicy", "--out", "{tmp}/run/bank"],
+     "error: {tmp}/nodata: no meta/info.json"),
+    (["eval", "{tmp}/nockpt"], "error: cannot load {tmp}/nockpt: no complete checkpoint"),
+    (["export", "{tmp}/nockpt", "{tmp}/run"], "export failed: no complete checkpoint in {tmp}/nockpt"),
+    (["video", "--layout", "50", "--out", "{tmp}/run"], "error: --layout must be in 0..49 (got 50)"),
+    (["report", "--run", "oracle={tmp}/nolog", "--out", "{tmp}/run"],
+     "error: run 'oracle': no progress log at {tmp}/nolog"),
+])
+def test_bad_input_is_one_line_exit_2_and_no_run_directory(argv, message, tmp_path, capsys):
+    argv = [a.format(tmp=tmp_path) for a in argv]
+    assert main(argv) == 2
+    err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert len(err) == 1 and err[0].startswith(message.format(tmp=tmp_path)), err
+    assert not (tmp_path / "run").exists()
+
+
+def test_run_directory_records_its_command(tmp_path, capsys):
+    oracle, irr, out = tmp_path / "oracle", tmp_path / "irr", tmp_path / "report"
+    for d in (oracle, irr):
+        d.mkdir()
+    _log(oracle / "progress.jsonl", [(0, 0.5), (100, 0.7), (200, 0.9)], [(100, 10, 6, 6.0, None, None)], 0.01)
+    _log(irr / "progress.jsonl", [(0, 0.5), (150, 0.74)], [(150, 10, 4, 5.0, 6, 4)], 0.03)
+    argv = ["report", "--run", f"oracle={oracle}", "--run", f"irr={irr}", "--out", str(out)]
+    assert main(argv) == 0
+    assert (out / "report.md").exists()
+    record = json.loads((out / "command.json").read_text())
+    assert record["command"] == ["irr-jax", *argv] and record["exit_status"] == 0
+    assert record["started"] <= record["finished"]
+    capsys.readouterr()
+
+
+def test_console_script_is_installed():
+    exe = pathlib.Path(sys.executable).parent / "irr-jax"
+    assert exe.exists(), f"{exe} missing: install the project (pip install -e .) to get the irr-jax command"
+    done = subprocess.run([str(exe), "--help"], capture_output=True, text=True, check=False)
+    assert done.returncode == 0 and "commands:" in done.stdout
