@@ -221,3 +221,13 @@ def test_ablation_report_script(tmp_path):
     mod.plot_best(rows, variants, labels, cats, names, grid, tmp_path)
     assert (tmp_path / "ablation.csv").read_text().count("\n") == len(rows) + 1
     assert (tmp_path / "roc_hist.png").stat().st_size > 1000
+
+
+def test_success_decision_eq6_threshold_and_aborts():
+    from irr_jax.rewards import success_decision
+
+    r = jnp.array([0.0, 0.2, 0.5, 0.50001, 1.0])
+    np.testing.assert_array_equal(np.asarray(success_decision(r, 0.5)), [0, 0, 1, 1, 1])  # r_T >= eta
+    # eta 0 would accept everything by the inequality alone; an aborted attempt (r_T = 0) is still rejected
+    np.testing.assert_array_equal(np.asarray(success_decision(r, 0.0)), [0, 1, 1, 1, 1])
+    assert success_decision(r, 0.5).dtype == jnp.float32

@@ -24,7 +24,7 @@ import jax.numpy as jnp
 
 from irr_jax.envs.config import TABLE_HEIGHT
 from irr_jax.envs.termination import CUBE_HALF, TerminationCause
-from irr_jax.rewards.knn import terminal_reward
+from irr_jax.rewards.knn import success_decision, terminal_reward
 
 _ABORTS = (TerminationCause.ABORT_SINGULARITY, TerminationCause.ABORT_JOINT_LIMIT, TerminationCause.ABORT_FORCE,
            TerminationCause.ABORT_TABLE_COLLISION, TerminationCause.INVALID)
@@ -113,7 +113,7 @@ def irr_bank_reward(phi, bank, k: int, pooling: str | None = None, decision: boo
         g = jnp.minimum(g, num - 1)
         r = terminal_reward(rec["z"], valid, emb[g], k, taus[g], mask[g], aborted=_aborted(cause))
         if decision:  # eq. 6; an aborted or invalid attempt (r = 0) is never accepted
-            r = ((r >= etas_g[g]) & (r > 0)).astype(jnp.float32)
+            r = success_decision(r, etas_g[g])
         return jnp.where(known & jnp.any(mask[g]), r, 0.0)
 
     etas = {e for e, n in zip(bank.eta or (), bank.mask.sum(1), strict=False) if n}

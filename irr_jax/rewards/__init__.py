@@ -1,4 +1,4 @@
-"""The IRR reward: eq. 1-5 of the seed paper, reference banks, calibration, metrics and ablations."""
+"""The IRR reward: eq. 1-6 of the seed paper, reference banks, calibration, metrics and ablations."""
 
 from irr_jax.rewards.ablation import AblationGrid, run_ablation
 from irr_jax.rewards.bank import EmbeddingSpec, ReferenceBank, check_disjoint, split_episodes
@@ -10,8 +10,17 @@ from irr_jax.rewards.calibration import (
                                          threshold_calibrated,
                                          threshold_positive_only,
 )
-from irr_jax.rewards.knn import knn_distance, knn_indices, normalize, persistence, score, terminal_reward
+from irr_jax.rewards.knn import (
+    knn_distance,
+    knn_indices,
+    normalize,
+    persistence,
+    score,
+    success_decision,
+    terminal_reward,
+)
 
 __all__ = ["AblationGrid", "EmbeddingSpec", "ReferenceBank", "RewardHead", "Threshold", "check_disjoint",
            "knn_distance", "knn_indices", "loo_distances", "normalize", "persistence", "run_ablation", "score",
-           "select_tau", "split_episodes", "terminal_reward", "threshold_calibrated", "threshold_positive_only"]
+           "select_tau", "split_episodes", "success_decision", "terminal_reward", "threshold_calibrated",
+           "threshold_positive_only"]

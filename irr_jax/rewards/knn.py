@@ -148,3 +148,9 @@ def terminal_reward(window_embeddings: jax.Array, valid: jax.Array, bank: jax.Ar
     safe = jnp.where(finite[..., None], window_embeddings, 0.0)
     s = persistence(score(knn_distance(safe, bank, k, mask), tau), axis=-1)
     return jnp.where(q, s, 0.0)
+
+
+def success_decision(r_T: jax.Array, eta: float | jax.Array) -> jax.Array:
+    """Eq. 6: y-hat = 1[r_T >= eta], as float32. r_T = 0 (an aborted attempt or an invalid window, eq. 5's q_T = 0)
+    is never accepted, whatever eta (eta = 0 included)."""
+    return ((r_T >= eta) & (r_T > 0)).astype(jnp.float32)
