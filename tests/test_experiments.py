@@ -13,7 +13,7 @@ from test_agents import _biased_base, _ToyReach
 
 from irr_jax.agents.checkpoint import Checkpoints
 from irr_jax.agents.sac import ResidualSAC, SACConfig
-from irr_jax.experiments import RunSchedule, final_report, train_with_selection
+from irr_jax.experiments import RunSchedule, TrainingInterrupted, final_report, train_with_selection
 
 CFG = SACConfig(num_envs=4, iterations_per_epoch=5, batch_size=8, buffer_capacity=64, hidden=(8,), execute=1,
                 actor_warmup_updates=0)
@@ -84,3 +84,36 @@ def test_a_residual_that_beats_the_base_is_selected_and_resume_continues(toy, tm
     with pytest.raises(FileNotFoundError, match="nothing to resume"):
         train_with_selection(sac, epoch, ts, validate, Checkpoints(tmp_path / "empty"), RunSchedule(epochs=1),
                              tmp_path / "none.jsonl", CFG, resume=True)
+
+
+def test_ctrl_c_checkpoints_the_last_logged_epoch_and_resume_finishes_the_run(toy, tmp_path):
+    sac, init, epoch = toy
+    calls = []
+
+    def interrupted_epoch(ts):  # Ctrl-C arrives during the third epoch
+        calls.append(1)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return epoch(ts)
+
+    validate, _ = _fake_validation([0.6] * 8)
+    ckpt, log = Checkpoints(tmp_path / "ckpt"), tmp_path / "log.jsonl"
+    ts0 = init(jax.random.PRNGKey(0))
+    with pytest.raises(TrainingInterrupted, match="continue with --resume") as err:
+        train_with_selection(sac, interrupted_epoch, ts0, validate, ckpt, RunSchedule(epochs=4, eval_every=4),
+                             log, CFG)
+    per_epoch = CFG.num_envs * CFG.iterations_per_epoch
+    assert err.value.step == 2 * per_epoch and ckpt.latest_step() == 2 * per_epoch  # two epochs were done
+    rows = [json.loads(line) for line in log.read_text().splitlines()]
+    assert [r["env_steps"] for r in rows] == [0, per_epoch, 2 * per_epoch]  # the log matches the checkpoint
+    assert ckpt.latest_step(best=True) == 0  # the interrupt's checkpoint is no selection candidate
+    rows2, ts2 = train_with_selection(sac, epoch, ts0, validate, ckpt, RunSchedule(epochs=2, eval_every=2), log, CFG,
+                                      resume=True)
+    assert int(ts2.env_steps) == 4 * per_epoch and [r["env_steps"] for r in rows2][-2:] == [3 * per_epoch,
+                                                                                            4 * per_epoch]
+    # the same four epochs without the interruption give the same learner state
+    ts = ts0
+    for _ in range(4):
+        ts, _ = epoch(ts)
+    for a, b in zip(jax.tree.leaves(ts2.actor), jax.tree.leaves(ts.actor), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))

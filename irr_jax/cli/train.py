@@ -6,6 +6,8 @@
     irr-jax train --envs 16 --epochs 2 --iterations 20 --out runs/smoke                                  # smoke
     irr-jax train ... --resume                                                                           # continue
 
+Ctrl-C saves the state after the last logged epoch (exit 130); --resume continues from it.
+
 (`python scripts/train_residual.py ...` is the same command.)
 
 Reward: the oracle terminal reward (1 for verified success on the window; stands for the paper's human
@@ -45,7 +47,7 @@ from irr_jax.agents.sac import ResidualSAC, SACConfig
 from irr_jax.cli_support import BAD_INPUT
 from irr_jax.envs import make
 from irr_jax.evaluation import evaluate, evaluate_seeds
-from irr_jax.experiments import RunSchedule, final_report, train_with_selection
+from irr_jax.experiments import RunSchedule, TrainingInterrupted, final_report, train_with_selection
 from irr_jax.policies import imperfect_policy
 
 
@@ -84,6 +86,9 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         return _train(args)
+    except TrainingInterrupted as e:  # Ctrl-C: the last logged epoch is checkpointed
+        print(e, file=sys.stderr)
+        return 130
     except BAD_INPUT as e:  # a missing bank or policy, a refused config: one line, exit 2
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -52,7 +52,8 @@ def train_with_selection(sac, epoch: Callable, ts, validate: Callable, ckpt: Che
     """Run epochs, validate and checkpoint every `eval_every` (and at the end); returns (rows, final state).
 
     Row 0 of the log (`log_path`, JSON lines) is the base alone on validation; with `resume`, the newest
-    checkpoint and the existing log continue (wall clock included)."""
+    checkpoint and the existing log continue (wall clock included). Ctrl-C (KeyboardInterrupt) mid-run saves the
+    state of the last logged epoch and raises `TrainingInterrupted`; a partly run epoch is dropped."""
     log_path = pathlib.Path(log_path)
     start = time.perf_counter()
     if resume:
@@ -68,13 +69,21 @@ def train_with_selection(sac, epoch: Callable, ts, validate: Callable, ckpt: Che
         if not resume:
             log.write(json.dumps(rows[0]) + "\n")
         for e in range(schedule.epochs):
-            ts, info = epoch(ts)
-            row = {"env_steps": int(ts.env_steps), "wall_s": time.perf_counter() - start,
-                   **jax.tree.map(float, info)}
-            last = e + 1 == schedule.epochs or 0 < schedule.time_budget_s < row["wall_s"]
-            if (e + 1) % schedule.eval_every == 0 or last:
-                row.update(_validation_row(validate(sac.policy_params(ts))))
-                row["best"] = ckpt.save(int(ts.env_steps), ts, config, meta=meta, metrics={"success": row["success"]})
+            try:
+                new, info = epoch(ts)
+                row = {"env_steps": int(new.env_steps), "wall_s": time.perf_counter() - start,
+                       **jax.tree.map(float, info)}
+                last = e + 1 == schedule.epochs or 0 < schedule.time_budget_s < row["wall_s"]
+                if (e + 1) % schedule.eval_every == 0 or last:
+                    row.update(_validation_row(validate(sac.policy_params(new))))
+                    row["best"] = ckpt.save(int(new.env_steps), new, config, meta=meta,
+                                            metrics={"success": row["success"]})
+            except KeyboardInterrupt:  # Ctrl-C: keep the last epoch that the log holds, then stop
+                step = int(ts.env_steps)
+                if ckpt.latest_step() != step:
+                    ckpt.save(step, ts, config, meta=meta)  # no metrics: never a best-so-far candidate
+                raise TrainingInterrupted(step, ckpt.dir) from None
+            ts = new
             rows.append(row)
             log.write(json.dumps(row) + "\n")
             log.flush()
@@ -83,6 +92,15 @@ def train_with_selection(sac, epoch: Callable, ts, validate: Callable, ckpt: Che
             if last:
                 break
     return rows, ts
+
+
+class TrainingInterrupted(KeyboardInterrupt):
+    """Ctrl-C during `train_with_selection`: the state after the last logged epoch is checkpointed (`step`, env
+    steps) in `directory`; `resume=True` continues from it with the log intact."""
+
+    def __init__(self, step: int, directory):
+        super().__init__(f"interrupted: checkpoint at env step {step} in {directory}; continue with --resume")
+        self.step, self.directory = step, directory
 
 
 def final_report(sac, ts, ckpt: Checkpoints, report: Callable | None) -> dict:
