@@ -22,7 +22,7 @@ base on validation. The 50 *evaluation* layouts are used once, at the end: the f
 (best/) one, each pooled over --final-seeds draws of the base's noise, beside the base alone on the same seeds.
 Writes config.json (the resolved flags and learner config), progress.jsonl (env steps, wall clock, training
 metrics, validation success with its Wilson interval), curve.png (validation success vs env steps and vs wall
-clock), summary.json (`final_eval`, `selected_eval`,
+clock), tb/ (the same metrics as TensorBoard event files), summary.json (`final_eval`, `selected_eval`,
 `base_eval`; `residual_beats_base` says whether selection ever found a residual better than the base), and orbax
 checkpoints in ckpt/ after every evaluation (periodic + best-so-far; the replay buffer too unless
 --no-replay-ckpt).
@@ -48,6 +48,7 @@ from irr_jax.cli_support import BAD_INPUT
 from irr_jax.envs import make
 from irr_jax.evaluation import evaluate, evaluate_seeds
 from irr_jax.experiments import RunSchedule, TrainingInterrupted, final_report, train_with_selection
+from irr_jax.experiments.tensorboard_log import TensorBoardLog
 from irr_jax.policies import imperfect_policy
 
 
@@ -137,9 +138,11 @@ def _train(args) -> int:
     report = (lambda params: evaluate_seeds(imperfect_policy, seeds, env=env, **combined(params))["pooled"]) \
         if seeds else None
     schedule = RunSchedule(args.epochs, args.eval_every, args.time_budget)
+    tb = TensorBoardLog(out / "tb")  # tensorboard --logdir runs/ shows the run as it goes
     rows, ts = train_with_selection(sac, epoch, ts, validate, ckpt, schedule, out / "progress.jsonl", cfg, meta,
                                     resume=args.resume and ckpt.latest_step() is not None,
-                                    echo=lambda row: print(json.dumps(row), flush=True))
+                                    echo=lambda row: (print(json.dumps(row), flush=True), tb(row)))
+    tb.close()
     final = rows[-1]
     summary = {"controller": "combined controller (imperfect base + residual)", "sim_only_features": True,
                "reward": args.reward, "n_step": args.n_step, "utd": args.utd, "time_feature": cfg.time_feature,
