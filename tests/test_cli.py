@@ -46,6 +46,7 @@ def test_dispatcher_lists_commands_and_refuses_unknown_ones(capsys):
     (["eval", "{tmp}/nockpt"], "error: cannot load {tmp}/nockpt: no complete checkpoint"),
     (["export", "{tmp}/nockpt", "{tmp}/run"], "export failed: no complete checkpoint in {tmp}/nockpt"),
     (["video", "--layout", "50", "--out", "{tmp}/run"], "error: --layout must be in 0..49 (got 50)"),
+    (["video", "--bank", "{tmp}/nobank", "--out", "{tmp}/run"], "error: --bank and --phi go together"),
     (["report", "--run", "oracle={tmp}/nolog", "--out", "{tmp}/run"],
      "error: run 'oracle': no progress log at {tmp}/nolog"),
 ])

@@ -224,3 +224,19 @@ def test_env_observation_carries_image(eval_layouts):
         assert np.all((px[:, 1] > px[:, 0]) & (px[:, 1] > px[:, 2]))  # the cube is green where MuJoCo sees it
     with pytest.raises(ValueError, match="rendering is off"):
         make("cube_to_container").render(states[0])
+
+
+def test_annotated_frames_draw_the_score_bar_and_the_window():
+    from irr_jax.envs.video import BAR_PX, annotate_frames
+
+    frames = np.full((3, 8, 10, 3), 90, np.uint8)
+    out = annotate_frames(frames, np.array([0.0, 0.25, 0.8]), np.array([False, False, True]), scale=4,
+                          caption="success, r_T=0.80")
+    assert out.shape == (3, 8 * 4 + BAR_PX, 40, 3) and out.dtype == np.uint8
+    bar_row = out[:, 8 * 4 + BAR_PX // 2]  # the middle row of each bar
+    filled = (bar_row != 0).any(-1).sum(-1)
+    np.testing.assert_array_equal(filled, [0, 10, 32])  # round(score * width)
+    assert tuple(bar_row[2, 0]) == (60, 200, 60) and tuple(bar_row[1, 0]) == (230, 140, 40)  # >= 0.5 green
+    assert tuple(out[2, 0, 20]) == (255, 220, 0) and tuple(out[1, 0, 20]) == (90, 90, 90)  # the window's border
+    with pytest.raises(ValueError, match="scores and window"):
+        annotate_frames(frames, np.zeros(2), np.zeros(3, bool))

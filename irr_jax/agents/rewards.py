@@ -23,11 +23,8 @@ import jax
 import jax.numpy as jnp
 
 from irr_jax.envs.config import TABLE_HEIGHT
-from irr_jax.envs.termination import CUBE_HALF, TerminationCause
+from irr_jax.envs.termination import ABORTED_CAUSES, CUBE_HALF, TerminationCause
 from irr_jax.rewards.knn import success_decision, terminal_reward
-
-_ABORTS = (TerminationCause.ABORT_SINGULARITY, TerminationCause.ABORT_JOINT_LIMIT, TerminationCause.ABORT_FORCE,
-           TerminationCause.ABORT_TABLE_COLLISION, TerminationCause.INVALID)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -40,7 +37,7 @@ class TerminalReward:
 
 
 def _aborted(cause: jax.Array) -> jax.Array:
-    return jnp.isin(cause, jnp.array([int(c) for c in _ABORTS]))
+    return jnp.isin(cause, jnp.array([int(c) for c in ABORTED_CAUSES]))
 
 
 def oracle_reward() -> TerminalReward:

@@ -2,13 +2,20 @@
 
     irr-jax video --out runs/render --size 224 --layout 0 [--policy imperfect]
 
+    irr-jax video --out runs/render --policy imperfect --bank runs/banks/pi0_g4 --phi assets/policies/visual_pi0
+
 (`python scripts/render_rollout.py ...` is the same command.) Writes OUT/episode.mp4 (5 Hz), OUT/frames.png (16
-frames spread over the episode) and OUT/window.png (the terminal window's frames, what IRR scores).
+frames spread over the episode) and OUT/window.png (the terminal window's frames, what IRR scores). With --bank
+and --phi, every frame is embedded by phi (eq. 1, the bank's pooling) and scored against the task's bank (eq. 4,
+the bank's tau), the score is drawn on the frames (a bar and its value; the window frames framed), the episode's
+r_T (eq. 5 over the window, 0 for an aborted attempt) and the simulator's verdict are written on the last frame,
+and OUT/reward.json holds the per-frame scores. The camera then renders at phi's resolution.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import pathlib
 import sys
 
@@ -16,10 +23,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from irr_jax.envs import make
+from irr_jax.cli_support import BAD_INPUT
+from irr_jax.envs import TerminationCause, make
 from irr_jax.envs.assets import load_eval_layouts
+from irr_jax.envs.config import TASK_IDS
 from irr_jax.envs.rollout import rollout_episodes
-from irr_jax.envs.video import image_grid, write_mp4, write_png
+from irr_jax.envs.termination import ABORTED_CAUSES
+from irr_jax.envs.video import annotate_frames, image_grid, write_mp4, write_png
 from irr_jax.policies import POLICIES
 
 
@@ -29,12 +39,27 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--size", type=int, default=224, help="image side, px")
     ap.add_argument("--layout", type=int, default=0, help="index into the 50 evaluation layouts")
     ap.add_argument("--policy", default="expert", choices=sorted(POLICIES), help="scripted base policy")
-    ap.add_argument("--task", default="cube_to_container")
+    ap.add_argument("--task", default="cube_to_container", choices=["cube_to_container", "cube_to_target_container"])
+    ap.add_argument("--bank", help="draw IRR's score against this reference bank (needs --phi)")
+    ap.add_argument("--phi", help="the visual policy directory whose frozen encoder made the bank")
+    ap.add_argument("--k", type=int, default=5, help="neighbours of eq. 3")
+    ap.add_argument("--scale", type=int, default=0, help="enlargement of annotated frames (0: to >= 256 px)")
     args = ap.parse_args(argv)
     if not 0 <= args.layout < 50 or args.size < 8:
         print(f"error: --layout must be in 0..49 (got {args.layout}) and --size >= 8 px (got {args.size})",
               file=sys.stderr)
         return 2
+    if bool(args.bank) != bool(args.phi):
+        print("error: --bank and --phi go together (the bank's encoder is the policy's)", file=sys.stderr)
+        return 2
+    scorer = None
+    if args.bank:
+        try:
+            scorer = _irr_scorer(args)
+        except BAD_INPUT as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        args.size = scorer["size"]
     env = make(args.task, render=True, render_size=args.size)
     layouts = jnp.asarray(load_eval_layouts(args.task)[args.layout: args.layout + 1])
     r = rollout_episodes(env, POLICIES[args.policy], layouts, jax.random.PRNGKey(0), record=True)
@@ -48,8 +73,48 @@ def main(argv: list[str] | None = None) -> int:
     window = np.asarray(r.trajectory["window_frame"][:steps, 0]) > 0
     if window.any():
         write_png(out / "window.png", image_grid(frames[window], cols=int(window.sum())))
-    print(f"{steps} steps, cause {int(r.cause[0])}; wrote {out}/episode.mp4, frames.png, window.png")
+    cause = TerminationCause(int(r.cause[0])).name.lower()
+    if scorer is not None:
+        s, r_t = scorer["score"](frames, window, int(r.cause[0]))
+        scale = args.scale or max(1, -(-256 // args.size))
+        annotated = annotate_frames(frames, s, window, scale, caption=f"{cause}, r_T={r_t:.2f}")
+        write_mp4(out / "episode.mp4", annotated)
+        write_png(out / "frames.png", image_grid(annotated[pick], cols=8))
+        (out / "reward.json").write_text(json.dumps({
+            "bank": args.bank, "phi": args.phi, "k": args.k, "cause": cause, "r_T": r_t,
+            "window_frames": np.flatnonzero(window).tolist(), "frame_scores": [round(float(v), 5) for v in s]},
+            indent=1) + "\n")
+    print(f"{steps} steps, {cause}; wrote {out}/episode.mp4, frames.png, window.png"
+          + (f", reward.json (r_T {r_t:.3f})" if scorer is not None else ""))
     return 0
+
+
+def _irr_scorer(args) -> dict:
+    """phi and the bank, checked against each other; score(frames, window, cause) -> (eq. 4 per frame, eq. 5)."""
+    from irr_jax.policies.visual import VisualPolicy
+    from irr_jax.rewards import ReferenceBank, terminal_reward
+
+    phi = VisualPolicy.load(args.phi)
+    bank = ReferenceBank.load(args.bank)
+    spec = phi.embedding_spec(bank.spec.pooling)
+    bank.spec.check_matches(spec)
+    task = TASK_IDS[args.task]
+    if task >= bank.num_tasks or bank.size(task) == 0:
+        raise ValueError(f"{args.bank} has no references for task {args.task!r}")
+    if bank.tau is None:
+        raise ValueError(f"{args.bank} has no tau (build it with irr-jax bank)")
+
+    def score(frames, window, cause):
+        z = jnp.concatenate([phi.embed(jnp.asarray(frames[i:i + 32]), bank.spec.pooling)
+                             for i in range(0, len(frames), 32)])
+        s = np.asarray(bank.score(z, task, args.k, spec))
+        emb, mask = bank.task_bank(task)
+        aborted = jnp.asarray(TerminationCause(cause) in ABORTED_CAUSES)
+        r_t = terminal_reward(z[np.flatnonzero(window)], jnp.ones(int(window.sum()), bool), emb, args.k,
+                              bank.tau[task], mask, aborted=aborted) if window.any() else 0.0
+        return s, float(r_t)
+
+    return {"size": phi.config.image_size, "score": score}
 
 
 if __name__ == "__main__":

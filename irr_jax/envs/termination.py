@@ -32,6 +32,7 @@ class TerminationCause(enum.IntEnum):
 
 SAFETY_ABORTS = (TerminationCause.ABORT_SINGULARITY, TerminationCause.ABORT_JOINT_LIMIT,
                  TerminationCause.ABORT_FORCE, TerminationCause.ABORT_TABLE_COLLISION)
+ABORTED_CAUSES = (*SAFETY_ABORTS, TerminationCause.INVALID)  # protocol-invalid or safety-aborted: eq. 5's q_T = 0
 CUBE_HALF = 0.015  # m, half edge of the cube (scene.xml)
 
 
