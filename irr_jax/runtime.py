@@ -157,7 +157,9 @@ class ResidualController:
         return self._constrain(cmd, p[12:15]), {"used_residual": True, "reason": "", "delta": delta, "a_cmd": cmd}
 
     def _constrain(self, a: np.ndarray, tcp: np.ndarray) -> np.ndarray:
-        """S's Cartesian part: per-step bounds, then the workspace box around the measured TCP."""
+        """S's Cartesian part: per-step bounds, then the workspace box around the measured TCP, then the per-step
+        bound again: a TCP measured outside the box (never in the simulator, whose target stays inside) is moved
+        back towards it at most max_translation per step, not in one jump."""
         s = self.m["S"]
         if s is None:
             return a
@@ -165,5 +167,6 @@ class ResidualController:
         out[:3] = np.clip(out[:3], -s["max_translation"], s["max_translation"])
         out[3:6] = np.clip(out[3:6], -s["max_rotation"], s["max_rotation"])
         out[:3] = np.clip(tcp + out[:3], s["workspace_low"], s["workspace_high"]) - tcp
+        out[:3] = np.clip(out[:3], -s["max_translation"], s["max_translation"])
         out[6] = np.clip(out[6], -1.0, 1.0)
         return out

@@ -200,3 +200,21 @@ def test_time_feature_exports_and_runtime_needs_elapsed(env, tmp_path):
         from irr_jax.agents.sac import features
 
         features({"proprio": jnp.zeros(20), "task": jnp.zeros(4)}, jnp.zeros(7), False, time=True)
+
+
+def test_tcp_outside_the_workspace_is_brought_back_at_the_per_step_bound(trained, tmp_path):
+    """A TCP measured 0.3 m above the workspace box: S's box would ask for a 0.3 m jump in one step; the runtime
+    moves it back at no more than max_translation per step (the simulator's target never leaves the box)."""
+    sac, ts = trained
+    ctrl = ResidualController.load(export_residual(sac, ts, tmp_path / "exp", onnx=False))
+    s = ctrl.m["S"]
+    rng = np.random.default_rng(3)
+    _, p, task, a0 = _inputs(rng)
+    p[12:15] = [0.4, 0.0, s["workspace_high"][2] + 0.3]
+    a, info = ctrl(None, p, task, a0, stamp=0.0)
+    assert info["used_residual"]
+    assert a[2] == pytest.approx(-s["max_translation"])  # towards the box, one bounded step
+    assert np.all(np.abs(a[:3]) <= s["max_translation"] + 1e-12)
+    p[12:15] = [0.4, 0.0, s["workspace_high"][2] - 0.001]  # inside: the box's own clip, at most 1 mm up
+    a, _ = ctrl(None, p, task, np.r_[0.0, 0.0, 0.02, 0, 0, 0, 1.0], stamp=1.0)
+    assert a[2] <= 0.001 + 1e-9

@@ -14,8 +14,10 @@ Reward: the oracle terminal reward (1 for verified success on the window; stands
 outcome reward), the dense geometric window reward (--reward geometric), or IRR (--reward irr --bank B --phi P:
 eq. 5 on the window frames embedded by the frozen encoder of the visual policy P, against the demo bank B; the
 camera renders the window frames alone), or calibrated IRR (--reward irr-calibrated: r_T = eq. 6's y-hat with
-the eta that `scripts/irr_agreement.py --calibrate` chose on labelled attempts). Features: privileged poses
-(sim-only, flagged), proprio, task, the attempt clock (unless --no-time-feature) and a0.
+the eta that `irr-jax calibrate --calibrate` chose on labelled attempts). Features: privileged poses
+(sim-only, flagged; the default) or with --features image phi's embedding z_t of each step's image (what the
+robot can compute: such a residual exports), then proprio, task, the attempt clock (unless --no-time-feature)
+and a0.
 Evaluation hygiene: the periodic evaluations and the best-so-far selection use the 50 *validation* layouts; the
 zero residual (the base policy alone, the initial state) is the first candidate, so ckpt/best/ is never below the
 base on validation. The 50 *evaluation* layouts are used once, at the end: the final policy and the selected
@@ -69,6 +71,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--bank", help="--reward irr: a reference bank (irr_jax.rewards.demo_bank) with tau")
     ap.add_argument("--phi", help="--reward irr: the visual policy directory whose frozen encoder made the bank")
     ap.add_argument("--k", type=int, default=5, help="--reward irr: neighbours of eq. 3")
+    ap.add_argument("--features", default="privileged", choices=["privileged", "image"],
+                    help="the residual's inputs besides proprio, task, clock and a0: the simulator's object poses "
+                    "(sim-only, never exported) or z_t, phi's embedding of each step's image (exportable; needs "
+                    "--phi; the camera renders every step)")
+    ap.add_argument("--feature-pooling", default="mean", help="--features image: eq. 1's pooling of z_t")
     ap.add_argument("--seed", type=int, default=0, help="learner seed (envs, exploration, networks)")
     ap.add_argument("--init-log-std", type=float, default=-2.0,
                     help="pre-tanh exploration std at the start (exp(-1) noise halves the base's training success)")
@@ -97,16 +104,21 @@ def main(argv: list[str] | None = None) -> int:
 
 def _train(args) -> int:
     out = pathlib.Path(args.out)
-    reward, encoder = None, None  # None: the env's own oracle reward
+    reward, encoder, embed = None, None, None  # None: the env's own oracle reward; no image features
     env_kw = {}
+    if args.features == "image" and not args.phi:
+        raise ValueError("--features image needs --phi (its frozen encoder makes z_t)")
+    phi = None
+    if args.phi:
+        from irr_jax.policies.visual import VisualPolicy
+
+        phi = VisualPolicy.load(args.phi)
     if args.reward in ("irr", "irr-calibrated"):
         if not (args.bank and args.phi):
             raise ValueError(f"--reward {args.reward} needs --bank and --phi")
         from irr_jax.agents.rewards import irr_bank_reward
-        from irr_jax.policies.visual import VisualPolicy
         from irr_jax.rewards import ReferenceBank
 
-        phi = VisualPolicy.load(args.phi)
         bank = ReferenceBank.load(args.bank)
         # eq. 1's pooling: the bank's own; irr-calibrated: r_T = y-hat with the bank's (calibrated) eta
         reward = irr_bank_reward(phi, bank, k=args.k, decision=args.reward == "irr-calibrated")
@@ -114,6 +126,12 @@ def _train(args) -> int:
         env_kw = {"camera": True, "render_size": phi.config.image_size}  # renders the window frames alone
     elif args.reward == "geometric":
         reward = geometric_reward()
+    if args.features == "image":  # z_t = phi's embedding of every step's image: the robot can compute it
+        pooling = args.feature_pooling
+        spec = phi.embedding_spec(pooling)  # refuses an unknown pooling
+        embed = lambda img: phi.embed(img[None], pooling)[0]  # noqa: E731
+        encoder = dataclasses.asdict(spec)  # the spec the exported residual checks z_t against
+        env_kw = {"render": True, "render_size": phi.config.image_size}
     env = make("cube_to_container", backend=args.backend, **env_kw)
     cfg = SACConfig(num_envs=args.envs, epochs=1, iterations_per_epoch=args.iterations,
                     updates_per_iteration=args.utd, batch_size=args.batch,
@@ -121,12 +139,13 @@ def _train(args) -> int:
                     residual=ResidualConfig(args.bound_translation, args.bound_rotation),
                     n_step=args.n_step, gamma=args.gamma, devices=args.devices,
                     seed=args.seed, init_log_std=args.init_log_std, actor_warmup_updates=args.warmup,
-                    residual_l2=args.residual_l2, time_feature=not args.no_time_feature)
+                    residual_l2=args.residual_l2, time_feature=not args.no_time_feature,
+                    sim_only_features=args.features == "privileged")
     out.mkdir(parents=True, exist_ok=True)  # after the inputs loaded: a refused run leaves no directory
     (out / "config.json").write_text(json.dumps({"flags": vars(args), "learner": dataclasses.asdict(cfg)},
                                                  indent=2, default=str) + "\n")
     start = time.perf_counter()
-    sac = ResidualSAC(env, imperfect_policy, cfg, reward=reward)
+    sac = ResidualSAC(env, imperfect_policy, cfg, reward=reward, embed=embed)
     init, epoch = sac.compiled()
     ts = init(jax.random.PRNGKey(cfg.seed))
     ckpt = Checkpoints(out / "ckpt", save_replay=not args.no_replay_ckpt)
@@ -144,7 +163,8 @@ def _train(args) -> int:
                                     echo=lambda row: (print(json.dumps(row), flush=True), tb(row)))
     tb.close()
     final = rows[-1]
-    summary = {"controller": "combined controller (imperfect base + residual)", "sim_only_features": True,
+    summary = {"controller": "combined controller (imperfect base + residual)",
+               "sim_only_features": cfg.sim_only_features, "features": args.features,
                "reward": args.reward, "n_step": args.n_step, "utd": args.utd, "time_feature": cfg.time_feature,
                "B": {"translation_m": cfg.residual.translation, "rotation_rad": cfg.residual.rotation},
                "envs": args.envs, "batch": args.batch, "device": str(jax.devices()[0].device_kind),
