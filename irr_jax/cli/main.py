@@ -94,11 +94,13 @@ def main(argv: list[str] | None = None) -> int:
     cmd = COMMANDS[name]
     started = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
     module = importlib.import_module(cmd.module)
-    sys.argv[0] = f"irr-jax {name}"  # argparse's usage line names the command as it was typed
+    prog, sys.argv[0] = sys.argv[0], f"irr-jax {name}"  # argparse's usage line names the command as typed
     try:
         status = module.main(rest)
     except SystemExit as e:  # argparse: --help (0) and usage errors (2)
         status = e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
+    finally:
+        sys.argv[0] = prog
     status = 0 if status is None else int(status)
     out = _out_dir(rest) if cmd.run_dir else None
     if out is not None and out.is_dir() and "--help" not in rest and "-h" not in rest:
