@@ -26,9 +26,8 @@ import numpy as np
 from irr_jax.cli_support import BAD_INPUT
 from irr_jax.envs import TerminationCause, make
 from irr_jax.envs.assets import load_eval_layouts
-from irr_jax.envs.config import TASK_IDS
+from irr_jax.envs.config import NUM_TASK_IDS, TASK_IDS
 from irr_jax.envs.rollout import rollout_episodes
-from irr_jax.envs.termination import ABORTED_CAUSES
 from irr_jax.envs.video import annotate_frames, image_grid, write_mp4, write_png
 from irr_jax.policies import POLICIES
 
@@ -90,32 +89,35 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _irr_scorer(args) -> dict:
-    """phi and the bank, checked against each other; score(frames, window, cause) -> (eq. 4 per frame, eq. 5)."""
+    """phi and the bank, checked against each other; score(frames, window, cause) -> (eq. 4 per frame, r_T).
+
+    r_T is the learner's own reward (`irr_bank_reward`: eq. 5 over the window frames, 0 for an aborted attempt),
+    so the video shows what training would have been paid."""
+    from irr_jax.agents.rewards import irr_bank_reward
     from irr_jax.policies.visual import VisualPolicy
-    from irr_jax.rewards import ReferenceBank, terminal_reward
+    from irr_jax.rewards import ReferenceBank
 
     phi = VisualPolicy.load(args.phi)
     bank = ReferenceBank.load(args.bank)
+    reward = irr_bank_reward(phi, bank, k=args.k)  # checks phi's spec against the bank's and that tau is there
     spec = phi.embedding_spec(bank.spec.pooling)
-    bank.spec.check_matches(spec)
     task = TASK_IDS[args.task]
     if task >= bank.num_tasks or bank.size(task) == 0:
         raise ValueError(f"{args.bank} has no references for task {args.task!r}")
-    if bank.tau is None:
-        raise ValueError(f"{args.bank} has no tau (build it with irr-jax bank)")
+    frame_records = jax.jit(jax.vmap(reward.frame))
 
     def score(frames, window, cause):
         z = jnp.concatenate([phi.embed(jnp.asarray(frames[i:i + 32]), bank.spec.pooling)
                              for i in range(0, len(frames), 32)])
         s = np.asarray(bank.score(z, task, args.k, spec))
-        emb, mask = bank.task_bank(task)
-        aborted = jnp.asarray(TerminationCause(cause) in ABORTED_CAUSES)
-        r_t = terminal_reward(z[np.flatnonzero(window)], jnp.ones(int(window.sum()), bool), emb, args.k,
-                              bank.tau[task], mask, aborted=aborted) if window.any() else 0.0
-        return s, float(r_t)
+        if not window.any():
+            return s, 0.0
+        m = int(window.sum())
+        rec = frame_records({"image": jnp.asarray(frames[window]),
+                             "task": jnp.broadcast_to(jax.nn.one_hot(task, NUM_TASK_IDS), (m, NUM_TASK_IDS))})
+        return s, float(reward.window(rec, jnp.ones(m, bool), jnp.asarray(cause)))
 
     return {"size": phi.config.image_size, "score": score}
-
 
 if __name__ == "__main__":
     sys.exit(main())
