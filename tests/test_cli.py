@@ -38,6 +38,7 @@ def test_dispatcher_lists_commands_and_refuses_unknown_ones(capsys):
 
 @pytest.mark.parametrize("argv, message", [
     (["train", "--reward", "irr"], "error: --reward irr needs --bank and --phi"),
+    (["train", "--reward", "irr-decision", "--bank", "{tmp}/b"], "error: --reward irr-decision needs --bank and --phi"),
     (["train", "--features", "image", "--out", "{tmp}/run"], "error: --features image needs --phi"),
     (["train", "--reward", "irr-calibrated", "--bank", "{tmp}/nobank", "--phi", "{tmp}/nopolicy"],
      "error: {tmp}/nopolicy/policy.json missing"),

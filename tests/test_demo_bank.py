@@ -87,6 +87,32 @@ def test_bank_from_demo_endpoints_tau_and_positive_only_eta(tmp_path):
     assert again.eta == bank.eta and again.tau == bank.tau and again.spec == bank.spec
 
 
+def test_positive_only_eta_from_the_banks_own_successes_each_without_its_endpoint():
+    """eta_leave_out="episode": eta is the acceptance quantile of the bank demos' own window rewards, each scored
+    against the bank with its own endpoint masked out (float64 recomputation); the bank itself is unchanged."""
+    rng = np.random.default_rng(2)
+    records = _records(rng)
+    demos, phi = InMemoryDemos(records, fps=5), _phi()
+    cfg = DemoBankConfig(k=3, holdout_sessions=(2,), acceptance=0.8, batch=8, eta_leave_out="episode")
+    bank, report = build_demo_bank(demos, phi, cfg)
+    base, _ = build_demo_bank(demos, phi, DemoBankConfig(k=3, holdout_sessions=(2,), acceptance=0.8, batch=8))
+    np.testing.assert_array_equal(bank.embeddings, base.embeddings)
+    assert bank.tau == base.tau and bank.eta != base.eta
+    bank_eps = [e for e, r in enumerate(records) if r.success and r.session != 2]
+    z_ends = embed_images(phi, np.stack([records[e].frames[-1] for e in bank_eps]), "mean", 5)
+    own = []
+    for i, e in enumerate(bank_eps):
+        others = np.delete(z_ends, i, axis=0)
+        own.append(_np_reward(embed_images(phi, records[e].frames[-M:], "mean", 8), others, 3, bank.tau[0]))
+    own = np.sort(own)[::-1]
+    assert bank.eta[0] == pytest.approx(own[math.ceil(0.8 * len(own)) - 1], abs=1e-5)
+    t = report["tasks"]["0"]
+    assert t["labels_used"] == 0 and "own endpoint" in t["eta_from"]
+    assert t["bank_success_reward_median"] == pytest.approx(float(np.median(own)), abs=1e-5)
+    with pytest.raises(ValueError, match="eta_leave_out"):
+        DemoBankConfig(eta_leave_out="sessions").validate()
+
+
 def test_bank_refuses_what_it_cannot_build_from():
     rng = np.random.default_rng(1)
     records = _records(rng)

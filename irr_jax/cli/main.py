@@ -45,7 +45,7 @@ COMMANDS: dict[str, Command] = {
     "calibrate": Command("irr_jax.experiments.agreement",
                          "IRR's agreement with verified success; --calibrate: eta from labels (eq. 6)",
                          run_dir=False),
-    "train": Command("irr_jax.cli.train", "train the residual SAC (oracle | geometric | irr | irr-calibrated)"),
+    "train": Command("irr_jax.cli.train", "train the residual SAC (oracle | geometric | irr | irr-decision | irr-calibrated)"),
     "eval": Command("irr_jax.cli.evaluate", "evaluate a checkpointed residual with its base over seeds",
                     run_dir=False),
     "eval-base": Command("irr_jax.evaluation", "evaluate a base policy alone on 50 fixed layouts", run_dir=False),

@@ -13,8 +13,10 @@ Ctrl-C saves the state after the last logged epoch (exit 130); --resume continue
 Reward: the oracle terminal reward (1 for verified success on the window; stands for the paper's human
 outcome reward), the dense geometric window reward (--reward geometric), or IRR (--reward irr --bank B --phi P:
 eq. 5 on the window frames embedded by the frozen encoder of the visual policy P, against the demo bank B; the
-camera renders the window frames alone), or calibrated IRR (--reward irr-calibrated: r_T = eq. 6's y-hat with
-the eta that `irr-jax calibrate --calibrate` chose on labelled attempts). Features: privileged poses
+camera renders the window frames alone), or eq. 6's decision y-hat = [eq. 5 >= eta] as r_T with the bank's eta:
+--reward irr-decision for a positive-only eta (`irr-jax bank --eta-leave-out episode`: no failure labels), --reward
+irr-calibrated for the eta that `irr-jax calibrate --calibrate` chose on labelled attempts (the same function;
+config.json records the bank report's eta rule and the labels it used). Features: privileged poses
 (sim-only, flagged; the default) or with --features image phi's embedding z_t of each step's image (what the
 robot can compute: such a residual exports), then proprio, task, the attempt clock (unless --no-time-feature)
 and a0.
@@ -67,7 +69,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--n-step", type=int, default=5, help="steps of the n-step return")
     ap.add_argument("--gamma", type=float, default=0.99, help="discount per control step")
     ap.add_argument("--devices", type=int, default=1, help="data-parallel devices (0 = all)")
-    ap.add_argument("--reward", default="oracle", choices=["oracle", "geometric", "irr", "irr-calibrated"])
+    ap.add_argument("--reward", default="oracle", choices=["oracle", "geometric", "irr", "irr-decision", "irr-calibrated"])
     ap.add_argument("--bank", help="--reward irr: a reference bank (irr_jax.rewards.demo_bank) with tau")
     ap.add_argument("--phi", help="--reward irr: the visual policy directory whose frozen encoder made the bank")
     ap.add_argument("--k", type=int, default=5, help="--reward irr: neighbours of eq. 3")
@@ -102,6 +104,18 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
 
+def _bank_eta_rule(bank: str) -> dict | None:
+    """What chose the bank's eta, from the report its builder wrote beside it (None when there is none)."""
+    path = pathlib.Path(str(bank) + ".report.json")
+    if not path.exists():
+        return None
+    rep = json.loads(path.read_text())
+    if "calibrated" in rep:  # irr-jax calibrate --calibrate: eta from labelled attempts
+        c = rep["calibrated"]
+        return {"rule": c.get("rule"), "labels_used": c.get("labels_used"), "eta": c.get("eta")}
+    return {g: {k: t.get(k) for k in ("rule", "eta_from", "labels_used", "eta")} for g, t in rep.get("tasks", {}).items()}
+
+
 def _train(args) -> int:
     out = pathlib.Path(args.out)
     reward, encoder, embed = None, None, None  # None: the env's own oracle reward; no image features
@@ -113,7 +127,8 @@ def _train(args) -> int:
         from irr_jax.policies.visual import VisualPolicy
 
         phi = VisualPolicy.load(args.phi)
-    if args.reward in ("irr", "irr-calibrated"):
+    bank_eta = None
+    if args.reward in ("irr", "irr-decision", "irr-calibrated"):
         if not (args.bank and args.phi):
             raise ValueError(f"--reward {args.reward} needs --bank and --phi")
         from irr_jax.agents.rewards import irr_bank_reward
@@ -121,7 +136,8 @@ def _train(args) -> int:
 
         bank = ReferenceBank.load(args.bank)
         # eq. 1's pooling: the bank's own; irr-calibrated: r_T = y-hat with the bank's (calibrated) eta
-        reward = irr_bank_reward(phi, bank, k=args.k, decision=args.reward == "irr-calibrated")
+        reward = irr_bank_reward(phi, bank, k=args.k, decision=args.reward != "irr")
+        bank_eta = _bank_eta_rule(args.bank)
         encoder = dataclasses.asdict(phi.embedding_spec(bank.spec.pooling))
         env_kw = {"camera": True, "render_size": phi.config.image_size}  # renders the window frames alone
     elif args.reward == "geometric":
@@ -142,7 +158,8 @@ def _train(args) -> int:
                     residual_l2=args.residual_l2, time_feature=not args.no_time_feature,
                     sim_only_features=args.features == "privileged")
     out.mkdir(parents=True, exist_ok=True)  # after the inputs loaded: a refused run leaves no directory
-    (out / "config.json").write_text(json.dumps({"flags": vars(args), "learner": dataclasses.asdict(cfg)},
+    (out / "config.json").write_text(json.dumps({"flags": vars(args), "learner": dataclasses.asdict(cfg),
+                                                 "bank_eta": bank_eta},
                                                  indent=2, default=str) + "\n")
     start = time.perf_counter()
     sac = ResidualSAC(env, imperfect_policy, cfg, reward=reward, embed=embed)

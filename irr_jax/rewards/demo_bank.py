@@ -9,9 +9,13 @@ arm still), embedded by phi through its own preprocessing (eq. 1; `phi.embed`, `
 `VisualPolicy` or anything with those two methods). tau per task from leave-one-out distances among the bank
 (`select_tau`), by default leaving each entry's whole session out: endpoints of one session share its lighting
 and camera pose and sit far closer to each other than to a new session's, so the plain leave-one-out median
-would put a new session's successes far out on eq. 4's tail. eta per task, positive-only: the eq. 5 reward of
-the held-out sessions' successful windows at the acceptance rate asked (`threshold_positive_only`; no failure
-labels). The held-out failures' rewards are reported beside it, for information only: they choose nothing.
+would put a new session's successes far out on eq. 4's tail. eta per task, positive-only (no failure labels,
+`threshold_positive_only` at the acceptance rate asked), from the eq. 5 rewards of either
+- `eta_leave_out="session"` (the default): the held-out sessions' successful windows, what a new sitting's
+  successes score (its lighting and camera pose unseen by the bank); or
+- `eta_leave_out="episode"`: the bank's own successful windows, each scored with its own endpoint left out, what a
+  success scores under conditions the bank has seen (a simulator's fixed scene, the same sitting on a robot).
+The held-out sessions' rewards (successes and failures) are reported either way, for information only.
 """
 
 from __future__ import annotations
@@ -38,6 +42,8 @@ class DemoBankConfig:
     tau_leave_out: str = "session"  # "session": each entry's distance to other sessions' entries (what an
     #                                  endpoint of a new session meets); "episode": to every other entry
     acceptance: float = 0.9  # positive-only eta accepts this fraction of held-out successes (eq. 6)
+    eta_leave_out: str = "session"  # eta from: "session": the held-out sessions' successes; "episode": the bank's
+    #                                  own successes, each without its own endpoint
     holdout_sessions: tuple[int, ...] = (4,)  # sessions that choose eta and never enter the bank
     pooling: str = "mean"  # eq. 1's P
     batch: int = 64  # images per embedding call (one compiled shape)
@@ -49,6 +55,8 @@ class DemoBankConfig:
             raise ValueError(f"acceptance must be in (0, 1], got {self.acceptance}")
         if self.tau_leave_out not in ("session", "episode"):
             raise ValueError(f"tau_leave_out must be 'session' or 'episode', got {self.tau_leave_out!r}")
+        if self.eta_leave_out not in ("session", "episode"):
+            raise ValueError(f"eta_leave_out must be 'session' or 'episode', got {self.eta_leave_out!r}")
         return self
 
 
@@ -75,6 +83,28 @@ def _windows(demos, episodes: list[int], size: int) -> np.ndarray:
     if wins and wins[0].shape[1] != size:
         raise ValueError(f"demo frames are {wins[0].shape[1]} px; phi takes {size} px (collect at that size)")
     return np.stack(wins)
+
+
+def _window_rewards(bank, phi, demos, rows, row_tasks, cfg, leave_own_out: bool = False) -> np.ndarray:
+    """Eq. 5 reward of each episode's observation window against its task's bank [len(rows)]; leave_own_out: the
+    episode's own bank endpoint (matched by episode id) is masked out of its kNN."""
+    spec = bank.spec
+    wins = _windows(demos, [r["episode_index"] for r in rows], spec.image_size)
+    n, m = wins.shape[:2]
+    zw = embed_images(phi, wins.reshape(n * m, *wins.shape[2:]), cfg.pooling, cfg.batch).reshape(n, m, -1)
+    rewards = np.zeros(n, np.float32)
+    valid = jnp.ones((1, m), bool)
+    for g in np.unique(row_tasks):
+        emb, mask = bank.task_bank(int(g))
+        sel = np.flatnonzero(row_tasks == g)
+        masks = np.repeat(np.asarray(mask)[None], len(sel), 0)
+        if leave_own_out:
+            slot = {e: i for i, e in enumerate(bank.episode_ids[int(g)])}
+            for j, i in enumerate(sel):
+                masks[j, slot[str(rows[i]["episode_index"])]] = False
+        fn = jax.vmap(lambda z, msk, e=emb, t=bank.tau[int(g)]: terminal_reward(z[None], valid, e, cfg.k, t, msk)[0])
+        rewards[sel] = np.asarray(fn(jnp.asarray(zw[sel]), jnp.asarray(masks)))
+    return rewards
 
 
 def build_demo_bank(demos, phi, config: DemoBankConfig = DemoBankConfig()) -> tuple[ReferenceBank, dict]:
@@ -107,33 +137,34 @@ def build_demo_bank(demos, phi, config: DemoBankConfig = DemoBankConfig()) -> tu
             groups[: bank.size(g)] = bank.session_ids[g]
         taus.append(select_tau(emb, cfg.k, mask, cfg.tau_quantile, groups))
     bank = bank.with_tau(taus)
-    wins = _windows(demos, [r["episode_index"] for r in held], spec.image_size)
-    n, m = wins.shape[:2]
-    zw = embed_images(phi, wins.reshape(n * m, *wins.shape[2:]), cfg.pooling, cfg.batch).reshape(n, m, -1)
     held_tasks = np.array([int(r.get("env_task_id", 0) or 0) for r in held])
-    rewards = np.zeros(n, np.float32)
-    for g in np.unique(held_tasks):
-        emb, mask = bank.task_bank(int(g))
-        sel = held_tasks == g
-        rewards[sel] = np.asarray(terminal_reward(jnp.asarray(zw[sel]), jnp.ones((int(sel.sum()), m), bool), emb,
-                                                  cfg.k, bank.tau[g], mask))
+    rewards = _window_rewards(bank, phi, demos, held, held_tasks, cfg)
     success = np.array([bool(r.get("success", False)) for r in held])
+    own = None
+    if cfg.eta_leave_out == "episode":  # the bank's successes, each scored without its own endpoint
+        own = _window_rewards(bank, phi, demos, bank_rows, tasks, cfg, leave_own_out=True)
     etas, per_task = [], {}
     for g in range(num_tasks):
         sel = success & (held_tasks == g)
         if not sel.any():
             raise ValueError(f"task {g}: no held-out successful episode to choose eta from")
-        th = threshold_positive_only(rewards[sel], cfg.acceptance)
+        chosen = rewards[sel] if own is None else own[tasks == g]
+        th = threshold_positive_only(chosen, cfg.acceptance)
         etas.append(th.eta)
         fails = rewards[~success & (held_tasks == g)]
         per_task[str(g)] = {"bank_endpoints": bank.size(g), "tau": bank.tau[g], "eta": th.eta, "rule": th.rule,
+                            "eta_from": ("held-out sessions' successes" if own is None else
+                                         "bank successes, each without its own endpoint"),
                             "labels_used": th.labels_used, "heldout_successes": int(sel.sum()),
                             "heldout_success_reward_median": float(np.median(rewards[sel])),
+                            "heldout_successes_accepted": int((rewards[sel] >= th.eta).sum()),
                             "heldout_failures": int(len(fails)),
                             "heldout_failures_accepted": int((fails >= th.eta).sum())}
+        if own is not None:
+            per_task[str(g)]["bank_success_reward_median"] = float(np.median(own[tasks == g]))
     bank = bank.with_eta(etas)
     report = {"data": str(demos.root), "spec": dataclasses.asdict(spec), "config": dataclasses.asdict(cfg),
-              "window_frames": m, "tasks": per_task}
+              "window_frames": len(demos.window_frames(held[0]["episode_index"])), "tasks": per_task}
     return bank, report
 
 
@@ -152,6 +183,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="the leave-one-out distance quantile that scores 0.5 (eq. 4)")
     ap.add_argument("--tau-leave-out", choices=("session", "episode"), default=DemoBankConfig.tau_leave_out,
                     help="leave each entry's session out (default) or only the entry itself")
+    ap.add_argument("--eta-leave-out", choices=("session", "episode"), default=DemoBankConfig.eta_leave_out,
+                    help="positive-only eta from the held-out sessions' successes (default) or from the bank's own "
+                         "successes, each without its own endpoint")
     args = ap.parse_args(argv)
 
     def run() -> dict:
@@ -160,6 +194,7 @@ def main(argv: list[str] | None = None) -> int:
 
         cfg = DemoBankConfig(k=args.k, acceptance=args.acceptance, pooling=args.pooling,
                              tau_quantile=args.tau_quantile, tau_leave_out=args.tau_leave_out,
+                             eta_leave_out=args.eta_leave_out,
                              holdout_sessions=tuple(int(s) for s in args.holdout_sessions.split(",")))
         bank, report = build_demo_bank(DemoDataset(args.data), VisualPolicy.load(args.policy), cfg)
         out = pathlib.Path(args.out)
