@@ -13,6 +13,7 @@ from irr_jax.agents.export import export_residual
 from irr_jax.agents.residual import residual_action
 from irr_jax.agents.rewards import irr_reward
 from irr_jax.agents.sac import ResidualSAC, SACConfig
+from irr_jax.agents.window_frames import gather_sizes
 from irr_jax.encoders import EmbeddingSpec
 from irr_jax.envs import TerminationCause, make
 from irr_jax.envs.assets import load_eval_layouts
@@ -103,7 +104,7 @@ def test_irr_reward_and_image_features_through_learner_and_export(tmp_path):
 
 
 def test_window_frames_rendered_on_demand_match_every_step_rendering():
-    """camera=True renders only the envs on a window frame (gathered into N/8 or N/2 rows, or all in a crowded
+    """camera=True renders only the envs on a window frame (gathered into 1, 2 or 8 rows of 16, or all in a crowded
     step); their records equal those of the same states rendered into every observation."""
     kw = dict(render_size=16, render_shadows=False, episode_time=1.0)
     env_all, env_cam = make("cube_to_container", render=True, **kw), make("cube_to_container", camera=True, **kw)
@@ -118,7 +119,8 @@ def test_window_frames_rendered_on_demand_match_every_step_rendering():
     s_cam, obs_cam = jax.jit(lambda k: (s := jax.vmap(env_cam.reset)(k), jax.vmap(env_cam.policy_obs)(s)))(keys)
     assert "image" not in obs_cam
     records = jax.jit(sac._frame_records)
-    for on in ([], [5], [2, 11], [0, 3, 9], list(range(9)), list(range(n))):  # 2, 8 or all 16 rendered
+    assert gather_sizes(n) == [1, 2, 8] and gather_sizes(64) == [1, 2, 8, 32] and gather_sizes(1) == []
+    for on in ([], [5], [2, 11], [0, 3, 9], list(range(9)), list(range(n))):  # 0, 1, 2, 8 or all 16 rendered
         frame = np.isin(np.arange(n), on)
         got = np.asarray(records(s_cam, obs_cam, jnp.asarray(frame)))
         np.testing.assert_allclose(got[frame], want[frame], atol=1e-6)

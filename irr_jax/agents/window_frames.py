@@ -2,8 +2,10 @@
 
 The learner calls `window_frame_records` at every env step; only the rows of envs whose new state is a window frame
 are kept. Where the observation carries no image (a camera-only env, `make(..., camera=True)`) the camera renders
-just those envs, gathered into a fixed-size batch: the smallest of N/8 and N/2 rows that holds them, all N envs in a
-step with more, nothing in a step with none (one `lax.switch`: each branch is compiled once, one runs).
+just those envs, gathered into a fixed-size batch: the smallest rung of the ladder 1, ..., N/32, N/8, N/2 (factors
+of 4, see `gather_sizes`) that holds them, all N envs in a step with more, nothing in a step with none (one
+`lax.switch`: each branch is compiled once, one runs). A few envs end their episode in any one step, so the rungs
+of one and two rows do most of the work: the renders per window frame stay near one.
 """
 
 from __future__ import annotations
@@ -12,6 +14,15 @@ from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
+
+
+def gather_sizes(n: int) -> list[int]:
+    """The fixed batch sizes (rows rendered) below N: N/2, N/8, N/32, ... and 1, ascending."""
+    sizes, k = {1}, n // 2
+    while k >= 1:
+        sizes.add(k)
+        k //= 4
+    return sorted(sizes - {n})
 
 
 def window_frame_records(frame_fn: Callable, env, stepped, obs: dict, frame: jax.Array, needs_image: bool):
@@ -24,7 +35,7 @@ def window_frame_records(frame_fn: Callable, env, stepped, obs: dict, frame: jax
     n = frame.shape[0]
     render = jax.vmap(lambda st: env.render(st)["rgb"])
     shape = jax.eval_shape(lambda: f({**obs, "image": render(stepped)}))
-    sizes = sorted({max(1, n // 8), max(1, n // 2)} - {n})
+    sizes = gather_sizes(n)
 
     def gathered(k):
         def run(_):
