@@ -10,10 +10,11 @@ import jax
 import numpy as np
 import pytest
 
-from irr_jax.data import EpisodeRecord
+from irr_jax.data import DatasetError, EpisodeRecord
 from irr_jax.data.memory import InMemoryDemos
 from irr_jax.policies.visual import Normalization, VisualPolicy, VisualPolicyConfig
 from irr_jax.rewards import ReferenceBank
+from irr_jax.data.windows import WindowDemos, export_windows, load_demos
 from irr_jax.rewards.demo_bank import DemoBankConfig, build_demo_bank, embed_images
 
 TINY = VisualPolicyConfig(encoder="tiny_dinov2", token_dim=4, keypoints=4, proprio_embed=8, hidden=(32,))
@@ -111,6 +112,33 @@ def test_positive_only_eta_from_the_banks_own_successes_each_without_its_endpoin
     assert t["bank_success_reward_median"] == pytest.approx(float(np.median(own)), abs=1e-5)
     with pytest.raises(ValueError, match="eta_leave_out"):
         DemoBankConfig(eta_leave_out="sessions").validate()
+
+
+def test_window_export_builds_the_same_bank_as_its_dataset(tmp_path):
+    """irr-jax windows keeps each episode's window and row: the bank built from the export is the dataset's, bit
+    for bit; a missing or foreign file and a request for a full episode are refused with the reason."""
+    records = _records(np.random.default_rng(3))
+    demos, phi = InMemoryDemos(records, fps=5), _phi()
+    summary = export_windows(demos, tmp_path / "w")
+    assert summary["episodes"] == len(records) and summary["window_frames"] == M
+    assert summary["successes"] == sum(r.success for r in records)
+    loaded = load_demos(tmp_path / "w")
+    assert isinstance(loaded, WindowDemos) and loaded.fps == 5.0
+    np.testing.assert_array_equal(loaded.window_frames(7), records[7].frames[-M:])
+    cfg = DemoBankConfig(k=3, holdout_sessions=(2,), batch=8, eta_leave_out="episode")
+    want, want_report = build_demo_bank(demos, phi, cfg)
+    got, got_report = build_demo_bank(load_demos(tmp_path / "w.npz"), phi, cfg)
+    np.testing.assert_array_equal(got.embeddings, want.embeddings)
+    assert (got.tau, got.eta, got.episode_ids) == (want.tau, want.eta, want.episode_ids)
+    assert got_report["tasks"] == want_report["tasks"]
+    with pytest.raises(DatasetError, match="observation windows only"):
+        loaded.episode(0)
+    with pytest.raises(FileNotFoundError, match="irr-jax windows writes both"):
+        WindowDemos(tmp_path / "nothing")
+    (tmp_path / "x.json").write_text('{"format": "other"}')
+    (tmp_path / "x.npz").write_bytes((tmp_path / "w.npz").read_bytes())
+    with pytest.raises(DatasetError, match="format 'other'"):
+        load_demos(tmp_path / "x")
 
 
 def test_bank_refuses_what_it_cannot_build_from():

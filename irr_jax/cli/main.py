@@ -1,6 +1,7 @@
 """`irr-jax COMMAND [ARGS]`: every stage of the pipeline behind one console script.
 
     irr-jax demos --out data/demos                                   # collect the teleoperation stand-in demos
+    irr-jax windows --data data/demos --out assets/demos/pi0_windows # the demos' windows alone (for banks)
     irr-jax train-base --data data/demos --out runs/pi0              # imitation-train the visual base policy
     irr-jax bank --data data/demos --policy assets/policies/visual_pi0 --pooling grid4x4 --out runs/banks/pi0_g4
     irr-jax calibrate --policy assets/policies/visual_pi0 --bank runs/banks/pi0_g4 --sampled 200 --seed 1 \\
@@ -39,6 +40,8 @@ class Command:
 
 COMMANDS: dict[str, Command] = {
     "demos": Command("irr_jax.data.collect", "collect demonstrations into the LeRobot layout"),
+    "windows": Command("irr_jax.data.windows", "export the demos' observation windows: all a bank needs",
+                       run_dir=False),
     "train-base": Command("irr_jax.policies.train", "imitation-train the visual base policy pi_0 on demos"),
     "bank": Command("irr_jax.rewards.demo_bank", "reference bank of demo endpoints embedded by phi (eq. 2)",
                     run_dir=False),

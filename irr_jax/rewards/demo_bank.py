@@ -172,7 +172,8 @@ def main(argv: list[str] | None = None) -> int:
     from irr_jax.cli_support import run_json
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--data", required=True, help="demo dataset directory (the project's LeRobot layout)")
+    ap.add_argument("--data", required=True, help="demo dataset directory (the project's LeRobot layout) or a "
+                    "window export (irr-jax windows)")
     ap.add_argument("--policy", required=True, help="a visual policy directory: its frozen encoder is phi")
     ap.add_argument("--out", required=True, help="bank path (writes OUT.safetensors, OUT.json, OUT.report.json)")
     ap.add_argument("--k", type=int, default=DemoBankConfig.k)
@@ -189,14 +190,14 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
 
     def run() -> dict:
-        from irr_jax.data import DemoDataset
+        from irr_jax.data.windows import load_demos
         from irr_jax.policies.visual import VisualPolicy
 
         cfg = DemoBankConfig(k=args.k, acceptance=args.acceptance, pooling=args.pooling,
                              tau_quantile=args.tau_quantile, tau_leave_out=args.tau_leave_out,
                              eta_leave_out=args.eta_leave_out,
                              holdout_sessions=tuple(int(s) for s in args.holdout_sessions.split(",")))
-        bank, report = build_demo_bank(DemoDataset(args.data), VisualPolicy.load(args.policy), cfg)
+        bank, report = build_demo_bank(load_demos(args.data), VisualPolicy.load(args.policy), cfg)
         out = pathlib.Path(args.out)
         out.parent.mkdir(parents=True, exist_ok=True)
         bank.save(out)

@@ -1,0 +1,118 @@
+"""The demos' observation windows alone: everything a reference bank needs (eq. 2), small enough to ship.
+
+    irr-jax windows --data data/demos --out assets/demos/pi0_windows     # OUT.npz (frames) + OUT.json (rows)
+    demos = load_demos("assets/demos/pi0_windows")                       # or a dataset directory
+    bank, report = build_demo_bank(demos, phi, config)                   # irr_jax.rewards.demo_bank
+
+A bank is built from each demo's observation window (the m frames after the release) and its row: success,
+session, task. `WindowDemos` holds exactly that, as the dataset readers do (`episodes`, `window_frames(i)`), with
+the frames stored as the reader decoded them, so a bank built from the export equals one built from the dataset
+(test). Full episodes (states, actions, every frame) stay in the dataset: `episode(i)` says so.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import sys
+
+import numpy as np
+
+from irr_jax.data.lerobot_format import DatasetError
+
+FORMAT = "irr_jax.DemoWindows/1"
+ROW_KEYS = ("episode_index", "session", "success", "env_task_id", "cause", "task_index", "tasks", "seed")
+
+
+def _paths(path) -> tuple[pathlib.Path, pathlib.Path]:
+    p = pathlib.Path(path)
+    base = p.with_suffix("") if p.suffix in (".npz", ".json") else p
+    return base.with_name(base.name + ".npz"), base.with_name(base.name + ".json")
+
+
+def export_windows(demos, out) -> dict:
+    """Write every episode's observation window ([E, m, H, W, 3] uint8, one m for all) and its row to OUT.npz and
+    OUT.json; returns the JSON's summary part."""
+    rows = demos.episodes
+    if not rows:
+        raise DatasetError(f"{demos.root}: no episodes to export")
+    wins = [demos.window_frames(r["episode_index"]) for r in rows]
+    lengths = sorted({len(w) for w in wins})
+    if len(lengths) != 1 or lengths[0] == 0:
+        raise DatasetError(f"{demos.root}: window lengths {lengths}; the export needs one m > 0 for every episode")
+    frames = np.stack(wins).astype(np.uint8)
+    npz, meta = _paths(out)
+    npz.parent.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(npz, frames=frames)
+    summary = {"source": str(demos.root), "episodes": len(rows), "window_frames": lengths[0],
+               "image": list(frames.shape[2:]), "successes": int(sum(bool(r.get("success")) for r in rows)),
+               "sessions": sorted({int(r.get("session", 0)) for r in rows}), "fps": float(demos.fps)}
+    meta.write_text(json.dumps({"format": FORMAT, **summary,
+                                "rows": [{k: r[k] for k in ROW_KEYS if k in r} for r in rows]}, indent=1) + "\n")
+    return {**summary, "npz": str(npz), "npz_bytes": npz.stat().st_size}
+
+
+class WindowDemos:
+    """An export of `export_windows`: `episodes` (rows), `window_frames(i)`, `fps`, `root`, `num_episodes`."""
+
+    def __init__(self, path):
+        npz, meta = _paths(path)
+        if not meta.exists() or not npz.exists():
+            raise FileNotFoundError(f"{path}: need {npz.name} and {meta.name} (irr-jax windows writes both)")
+        m = json.loads(meta.read_text())
+        if m.get("format") != FORMAT:
+            raise DatasetError(f"{meta}: format {m.get('format')!r}, expected {FORMAT!r}")
+        with np.load(npz) as z:
+            self.frames = z["frames"]
+        self.root, self.fps, self.episodes = str(path), float(m["fps"]), list(m["rows"])
+        if self.frames.shape[0] != len(self.episodes):
+            raise DatasetError(f"{npz}: {self.frames.shape[0]} windows for {len(self.episodes)} rows")
+        self._row = {int(r["episode_index"]): i for i, r in enumerate(self.episodes)}
+
+    @property
+    def num_episodes(self) -> int:
+        return len(self.episodes)
+
+    def __len__(self) -> int:
+        return len(self.episodes)
+
+    def window_frames(self, index: int) -> np.ndarray:
+        if index not in self._row:
+            raise IndexError(f"{self.root}: no episode {index}")
+        return self.frames[self._row[index]]
+
+    def episode(self, index: int, images: bool = True) -> dict:
+        raise DatasetError(f"{self.root} holds observation windows only (for banks); full episodes are in "
+                           "the dataset it was exported from")
+
+
+def load_demos(path):
+    """A demo dataset directory (LeRobot layout; `DemoDataset`) or a window export (`WindowDemos`)."""
+    p = pathlib.Path(path)
+    npz, meta = _paths(p)
+    if not p.is_dir() and (npz.exists() or meta.exists()):
+        return WindowDemos(p)
+    from irr_jax.data.dataset import DemoDataset
+
+    return DemoDataset(p)
+
+
+def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli_support import run_json
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", required=True, help="demo dataset directory (the project's LeRobot layout)")
+    ap.add_argument("--out", required=True, help="export path: writes OUT.npz and OUT.json")
+    args = ap.parse_args(argv)
+
+    def run() -> dict:
+        from irr_jax.data.dataset import DemoDataset
+
+        return export_windows(DemoDataset(args.data), args.out)
+
+    return run_json(run)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
