@@ -1,5 +1,6 @@
 """`irr-jax COMMAND [ARGS]`: every stage of the pipeline behind one console script.
 
+    irr-jax run                                                      # the main job (<= 15 min on a CPU)
     irr-jax demos --out data/demos                                   # collect the teleoperation stand-in demos
     irr-jax windows --data data/demos --out assets/demos/pi0_windows # the demos' windows alone (for banks)
     irr-jax train-base --data data/demos --out runs/pi0              # imitation-train the visual base policy
@@ -39,6 +40,7 @@ class Command:
 
 
 COMMANDS: dict[str, Command] = {
+    "run": Command("irr_jax.cli.run", "the main job: demo bank, residual trained with positive-only IRR, report"),
     "demos": Command("irr_jax.data.collect", "collect demonstrations into the LeRobot layout"),
     "windows": Command("irr_jax.data.windows", "export the demos' observation windows: all a bank needs",
                        run_dir=False),

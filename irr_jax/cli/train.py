@@ -92,6 +92,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="base-policy seeds of the final evaluation (pooled over the 50 layouts each; '' = skip)")
     ap.add_argument("--resume", action="store_true", help="continue from the newest checkpoint in OUT/ckpt")
     ap.add_argument("--no-replay-ckpt", action="store_true", help="checkpoints without the replay buffer")
+    ap.add_argument("--progress", action="store_true",
+                    help="a progress bar on stderr (over --time-budget, or the epochs) instead of a JSON line per "
+                    "epoch on stdout")
     ap.add_argument("--out", default="runs/residual", help="run directory")
     args = ap.parse_args(argv)
     try:
@@ -175,10 +178,12 @@ def _train(args) -> int:
         if seeds else None
     schedule = RunSchedule(args.epochs, args.eval_every, args.time_budget)
     tb = TensorBoardLog(out / "tb")  # tensorboard --logdir runs/ shows the run as it goes
+    show = _progress(args) if args.progress else (lambda row: print(json.dumps(row), flush=True))
     rows, ts = train_with_selection(sac, epoch, ts, validate, ckpt, schedule, out / "progress.jsonl", cfg, meta,
                                     resume=args.resume and ckpt.latest_step() is not None,
-                                    echo=lambda row: (print(json.dumps(row), flush=True), tb(row)))
+                                    echo=lambda row: (show(row), tb(row)))
     tb.close()
+    show(None)
     final = rows[-1]
     summary = {"controller": "combined controller (imperfect base + residual)",
                "sim_only_features": cfg.sim_only_features, "features": args.features,
@@ -195,6 +200,27 @@ def _train(args) -> int:
     _plot(rows, out / "curve.png")
     print(json.dumps(summary, indent=2))
     return 0
+
+
+def _progress(args):
+    """echo(row) for a tqdm bar over the time budget (s) or the epochs, with env steps and validation success."""
+    from tqdm import tqdm
+
+    timed = args.time_budget > 0
+    bar = tqdm(total=int(args.time_budget) if timed else args.epochs, unit="s" if timed else "epoch",
+               file=sys.stderr, desc="train")
+    last = {"success": None}
+
+    def show(row):
+        if row is None:
+            bar.close()
+            return
+        if "success" in row:
+            last["success"] = row["success"]
+        bar.update((min(int(row["wall_s"]), bar.total) - bar.n) if timed else int("success" not in row))
+        bar.set_postfix(env_steps=row["env_steps"], validation=last["success"], refresh=False)
+
+    return show
 
 
 def _plot(rows, path):

@@ -1,0 +1,190 @@
+"""The main job: IRR end to end on the embedded default, from the demos' endpoints to a measured gain and a report.
+
+    irr-jax run                                    # quickstart scale: <= 15 min on a 2-core CPU
+    irr-jax run --scale full --out runs/main_full  # the paper-size run (MJX, 1024 envs: a GPU)
+    irr-jax run --resume                           # continue a stopped run (Ctrl-C checkpoints first)
+
+Stages, each into the run directory (default runs/main):
+1. bank/: eq. 2's reference bank of the shipped demonstrations' successful endpoints
+   (assets/demos/pi0_windows: 245 simulated teleoperation demos, 5 sessions), embedded by phi, the frozen encoder
+   of the shipped visual base policy (assets/policies/visual_pi0), 4x4 grid pooling; tau from other sessions'
+   endpoints, eta positive-only from the bank's own successes (no failure label anywhere: `irr-jax bank`).
+2. train/: the residual SAC over the imperfect scripted base with r_T = eq. 6's decision y-hat on eq. 5's score
+   (--reward irr-decision; --reward irr: the graded eq. 5 score), the simulator's object poses as the residual's
+   features (sim-only, privileged: the fast setting; `irr-jax train --features image` is the exportable one),
+   selected on the 50 validation layouts; the base alone and the selected combined controller reported once on the
+   50 evaluation layouts (`irr-jax train`).
+3. report/: learning curves (verified success on validation and the training episodes' mean IRR reward against
+   env steps and wall clock), eq. 6's agreement with verified success (`irr-jax report`).
+Prints a table on stderr (base vs combined controller, Wilson 95 %, the gain, each stage's wall clock) and the
+summary as JSON on stdout (also OUT/summary.json). Verified success (the simulator's judgement) is measured for
+the report and never enters training.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import dataclasses
+import io
+import json
+import pathlib
+import sys
+import time
+
+from irr_jax.cli_support import BAD_INPUT
+
+ASSETS = pathlib.Path(__file__).resolve().parents[2] / "assets"
+if not ASSETS.exists():  # installed as a wheel: assets shipped inside the package
+    ASSETS = pathlib.Path(__file__).resolve().parents[1] / "assets"
+DEFAULT_DEMOS = ASSETS / "demos" / "pi0_windows"
+DEFAULT_POLICY = ASSETS / "policies" / "visual_pi0"
+
+
+@dataclasses.dataclass(frozen=True)
+class Scale:
+    """The learner's size and schedule at one scale (flags of `irr-jax train`)."""
+    backend: str
+    envs: int
+    batch: int
+    utd: int  # gradient updates per env step of all envs
+    eval_every: int  # epochs between validation evaluations
+    time_budget_s: float  # training wall clock
+    final_seeds: str  # base-noise seeds of the one evaluation-layout report
+
+
+SCALES = {
+    "quick": Scale("mujoco", envs=64, batch=512, utd=8, eval_every=5, time_budget_s=420, final_seeds="0,1"),
+    "full": Scale("mjx", envs=1024, batch=4096, utd=8, eval_every=4, time_budget_s=1500, final_seeds="0,1,2,3"),
+}
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--out", default="runs/main", help="run directory")
+    ap.add_argument("--scale", default="quick", choices=sorted(SCALES),
+                    help="quick: 64 MuJoCo envs, 420 s of training (CPU); full: 1024 MJX envs, 1500 s (GPU)")
+    ap.add_argument("--time-budget", type=float, help="training wall clock in s (default: the scale's)")
+    ap.add_argument("--demos", default=str(DEFAULT_DEMOS),
+                    help="demonstrations for the bank: a dataset directory or a window export (irr-jax windows)")
+    ap.add_argument("--policy", default=str(DEFAULT_POLICY), help="the visual policy whose frozen encoder is phi")
+    ap.add_argument("--reward", default="irr-decision", choices=["irr-decision", "irr"],
+                    help="r_T: eq. 6's y-hat with the positive-only eta, or eq. 5's graded score")
+    ap.add_argument("--seed", type=int, default=0, help="learner seed")
+    ap.add_argument("--resume", action="store_true", help="continue the training stage from OUT/train/ckpt")
+    return ap
+
+
+def _bank(args, out: pathlib.Path) -> dict:
+    from irr_jax.data.windows import load_demos
+    from irr_jax.policies.visual import VisualPolicy
+    from irr_jax.rewards.demo_bank import DemoBankConfig, build_demo_bank
+
+    cfg = DemoBankConfig(pooling="grid4x4", eta_leave_out="episode")
+    bank, report = build_demo_bank(load_demos(args.demos), VisualPolicy.load(args.policy), cfg)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    bank.save(out)
+    report["policy"] = str(args.policy)
+    pathlib.Path(str(out) + ".report.json").write_text(json.dumps(report, indent=2))
+    return report
+
+
+def _quiet(fn, *a):
+    """Run a stage's main with its JSON on stdout captured (the job prints one summary); returns (status, text)."""
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        status = fn(*a)
+    return status, buf.getvalue()
+
+
+def _table(summary: dict) -> str:
+    base, comb = summary["base_eval"], summary["combined_eval"]
+    fmt = lambda e: (f"{e['successes']}/{e['episodes']} = {100 * e['success_rate']:.1f} % "  # noqa: E731
+                     f"({100 * e['wilson95'][0]:.1f}-{100 * e['wilson95'][1]:.1f})")
+    lines = ["", "IRR main job: evaluation layouts (50 x %d base seeds), Wilson 95 %%" % len(summary["eval_seeds"]),
+             f"  base policy alone          {fmt(base)}",
+             f"  base + IRR residual        {fmt(comb)}   (selected on validation at {summary['selected_step']:,} "
+             "env steps)",
+             f"  gain                       {100 * summary['gain']:+.1f} points"
+             + ("  (intervals do not overlap)" if comb["wilson95"][0] > base["wilson95"][1] else ""),
+             "  wall clock                 " + ", ".join(f"{k} {v:.0f} s" for k, v in summary["wall_s"].items()),
+             f"  report                     {summary['report']}", ""]
+    return "\n".join(lines)
+
+
+def run(args) -> dict:
+    from irr_jax.cli import train
+    from irr_jax.experiments import rq2_report
+
+    out = pathlib.Path(args.out)
+    scale = SCALES[args.scale]
+    budget = scale.time_budget_s if args.time_budget is None else args.time_budget
+    if budget <= 0:
+        raise ValueError(f"--time-budget must be > 0 s, got {budget}")
+    for path, what in ((pathlib.Path(args.policy) / "policy.json", "--policy"),):
+        if not path.exists():
+            raise FileNotFoundError(f"{what}: {path} missing")
+    if args.resume and not (out / "train" / "ckpt").exists():
+        raise FileNotFoundError(f"--resume: no checkpoint in {out / 'train' / 'ckpt'}")
+    walls, t0 = {}, time.perf_counter()
+    bank_path = out / "bank" / "bank"
+    if args.resume and pathlib.Path(str(bank_path) + ".json").exists():
+        bank_report = json.loads(pathlib.Path(str(bank_path) + ".report.json").read_text())
+    else:
+        print(f"[1/3] bank: {args.demos} embedded by phi ({args.policy})", file=sys.stderr)
+        bank_report = _bank(args, bank_path)
+    walls["bank"] = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    print(f"[2/3] train: residual SAC, r_T = {args.reward}, {budget:.0f} s ({args.scale} scale)", file=sys.stderr)
+    argv = ["--backend", scale.backend, "--envs", str(scale.envs), "--batch", str(scale.batch),
+            "--utd", str(scale.utd), "--eval-every", str(scale.eval_every), "--time-budget", str(budget),
+            "--final-seeds", scale.final_seeds, "--reward", args.reward, "--bank", str(bank_path),
+            "--phi", str(args.policy), "--seed", str(args.seed), "--no-replay-ckpt", "--progress",
+            "--out", str(out / "train")] + (["--resume"] if args.resume else [])
+    status, _ = _quiet(train.main, argv)
+    if status == 130:
+        raise KeyboardInterrupt
+    if status != 0:
+        raise RuntimeError(f"the training stage ended with exit {status} (see above)")
+    walls["train"] = time.perf_counter() - t1
+    t2 = time.perf_counter()
+    print("[3/3] report", file=sys.stderr)
+    status, _ = _quiet(rq2_report.main, ["--run", f"irr={out / 'train'}", "--out", str(out / "report")])
+    if status != 0:
+        raise RuntimeError(f"the report stage ended with exit {status}")
+    walls["report"] = time.perf_counter() - t2
+    walls["total"] = time.perf_counter() - t0
+    summ = json.loads((out / "train" / "summary.json").read_text())
+    base, comb = summ["base_eval"], summ["selected_eval"]
+    summary = {"what": "combined controller (imperfect scripted base + residual) trained with positive-only IRR; "
+                       "residual features: the simulator's object poses (sim-only, privileged)",
+               "scale": args.scale, "reward": args.reward, "bank": {"path": str(bank_path),
+                                                                      "tau": bank_report["tasks"]["0"]["tau"],
+                                                                      "eta": bank_report["tasks"]["0"]["eta"],
+                                                                      "labels_used": 0},
+               "env_steps": summ["env_steps"], "selected_step": comb.get("step", summ["best_step"]),
+               "base_eval": base, "combined_eval": comb, "final_eval": summ["final_eval"],
+               "gain": comb["success_rate"] - base["success_rate"], "eval_seeds": summ["eval_seeds"],
+               "residual_beats_base_on_validation": summ["residual_beats_base"],
+               "report": str(out / "report" / "report.md"), "wall_s": walls}
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    print(_table(summary), file=sys.stderr)
+    return summary
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        summary = run(args)
+    except KeyboardInterrupt:
+        print(f"stopped; `irr-jax run --out {args.out} --resume` continues from the last checkpoint", file=sys.stderr)
+        return 130
+    except BAD_INPUT as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,113 @@
+"""`irr-jax run`, the main job: the real bank stage (a tiny phi, a window export), the training stage's flags and its
+Ctrl-C, the real report stage, the summary's gain from the training stage's evaluation-layout reports, and bad
+input refused with exit 2 before anything is written. (The training stage itself is `irr-jax train`, tested in
+test_cli / test_experiments / test_irr_learner; the full job's numbers are measured in docs/benchmarks.md.)"""
+
+from __future__ import annotations
+
+import json
+import pathlib
+import sys
+
+import numpy as np
+import pytest
+
+from irr_jax.cli import main
+from irr_jax.cli import train as train_cli
+from irr_jax.data.memory import InMemoryDemos
+from irr_jax.data.windows import export_windows
+from irr_jax.rewards import ReferenceBank
+
+sys.path.insert(0, str(pathlib.Path(__file__).parent))
+from test_demo_bank import _phi, _records  # noqa: E402  (a tiny phi and synthetic demos with sessions)
+from test_rq2_report import _log  # noqa: E402  (the learner's log format, synthetic)
+
+
+def _eval(k, n=100):
+    return {"successes": k, "episodes": n, "success_rate": k / n, "wilson95": [k / n - 0.1, k / n + 0.1],
+            "causes": {"success": k, "timeout": n - k}}
+
+
+@pytest.fixture(scope="module")
+def inputs(tmp_path_factory):
+    root = tmp_path_factory.mktemp("main_job")
+    phi = _phi()
+    phi.save(root / "policy")
+    records = _records(np.random.default_rng(4), sessions=5, per_session=8)
+    export_windows(InMemoryDemos(records, fps=5), root / "windows")
+    return root
+
+
+def _fake_train(calls, status=0):
+    def fake(argv):
+        calls.append(argv)
+        flags = dict(zip(argv[::2], argv[1::2], strict=False))
+        out = pathlib.Path(flags["--out"])
+        out.mkdir(parents=True, exist_ok=True)
+        _log(out / "progress.jsonl", [(0, 0.5), (100, 0.7)], [(100, 10, 6, 5.0, 6, 5)], 0.01)
+        if status == 0:
+            (out / "summary.json").write_text(json.dumps({
+                "reward": flags["--reward"], "env_steps": 100, "best_step": 100, "residual_beats_base": True,
+                "eval_seeds": [0, 1], "base_eval": _eval(56), "final_eval": _eval(70),
+                "selected_eval": {**_eval(74), "step": 100}}))
+        print('{"not": "the job summary"}')  # the stage's own JSON stays off the job's stdout
+        return status
+    return fake
+
+
+def test_main_job_builds_the_bank_trains_reports_and_sums_up(inputs, tmp_path, monkeypatch, capsys):
+    calls = []
+    monkeypatch.setattr(train_cli, "main", _fake_train(calls))
+    out = tmp_path / "run"
+    argv = ["run", "--demos", str(inputs / "windows"), "--policy", str(inputs / "policy"), "--out", str(out),
+            "--time-budget", "30"]
+    assert main(argv) == 0
+    captured = capsys.readouterr()
+    summary = json.loads(captured.out)
+    assert summary == json.loads((out / "summary.json").read_text())
+    # the bank: the demos' successes outside the held-out session, eta positive-only from the bank's own windows
+    bank = ReferenceBank.load(out / "bank" / "bank")
+    report = json.loads((out / "bank" / "bank.report.json").read_text())
+    assert bank.size(0) == report["tasks"]["0"]["bank_endpoints"] == 24  # 4 bank sessions x 6 successes
+    assert report["config"]["eta_leave_out"] == "episode" and report["tasks"]["0"]["labels_used"] == 0
+    assert summary["bank"]["eta"] == bank.eta[0] and summary["bank"]["tau"] == bank.tau[0]
+    # the training stage got the quick scale, the bank just built, phi and the budget asked
+    (got,) = calls
+    flags = dict(zip(got[::2], got[1::2], strict=False))
+    assert flags["--bank"] == str(out / "bank" / "bank") and flags["--phi"] == str(inputs / "policy")
+    assert flags["--reward"] == "irr-decision" and flags["--time-budget"] == "30.0" and flags["--envs"] == "64"
+    assert "--progress" in got and "--resume" not in got
+    # the gain is the selected combined controller's over the base alone, both on the evaluation layouts
+    assert summary["gain"] == pytest.approx(0.18) and summary["selected_step"] == 100
+    assert (out / "report" / "report.md").exists() and (out / "report" / "curves.png").exists()
+    assert "base policy alone" in captured.err and "+18.0 points" in captured.err
+    record = json.loads((out / "command.json").read_text())
+    assert record["exit_status"] == 0 and record["command"][:2] == ["irr-jax", "run"]
+
+
+def test_main_job_ctrl_c_and_resume(inputs, tmp_path, monkeypatch, capsys):
+    calls = []
+    monkeypatch.setattr(train_cli, "main", _fake_train(calls, status=130))
+    out = tmp_path / "run"
+    argv = ["run", "--demos", str(inputs / "windows"), "--policy", str(inputs / "policy"), "--out", str(out)]
+    assert main(argv) == 130
+    assert "--resume" in capsys.readouterr().err
+    (out / "train" / "ckpt").mkdir(parents=True)
+    monkeypatch.setattr(train_cli, "main", _fake_train(calls))
+    assert main([*argv, "--resume"]) == 0
+    assert "--resume" in calls[-1] and "[1/3] bank" not in capsys.readouterr().err  # the bank is kept
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--time-budget", "0"], "error: --time-budget must be > 0 s, got 0.0"),
+    (["--policy", "{tmp}/nopolicy"], "error: --policy: {tmp}/nopolicy/policy.json missing"),
+    (["--resume"], "error: --resume: no checkpoint in {tmp}/run/train/ckpt"),
+    (["--demos", "{tmp}/nodemos"], "error: {tmp}/nodemos: no meta/info.json"),
+])
+def test_main_job_refuses_bad_input(extra, message, inputs, tmp_path, capsys):
+    extra = [a.format(tmp=tmp_path) for a in extra]
+    argv = ["run", "--demos", str(inputs / "windows"), "--policy", str(inputs / "policy"),
+            "--out", str(tmp_path / "run"), *extra]
+    assert main(argv) == 2
+    err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert err[-1].startswith(message.format(tmp=tmp_path)), err
