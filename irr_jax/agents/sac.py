@@ -145,6 +145,8 @@ class ResidualSAC:
             raise ValueError(f"batch_size {c.batch_size} must be a multiple or a divisor of num_envs {c.num_envs}")
         if c.n_step < 1:
             raise ValueError(f"n_step must be >= 1, got {c.n_step}")
+        if not c.init_alpha > 0:
+            raise ValueError(f"init_alpha must be > 0 (the temperature is learned in log space), got {c.init_alpha}")
         env_cfg = getattr(env, "config", None)
         renders = getattr(env_cfg, "render", False)
         if embed is not None and not renders:

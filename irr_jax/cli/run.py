@@ -51,11 +51,14 @@ class Scale:
     eval_every: int  # epochs between validation evaluations
     time_budget_s: float  # training wall clock
     final_seeds: str  # base-noise seeds of the one evaluation-layout report
+    init_alpha: float  # SAC's initial temperature (log alpha moves ~3e-4 per update: start near where it ends)
 
 
 SCALES = {
-    "quick": Scale("mujoco", envs=64, batch=512, utd=8, eval_every=5, time_budget_s=420, final_seeds="0,1"),
-    "full": Scale("mjx", envs=1024, batch=4096, utd=8, eval_every=4, time_budget_s=1500, final_seeds="0,1,2,3"),
+    "quick": Scale("mujoco", envs=64, batch=512, utd=4, eval_every=5, time_budget_s=420, final_seeds="0,1",
+                   init_alpha=0.005),
+    "full": Scale("mjx", envs=1024, batch=4096, utd=8, eval_every=4, time_budget_s=1500,
+                  final_seeds="0,1,2,3", init_alpha=0.005),
 }
 
 
@@ -137,7 +140,7 @@ def run(args) -> dict:
     t1 = time.perf_counter()
     print(f"[2/3] train: residual SAC, r_T = {args.reward}, {budget:.0f} s ({args.scale} scale)", file=sys.stderr)
     argv = ["--backend", scale.backend, "--envs", str(scale.envs), "--batch", str(scale.batch),
-            "--utd", str(scale.utd), "--eval-every", str(scale.eval_every), "--time-budget", str(budget),
+            "--utd", str(scale.utd), "--init-alpha", str(scale.init_alpha), "--eval-every", str(scale.eval_every), "--time-budget", str(budget),
             "--final-seeds", scale.final_seeds, "--reward", args.reward, "--bank", str(bank_path),
             "--phi", str(args.policy), "--seed", str(args.seed), "--no-replay-ckpt", "--progress",
             "--out", str(out / "train")] + (["--resume"] if args.resume else [])

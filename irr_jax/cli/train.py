@@ -83,6 +83,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="pre-tanh exploration std at the start (exp(-1) noise halves the base's training success)")
     ap.add_argument("--residual-l2", type=float, default=0.1, help="actor penalty lambda |delta|^2")
     ap.add_argument("--warmup", type=int, default=500, help="critic-only updates before the actor moves")
+    ap.add_argument("--init-alpha", type=float, default=SACConfig.init_alpha,
+                    help="SAC's initial entropy temperature (tuned down by Adam at the learning rate: log alpha moves "
+                    "about 3e-4 per update, so a high start costs thousands of updates)")
     ap.add_argument("--no-time-feature", action="store_true", help="leave the attempt clock out of the features")
     ap.add_argument("--bound-translation", type=float, default=ResidualConfig.translation, help="B, m per step")
     ap.add_argument("--bound-rotation", type=float, default=ResidualConfig.rotation, help="B, rad per step")
@@ -158,14 +161,15 @@ def _train(args) -> int:
                     residual=ResidualConfig(args.bound_translation, args.bound_rotation),
                     n_step=args.n_step, gamma=args.gamma, devices=args.devices,
                     seed=args.seed, init_log_std=args.init_log_std, actor_warmup_updates=args.warmup,
+                    init_alpha=args.init_alpha,
                     residual_l2=args.residual_l2, time_feature=not args.no_time_feature,
                     sim_only_features=args.features == "privileged")
+    sac = ResidualSAC(env, imperfect_policy, cfg, reward=reward, embed=embed)  # refuses a bad config
     out.mkdir(parents=True, exist_ok=True)  # after the inputs loaded: a refused run leaves no directory
     (out / "config.json").write_text(json.dumps({"flags": vars(args), "learner": dataclasses.asdict(cfg),
                                                  "bank_eta": bank_eta},
                                                  indent=2, default=str) + "\n")
     start = time.perf_counter()
-    sac = ResidualSAC(env, imperfect_policy, cfg, reward=reward, embed=embed)
     init, epoch = sac.compiled()
     ts = init(jax.random.PRNGKey(cfg.seed))
     ckpt = Checkpoints(out / "ckpt", save_replay=not args.no_replay_ckpt)
