@@ -12,9 +12,9 @@ import pytest
 
 from irr_jax.data import DatasetError, EpisodeRecord
 from irr_jax.data.memory import InMemoryDemos
+from irr_jax.data.windows import WindowDemos, export_windows, load_demos
 from irr_jax.policies.visual import Normalization, VisualPolicy, VisualPolicyConfig
 from irr_jax.rewards import ReferenceBank
-from irr_jax.data.windows import WindowDemos, export_windows, load_demos
 from irr_jax.rewards.demo_bank import DemoBankConfig, build_demo_bank, embed_images
 
 TINY = VisualPolicyConfig(encoder="tiny_dinov2", token_dim=4, keypoints=4, proprio_embed=8, hidden=(32,))

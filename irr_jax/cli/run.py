@@ -104,7 +104,7 @@ def _table(summary: dict) -> str:
     base, comb = summary["base_eval"], summary["combined_eval"]
     fmt = lambda e: (f"{e['successes']}/{e['episodes']} = {100 * e['success_rate']:.1f} % "  # noqa: E731
                      f"({100 * e['wilson95'][0]:.1f}-{100 * e['wilson95'][1]:.1f})")
-    lines = ["", "IRR main job: evaluation layouts (50 x %d base seeds), Wilson 95 %%" % len(summary["eval_seeds"]),
+    lines = ["", f"IRR main job: evaluation layouts (50 x {len(summary['eval_seeds'])} base seeds), Wilson 95 %",
              f"  base policy alone          {fmt(base)}",
              f"  base + IRR residual        {fmt(comb)}   (selected on validation at {summary['selected_step']:,} "
              "env steps)",
@@ -140,7 +140,8 @@ def run(args) -> dict:
     t1 = time.perf_counter()
     print(f"[2/3] train: residual SAC, r_T = {args.reward}, {budget:.0f} s ({args.scale} scale)", file=sys.stderr)
     argv = ["--backend", scale.backend, "--envs", str(scale.envs), "--batch", str(scale.batch),
-            "--utd", str(scale.utd), "--init-alpha", str(scale.init_alpha), "--eval-every", str(scale.eval_every), "--time-budget", str(budget),
+            "--utd", str(scale.utd), "--init-alpha", str(scale.init_alpha), "--eval-every", str(scale.eval_every),
+            "--time-budget", str(budget),
             "--final-seeds", scale.final_seeds, "--reward", args.reward, "--bank", str(bank_path),
             "--phi", str(args.policy), "--seed", str(args.seed), "--no-replay-ckpt", "--progress",
             "--out", str(out / "train")] + (["--resume"] if args.resume else [])

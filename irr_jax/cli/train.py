@@ -69,7 +69,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--n-step", type=int, default=5, help="steps of the n-step return")
     ap.add_argument("--gamma", type=float, default=0.99, help="discount per control step")
     ap.add_argument("--devices", type=int, default=1, help="data-parallel devices (0 = all)")
-    ap.add_argument("--reward", default="oracle", choices=["oracle", "geometric", "irr", "irr-decision", "irr-calibrated"])
+    ap.add_argument("--reward", default="oracle",
+                    choices=["oracle", "geometric", "irr", "irr-decision", "irr-calibrated"])
     ap.add_argument("--bank", help="--reward irr: a reference bank (irr_jax.rewards.demo_bank) with tau")
     ap.add_argument("--phi", help="--reward irr: the visual policy directory whose frozen encoder made the bank")
     ap.add_argument("--k", type=int, default=5, help="--reward irr: neighbours of eq. 3")
@@ -119,7 +120,8 @@ def _bank_eta_rule(bank: str) -> dict | None:
     if "calibrated" in rep:  # irr-jax calibrate --calibrate: eta from labelled attempts
         c = rep["calibrated"]
         return {"rule": c.get("rule"), "labels_used": c.get("labels_used"), "eta": c.get("eta")}
-    return {g: {k: t.get(k) for k in ("rule", "eta_from", "labels_used", "eta")} for g, t in rep.get("tasks", {}).items()}
+    keys = ("rule", "eta_from", "labels_used", "eta")
+    return {g: {k: t.get(k) for k in keys} for g, t in rep.get("tasks", {}).items()}
 
 
 def _train(args) -> int:
