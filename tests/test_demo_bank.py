@@ -4,6 +4,7 @@ files round-trip, and bad inputs are refused with the reason."""
 
 from __future__ import annotations
 
+import functools
 import math
 
 import jax
@@ -21,7 +22,8 @@ TINY = VisualPolicyConfig(encoder="tiny_dinov2", token_dim=4, keypoints=4, propr
 M = 3
 
 
-def _phi():
+@functools.lru_cache(maxsize=1)
+def _phi():  # one object: its jitted embedding compiles once per test session
     norm = Normalization(np.zeros(20, np.float32), np.ones(20, np.float32), np.zeros(7, np.float32),
                          np.ones(7, np.float32))
     return VisualPolicy(TINY, VisualPolicy.init_params(TINY, jax.random.PRNGKey(0)), norm)

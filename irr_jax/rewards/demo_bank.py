@@ -60,9 +60,15 @@ class DemoBankConfig:
         return self
 
 
+_EMBED_FNS: dict = {}  # (id(phi), pooling) -> (phi, jitted embed): one compile per encoder, pooling and batch
+
+
 def embed_images(phi, images: np.ndarray, pooling: str, batch: int) -> np.ndarray:
     """uint8 [n, H, W, 3] -> z [n, d] in fixed-size batches (the last one padded), one compiled call."""
-    fn = jax.jit(lambda x: phi.embed(x, pooling))
+    key = (id(phi), pooling)
+    if key not in _EMBED_FNS or _EMBED_FNS[key][0] is not phi:  # the entry keeps phi alive: ids are not reused
+        _EMBED_FNS[key] = (phi, jax.jit(lambda x: phi.embed(x, pooling)))
+    fn = _EMBED_FNS[key][1]
     n = len(images)
     out = []
     for i in range(0, n, batch):
