@@ -71,7 +71,7 @@ def test_main_job_builds_the_bank_trains_reports_and_sums_up(inputs, tmp_path, m
     assert bank.size(0) == report["tasks"]["0"]["bank_endpoints"] == 24  # 4 bank sessions x 6 successes
     assert report["config"]["eta_leave_out"] == "episode" and report["tasks"]["0"]["labels_used"] == 0
     assert summary["bank"]["eta"] == bank.eta[0] and summary["bank"]["tau"] == bank.tau[0]
-    # the training stage got the quick scale, the bank just built, phi and the budget asked
+    # the training stage got the CPU scale, the bank just built, phi and the budget asked
     (got,) = calls
     flags = dict(zip(got[::2], got[1::2], strict=False))
     assert flags["--bank"] == str(out / "bank" / "bank") and flags["--phi"] == str(inputs / "policy")

@@ -1,6 +1,6 @@
 """The main job: IRR end to end on the embedded default, from the demos' endpoints to a measured gain and a report.
 
-    irr-jax run                                    # quickstart scale: <= 15 min on a 2-core CPU
+    irr-jax run                                    # CPU scale: about 30 min on a 2-core CPU
     irr-jax run --scale full --out runs/main_full  # the paper-size run (MJX, 1024 envs: a GPU)
     irr-jax run --resume                           # continue a stopped run (Ctrl-C checkpoints first)
 
@@ -55,18 +55,21 @@ class Scale:
 
 
 SCALES = {
-    "quick": Scale("mujoco", envs=64, batch=512, utd=4, eval_every=5, time_budget_s=420, final_seeds="0,1",
-                   init_alpha=0.005),
+    # the CPU recipe of docs/benchmarks.md (RQ2): no IRR run gained before ~500 k env steps (~20 min here); a
+    # 420 s budget at UTD 4 and alpha_0 0.005 ended at 77 k env steps below the base (0.12-0.32 on validation)
+    "cpu": Scale("mujoco", envs=64, batch=512, utd=2, eval_every=10, time_budget_s=1500, final_seeds="0,1",
+                 init_alpha=0.1),
     "full": Scale("mjx", envs=1024, batch=4096, utd=8, eval_every=4, time_budget_s=1500,
-                  final_seeds="0,1,2,3", init_alpha=0.005),
+                  final_seeds="0,1,2,3", init_alpha=0.1),
 }
 
 
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default="runs/main", help="run directory")
-    ap.add_argument("--scale", default="quick", choices=sorted(SCALES),
-                    help="quick: 64 MuJoCo envs, 420 s of training (CPU); full: 1024 MJX envs, 1500 s (GPU)")
+    ap.add_argument("--scale", default="cpu", choices=sorted(SCALES),
+                    help="cpu: 64 MuJoCo envs, 1500 s of training (~30 min in all); full: 1024 MJX envs, 1500 s "
+                    "(a GPU)")
     ap.add_argument("--time-budget", type=float, help="training wall clock in s (default: the scale's)")
     ap.add_argument("--demos", default=str(DEFAULT_DEMOS),
                     help="demonstrations for the bank: a dataset directory or a window export (irr-jax windows)")
@@ -78,6 +81,15 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _shown(path) -> str:
+    """A path as the user would type it: relative to the working directory when under it."""
+    p = pathlib.Path(path).resolve()
+    try:
+        return str(p.relative_to(pathlib.Path.cwd()))
+    except ValueError:
+        return str(path)
+
+
 def _bank(args, out: pathlib.Path) -> dict:
     from irr_jax.data.windows import load_demos
     from irr_jax.policies.visual import VisualPolicy
@@ -87,7 +99,7 @@ def _bank(args, out: pathlib.Path) -> dict:
     bank, report = build_demo_bank(load_demos(args.demos), VisualPolicy.load(args.policy), cfg)
     out.parent.mkdir(parents=True, exist_ok=True)
     bank.save(out)
-    report["policy"] = str(args.policy)
+    report["policy"] = _shown(args.policy)
     pathlib.Path(str(out) + ".report.json").write_text(json.dumps(report, indent=2))
     return report
 
@@ -134,7 +146,7 @@ def run(args) -> dict:
     if args.resume and pathlib.Path(str(bank_path) + ".json").exists():
         bank_report = json.loads(pathlib.Path(str(bank_path) + ".report.json").read_text())
     else:
-        print(f"[1/3] bank: {args.demos} embedded by phi ({args.policy})", file=sys.stderr)
+        print(f"[1/3] bank: {_shown(args.demos)} embedded by phi ({_shown(args.policy)})", file=sys.stderr)
         bank_report = _bank(args, bank_path)
     walls["bank"] = time.perf_counter() - t0
     t1 = time.perf_counter()
@@ -143,7 +155,7 @@ def run(args) -> dict:
             "--utd", str(scale.utd), "--init-alpha", str(scale.init_alpha), "--eval-every", str(scale.eval_every),
             "--time-budget", str(budget),
             "--final-seeds", scale.final_seeds, "--reward", args.reward, "--bank", str(bank_path),
-            "--phi", str(args.policy), "--seed", str(args.seed), "--no-replay-ckpt", "--progress",
+            "--phi", _shown(args.policy), "--seed", str(args.seed), "--no-replay-ckpt", "--progress",
             "--out", str(out / "train")] + (["--resume"] if args.resume else [])
     status, _ = _quiet(train.main, argv)
     if status == 130:

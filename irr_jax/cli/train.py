@@ -213,7 +213,8 @@ def _progress(args):
     from tqdm import tqdm
 
     timed = args.time_budget > 0
-    bar = tqdm(total=int(args.time_budget) if timed else args.epochs, unit="s" if timed else "epoch",
+    fmt = "{l_bar}{bar}| {n_fmt}/{total_fmt} s [{elapsed}<{remaining}{postfix}]" if timed else None
+    bar = tqdm(total=int(args.time_budget) if timed else args.epochs, unit="epoch", bar_format=fmt,
                file=sys.stderr, desc="train")
     last = {"success": None}
 
