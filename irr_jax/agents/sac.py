@@ -36,6 +36,7 @@ from irr_jax.agents.rewards import TerminalReward
 from irr_jax.agents.sharding import constrain, data_mesh, state_shardings
 from irr_jax.agents.window_frames import window_frame_records
 from irr_jax.envs.termination import Phase
+from irr_jax.rewards.knn import success_decision
 
 
 @dataclasses.dataclass(frozen=True)
@@ -286,7 +287,8 @@ class ResidualSAC:
         info = {"reward": reward.mean(), "episodes": stepped.done.sum(), "successes": success.sum().astype(jnp.float32),
                 "terminal_reward_sum": jnp.where(done, reward, 0.0).sum()}
         if self.reward is not None and self.reward.eta is not None:  # eq. 6's y-hat against verified success (a
-            accepted = done & (reward >= self.reward.eta)  # log only: verified success never enters an update)
+            accepted = done & (success_decision(reward, self.reward.eta) > 0)  # log only: verified success
+            #                                                                    never enters an update)
             info.update(accepted=accepted.sum().astype(jnp.float32),
                         accepted_successes=(accepted & success).sum().astype(jnp.float32))
         return ts, info
