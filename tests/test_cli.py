@@ -81,3 +81,23 @@ def test_console_script_is_installed():
     assert exe.exists(), f"{exe} missing: install the project (pip install -e .) to get the irr-jax command"
     done = subprocess.run([str(exe), "--help"], capture_output=True, text=True, check=False)
     assert done.returncode == 0 and "commands:" in done.stdout
+
+
+def test_train_progress_bar_follows_the_budget_and_validation(capsys):
+    import argparse
+
+    from irr_jax.cli.train import _progress
+
+    show = _progress(argparse.Namespace(time_budget=20.0, epochs=1000))
+    show({"env_steps": 0, "wall_s": 0.0, "success": 0.48})  # row 0: the base alone
+    show({"env_steps": 6400, "wall_s": 8.2})
+    show({"env_steps": 12800, "wall_s": 30.0, "success": 0.5})  # past the budget: the bar stops at its total
+    show(None)
+    err = capsys.readouterr().err
+    assert "20/20 s" in err and "env_steps=12800" in err and "validation=0.5" in err
+    show = _progress(argparse.Namespace(time_budget=0.0, epochs=3))  # no budget: one tick per training epoch
+    for row in ({"env_steps": 0, "wall_s": 0.0, "success": 0.48}, {"env_steps": 64, "wall_s": 1.0},
+                {"env_steps": 128, "wall_s": 2.0}, {"env_steps": 128, "wall_s": 2.5, "success": 0.5}):
+        show(row)
+    show(None)
+    assert "2/3" in capsys.readouterr().err
