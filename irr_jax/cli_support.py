@@ -1,21 +1,57 @@
-"""What every command line of the project shares: JSON on standard output, a one-line error and exit 2 on bad
-input (missing files, refused configs), nothing else on standard output."""
+"""What every command line of the project shares: its summary as a table on a terminal and as JSON when piped (or
+with IRR_JAX_JSON=1), a one-line error and exit 2 on bad input (missing files, refused configs), nothing else on
+standard output."""
 
 from __future__ import annotations
 
 import json
+import os
 import sys
 from collections.abc import Callable
 
 BAD_INPUT = (ValueError, FileNotFoundError, FileExistsError, KeyError)
 
 
+def _rows(value, prefix: str = "", depth: int = 0):
+    """(dotted key, shown value) pairs: nested dicts flattened two levels deep, anything deeper or long as JSON."""
+    if isinstance(value, dict) and depth < 2:
+        for k, v in value.items():
+            yield from _rows(v, f"{prefix}.{k}" if prefix else str(k), depth + 1)
+        return
+    if isinstance(value, float):
+        text = f"{value:.6g}"
+    elif isinstance(value, str):
+        text = value
+    else:
+        text = json.dumps(value, default=str)
+    yield prefix, text if len(text) <= 100 else text[:97] + "..."
+
+
+def summary_table(summary: dict) -> str:
+    """The summary as a two-column text table (what a person reads on a terminal)."""
+    rows = list(_rows(summary))
+    width = max((len(k) for k, _ in rows), default=0)
+    return "\n".join(f"{k.ljust(width)}  {v}" for k, v in rows)
+
+
+def wants_json(stream=None) -> bool:
+    """True when the stream (standard output) is not a terminal, or IRR_JAX_JSON=1 asks for JSON anyway."""
+    stream = sys.stdout if stream is None else stream
+    return os.environ.get("IRR_JAX_JSON", "") not in ("", "0") or not getattr(stream, "isatty", lambda: False)()
+
+
+def emit_summary(summary: dict, stream=None) -> None:
+    """Print a command's summary: JSON when standard output is not a terminal (or IRR_JAX_JSON=1), else a table."""
+    stream = sys.stdout if stream is None else stream
+    print(json.dumps(summary, indent=2, default=str) if wants_json(stream) else summary_table(summary), file=stream)
+
+
 def run_json(thunk: Callable[[], dict]) -> int:
-    """Call `thunk`; print its dict as JSON and return 0, or print `error: ...` on stderr and return 2."""
+    """Call `thunk`; print its summary (`emit_summary`) and return 0, or print `error: ...` on stderr and return 2."""
     try:
         summary = thunk()
     except BAD_INPUT as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    print(json.dumps(summary, indent=2))
+    emit_summary(summary)
     return 0

@@ -101,3 +101,30 @@ def test_train_progress_bar_follows_the_budget_and_validation(capsys):
         show(row)
     show(None)
     assert "2/3" in capsys.readouterr().err
+
+
+def test_summaries_are_tables_on_a_terminal_and_json_when_piped(monkeypatch, capsys):
+    import io
+
+    from irr_jax.cli_support import emit_summary
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    summary = {"episodes": 50, "success_rate": 0.5612345678, "wilson95": [0.42, 0.69],
+               "causes": {"success": 28, "timeout": 22}, "note": "x" * 300}
+    tty = Terminal()
+    monkeypatch.delenv("IRR_JAX_JSON", raising=False)
+    emit_summary(summary, tty)
+    lines = tty.getvalue().splitlines()
+    assert any(line.split() == ["causes.timeout", "22"] for line in lines)
+    assert any(line.split() == ["success_rate", "0.561235"] for line in lines)
+    assert all(len(line) < 140 for line in lines)  # a long value is cut, not wrapped
+    piped = io.StringIO()
+    emit_summary(summary, piped)
+    assert json.loads(piped.getvalue()) == summary
+    monkeypatch.setenv("IRR_JAX_JSON", "1")
+    tty = Terminal()
+    emit_summary(summary, tty)
+    assert json.loads(tty.getvalue()) == summary

@@ -16,9 +16,9 @@ Stages, each into the run directory (default runs/main):
    50 evaluation layouts (`irr-jax train`).
 3. report/: learning curves (verified success on validation and the training episodes' mean IRR reward against
    env steps and wall clock), eq. 6's agreement with verified success (`irr-jax report`).
-Prints a table on stderr (base vs combined controller, Wilson 95 %, the gain, each stage's wall clock) and the
-summary as JSON on stdout (also OUT/summary.json). Verified success (the simulator's judgement) is measured for
-the report and never enters training.
+Prints a table on stderr (base vs combined controller, Wilson 95 %, the gain, each stage's wall clock) and, when
+standard output is not a terminal (or IRR_JAX_JSON=1), the summary as JSON on it (always in OUT/summary.json).
+Verified success (the simulator's judgement) is measured for the report and never enters training.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ import pathlib
 import sys
 import time
 
-from irr_jax.cli_support import BAD_INPUT
+from irr_jax.cli_support import BAD_INPUT, wants_json
 
 ASSETS = pathlib.Path(__file__).resolve().parents[2] / "assets"
 if not ASSETS.exists():  # installed as a wheel: assets shipped inside the package
@@ -198,7 +198,8 @@ def main(argv: list[str] | None = None) -> int:
     except BAD_INPUT as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    print(json.dumps(summary, indent=2))
+    if wants_json():  # on a terminal the table above is the output
+        print(json.dumps(summary, indent=2))
     return 0
 
 

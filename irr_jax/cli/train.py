@@ -48,7 +48,7 @@ from irr_jax.agents.checkpoint import Checkpoints
 from irr_jax.agents.residual import ResidualConfig
 from irr_jax.agents.rewards import geometric_reward
 from irr_jax.agents.sac import ResidualSAC, SACConfig
-from irr_jax.cli_support import BAD_INPUT
+from irr_jax.cli_support import BAD_INPUT, emit_summary
 from irr_jax.envs import make
 from irr_jax.evaluation import evaluate, evaluate_seeds
 from irr_jax.experiments import RunSchedule, TrainingInterrupted, final_report, train_with_selection
@@ -204,7 +204,7 @@ def _train(args) -> int:
     summary["wall_s"] = time.perf_counter() - start
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     _plot(rows, out / "curve.png")
-    print(json.dumps(summary, indent=2))
+    emit_summary(summary)
     return 0
 
 

@@ -27,7 +27,7 @@ import numpy as np
 
 from irr_jax.agents.rewards import irr_bank_reward
 from irr_jax.benchmarks import render_windows, rollout_windows
-from irr_jax.cli_support import BAD_INPUT
+from irr_jax.cli_support import BAD_INPUT, emit_summary
 from irr_jax.envs import TerminationCause, make
 from irr_jax.envs.assets import load_layouts
 from irr_jax.envs.config import NUM_TASK_IDS
@@ -108,7 +108,7 @@ def _agreement(args) -> int:
                              "from_bank": args.bank, "layouts": out["layouts"]}
         with open(f"{args.calibrate}.report.json", "w") as f:
             json.dump(out, f, indent=2)
-    print(json.dumps(out, indent=2))
+    emit_summary(out)
     return 0
 
 
