@@ -68,6 +68,8 @@ def train_with_selection(sac, epoch: Callable, ts, validate: Callable, ckpt: Che
     with open(log_path, "a" if resume else "w") as log:
         if not resume:
             log.write(json.dumps(rows[0]) + "\n")
+            if echo is not None:  # the base alone: the curve's first point
+                echo(rows[0])
         for e in range(schedule.epochs):
             try:
                 new, info = epoch(ts)
