@@ -83,6 +83,9 @@ def test_main_job_builds_the_bank_trains_reports_and_sums_up(inputs, tmp_path, m
     assert "base policy alone" in captured.err and "+18.0 points" in captured.err
     record = json.loads((out / "command.json").read_text())
     assert record["exit_status"] == 0 and record["command"][:2] == ["irr-jax", "run"]
+    monkeypatch.chdir(tmp_path)  # no --out: the default run directory records its command too
+    assert main(argv[:5]) == 0
+    assert json.loads((tmp_path / "runs" / "main" / "command.json").read_text())["command"] == ["irr-jax", *argv[:5]]
 
 
 def test_main_job_ctrl_c_and_resume(inputs, tmp_path, monkeypatch, capsys):

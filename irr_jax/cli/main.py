@@ -37,10 +37,12 @@ class Command:
     module: str  # the module whose main(argv) -> int runs the command
     summary: str
     run_dir: bool = True  # --out names a directory of the run (command.json is written into it)
+    default_out: str | None = None  # the run directory when --out is not given (the command's own default)
 
 
 COMMANDS: dict[str, Command] = {
-    "run": Command("irr_jax.cli.run", "the main job: demo bank, residual trained with positive-only IRR, report"),
+    "run": Command("irr_jax.cli.run", "the main job: demo bank, residual trained with positive-only IRR, report",
+                   default_out="runs/main"),
     "demos": Command("irr_jax.data.collect", "collect demonstrations into the LeRobot layout"),
     "windows": Command("irr_jax.data.windows", "export the demos' observation windows: all a bank needs",
                        run_dir=False),
@@ -51,7 +53,8 @@ COMMANDS: dict[str, Command] = {
                          "IRR's agreement with verified success; --calibrate: eta from labels (eq. 6)",
                          run_dir=False),
     "train": Command("irr_jax.cli.train",
-                     "train the residual SAC (oracle | geometric | irr | irr-decision | irr-calibrated)"),
+                     "train the residual SAC (oracle | geometric | irr | irr-decision | irr-calibrated)",
+                     default_out="runs/residual"),
     "eval": Command("irr_jax.cli.evaluate", "evaluate a checkpointed residual with its base over seeds",
                     run_dir=False),
     "eval-base": Command("irr_jax.evaluation", "evaluate a base policy alone on 50 fixed layouts", run_dir=False),
@@ -108,7 +111,7 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         sys.argv[0] = prog
     status = 0 if status is None else int(status)
-    out = _out_dir(rest) if cmd.run_dir else None
+    out = (_out_dir(rest) or (pathlib.Path(cmd.default_out) if cmd.default_out else None)) if cmd.run_dir else None
     if out is not None and out.is_dir() and "--help" not in rest and "-h" not in rest:
         record = {"command": ["irr-jax", name, *rest], "irr_jax_version": _version(), "started": started,
                   "finished": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
