@@ -99,7 +99,7 @@ def _bank(args, out: pathlib.Path) -> dict:
     bank, report = build_demo_bank(load_demos(args.demos), VisualPolicy.load(args.policy), cfg)
     out.parent.mkdir(parents=True, exist_ok=True)
     bank.save(out)
-    report["policy"] = _shown(args.policy)
+    report["policy"], report["data"] = _shown(args.policy), _shown(args.demos)
     pathlib.Path(str(out) + ".report.json").write_text(json.dumps(report, indent=2))
     return report
 
