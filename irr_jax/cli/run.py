@@ -1,7 +1,7 @@
 """The main job: IRR end to end on the embedded default, from the demos' endpoints to a measured gain and a report.
 
     irr-jax run                                    # CPU scale: about 30 min on a 2-core CPU
-    irr-jax run --scale full --out runs/main_full  # the paper-size run (MJX, 1024 envs: a GPU)
+    irr-jax run --scale full --out runs/main_full  # MJX, 1024 envs: for a GPU (not yet run on one)
     irr-jax run --resume                           # continue a stopped run (Ctrl-C checkpoints first)
 
 Stages, each into the run directory (default runs/main):
