@@ -13,7 +13,7 @@ import pytest
 
 from irr_jax.data import DatasetError, EpisodeRecord
 from irr_jax.data.memory import InMemoryDemos
-from irr_jax.data.windows import WindowDemos, export_windows, load_demos
+from irr_jax.data.window_export import WindowDemos, export_windows, load_demos
 from irr_jax.policies.visual import Normalization, VisualPolicy, VisualPolicyConfig
 from irr_jax.rewards import ReferenceBank
 from irr_jax.rewards.demo_bank import DemoBankConfig, build_demo_bank, embed_images

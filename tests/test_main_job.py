@@ -15,7 +15,7 @@ import pytest
 from irr_jax.cli import main
 from irr_jax.cli import train as train_cli
 from irr_jax.data.memory import InMemoryDemos
-from irr_jax.data.windows import export_windows
+from irr_jax.data.window_export import export_windows
 from irr_jax.rewards import ReferenceBank
 
 sys.path.insert(0, str(pathlib.Path(__file__).parent))

@@ -44,7 +44,7 @@ COMMANDS: dict[str, Command] = {
     "run": Command("irr_jax.cli.run", "the main job: demo bank, residual trained with positive-only IRR, report",
                    default_out="runs/main"),
     "demos": Command("irr_jax.data.collect", "collect demonstrations into the LeRobot layout"),
-    "windows": Command("irr_jax.data.windows", "export the demos' observation windows: all a bank needs",
+    "windows": Command("irr_jax.data.window_export", "export the demos' observation windows: all a bank needs",
                        run_dir=False),
     "train-base": Command("irr_jax.policies.train", "imitation-train the visual base policy pi_0 on demos"),
     "bank": Command("irr_jax.rewards.demo_bank", "reference bank of demo endpoints embedded by phi (eq. 2)",

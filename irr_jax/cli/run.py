@@ -91,25 +91,21 @@ def _shown(path) -> str:
 
 
 def _bank(args, out: pathlib.Path) -> dict:
-    from irr_jax.data.windows import load_demos
+    from irr_jax.data.window_export import load_demos
     from irr_jax.policies.visual import VisualPolicy
-    from irr_jax.rewards.demo_bank import DemoBankConfig, build_demo_bank
+    from irr_jax.rewards.demo_bank import DemoBankConfig, build_demo_bank, save_demo_bank
 
     cfg = DemoBankConfig(pooling="grid4x4", eta_leave_out="episode")
     bank, report = build_demo_bank(load_demos(args.demos), VisualPolicy.load(args.policy), cfg)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    bank.save(out)
     report["policy"], report["data"] = _shown(args.policy), _shown(args.demos)
-    pathlib.Path(str(out) + ".report.json").write_text(json.dumps(report, indent=2))
+    save_demo_bank(bank, report, out)
     return report
 
 
-def _quiet(fn, *a):
-    """Run a stage's main with its JSON on stdout captured (the job prints one summary); returns (status, text)."""
-    buf = io.StringIO()
-    with contextlib.redirect_stdout(buf):
-        status = fn(*a)
-    return status, buf.getvalue()
+def _quiet(fn, *a) -> int:
+    """Run a stage's main with its stdout (its own JSON) discarded: the job prints one summary. Returns its status."""
+    with contextlib.redirect_stdout(io.StringIO()):
+        return fn(*a)
 
 
 def _table(summary: dict) -> str:
@@ -136,9 +132,8 @@ def run(args) -> dict:
     budget = scale.time_budget_s if args.time_budget is None else args.time_budget
     if budget <= 0:
         raise ValueError(f"--time-budget must be > 0 s, got {budget}")
-    for path, what in ((pathlib.Path(args.policy) / "policy.json", "--policy"),):
-        if not path.exists():
-            raise FileNotFoundError(f"{what}: {path} missing")
+    if not (pathlib.Path(args.policy) / "policy.json").exists():
+        raise FileNotFoundError(f"--policy: {pathlib.Path(args.policy) / 'policy.json'} missing")
     if args.resume and not (out / "train" / "ckpt").exists():
         raise FileNotFoundError(f"--resume: no checkpoint in {out / 'train' / 'ckpt'}")
     walls, t0 = {}, time.perf_counter()
@@ -157,7 +152,7 @@ def run(args) -> dict:
             "--final-seeds", scale.final_seeds, "--reward", args.reward, "--bank", str(bank_path),
             "--phi", _shown(args.policy), "--seed", str(args.seed), "--no-replay-ckpt", "--progress",
             "--out", str(out / "train")] + (["--resume"] if args.resume else [])
-    status, _ = _quiet(train.main, argv)
+    status = _quiet(train.main, argv)
     if status == 130:
         raise KeyboardInterrupt
     if status != 0:
@@ -165,7 +160,7 @@ def run(args) -> dict:
     walls["train"] = time.perf_counter() - t1
     t2 = time.perf_counter()
     print("[3/3] report", file=sys.stderr)
-    status, _ = _quiet(rq2_report.main, ["--run", f"irr={out / 'train'}", "--out", str(out / "report")])
+    status = _quiet(rq2_report.main, ["--run", f"irr={out / 'train'}", "--out", str(out / "report")])
     if status != 0:
         raise RuntimeError(f"the report stage ended with exit {status}")
     walls["report"] = time.perf_counter() - t2

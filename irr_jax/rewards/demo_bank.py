@@ -30,6 +30,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from irr_jax.data.window_export import stack_windows
 from irr_jax.rewards.bank import ReferenceBank
 from irr_jax.rewards.calibration import select_tau, threshold_positive_only
 from irr_jax.rewards.knn import terminal_reward
@@ -80,22 +81,17 @@ def embed_images(phi, images: np.ndarray, pooling: str, batch: int) -> np.ndarra
     return np.concatenate(out) if out else np.zeros((0, phi.embedding_spec(pooling).dim), np.float32)
 
 
-def _windows(demos, episodes: list[int], size: int) -> np.ndarray:
-    """[n, m, H, W, 3]: each episode's observation-window frames (all of one length m)."""
-    wins = [demos.window_frames(e) for e in episodes]
-    lengths = {len(w) for w in wins}
-    if len(lengths) > 1 or 0 in lengths:
-        raise ValueError(f"window lengths {sorted(lengths)} across episodes: need one m > 0 for every episode")
-    if wins and wins[0].shape[1] != size:
-        raise ValueError(f"demo frames are {wins[0].shape[1]} px; phi takes {size} px (collect at that size)")
-    return np.stack(wins)
+def _windows(demos, rows: list[dict], size: int) -> np.ndarray:
+    """[n, m, H, W, 3]: the rows' observation-window frames (all of one length m), at phi's image size."""
+    wins = stack_windows(demos, [r["episode_index"] for r in rows])
+    if len(wins) and wins.shape[2] != size:
+        raise ValueError(f"demo frames are {wins.shape[2]} px; phi takes {size} px (collect at that size)")
+    return wins
 
 
-def _window_rewards(bank, phi, demos, rows, row_tasks, cfg, leave_own_out: bool = False) -> np.ndarray:
-    """Eq. 5 reward of each episode's observation window against its task's bank [len(rows)]; leave_own_out: the
-    episode's own bank endpoint (matched by episode id) is masked out of its kNN."""
-    spec = bank.spec
-    wins = _windows(demos, [r["episode_index"] for r in rows], spec.image_size)
+def _window_rewards(bank, phi, wins, rows, row_tasks, cfg, leave_own_out: bool = False) -> np.ndarray:
+    """Eq. 5 reward of each row's observation window (wins [n, m, H, W, 3]) against its task's bank [n];
+    leave_own_out: the episode's own bank endpoint (matched by episode id) is masked out of its kNN."""
     n, m = wins.shape[:2]
     zw = embed_images(phi, wins.reshape(n * m, *wins.shape[2:]), cfg.pooling, cfg.batch).reshape(n, m, -1)
     rewards = np.zeros(n, np.float32)
@@ -128,8 +124,8 @@ def build_demo_bank(demos, phi, config: DemoBankConfig = DemoBankConfig()) -> tu
                          "(positive-only eta needs some)")
     tasks = np.array([int(r.get("env_task_id", 0) or 0) for r in bank_rows])
     num_tasks = int(tasks.max()) + 1
-    ends = _windows(demos, [r["episode_index"] for r in bank_rows], spec.image_size)[:, -1]
-    z = embed_images(phi, ends, cfg.pooling, cfg.batch)
+    bank_wins = _windows(demos, bank_rows, spec.image_size)  # read once: the endpoints and, for eta, the windows
+    z = embed_images(phi, bank_wins[:, -1], cfg.pooling, cfg.batch)
     bank = ReferenceBank.from_endpoints(z, tasks, [str(r["episode_index"]) for r in bank_rows],
                                         [str(r.get("session", 0)) for r in bank_rows], spec, num_tasks)
     taus = []
@@ -144,11 +140,12 @@ def build_demo_bank(demos, phi, config: DemoBankConfig = DemoBankConfig()) -> tu
         taus.append(select_tau(emb, cfg.k, mask, cfg.tau_quantile, groups))
     bank = bank.with_tau(taus)
     held_tasks = np.array([int(r.get("env_task_id", 0) or 0) for r in held])
-    rewards = _window_rewards(bank, phi, demos, held, held_tasks, cfg)
+    held_wins = _windows(demos, held, spec.image_size)
+    rewards = _window_rewards(bank, phi, held_wins, held, held_tasks, cfg)
     success = np.array([bool(r.get("success", False)) for r in held])
     own = None
     if cfg.eta_leave_out == "episode":  # the bank's successes, each scored without its own endpoint
-        own = _window_rewards(bank, phi, demos, bank_rows, tasks, cfg, leave_own_out=True)
+        own = _window_rewards(bank, phi, bank_wins, bank_rows, tasks, cfg, leave_own_out=True)
     etas, per_task = [], {}
     for g in range(num_tasks):
         sel = success & (held_tasks == g)
@@ -170,8 +167,16 @@ def build_demo_bank(demos, phi, config: DemoBankConfig = DemoBankConfig()) -> tu
             per_task[str(g)]["bank_success_reward_median"] = float(np.median(own[tasks == g]))
     bank = bank.with_eta(etas)
     report = {"data": str(demos.root), "spec": dataclasses.asdict(spec), "config": dataclasses.asdict(cfg),
-              "window_frames": len(demos.window_frames(held[0]["episode_index"])), "tasks": per_task}
+              "window_frames": held_wins.shape[1], "tasks": per_task}
     return bank, report
+
+
+def save_demo_bank(bank: ReferenceBank, report: dict, out) -> None:
+    """OUT.safetensors and OUT.json (the bank) and OUT.report.json (how it was built), parents created."""
+    out = pathlib.Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    bank.save(out)
+    pathlib.Path(str(out) + ".report.json").write_text(json.dumps(report, indent=2))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -196,7 +201,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
 
     def run() -> dict:
-        from irr_jax.data.windows import load_demos
+        from irr_jax.data.window_export import load_demos
         from irr_jax.policies.visual import VisualPolicy
 
         cfg = DemoBankConfig(k=args.k, acceptance=args.acceptance, pooling=args.pooling,
@@ -204,11 +209,8 @@ def main(argv: list[str] | None = None) -> int:
                              eta_leave_out=args.eta_leave_out,
                              holdout_sessions=tuple(int(s) for s in args.holdout_sessions.split(",")))
         bank, report = build_demo_bank(load_demos(args.data), VisualPolicy.load(args.policy), cfg)
-        out = pathlib.Path(args.out)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        bank.save(out)
         report["policy"] = str(args.policy)
-        pathlib.Path(str(out) + ".report.json").write_text(json.dumps(report, indent=2))
+        save_demo_bank(bank, report, args.out)
         return report
 
     return run_json(run)

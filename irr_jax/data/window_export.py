@@ -31,21 +31,27 @@ def _paths(path) -> tuple[pathlib.Path, pathlib.Path]:
     return base.with_name(base.name + ".npz"), base.with_name(base.name + ".json")
 
 
+def stack_windows(demos, episodes: list[int]) -> np.ndarray:
+    """uint8 [n, m, H, W, 3]: the episodes' observation-window frames, refused unless all have one length m > 0."""
+    wins = [demos.window_frames(e) for e in episodes]
+    lengths = sorted({len(w) for w in wins})
+    if len(lengths) > 1 or 0 in lengths:
+        raise DatasetError(f"{demos.root}: window lengths {lengths} across episodes: need one m > 0 for every "
+                           "episode")
+    return np.stack(wins).astype(np.uint8)
+
+
 def export_windows(demos, out) -> dict:
     """Write every episode's observation window ([E, m, H, W, 3] uint8, one m for all) and its row to OUT.npz and
     OUT.json; returns the JSON's summary part."""
     rows = demos.episodes
     if not rows:
         raise DatasetError(f"{demos.root}: no episodes to export")
-    wins = [demos.window_frames(r["episode_index"]) for r in rows]
-    lengths = sorted({len(w) for w in wins})
-    if len(lengths) != 1 or lengths[0] == 0:
-        raise DatasetError(f"{demos.root}: window lengths {lengths}; the export needs one m > 0 for every episode")
-    frames = np.stack(wins).astype(np.uint8)
+    frames = stack_windows(demos, [r["episode_index"] for r in rows])
     npz, meta = _paths(out)
     npz.parent.mkdir(parents=True, exist_ok=True)
     np.savez_compressed(npz, frames=frames)
-    summary = {"source": str(demos.root), "episodes": len(rows), "window_frames": lengths[0],
+    summary = {"source": str(demos.root), "episodes": len(rows), "window_frames": frames.shape[1],
                "image": list(frames.shape[2:]), "successes": int(sum(bool(r.get("success")) for r in rows)),
                "sessions": sorted({int(r.get("session", 0)) for r in rows}), "fps": float(demos.fps)}
     meta.write_text(json.dumps({"format": FORMAT, **summary,
