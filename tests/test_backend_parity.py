@@ -45,7 +45,7 @@ def _episodes(env, layouts, max_steps=400):
 
 @pytest.fixture(scope="module")
 def runs(env, eval_layouts):
-    layouts = eval_layouts[:3]
+    layouts = eval_layouts[:2]  # each MJX episode runs ~25 s unbatched on this CPU
     return _episodes(env, layouts), _episodes(make("cube_to_container", backend="mjx"), layouts)
 
 

@@ -41,6 +41,8 @@ def test_dispatcher_lists_commands_and_refuses_unknown_ones(capsys):
     (["train", "--reward", "irr-decision", "--bank", "{tmp}/b"], "error: --reward irr-decision needs --bank and --phi"),
     (["train", "--features", "image", "--out", "{tmp}/run"], "error: --features image needs --phi"),
     (["train", "--init-alpha", "0", "--out", "{tmp}/run"], "error: init_alpha must be > 0"),
+    (["train", "--tau", "1.5", "--out", "{tmp}/run"], "error: tau must be in (0, 1]"),
+    (["train", "--hidden", "256,x", "--out", "{tmp}/run"], "error: --hidden must be positive integers"),
     (["train", "--reward", "irr-calibrated", "--bank", "{tmp}/nobank", "--phi", "{tmp}/nopolicy"],
      "error: {tmp}/nopolicy/policy.json missing"),
     (["calibrate", "--policy", "{tmp}/nopolicy", "--bank", "{tmp}/nobank"], "error: {tmp}/nopolicy/policy.json"),

@@ -79,6 +79,15 @@ def test_a_residual_that_beats_the_base_is_selected_and_resume_continues(toy, tm
     summary = final_report(sac, ts2, ckpt, None)
     assert summary["residual_beats_base"] and summary["best_step"] == int(ts.env_steps)
     assert summary["best_validation_success"] == 0.8
+    # selected (step of 0.8) != final: three evaluations; selected == final (the first run's end): two, one reused
+    reported = []
+    report = lambda params: reported.append(params) or {"success_rate": 0.1 * len(reported)}
+    assert final_report(sac, ts2, ckpt, report)["selected_eval"]["success_rate"] == 0.2 and len(reported) == 3
+    reported.clear()
+    summary = final_report(sac, ckpt.restore(like=ts2, best=True), ckpt, report)
+    assert len(reported) == 2 and reported[1] is None  # the final(= selected) policy, then the base
+    assert summary["selected_eval"]["same_as"] == "final_eval" and summary["selected_eval"]["success_rate"] == 0.1
+    assert summary["selected_eval"]["step"] == int(ts.env_steps)
     with pytest.raises(ValueError, match="eval_every"):
         RunSchedule(eval_every=0)
     with pytest.raises(FileNotFoundError, match="nothing to resume"):

@@ -13,7 +13,7 @@ from irr_jax.agents.export import export_residual
 from irr_jax.agents.residual import residual_action
 from irr_jax.agents.rewards import irr_reward
 from irr_jax.agents.sac import ResidualSAC, SACConfig
-from irr_jax.agents.window_frames import gather_sizes
+from irr_jax.agents.window_frames import default_chunk, window_frame_records
 from irr_jax.encoders import EmbeddingSpec
 from irr_jax.envs import TerminationCause, make
 from irr_jax.envs.assets import load_eval_layouts
@@ -104,8 +104,9 @@ def test_irr_reward_and_image_features_through_learner_and_export(tmp_path):
 
 
 def test_window_frames_rendered_on_demand_match_every_step_rendering():
-    """camera=True renders only the envs on a window frame (gathered into 1, 2 or 8 rows of 16, or all in a crowded
-    step); their records equal those of the same states rendered into every observation."""
+    """camera=True renders only the envs on a window frame (gathered to the front, a chunk of rows per loop
+    iteration: 1 of 16 by default, 3 with a ragged last chunk, all 16 at once); their records equal those of the
+    same states rendered into every observation."""
     kw = dict(render_size=16, render_shadows=False, episode_time=1.0)
     env_all, env_cam = make("cube_to_container", render=True, **kw), make("cube_to_container", camera=True, **kw)
     n = 16
@@ -118,12 +119,17 @@ def test_window_frames_rendered_on_demand_match_every_step_rendering():
         jax.vmap(env_all.reset)(k))))(keys))
     s_cam, obs_cam = jax.jit(lambda k: (s := jax.vmap(env_cam.reset)(k), jax.vmap(env_cam.policy_obs)(s)))(keys)
     assert "image" not in obs_cam
-    records = jax.jit(sac._frame_records)
-    assert gather_sizes(n) == [1, 2, 8] and gather_sizes(64) == [1, 2, 8, 32] and gather_sizes(1) == []
-    for on in ([], [5], [2, 11], [0, 3, 9], list(range(9)), list(range(n))):  # 0, 1, 2, 8 or all 16 rendered
+    assert default_chunk(n) == 1 and default_chunk(64) == 2 and default_chunk(1024) == 32
+    ladder = {None: jax.jit(sac._frame_records)}  # the learner's own call: the default chunk
+    for k in (3, n):
+        ladder[k] = jax.jit(lambda s, o, fr, k=k: window_frame_records(reward.frame, env_cam, s, o, fr, True, k))
+    for on in ([], [5], [2, 11], [0, 3, 9], [1, 4, 6, 7, 12, 15], list(range(n))):
         frame = np.isin(np.arange(n), on)
-        got = np.asarray(records(s_cam, obs_cam, jnp.asarray(frame)))
-        np.testing.assert_allclose(got[frame], want[frame], atol=1e-6)
+        for k, records in ladder.items():
+            got = np.asarray(records(s_cam, obs_cam, jnp.asarray(frame)))
+            np.testing.assert_allclose(got[frame], want[frame], atol=1e-6, err_msg=f"chunk {k}, frames {on}")
+    with pytest.raises(ValueError, match="chunk must be in 1..16"):
+        window_frame_records(reward.frame, env_cam, s_cam, obs_cam, jnp.asarray(frame), True, 17)
     ts = jax.eval_shape(sac.init, jax.random.PRNGKey(0))  # shapes only: no compile of the learner's init
     assert ts.window.shape == (n, env_cam.config.window_steps, D)
     with pytest.raises(ValueError, match="camera=True"):

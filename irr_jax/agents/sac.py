@@ -146,6 +146,8 @@ class ResidualSAC:
             raise ValueError(f"batch_size {c.batch_size} must be a multiple or a divisor of num_envs {c.num_envs}")
         if c.n_step < 1:
             raise ValueError(f"n_step must be >= 1, got {c.n_step}")
+        if not 0 < c.tau <= 1:
+            raise ValueError(f"tau must be in (0, 1] (the target's Polyak rate per update), got {c.tau}")
         if not c.init_alpha > 0:
             raise ValueError(f"init_alpha must be > 0 (the temperature is learned in log space), got {c.init_alpha}")
         env_cfg = getattr(env, "config", None)

@@ -1,6 +1,6 @@
 """The main job: IRR end to end on the embedded default, from the demos' endpoints to a measured gain and a report.
 
-    irr-jax run                                    # CPU scale: about 30 min on a 2-core CPU
+    irr-jax run                                    # CPU scale: about 14 min on a 2-core CPU
     irr-jax run --scale full --out runs/main_full  # MJX, 1024 envs: for a GPU (not yet run on one)
     irr-jax run --resume                           # continue a stopped run (Ctrl-C checkpoints first)
 
@@ -48,19 +48,22 @@ class Scale:
     envs: int
     batch: int
     utd: int  # gradient updates per env step of all envs
+    hidden: str  # the actor's and critic's MLP widths
+    warmup: int  # critic-only updates before the actor moves
     eval_every: int  # epochs between validation evaluations
-    time_budget_s: float  # training wall clock
+    time_budget_s: float  # training wall clock (compile, validations and epochs; the final report comes after)
     final_seeds: str  # base-noise seeds of the one evaluation-layout report
     init_alpha: float  # SAC's initial temperature (log alpha moves ~3e-4 per update: start near where it ends)
 
 
 SCALES = {
-    # the CPU recipe of docs/benchmarks.md (RQ2): no IRR run gained before ~500 k env steps (~20 min here); a
-    # 420 s budget at UTD 4 and alpha_0 0.005 ended at 77 k env steps below the base (0.12-0.32 on validation)
-    "cpu": Scale("mujoco", envs=64, batch=512, utd=2, eval_every=10, time_budget_s=1500, final_seeds="0,1",
-                 init_alpha=0.1),
-    "full": Scale("mjx", envs=1024, batch=4096, utd=8, eval_every=4, time_budget_s=1500,
-                  final_seeds="0,1,2,3", init_alpha=0.1),
+    # docs/benchmarks.md ("A recipe that gains in 200 k env steps"): UTD 8 on small nets (128 x 128, batch 256)
+    # costs the 2-core CPU what UTD 2 on 256 x 256 / 512 did, and the oracle run gained from 64 k env steps (0.70 on
+    # validation at 192 k) where the old recipe waited ~450 k; budget sized for <= 15 min with the install
+    "cpu": Scale("mujoco", envs=64, batch=256, utd=8, hidden="128,128", warmup=2000, eval_every=10,
+                 time_budget_s=540, final_seeds="0,1", init_alpha=0.01),
+    "full": Scale("mjx", envs=1024, batch=4096, utd=8, hidden="256,256", warmup=2000, eval_every=4,
+                  time_budget_s=1500, final_seeds="0,1,2,3", init_alpha=0.01),
 }
 
 
@@ -68,8 +71,8 @@ def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default="runs/main", help="run directory")
     ap.add_argument("--scale", default="cpu", choices=sorted(SCALES),
-                    help="cpu: 64 MuJoCo envs, 1500 s of training (~30 min in all); full: 1024 MJX envs, 1500 s "
-                    "(a GPU)")
+                    help="cpu: 64 MuJoCo envs, 540 s of training (<= 15 min in all on 2 cores); full: 1024 MJX envs, "
+                    "1500 s (a GPU)")
     ap.add_argument("--time-budget", type=float, help="training wall clock in s (default: the scale's)")
     ap.add_argument("--demos", default=str(DEFAULT_DEMOS),
                     help="demonstrations for the bank: a dataset directory or a window export (irr-jax windows)")
@@ -147,7 +150,8 @@ def run(args) -> dict:
     t1 = time.perf_counter()
     print(f"[2/3] train: residual SAC, r_T = {args.reward}, {budget:.0f} s ({args.scale} scale)", file=sys.stderr)
     argv = ["--backend", scale.backend, "--envs", str(scale.envs), "--batch", str(scale.batch),
-            "--utd", str(scale.utd), "--init-alpha", str(scale.init_alpha), "--eval-every", str(scale.eval_every),
+            "--utd", str(scale.utd), "--hidden", scale.hidden, "--warmup", str(scale.warmup),
+            "--init-alpha", str(scale.init_alpha), "--eval-every", str(scale.eval_every),
             "--time-budget", str(budget),
             "--final-seeds", scale.final_seeds, "--reward", args.reward, "--bank", str(bank_path),
             "--phi", _shown(args.policy), "--seed", str(args.seed), "--no-replay-ckpt", "--progress",

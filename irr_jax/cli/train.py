@@ -68,6 +68,11 @@ def main(argv: list[str] | None = None) -> int:
                     help="epochs between evaluations on the 50 validation layouts")
     ap.add_argument("--n-step", type=int, default=5, help="steps of the n-step return")
     ap.add_argument("--gamma", type=float, default=0.99, help="discount per control step")
+    ap.add_argument("--tau", type=float, default=SACConfig.tau,
+                    help="target critic's Polyak rate per update (its lag is about 1 / tau updates)")
+    ap.add_argument("--hidden", default=",".join(map(str, SACConfig.hidden)),
+                    help="hidden widths of the actor and critic MLPs, comma-separated")
+    ap.add_argument("--lr", type=float, default=SACConfig.learning_rate, help="Adam's learning rate (all nets)")
     ap.add_argument("--devices", type=int, default=1, help="data-parallel devices (0 = all)")
     ap.add_argument("--reward", default="oracle",
                     choices=["oracle", "geometric", "irr", "irr-decision", "irr-calibrated"])
@@ -109,6 +114,17 @@ def main(argv: list[str] | None = None) -> int:
     except BAD_INPUT as e:  # a missing bank or policy, a refused config: one line, exit 2
         print(f"error: {e}", file=sys.stderr)
         return 2
+
+
+def _widths(text: str) -> tuple[int, ...]:
+    """'256,256' -> (256, 256); anything but positive integers is refused with the text."""
+    try:
+        widths = tuple(int(w) for w in text.split(","))
+    except ValueError:
+        widths = ()
+    if not widths or min(widths) < 1:
+        raise ValueError(f"--hidden must be positive integers separated by commas (e.g. 256,256), got {text!r}")
+    return widths
 
 
 def _bank_eta_rule(bank: str) -> dict | None:
@@ -161,7 +177,8 @@ def _train(args) -> int:
                     updates_per_iteration=args.utd, batch_size=args.batch,
                     buffer_capacity=max(args.batch, 4 * args.envs, 1_000_000 // max(1, args.envs) * args.envs),
                     residual=ResidualConfig(args.bound_translation, args.bound_rotation),
-                    n_step=args.n_step, gamma=args.gamma, devices=args.devices,
+                    n_step=args.n_step, gamma=args.gamma, tau=args.tau, hidden=_widths(args.hidden),
+                    learning_rate=args.lr, devices=args.devices,
                     seed=args.seed, init_log_std=args.init_log_std, actor_warmup_updates=args.warmup,
                     init_alpha=args.init_alpha,
                     residual_l2=args.residual_l2, time_feature=not args.no_time_feature,

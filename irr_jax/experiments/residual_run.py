@@ -10,7 +10,8 @@
   success, and a later checkpoint becomes best only by beating it. So `best/` is never a controller that scored
   below the base on validation, and a run stopped early hands out the base rather than a worse policy.
 - `report(params)` scores a controller on the *evaluation* layouts (pooled over base seeds; params None: the
-  base); `final_report` calls it once each for the final policy, the selected one and the base.
+  base); `final_report` calls it once each for the final policy, the selected one (unless it is the final one)
+  and the base.
 Python only loops over epochs; each epoch is one compiled call.
 """
 
@@ -119,6 +120,10 @@ def final_report(sac, ts, ckpt: Checkpoints, report: Callable | None) -> dict:
         print(out["note"], file=sys.stderr)
     if report is not None:
         out["final_eval"] = report(sac.policy_params(ts))
-        out["selected_eval"] = {"step": best_step, **report(sac.policy_params(ckpt.restore(like=ts, best=True)))}
+        if best_step == int(ts.env_steps):  # the final policy is the selected one: the same evaluation
+            out["selected_eval"] = {"step": best_step, "same_as": "final_eval", **out["final_eval"]}
+        else:
+            out["selected_eval"] = {"step": best_step,
+                                    **report(sac.policy_params(ckpt.restore(like=ts, best=True)))}
         out["base_eval"] = report(None)
     return out
