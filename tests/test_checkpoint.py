@@ -29,12 +29,14 @@ def test_resume_after_restart_is_bit_exact(tmp_path):
 
     from irr_jax.agents.sac import ResidualSAC
 
-    _run("fresh", tmp_path / "a")  # k = 2 epochs, saved
-    _run("resume", tmp_path / "a")  # new process: restore, 2 more, saved
     sac = ResidualSAC(_ToyReach(), _biased_base, CFG)
     ts = jax.jit(sac.init)(jax.random.PRNGKey(0))
     epoch = jax.jit(sac.epoch)
-    for _ in range(4):  # 2k uninterrupted
+    for _ in range(2):  # k = 2 epochs here (what the helper's "fresh" mode does), saved
+        ts, _ = epoch(ts)
+    Checkpoints(tmp_path / "a").save(int(ts.updates), ts, CFG)
+    _run("resume", tmp_path / "a")  # another process: restore, 2 more, saved
+    for _ in range(2):  # 2k uninterrupted
         ts, _ = epoch(ts)
     mgr = Checkpoints(tmp_path / "a")
     resumed = mgr.restore(like=ts)

@@ -112,7 +112,7 @@ def test_collect_sessions_on_the_cell(tmp_path):
     the window frames labelled, the same seed giving the same demonstrations."""
     from irr_jax.data.collect import CollectConfig, collect, collect_in_memory
 
-    cfg = CollectConfig(sessions=2, per_session=2, image_size=32, seed=5)
+    cfg = CollectConfig(sessions=2, per_session=2, image_size=32, seed=5, episode_time_s=30.0)  # 150 steps
     summary = collect(cfg, tmp_path / "a", progress=False)
     assert summary["episodes"] == 4 and sum(summary["causes"].values()) == 4
     ds = DemoDataset(tmp_path / "a")

@@ -251,9 +251,13 @@ class ResidualSAC:
         stepped = jax.vmap(self.env.step)(ts.env_state, residual_action(a0, delta, c.residual))
         done = stepped.done > 0
         truncated = stepped.info.get("truncation", jnp.zeros_like(stepped.done))
-        fresh = jax.vmap(self.env.reset)(jax.random.split(k_reset, n))
-        env_state = jax.tree.map(
-            lambda a, b: jnp.where(jnp.reshape(done, done.shape + (1,) * (a.ndim - 1)), a, b), fresh, stepped)
+
+        def with_resets(_):  # the finished envs' fresh episodes (most steps have none: the resets are skipped)
+            fresh = jax.vmap(self.env.reset)(jax.random.split(k_reset, n))
+            return jax.tree.map(
+                lambda a, b: jnp.where(jnp.reshape(done, done.shape + (1,) * (a.ndim - 1)), a, b), fresh, stepped)
+
+        env_state = jax.lax.cond(done.any(), with_resets, lambda _: stepped, None)
         env_state = constrain(env_state, self.mesh, P("data"))
         obs = self._observe(env_state)
         nxt = ts.chunk_index + 1

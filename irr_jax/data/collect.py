@@ -55,6 +55,7 @@ class CollectConfig:
     per_session: int = 49  # demonstrations per session (collected in parallel)
     image_size: int = 96  # px, square third-person camera images
     seed: int = 0
+    episode_time_s: float = 60.0  # s, an attempt's deadline (a demo still running then is kept as a timeout)
     teleop: TeleopConfig = TeleopConfig()
     # a sitting's conditions: light, camera jitter, colours (drawn once per session)
     session_randomization: RandomizationConfig = RandomizationConfig(
@@ -66,6 +67,8 @@ class CollectConfig:
             raise ValueError(f"task must be one of {sorted(INSTRUCTIONS)}, got {self.task!r}")
         if self.sessions < 1 or self.per_session < 1:
             raise ValueError(f"sessions ({self.sessions}) and per_session ({self.per_session}) must be >= 1")
+        if not self.episode_time_s > 0:
+            raise ValueError(f"episode_time_s must be > 0 s, got {self.episode_time_s}")
         if self.image_size < 8:
             raise ValueError(f"image_size must be >= 8 px, got {self.image_size}")
         self.teleop.validate()
@@ -73,7 +76,7 @@ class CollectConfig:
 
 
 def make_env(config: CollectConfig):
-    return make(config.task, render=True, render_size=config.image_size)
+    return make(config.task, render=True, render_size=config.image_size, episode_time=config.episode_time_s)
 
 
 def _session_fn(env, config: CollectConfig):
@@ -234,10 +237,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--per-session", type=int, default=49)
     ap.add_argument("--image-size", type=int, default=96, help="px, square")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--episode-time", type=float, default=CollectConfig.episode_time_s,
+                    help="s, each attempt's deadline (a demo still running then is kept, labelled timeout)")
     ap.add_argument("--overwrite", action="store_true", help="replace an existing dataset at --out")
     args = ap.parse_args(argv)
     cfg = CollectConfig(task=args.task, sessions=args.sessions, per_session=args.per_session,
-                        image_size=args.image_size, seed=args.seed)
+                        image_size=args.image_size, seed=args.seed, episode_time_s=args.episode_time)
     return run_json(lambda: collect(cfg, args.out, overwrite=args.overwrite))
 
 
