@@ -1,6 +1,6 @@
 """Subprocess for the checkpoint tests.
 
-    python tests/_resume_helper.py fresh|resume CHECKPOINT_DIR    train 2 epochs on the toy task (after restoring)
+    python tests/_resume_helper.py resume CHECKPOINT_DIR          restore, train 2 more epochs on the toy task, save
     python tests/_resume_helper.py saveloop CHECKPOINT_DIR        save step 1, then keep saving steps 2, 3, ...
                                                                   (a large replay buffer makes each save slow)
                                                                   until the parent kills the process
@@ -26,6 +26,8 @@ def main(mode: str, ckpt: str) -> None:
     from irr_jax.agents.checkpoint import Checkpoints
     from irr_jax.agents.sac import ResidualSAC
 
+    if mode not in ("resume", "saveloop"):
+        raise SystemExit(f"mode must be resume or saveloop, got {mode!r}")
     cfg = BIG if mode == "saveloop" else CFG
     sac = ResidualSAC(_ToyReach(), _biased_base, cfg)
     ts = jax.jit(sac.init)(jax.random.PRNGKey(0))

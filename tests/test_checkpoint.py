@@ -32,7 +32,7 @@ def test_resume_after_restart_is_bit_exact(tmp_path):
     sac = ResidualSAC(_ToyReach(), _biased_base, CFG)
     ts = jax.jit(sac.init)(jax.random.PRNGKey(0))
     epoch = jax.jit(sac.epoch)
-    for _ in range(2):  # k = 2 epochs here (what the helper's "fresh" mode does), saved
+    for _ in range(2):  # k = 2 epochs in this process, saved
         ts, _ = epoch(ts)
     Checkpoints(tmp_path / "a").save(int(ts.updates), ts, CFG)
     _run("resume", tmp_path / "a")  # another process: restore, 2 more, saved
