@@ -33,7 +33,9 @@ __all__ = ["evaluate", "evaluate_seeds", "main", "summarize", "wilson_interval"]
 
 
 def summarize(result: EpisodeResult) -> dict:
-    """Success rate, Wilson interval, cause counts and completion time among successes (s)."""
+    """Success rate, Wilson interval, cause counts, completion time among successes (s) and the per-episode
+    outcomes ("outcomes": one character per episode in layout order, "1" success): two controllers run on the same
+    layouts and seeds compare episode by episode (`irr_jax.stats.paired_exact_test`)."""
     success = np.asarray(result.success)
     cause = np.asarray(result.cause)
     times = np.asarray(result.completion_time)[success]
@@ -48,6 +50,7 @@ def summarize(result: EpisodeResult) -> dict:
         "completion_time_s": {"mean": float(times.mean()) if k else None,
                               "std": float(times.std(ddof=1)) if k > 1 else None},
         "clipped_fraction": float(np.asarray(result.clipped_fraction).mean()),
+        "outcomes": "".join("1" if v else "0" for v in success.reshape(-1)),
     }
 
 
@@ -81,17 +84,19 @@ def evaluate_seeds(policy: Callable, seeds, **kwargs) -> dict:
     """`evaluate` once per base-policy seed (new draws of its noise on the same layouts), pooled.
 
     Returns {"seeds": [per-seed summary: seed, episodes, successes, success_rate, causes], "pooled": {successes,
-    episodes, success_rate, wilson95, causes}}; kwargs go to `evaluate` (env, residual, residual_params, ...).
+    episodes, success_rate, wilson95, causes, outcomes (the seeds' outcome strings in seed order)}}; kwargs go to
+    `evaluate` (env, residual, residual_params, ...).
     """
     seeds = [int(s) for s in seeds]
     if not seeds:
         raise ValueError("evaluate_seeds needs at least one seed")
-    keep = ("seed", "episodes", "successes", "success_rate", "causes")
+    keep = ("seed", "episodes", "successes", "success_rate", "causes", "outcomes")
     rows = [{k: v for k, v in evaluate(policy, seed=seed, **kwargs).items() if k in keep} for seed in seeds]
     k, n = sum(r["successes"] for r in rows), sum(r["episodes"] for r in rows)
     causes = {c: sum(r["causes"][c] for r in rows) for c in rows[0]["causes"]}
     return {"seeds": rows, "pooled": {"successes": k, "episodes": n, "success_rate": k / n,
-                                      "wilson95": list(wilson_interval(k, n)), "causes": causes}}
+                                      "wilson95": list(wilson_interval(k, n)), "causes": causes,
+                                      "outcomes": "".join(r["outcomes"] for r in rows)}}
 
 
 def _print_table(summary: dict) -> None:

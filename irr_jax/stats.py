@@ -20,6 +20,26 @@ def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float,
     return max(0.0, centre - half), min(1.0, centre + half)
 
 
+def paired_exact_test(before: str, after: str) -> dict:
+    """Exact McNemar test of two controllers on the same episodes (same layouts, same base-noise seeds).
+
+    before, after: outcome strings of equal length, one character per episode ("1" success, "0" failure), as
+    `irr_jax.evaluation.summarize` writes them. Only the discordant episodes carry information: `improved` (failed
+    before, succeeded after) and `worsened`; under "no difference" each is a fair coin, so the two-sided p-value is
+    the binomial tail of min(improved, worsened) in improved + worsened, doubled (capped at 1).
+    """
+    if len(before) != len(after):
+        raise ValueError(f"outcome strings differ in length: {len(before)} vs {len(after)} (not the same episodes)")
+    if set(before + after) - {"0", "1"}:
+        raise ValueError("outcome strings must hold only '0' and '1'")
+    improved = sum(b == "0" and a == "1" for b, a in zip(before, after, strict=True))
+    worsened = sum(b == "1" and a == "0" for b, a in zip(before, after, strict=True))
+    n = improved + worsened
+    tail = sum(math.comb(n, i) for i in range(min(improved, worsened) + 1)) / 2 ** n if n else 1.0
+    return {"episodes": len(before), "improved": improved, "worsened": worsened,
+            "p_value": min(1.0, 2 * tail)}
+
+
 def bootstrap_interval(values: np.ndarray, statistic, rng: np.random.Generator, n_boot: int = 1000,
                        level: float = 0.95) -> tuple[float, float]:
     """Percentile bootstrap interval of `statistic(resampled values)` over the first axis."""

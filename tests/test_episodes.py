@@ -14,6 +14,7 @@ from irr_jax.envs import EnvConfig, TerminationCause, make
 from irr_jax.envs.assets import load_eval_layouts
 from irr_jax.envs.rollout import rollout_episodes
 from irr_jax.evaluation import summarize, wilson_interval
+from irr_jax.stats import paired_exact_test
 from irr_jax.policies import imperfect_policy, scripted_expert
 
 TC = TerminationCause
@@ -39,6 +40,8 @@ def test_imperfect_base_in_paper_band(imperfect_result):
     assert s["causes"]["timeout"] >= 0.6 * failures, s
     assert 1 <= aborts <= 5, s
     assert 30.0 <= s["completion_time_s"]["mean"] <= 48.0, s  # seed: 39.16 +- 9.50 s
+    success = np.asarray(imperfect_result.success)
+    assert [c == "1" for c in s["outcomes"]] == success.tolist()  # episode by episode, layout order
 
 
 def test_same_seed_same_result(env, eval_layouts, imperfect_result):
@@ -52,6 +55,20 @@ def test_wilson_interval_matches_seed_table():
     assert lo == pytest.approx(0.423, abs=5e-4) and hi == pytest.approx(0.688, abs=5e-4)
     with pytest.raises(ValueError):
         wilson_interval(3, 2)
+
+
+def test_paired_exact_test_binomial_tails():
+    # 10 improved, 0 worsened: both one-sided tails of Binomial(10, 1/2) at 0 -> 2 / 2**10
+    r = paired_exact_test("0" * 10 + "1" * 5, "1" * 15)
+    assert (r["improved"], r["worsened"], r["episodes"]) == (10, 0, 15) and r["p_value"] == pytest.approx(2 / 1024)
+    # 6 vs 2 of 8 discordant: 2 * (C(8,0) + C(8,1) + C(8,2)) / 256 = 74 / 256; concordant episodes do not count
+    r = paired_exact_test("000000" + "11" + "0110", "111111" + "00" + "0110")
+    assert (r["improved"], r["worsened"]) == (6, 2) and r["p_value"] == pytest.approx(74 / 256)
+    assert paired_exact_test("0101", "0101")["p_value"] == 1.0  # no discordant episode: no evidence
+    with pytest.raises(ValueError, match="length"):
+        paired_exact_test("01", "011")
+    with pytest.raises(ValueError, match="only"):
+        paired_exact_test("0x", "01")
 
 
 def test_timeout_and_rollout_traced_once(eval_layouts):

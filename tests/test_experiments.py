@@ -84,7 +84,11 @@ def test_a_residual_that_beats_the_base_is_selected_and_resume_continues(toy, tm
     report = lambda params: reported.append(params) or {"success_rate": 0.1 * len(reported)}
     assert final_report(sac, ts2, ckpt, report)["selected_eval"]["success_rate"] == 0.2 and len(reported) == 3
     reported.clear()
+    outcomes = ["1100", "1000"]  # the selected (= final) policy's episodes, then the base's: one improved
+    report = lambda params: reported.append(params) or {"success_rate": 0.1 * len(reported),
+                                                        "outcomes": outcomes[len(reported) - 1]}
     summary = final_report(sac, ckpt.restore(like=ts2, best=True), ckpt, report)
+    assert summary["paired_vs_base"]["selected_eval"] == {"episodes": 4, "improved": 1, "worsened": 0, "p_value": 1.0}
     assert len(reported) == 2 and reported[1] is None  # the final(= selected) policy, then the base
     assert summary["selected_eval"]["same_as"] == "final_eval" and summary["selected_eval"]["success_rate"] == 0.1
     assert summary["selected_eval"]["step"] == int(ts.env_steps)

@@ -27,6 +27,7 @@ from collections.abc import Callable
 import jax
 
 from irr_jax.agents.checkpoint import Checkpoints
+from irr_jax.stats import paired_exact_test
 
 
 @dataclasses.dataclass(frozen=True)
@@ -126,4 +127,8 @@ def final_report(sac, ts, ckpt: Checkpoints, report: Callable | None) -> dict:
             out["selected_eval"] = {"step": best_step,
                                     **report(sac.policy_params(ckpt.restore(like=ts, best=True)))}
         out["base_eval"] = report(None)
+        # the same layouts and base-noise seeds: each episode of the combined controller against the base's own
+        if "outcomes" in out["base_eval"]:
+            out["paired_vs_base"] = {k: paired_exact_test(out["base_eval"]["outcomes"], out[k]["outcomes"])
+                                     for k in ("selected_eval", "final_eval")}
     return out
