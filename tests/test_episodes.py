@@ -14,8 +14,8 @@ from irr_jax.envs import EnvConfig, TerminationCause, make
 from irr_jax.envs.assets import load_eval_layouts
 from irr_jax.envs.rollout import rollout_episodes
 from irr_jax.evaluation import summarize, wilson_interval
-from irr_jax.stats import paired_exact_test
 from irr_jax.policies import imperfect_policy, scripted_expert
+from irr_jax.stats import paired_exact_test
 
 TC = TerminationCause
 

@@ -60,3 +60,49 @@ def test_bad_run_specs_are_clear_errors(tmp_path):
     (tmp_path / "progress.jsonl").write_text(json.dumps({"env_steps": 0, "episodes": 3}) + "\n")
     with pytest.raises(ValueError, match="base policy's validation row"):
         load_run(f"x={tmp_path}")
+
+
+def _seed_run(path, seed, curve, selected, final, base="1100", stem=0):
+    """A run directory: validation curve [(env_steps, success)], evaluation outcome strings of the selected and
+    final controllers and of the base (the same episodes)."""
+    path.mkdir()
+    _log(path / "progress.jsonl", curve, [(s, 10, 5, 5.0, None, None) for s, _ in curve[1:]], 0.01)
+    ev = lambda o: {"successes": o.count("1"), "episodes": len(o), "success_rate": o.count("1") / len(o),  # noqa
+                    "wilson95": [0, 1], "outcomes": o}
+    (path / "summary.json").write_text(json.dumps({"env_steps": curve[-1][0], "selected_eval": ev(selected),
+                                                   "final_eval": ev(final), "base_eval": ev(base)}))
+    (path / "config.json").write_text(json.dumps({"flags": {"seed": seed}}))
+
+
+def test_runs_of_one_name_are_seeds_of_one_condition(tmp_path):
+    # base 2/4 on the same episodes; oracle seeds select 4/4 and 3/4 (mean 0.875, gain 0.375); IRR 3/4 and 2/4
+    # (mean 0.625, gain 0.125): ratio 1/3. Validation at 100 env steps: oracle 0.5 -> 0.9, 0.7; IRR 0.6, 0.6
+    specs = [("oracle", 0, [(0, 0.5), (100, 0.9)], "1111", "1110"),
+             ("oracle", 1, [(0, 0.5), (100, 0.7)], "1110", "1110"),
+             ("irr", 0, [(0, 0.5), (100, 0.6), (200, 0.8)], "1110", "1100"),
+             ("irr", 1, [(0, 0.5), (100, 0.6)], "0110", "1100")]
+    runs = []
+    for i, (name, seed, curve, sel, fin) in enumerate(specs):
+        _seed_run(tmp_path / f"r{i}", seed, curve, sel, fin)
+        runs.append(load_run(f"{name}={tmp_path / f'r{i}'}"))
+    out = report(runs, tmp_path / "report")
+    oracle, irr = out["conditions"]
+    assert oracle["selected_eval"]["mean"] == pytest.approx(0.875)
+    assert oracle["selected_eval"]["pooled_successes"] == 7
+    assert oracle["selected_eval"]["sd"] == pytest.approx(0.25 / 2 ** 0.5)
+    assert irr["selected_eval"]["gain_mean"] == pytest.approx(0.125)
+    assert irr["selected_eval"]["seeds_better_than_base"] == 1
+    assert irr["gain_vs_oracle"]["selected_eval"]["ratio"] == pytest.approx(1 / 3)
+    # "0110" against the base "1100": one improved (episode 3), one worsened (episode 1)
+    assert irr["seeds"][1]["selected_eval"]["paired_vs_base"] == {"episodes": 4, "improved": 1, "worsened": 1,
+                                                                 "p_value": 1.0}
+    # validation: the env steps every seed logged (0 and 100); gains 0.3 (oracle mean 0.8) and 0.1 -> 1/3
+    assert irr["validation"]["env_steps"] == [0, 100]
+    assert irr["gain_vs_oracle"]["validation"]["ratio"] == pytest.approx(1 / 3)
+    assert [r["run"] for r in out["runs"]][:2] == ["oracle (seed 0)", "oracle (seed 1)"]
+    md = (tmp_path / "report" / "report.md").read_text()
+    assert "| oracle | 2 | 87.5 ± 17.7 (75–100) | 7/8" in md and (tmp_path / "report" / "seeds.png").exists()
+    # runs of one condition that report different bases are not the same experiment
+    _seed_run(tmp_path / "odd", 2, [(0, 0.5), (100, 0.6)], "1111", "1111", base="1000")
+    with pytest.raises(ValueError, match="base evaluations differ"):
+        report(runs + [load_run(f"irr={tmp_path / 'odd'}")], tmp_path / "report2")

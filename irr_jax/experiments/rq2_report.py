@@ -4,8 +4,10 @@
 
 Each --run is NAME=DIR (a `scripts/train_residual.py --out` directory: progress.jsonl and summary.json) or
 NAME=FILE.jsonl (a progress log; a summary.json of the same stem, `X_progress.jsonl` -> `X_summary.json`, is read
-if present). The first run named `oracle` is the reference of the gain ratio. Writes OUT/report.md, OUT/curves.png
-and OUT/agreement.png (when any run logged eq. 6's decisions) and prints the table as JSON.
+if present). The first run named `oracle` is the reference of the gain ratio. Runs that share a name are training
+seeds of one condition: the report adds their spread, pooled counts and paired tests against the base
+(`irr_jax.experiments.seed_spread`; OUT/seeds.png). Writes OUT/report.md, OUT/curves.png and OUT/agreement.png
+(when any run logged eq. 6's decisions) and prints the table as JSON.
 
 What each number is: validation success is the combined controller (base + residual) on the 50 validation layouts,
 one base-noise seed, as logged during training (what selection saw); the evaluation-layout numbers are each run's
@@ -25,6 +27,7 @@ import sys
 
 import numpy as np
 
+from irr_jax.experiments.seed_spread import condition_summary, gain_ratio_over_seeds, group_runs, seeds_markdown
 from irr_jax.stats import wilson_interval
 
 
@@ -45,6 +48,9 @@ def load_run(spec: str) -> tuple[str, list[dict], dict]:
     if not rows or "success" not in rows[0]:
         raise ValueError(f"run {name!r}: {prog} does not start with the base policy's validation row")
     summary = json.loads(summ.read_text()) if summ.is_file() and summ != prog else {}
+    config = prog.with_name("config.json")
+    if "seed" not in summary and p.is_dir() and config.is_file():  # the learner seed, for the seed table
+        summary["seed"] = json.loads(config.read_text()).get("flags", {}).get("seed")
     return name, rows, summary
 
 
@@ -120,7 +126,9 @@ def report(runs: list[tuple[str, list[dict], dict]], out: pathlib.Path) -> dict:
     table = []
     for name, rows, summary in runs:
         steps, wall, succ = validation_curve(rows)
-        row = {"run": name, "reward": summary.get("reward", name), "env_steps": int(steps[-1]),
+        several = summary.get("seed") is not None and len(group_runs(runs)[name]) > 1
+        row = {"run": f"{name} (seed {summary['seed']})" if several else name, "name": name,
+               "reward": summary.get("reward", name), "env_steps": int(steps[-1]),
                "wall_s": float(wall[-1]), "base_validation": float(succ[0]), "final_validation": float(succ[-1]),
                "final_validation_wilson95": validation_wilson(rows)[-1].tolist(),
                "best_validation": float(succ.max()), "training": training_windows(rows)}
@@ -132,17 +140,25 @@ def report(runs: list[tuple[str, list[dict], dict]], out: pathlib.Path) -> dict:
         if oracle is not None and name != "oracle":
             row["gain_vs_oracle"] = gain_ratio((steps, succ), oracle)
         table.append(row)
-    ref = next((r["cost"] for r in table if r["run"] == "oracle" and r["cost"]), None)
+    ref = next((r["cost"] for r in table if r["name"] == "oracle" and r["cost"]), None)
     for r in table:  # what the reward adds to the same learner: rendering + phi + kNN of the window frames
-        if ref and r["cost"] and r["cost"]["epoch_s"] > 0 and r["run"] != "oracle":
+        if ref and r["cost"] and r["cost"]["epoch_s"] > 0 and r["name"] != "oracle":
             extra = r["cost"]["epoch_s"] - ref["epoch_s"]
             r["cost"]["reward_ms_per_episode"] = 1e3 * extra / max(1.0, r["cost"]["episodes_per_epoch"])
             r["cost"]["reward_share_of_epoch"] = extra / r["cost"]["epoch_s"]
+    groups = group_runs(runs)
+    conds = [condition_summary(n, m) for n, m in groups.items() if len(m) > 1]
+    oracle_cond = next((c for c in conds if c["condition"] == "oracle"), None)
+    for c in conds:
+        if oracle_cond is not None and c is not oracle_cond:
+            c["gain_vs_oracle"] = gain_ratio_over_seeds(c, oracle_cond)
     _plot_curves(runs, out / "curves.png")
+    if conds:
+        _plot_seed_curves(conds, out / "seeds.png")
     if any(w.get("fpr") is not None for r in table for w in r["training"]):
         _plot_agreement(table, out / "agreement.png")
-    (out / "report.md").write_text(_markdown(table, out))
-    result = {"runs": table}
+    (out / "report.md").write_text(_markdown(table, out, conds))
+    result = {"runs": table, "conditions": conds}
     (out / "report.json").write_text(json.dumps(result, indent=2))
     return result
 
@@ -177,6 +193,25 @@ def _plot_curves(runs, path):
     plt.close(fig)
 
 
+def _plot_seed_curves(conds, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for c in conds:
+        v = c["validation"]
+        (line,) = ax.plot(v["env_steps"], v["mean"], marker="o", ms=3, label=f"{c['condition']} ({c['runs']} seeds)")
+        ax.fill_between(v["env_steps"], v["min"], v["max"], alpha=0.15, color=line.get_color())
+    ax.axhline(conds[0]["validation"]["mean"][0], color="gray", ls="--", lw=1, label="base alone")
+    ax.set(xlabel="env steps", ylabel="validation success: seeds' mean (band: min-max)", ylim=(0, 1))
+    ax.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def _plot_agreement(table, path):
     import matplotlib
 
@@ -203,7 +238,7 @@ def _pct(ev):
            f"({100 * ev['wilson95'][0]:.1f}–{100 * ev['wilson95'][1]:.1f})"
 
 
-def _markdown(table, out) -> str:
+def _markdown(table, out, conds=()) -> str:
     lines = ["# RQ2: residual learning from each reward (written by `python -m irr_jax.experiments.rq2_report`)", "",
              "Combined controller (base + residual). Validation: 50 layouts, one seed, logged during training;",
              "evaluation layouts: each run's one final report, pooled over its seeds.", "",
@@ -240,11 +275,13 @@ def _markdown(table, out) -> str:
                   "evaluation, from the logs' wall clock):", "",
                   "| run | s per epoch | oracle's | episodes per epoch | reward ms per episode | share of the epoch |",
                   "| --- | ---: | ---: | ---: | ---: | ---: |"]
-        ref = next(r["cost"] for r in table if r["run"] == "oracle")
+        ref = next(r["cost"] for r in table if r["name"] == "oracle" and r["cost"])
         for r in costs:
             c = r["cost"]
             lines.append(f"| {r['run']} | {c['epoch_s']:.1f} | {ref['epoch_s']:.1f} | {c['episodes_per_epoch']:.1f} | "
                          f"{c['reward_ms_per_episode']:.0f} | {100 * c['reward_share_of_epoch']:.0f} % |")
+    if conds:
+        lines += seeds_markdown(conds) + ["", "![seeds](seeds.png)"]
     lines += ["", "![curves](curves.png)"]
     if (out / "agreement.png").exists():
         lines += ["", "![agreement](agreement.png)"]
