@@ -49,7 +49,9 @@ def _fake_train(calls, status=0):
             (out / "summary.json").write_text(json.dumps({
                 "reward": flags["--reward"], "env_steps": 100, "best_step": 100, "residual_beats_base": True,
                 "eval_seeds": [0, 1], "base_eval": _eval(56), "final_eval": _eval(70),
-                "selected_eval": {**_eval(74), "step": 100}}))
+                "selected_eval": {**_eval(74), "step": 100},
+                "paired_vs_base": {"selected_eval": {"episodes": 100, "improved": 22, "worsened": 4,
+                                                     "p_value": 5e-4}}}))
         print('{"not": "the job summary"}')  # the stage's own JSON stays off the job's stdout
         return status
     return fake
@@ -81,6 +83,7 @@ def test_main_job_builds_the_bank_trains_reports_and_sums_up(inputs, tmp_path, m
     assert summary["gain"] == pytest.approx(0.18) and summary["selected_step"] == 100
     assert (out / "report" / "report.md").exists() and (out / "report" / "curves.png").exists()
     assert "base policy alone" in captured.err and "+18.0 points" in captured.err
+    assert "22 fixed, 4 broken: exact McNemar p = 0.001" in captured.err and summary["paired_vs_base"]["improved"] == 22
     record = json.loads((out / "command.json").read_text())
     assert record["exit_status"] == 0 and record["command"][:2] == ["irr-jax", "run"]
     monkeypatch.chdir(tmp_path)  # no --out: the default run directory records its command too

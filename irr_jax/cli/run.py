@@ -120,9 +120,13 @@ def _table(summary: dict) -> str:
              f"  base + IRR residual        {fmt(comb)}   (selected on validation at {summary['selected_step']:,} "
              "env steps)",
              f"  gain                       {100 * summary['gain']:+.1f} points"
-             + ("  (intervals do not overlap)" if comb["wilson95"][0] > base["wilson95"][1] else ""),
-             "  wall clock                 " + ", ".join(f"{k} {v:.0f} s" for k, v in summary["wall_s"].items()),
-             f"  report                     {summary['report']}", ""]
+             + ("  (intervals do not overlap)" if comb["wilson95"][0] > base["wilson95"][1] else "")]
+    paired = summary.get("paired_vs_base")
+    if paired:  # the same layouts and base-noise seeds: episode by episode
+        lines.append(f"  paired (same {paired['episodes']} episodes) {paired['improved']} fixed, {paired['worsened']} "
+                     f"broken: exact McNemar p = {paired['p_value']:.3f}")
+    lines += ["  wall clock                 " + ", ".join(f"{k} {v:.0f} s" for k, v in summary["wall_s"].items()),
+              f"  report                     {summary['report']}", ""]
     return "\n".join(lines)
 
 
@@ -180,6 +184,7 @@ def run(args) -> dict:
                "env_steps": summ["env_steps"], "selected_step": comb.get("step", summ["best_step"]),
                "base_eval": base, "combined_eval": comb, "final_eval": summ["final_eval"],
                "gain": comb["success_rate"] - base["success_rate"], "eval_seeds": summ["eval_seeds"],
+               "paired_vs_base": summ.get("paired_vs_base", {}).get("selected_eval"),
                "residual_beats_base_on_validation": summ["residual_beats_base"],
                "report": str(out / "report" / "report.md"), "wall_s": walls}
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
