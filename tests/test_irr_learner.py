@@ -134,3 +134,22 @@ def test_window_frames_rendered_on_demand_match_every_step_rendering():
     assert ts.window.shape == (n, env_cam.config.window_steps, D)
     with pytest.raises(ValueError, match="camera=True"):
         ResidualSAC(make("cube_to_container", **kw), imperfect_policy, cfg, reward=reward)
+
+
+def test_initial_residual_is_exactly_the_base_through_the_rollout():
+    """`irr-jax train` evaluates the base alone as the combined controller with the initial (zero) residual, so base
+    and residual evaluations share one compiled rollout: every executed command and outcome must be the base's."""
+    from irr_jax.envs.rollout import rollout_episodes
+
+    env = make("cube_to_container", episode_time=2.0)
+    sac = ResidualSAC(env, imperfect_policy, SACConfig(num_envs=2, batch_size=2, buffer_capacity=8, hidden=(8,)))
+    zero = sac.policy_params(jax.jit(sac.init)(jax.random.PRNGKey(3)))
+    layouts = jnp.asarray(load_eval_layouts("cube_to_container")[:2])
+    key = jax.random.PRNGKey(5)
+    base = rollout_episodes(env, imperfect_policy, layouts, key, record=True)
+    comb = rollout_episodes(env, imperfect_policy, layouts, key, record=True, residual=sac.residual_apply,
+                            residual_params=zero)
+    moved = np.abs(np.diff(np.asarray(base.trajectory["a_exec"]), axis=0)).max()
+    assert moved > 1e-4  # the base does act in these steps: the comparison is not of constant commands
+    np.testing.assert_array_equal(np.asarray(comb.trajectory["a_exec"]), np.asarray(base.trajectory["a_exec"]))
+    np.testing.assert_array_equal(np.asarray(comb.cause), np.asarray(base.cause))

@@ -194,8 +194,13 @@ def _train(args) -> int:
     ckpt = Checkpoints(out / "ckpt", save_replay=not args.no_replay_ckpt)
     meta = {"env_config": env.config, "env": "cube_to_container", "base_policy": "imperfect_policy",
             "reward": args.reward, "encoder": encoder, "bank": args.bank, "selection_layouts": "validation"}
-    combined = lambda params: {} if params is None else {"residual": sac.residual_apply, "residual_params": params}
-    validate = lambda params: evaluate(imperfect_policy, env=env, split="validation", **combined(params))
+    # the base alone runs as the combined controller with the initial residual, exactly zero (its output layer starts
+    # at zero weight and bias: a0 + B * tanh(0) = a0), so base and residual evaluations share one compiled rollout
+    zero = sac.policy_params(ts)
+    combined = lambda params: {"residual": sac.residual_apply, "residual_params": zero if params is None else params}
+    named = lambda params, ev: {**ev, "controller": "base policy" if params is None else ev["controller"]}
+    validate = lambda params: named(params, evaluate(imperfect_policy, env=env, split="validation",
+                                                     **combined(params)))
     seeds = [int(v) for v in args.final_seeds.split(",") if v.strip()]
     report = (lambda params: evaluate_seeds(imperfect_policy, seeds, env=env, **combined(params))["pooled"]) \
         if seeds else None
