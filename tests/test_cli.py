@@ -130,3 +130,23 @@ def test_summaries_are_tables_on_a_terminal_and_json_when_piped(monkeypatch, cap
     tty = Terminal()
     emit_summary(summary, tty)
     assert json.loads(tty.getvalue()) == summary
+
+
+def test_bench_runs_a_benchmark_and_refuses_unknown_ones(tmp_path, capsys):
+    from irr_jax.perf.bench import BENCHMARKS
+
+    out = tmp_path / "reward.json"
+    assert main(["bench", "reward", "--quick", "--out", str(out)]) == 0
+    printed = json.loads(capsys.readouterr().out)  # piped (not a terminal): the report as JSON, nothing else
+    assert printed == json.loads(out.read_text())
+    assert printed["knn"] and all(r["ms"] > 0 and r["tflops"] > 0 for r in printed["knn"])
+    assert printed["matmul_ceiling_tflops_fp32_highest"] > 0  # the ratio's denominator, measured in the run
+    assert main(["bench", "--help"]) == 0
+    listing = capsys.readouterr().out
+    assert all(f"\n  {name} " in listing for name in BENCHMARKS)
+    assert main(["bench", "reward", "--help"]) == 0
+    assert capsys.readouterr().out.startswith("usage: irr-jax bench reward ")
+    assert main(["bench", "rewrad"]) == 2
+    assert capsys.readouterr().err.strip() == ("error: unknown benchmark 'rewrad'; choose from "
+                                               f"{', '.join(BENCHMARKS)}")
+    assert main(["bench", "reward", "--bogus"]) == 2

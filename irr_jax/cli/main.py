@@ -14,12 +14,13 @@
     irr-jax report --run oracle=A/progress.jsonl --run irr=B/progress.jsonl --out docs/results/rq2
     irr-jax export runs/irr/ckpt exported/ --best                    # residual weights for the NumPy runtime
     irr-jax video --out runs/render --policy imperfect               # an episode as MP4 and frame grids
+    irr-jax bench reward --quick                                     # a benchmark's report (JSON when piped)
 
 Each command is its module's own parser (`irr-jax COMMAND --help` lists its flags with units and defaults) and
 keeps its exit codes: 0 done, 2 bad input with a one-line message on stderr. A command given `--out DIR` that
 writes a directory also gets DIR/command.json: the exact command line, the package version, start and end
-times and the exit status, so every run directory says how it was made. The benchmark scripts stay in
-`scripts/` (they measure this checkout, not an installed package).
+times and the exit status, so every run directory says how it was made. `scripts/bench_*.py` are wrappers of
+`irr-jax bench` (the same modules, `irr_jax.perf`).
 """
 
 from __future__ import annotations
@@ -62,6 +63,8 @@ COMMANDS: dict[str, Command] = {
     "report": Command("irr_jax.experiments.rq2_report", "RQ2 report: curves, agreement, gain vs the oracle"),
     "export": Command("irr_jax.export", "export a residual for the robot's NumPy runtime", run_dir=False),
     "video": Command("irr_jax.cli.video", "render an episode to MP4 and PNG frame grids"),
+    "bench": Command("irr_jax.perf.bench", "benchmarks: env | render | render-variants | reward | encoder | learner",
+                     run_dir=False),
 }
 
 

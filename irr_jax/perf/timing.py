@@ -1,4 +1,5 @@
-"""Shared pieces of the benchmark scripts: median timing of a jitted call, and the JSON report tail."""
+"""Shared pieces of the benchmarks: median timing of a jitted call, and the report's tail (JSON on standard output
+when it is piped or IRR_JAX_JSON=1, a table on a terminal; always JSON in --out)."""
 
 from __future__ import annotations
 
@@ -7,6 +8,8 @@ import time
 
 import jax
 import numpy as np
+
+from irr_jax.cli_support import emit_summary
 
 
 def median_seconds(f, *args, reps: int = 5) -> float:  # reps: timed calls
@@ -21,8 +24,8 @@ def median_seconds(f, *args, reps: int = 5) -> float:  # reps: timed calls
 
 
 def emit(report: dict, out: str | None) -> None:
-    text = json.dumps(report, indent=2)
-    print(text)
+    """The benchmark's report: `emit_summary` on standard output, and the JSON into `out` when given."""
+    emit_summary(report)
     if out:
         with open(out, "w") as f:
-            f.write(text + "\n")
+            f.write(json.dumps(report, indent=2) + "\n")

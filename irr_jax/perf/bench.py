@@ -1,0 +1,51 @@
+"""`irr-jax bench NAME [FLAGS]`: one of the benchmarks, its report on standard output (JSON when piped or
+IRR_JAX_JSON=1, a table on a terminal) and with `--out FILE` as JSON in FILE.
+
+    irr-jax bench reward --quick                # a tiny CPU run with the report's keys (seconds)
+    irr-jax bench env --envs 4096 --out env.json    # MJX and MuJoCo C env steps/s (a GPU)
+    irr-jax bench learner --quick               # SAC updates/s and env steps/s of the compiled iteration
+    irr-jax bench NAME --help                   # that benchmark's flags, units and defaults
+
+Each report counts its floor (FLOPs and bytes) where the benchmark defines one; docs/benchmarks.md holds the
+measured numbers and their commands.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+BENCHMARKS = {  # name -> (module, what it measures)
+    "env": ("irr_jax.perf.env_speed", "control and physics steps/s, MJX vs MuJoCo C"),
+    "render": ("irr_jax.perf.render_speed", "renderer frames/s against its counted floor and MuJoCo's renderer"),
+    "render-variants": ("irr_jax.perf.render_variants", "the renderer's looped and unrolled passes side by side"),
+    "reward": ("irr_jax.perf.reward_speed", "kNN reward and ablation-grid throughput against a matmul ceiling"),
+    "encoder": ("irr_jax.perf.encoder_speed", "encoder images/s in bf16, Flax vs timm"),
+    "learner": ("irr_jax.perf.learner_speed", "SAC updates/s and env steps/s of the compiled iteration"),
+}
+
+
+def _usage() -> str:
+    width = max(map(len, BENCHMARKS))
+    rows = "\n".join(f"  {k:<{width}}  {what}" for k, (_, what) in BENCHMARKS.items())
+    return f"usage: irr-jax bench NAME [FLAGS] (irr-jax bench NAME --help for its flags)\n\nbenchmarks:\n{rows}\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help"):
+        print(_usage(), end="", file=sys.stdout if argv else sys.stderr)
+        return 0 if argv else 2
+    name, rest = argv[0], argv[1:]
+    if name not in BENCHMARKS:
+        print(f"error: unknown benchmark {name!r}; choose from {', '.join(BENCHMARKS)}", file=sys.stderr)
+        return 2
+    prog, sys.argv[0] = sys.argv[0], f"irr-jax bench {name}"
+    try:
+        return int(importlib.import_module(BENCHMARKS[name][0]).main(rest) or 0)
+    finally:
+        sys.argv[0] = prog
+
+
+if __name__ == "__main__":
+    sys.exit(main())

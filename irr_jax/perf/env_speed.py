@@ -1,0 +1,166 @@
+"""Env throughput: control and physics steps/s and compile time, MJX vs MuJoCo C, printed as JSON.
+
+    python scripts/bench_env.py --quick            # tiny CPU version (< 1 min), same keys
+    python scripts/bench_env.py                     # GPU: 1024 / 4096 / 8192 / 16384 envs, MJX + MuJoCo C
+
+Workload: every env runs the scripted expert (chunks of 5, 2 executed) from the home pose of its own
+training layout for `--steps` control steps, so approach, grasp and lift contacts are all in the timing.
+Physics steps = control steps x substeps x envs. The floor of one MJX physics step comes from XLA's own
+cost analysis of the compiled step (FLOPs and bytes accessed), over the device's measured rates.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from irr_jax.envs import make
+from irr_jax.envs.layouts import sample_layout
+from irr_jax.envs.rollout import _step_frozen
+from irr_jax.perf.timing import emit
+from irr_jax.policies import scripted_expert
+
+
+def _runner(env, steps: int, execute: int = 2):
+    def run(state, rng):
+        def chunk(carry, key):
+            state = carry
+            obs = jax.vmap(env.policy_obs)(state)
+            acts = jax.vmap(scripted_expert)(obs, jax.random.split(key, state.done.shape[0]))
+            state, _ = jax.lax.scan(lambda s, a: (_step_frozen(env, s, a), None), state,
+                                    jnp.swapaxes(acts[:, :execute], 0, 1))
+            return state, None
+
+        state, _ = jax.lax.scan(chunk, state, jax.random.split(rng, steps // execute))
+        return state
+
+    return jax.jit(run)
+
+
+def _initial(env, n: int, seed: int = 0):
+    keys = jax.random.split(jax.random.PRNGKey(seed), n)
+    layouts = jax.vmap(lambda k: sample_layout(k, env.config))(keys)
+    return jax.jit(jax.vmap(env.reset_to_layout))(layouts, keys)
+
+
+def bench(backend: str, n: int, steps: int, **overrides) -> dict:
+    env = make("cube_to_container", backend=backend, **overrides)
+    state = _initial(env, n)
+    run = _runner(env, steps)
+    t0 = time.perf_counter()
+    out = run(state, jax.random.PRNGKey(1))
+    jax.block_until_ready(out.obs)
+    compile_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    out = run(state, jax.random.PRNGKey(2))
+    jax.block_until_ready(out.obs)
+    wall = time.perf_counter() - t0
+    ctrl = n * steps / wall
+    cause = np.asarray(out.pipeline_state.cause)
+    return {"backend": backend, "envs": n, "control_steps": steps, "substeps": env.config.n_substeps,
+            "wall_s": wall, "compile_s": compile_s, "control_steps_per_s": ctrl,
+            "physics_steps_per_s": ctrl * env.config.n_substeps,
+            "invalid_episodes": int((cause == 9).sum()), "overrides": overrides}
+
+
+def step_cost(n: int, compiled: bool = True, **overrides) -> dict:
+    """XLA cost analysis of one batched MJX physics step (flops, bytes accessed) for n envs.
+
+    compiled=True analyses the optimized (fused) program: its bytes are what the kernels move. The lowered
+    program (compiled=False, no second compile: --quick) counts every intermediate and overstates bytes.
+    """
+    from mujoco import mjx
+
+    env = make("cube_to_container", backend="mjx", **overrides)
+    state = _initial(env, n)
+    f = jax.jit(jax.vmap(lambda d: mjx.step(env.mjx_model, d)))
+    lowered = f.lower(state.pipeline_state.data)
+    cost = lowered.compile().cost_analysis() if compiled else lowered.cost_analysis()
+    cost = cost[0] if isinstance(cost, list) else cost
+    return {"envs": n, "flops": float(cost.get("flops", 0.0)), "bytes": float(cost.get("bytes accessed", 0.0)),
+            "analysis": "compiled" if compiled else "lowered"}
+
+
+def device_ceilings() -> dict:
+    """Measured fp32 matmul rate and device copy bandwidth (one quick run each)."""
+    x = jax.random.normal(jax.random.PRNGKey(0), (4096, 4096), jnp.float32)
+    mm = jax.jit(lambda a: a @ a)
+    jax.block_until_ready(mm(x))
+    t0 = time.perf_counter()
+    for _ in range(10):
+        y = mm(x)
+    jax.block_until_ready(y)
+    flops = 10 * 2 * 4096**3 / (time.perf_counter() - t0)
+    big = jnp.ones((64 * 1024 * 1024,), jnp.float32)
+    cp = jax.jit(lambda a: a * 1.0001)
+    jax.block_until_ready(cp(big))
+    t0 = time.perf_counter()
+    for _ in range(10):
+        z = cp(big)
+    jax.block_until_ready(z)
+    bw = 10 * 2 * big.nbytes / (time.perf_counter() - t0)
+    return {"fp32_matmul_flops_per_s": flops, "copy_bytes_per_s": bw}
+
+
+def peak_memory_bytes() -> int | None:
+    stats = jax.devices()[0].memory_stats() or {}
+    return stats.get("peak_bytes_in_use")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true", help="tiny CPU run with the same JSON keys")
+    ap.add_argument("--envs", default="1024,4096,8192,16384")
+    ap.add_argument("--mujoco-envs", default="1024,4096")
+    ap.add_argument("--steps", type=int, default=20, help="control steps timed per run")
+    ap.add_argument("--variants", action="store_true", help="also sweep solver iterations / sim_dt at 4096")
+    ap.add_argument("--out", help="write the JSON here too")
+    args = ap.parse_args(argv)
+    if args.quick:
+        envs, mj_envs, steps = [4], [4], 2
+    else:
+        envs = [int(v) for v in args.envs.split(",")]
+        mj_envs = [int(v) for v in args.mujoco_envs.split(",")]
+        steps = args.steps
+    report = {"device": str(jax.devices()[0].device_kind), "platform": jax.default_backend(),
+              "host_cores": os.cpu_count(), "mjx": [], "mujoco": [], "variants": []}
+    report["ceilings"] = device_ceilings()
+    for n in envs:
+        report["mjx"].append(bench("mjx", n, steps))
+        report["mjx"][-1]["peak_memory_bytes"] = peak_memory_bytes()
+        print(json.dumps(report["mjx"][-1]), file=sys.stderr, flush=True)  # progress: one row per case
+    for n in mj_envs:
+        report["mujoco"].append(bench("mujoco", n, steps))
+        print(json.dumps(report["mujoco"][-1]), file=sys.stderr, flush=True)  # progress: one row per case
+    if args.variants and not args.quick:
+        for ov in ({"solver_iterations": 4, "solver_ls_iterations": 4}, {"sim_dt": 0.005},
+                   {"sim_dt": 0.008, "solver_iterations": 8}):
+            report["variants"].append(bench("mjx", 4096, steps, **ov))
+            print(json.dumps(report["variants"][-1]), file=sys.stderr, flush=True)  # progress: one row per case
+    n_cost = envs[-1]
+    cost = step_cost(n_cost, compiled=not args.quick)
+    c = report["ceilings"]
+    floor_s = max(cost["flops"] / c["fp32_matmul_flops_per_s"], cost["bytes"] / c["copy_bytes_per_s"])
+    cost["floor_physics_steps_per_s"] = n_cost / floor_s if floor_s > 0 else None
+    report["step_cost"] = cost
+    best_mjx = max(r["physics_steps_per_s"] for r in report["mjx"])
+    best_mj = max(r["physics_steps_per_s"] for r in report["mujoco"])
+    report["summary"] = {
+        "best_mjx_physics_steps_per_s": best_mjx, "best_mujoco_physics_steps_per_s": best_mj,
+        "mjx_over_mujoco": best_mjx / best_mj,
+        "mjx_fraction_of_floor": (best_mjx / cost["floor_physics_steps_per_s"]
+                                  if cost["floor_physics_steps_per_s"] else None),
+    }
+    emit(report, args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

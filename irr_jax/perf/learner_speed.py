@@ -1,0 +1,103 @@
+"""Learner speed of the residual SAC: gradient updates/s at given batch sizes and env steps/s of the
+whole compiled iteration (step every env + insert + updates). Prints JSON.
+
+    python scripts/bench_learner.py --backend mjx --envs 2048 --batches 4096,8192      # GPU
+    python scripts/bench_learner.py --quick                                           # CPU, same keys
+
+Updates are timed on a replay buffer filled with random transitions of the real feature size (49: privileged
+17 + proprio 20 + task 4 + clock 1 + a0 7), so they measure the networks and the sampling, not the env. The
+config is train_residual.py's recipe (n-step 5, UTD 2 in the iteration); --utd changes the iteration's ratio.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+
+from irr_jax.agents.sac import ResidualSAC, SACConfig
+from irr_jax.envs import make
+from irr_jax.perf.timing import emit
+from irr_jax.policies import imperfect_policy
+
+
+def _time(f, ts, reps=3):
+    """Best wall time of ts = f(ts)[0], chained (unlike _report.median_seconds): each timed epoch starts from the
+    previous one's state, so the replay buffer is past its warm-up and every iteration runs its updates."""
+    ts, _ = f(ts)
+    jax.block_until_ready(ts)
+    best = float("inf")
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        ts, _ = f(ts)
+        jax.block_until_ready(ts)
+        best = min(best, time.perf_counter() - t0)
+    return best, ts
+
+
+def update_speed(env, cfg: SACConfig, n_updates: int) -> dict:
+    sac = ResidualSAC(env, imperfect_policy, cfg)
+    ts = jax.jit(sac.init)(jax.random.PRNGKey(0))
+    keys = iter(jax.random.split(jax.random.PRNGKey(1), 64))
+    data = {k: (jax.random.normal(next(keys), v.shape, v.dtype) if jnp.issubdtype(v.dtype, jnp.floating) else v)
+            for k, v in ts.replay.data.items()}
+    ts = ts.replace(replay=ts.replay.replace(data=data, size=jnp.int32(ts.replay.slots)))
+    run = jax.jit(lambda t: jax.lax.scan(lambda s, _: sac._update(s), t, None, length=n_updates))
+    sec, _ = _time(run, ts)
+    # one update = 16 network forward passes' worth of matmuls (critic: next-action actor pass, 2 target critics,
+    # 2 critics forward + backward; actor: forward + backward, 2 critics forward + input gradient), 2 FLOP per MAC
+    feat = int(ts.normalizer.mean.shape[0])
+    macs = sum(a * b for a, b in zip((feat + 6,) + cfg.hidden, cfg.hidden + (12,), strict=True))
+    flops = 16 * 2 * cfg.batch_size * macs
+    return {"batch": cfg.batch_size, "hidden": list(cfg.hidden), "features": feat, "updates_per_s": n_updates / sec,
+            "approx_flops_per_update": flops, "achieved_flops_per_s": flops * n_updates / sec}
+
+
+def iteration_speed(env, cfg: SACConfig) -> dict:
+    sac = ResidualSAC(env, imperfect_policy, cfg)
+    ts = jax.jit(sac.init)(jax.random.PRNGKey(0))
+    sec, ts = _time(jax.jit(sac.epoch), ts, reps=2)
+    n = cfg.num_envs * cfg.iterations_per_epoch
+    return {"envs": cfg.num_envs, "batch": cfg.batch_size, "utd": cfg.updates_per_iteration,
+            "env_steps_per_s": n / sec, "updates_per_s": cfg.iterations_per_epoch * cfg.updates_per_iteration / sec,
+            "physics_steps_per_s": n * env.config.n_substeps / sec}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--backend", default="mujoco", choices=["mujoco", "mjx"])
+    ap.add_argument("--envs", type=int, default=2048)
+    ap.add_argument("--batches", default="4096,8192")
+    ap.add_argument("--updates", type=int, default=200)
+    ap.add_argument("--iterations", type=int, default=20)
+    ap.add_argument("--utd", type=int, default=2, help="gradient updates per iteration (all envs stepped once)")
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--out")
+    args = ap.parse_args(argv)
+    batches = [int(b) for b in args.batches.split(",")]
+    if args.quick:
+        args.envs, batches, args.updates, args.iterations = 8, [64], 10, 4
+    env = make("cube_to_container", backend=args.backend)
+    report = {"device": str(jax.devices()[0].device_kind), "platform": jax.default_backend(), "backend": args.backend,
+              "updates": [], "iteration": []}
+    base = SACConfig(num_envs=args.envs, hidden=(256, 256), layer_norm=True, n_step=5, time_feature=True,
+                     updates_per_iteration=args.utd, buffer_capacity=max(args.envs * 64, max(batches)),
+                     actor_warmup_updates=0)
+    for b in batches:
+        report["updates"].append(update_speed(env, dataclasses.replace(base, batch_size=b), args.updates))
+        print(json.dumps(report["updates"][-1]), file=sys.stderr, flush=True)  # progress: one row per case
+    for b in batches[:1]:
+        cfg = dataclasses.replace(base, batch_size=b, iterations_per_epoch=args.iterations)
+        report["iteration"].append(iteration_speed(env, cfg))
+        print(json.dumps(report["iteration"][-1]), file=sys.stderr, flush=True)  # progress: one row per case
+    emit(report, args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
