@@ -4,6 +4,7 @@
     reward = geometric_reward(sigma=0.05)                        # dense: how close the cube came to resting inside
     reward = irr_reward(embed, bank, k=5, tau=tau)               # the seed's eq. 5 on the window's embeddings
     reward = irr_bank_reward(phi, ReferenceBank.load(path), k=5)  # eq. 5, the episode's task selecting its bank
+    reward = vip_terminal_reward(VIPEncoder.load(path))          # external: VIP's goal distance (irr_jax.external)
 
 A `TerminalReward` has two pure functions, both for one env (the learner vmaps them):
 - `frame(obs) -> record`: applied to each window frame's observation dict (`proprio` [20], `task` [4],
@@ -36,7 +37,8 @@ class TerminalReward:
     eta: float | None = None  # eq. 6's threshold, when the reward has one: the learner counts r_T >= eta
 
 
-def _aborted(cause: jax.Array) -> jax.Array:
+def aborted(cause: jax.Array) -> jax.Array:
+    """Whether a termination cause is a safety abort (q_T = 0 for every graded reward)."""
     return jnp.isin(cause, jnp.array([int(c) for c in ABORTED_CAUSES]))
 
 
@@ -59,7 +61,7 @@ def geometric_reward(sigma: float = 0.05, height_sigma: float = 0.02) -> Termina
 
     def window(rec, valid, cause):
         s = jnp.min(jnp.where(valid, rec, 1.0))
-        return jnp.where(jnp.all(valid) & ~_aborted(cause), s, 0.0).astype(jnp.float32)
+        return jnp.where(jnp.all(valid) & ~aborted(cause), s, 0.0).astype(jnp.float32)
 
     return TerminalReward("geometric", frame, window)
 
@@ -74,7 +76,7 @@ def irr_reward(embed: Callable[[jax.Array], jax.Array], bank: jax.Array, k: int,
         raise ValueError(f"bank must be [N, d], got {bank.shape}")
 
     def window(rec, valid, cause):
-        return terminal_reward(rec, valid, bank, k, tau, mask, aborted=_aborted(cause))
+        return terminal_reward(rec, valid, bank, k, tau, mask, aborted=aborted(cause))
 
     return TerminalReward("irr", frame=lambda obs: embed(obs["image"]), window=window, needs_image=True)
 
@@ -108,7 +110,7 @@ def irr_bank_reward(phi, bank, k: int, pooling: str | None = None, decision: boo
         g = rec["task"][0]
         known = g < num
         g = jnp.minimum(g, num - 1)
-        r = terminal_reward(rec["z"], valid, emb[g], k, taus[g], mask[g], aborted=_aborted(cause))
+        r = terminal_reward(rec["z"], valid, emb[g], k, taus[g], mask[g], aborted=aborted(cause))
         if decision:  # eq. 6; an aborted or invalid attempt (r = 0) is never accepted
             r = success_decision(r, etas_g[g])
         return jnp.where(known & jnp.any(mask[g]), r, 0.0)

@@ -4,6 +4,7 @@
     irr-jax demos --out data/demos                                   # collect the teleoperation stand-in demos
     irr-jax windows --data data/demos --out assets/demos/pi0_windows # the demos' windows alone (for banks)
     irr-jax train-base --data data/demos --out runs/pi0              # imitation-train the visual base policy
+    irr-jax train-vip --data data/demos --out runs/vip                # an external reward's encoder (VIP)
     irr-jax bank --data data/demos --policy assets/policies/visual_pi0 --pooling grid4x4 --out runs/banks/pi0_g4
     irr-jax calibrate --policy assets/policies/visual_pi0 --bank runs/banks/pi0_g4 --sampled 200 --seed 1 \\
         --calibrate runs/banks/pi0_g4_cal                            # eq. 6's eta from labelled attempts
@@ -48,13 +49,14 @@ COMMANDS: dict[str, Command] = {
     "windows": Command("irr_jax.data.window_export", "export the demos' observation windows: all a bank needs",
                        run_dir=False),
     "train-base": Command("irr_jax.policies.train", "imitation-train the visual base policy pi_0 on demos"),
+    "train-vip": Command("irr_jax.external.train_vip", "train the VIP encoder: an external reward (RQ2 condition 4)"),
     "bank": Command("irr_jax.rewards.demo_bank", "reference bank of demo endpoints embedded by phi (eq. 2)",
                     run_dir=False),
     "calibrate": Command("irr_jax.experiments.agreement",
                          "IRR's agreement with verified success; --calibrate: eta from labels (eq. 6)",
                          run_dir=False),
     "train": Command("irr_jax.cli.train",
-                     "train the residual SAC (oracle | geometric | irr | irr-decision | irr-calibrated)",
+                     "train the residual SAC (oracle | geometric | irr | irr-decision | irr-calibrated | vip)",
                      default_out="runs/residual"),
     "eval": Command("irr_jax.cli.evaluate", "evaluate a checkpointed residual with its base over seeds",
                     run_dir=False),

@@ -75,7 +75,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--lr", type=float, default=SACConfig.learning_rate, help="Adam's learning rate (all nets)")
     ap.add_argument("--devices", type=int, default=1, help="data-parallel devices (0 = all)")
     ap.add_argument("--reward", default="oracle",
-                    choices=["oracle", "geometric", "irr", "irr-decision", "irr-calibrated"])
+                    choices=["oracle", "geometric", "irr", "irr-decision", "irr-calibrated", "vip"],
+                    help="r_T: verified success, the geometric stand-in, eq. 5 (irr), eq. 6's decision, or VIP's "
+                    "goal distance (an external encoder, --vip)")
+    ap.add_argument("--vip", help="--reward vip: a VIP encoder directory (irr-jax train-vip)")
     ap.add_argument("--bank", help="--reward irr: a reference bank (irr_jax.rewards.demo_bank) with tau")
     ap.add_argument("--phi", help="--reward irr: the visual policy directory whose frozen encoder made the bank")
     ap.add_argument("--k", type=int, default=5, help="--reward irr: neighbours of eq. 3")
@@ -166,6 +169,16 @@ def _train(args) -> int:
         env_kw = {"camera": True, "render_size": phi.config.image_size}  # renders the window frames alone
     elif args.reward == "geometric":
         reward = geometric_reward()
+    elif args.reward == "vip":
+        if not args.vip:
+            raise ValueError("--reward vip needs --vip (a VIP encoder directory: irr-jax train-vip)")
+        from irr_jax.external.vip import VIPEncoder, vip_terminal_reward
+
+        vip = VIPEncoder.load(args.vip)
+        reward = vip_terminal_reward(vip)
+        encoder = {"vip": args.vip, "image_size": vip.config.image_size, "d_start": vip.d_start}
+        # the camera at the demos' frame size (what VIP trained on, resized by the encoder itself)
+        env_kw = {"camera": True, "render_size": int(vip.report.get("source_frame_size", vip.config.image_size))}
     if args.features == "image":  # z_t = phi's embedding of every step's image: the robot can compute it
         pooling = args.feature_pooling
         spec = phi.embedding_spec(pooling)  # refuses an unknown pooling

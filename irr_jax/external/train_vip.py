@@ -1,0 +1,105 @@
+"""`irr-jax train-vip`: train the VIP encoder (the external reward of RQ2's condition 4) on a demo dataset's videos.
+
+    irr-jax train-vip --data data/demos --out runs/vip                 # 3,000 steps at 64 px (2-core CPU: minutes)
+    irr-jax train --reward vip --vip runs/vip --out runs/vip_residual  # the residual learner on VIP's r_T
+
+Only successful demonstrations are used (their last frame is the goal); every `--stride`-th frame is kept, and the
+last one always. The run directory gets vip.safetensors + vip.json (config, goal embedding, d_start, the report:
+loss curve, wall clock, held-out check) and the summary goes to standard output (JSON when piped).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import pathlib
+import sys
+
+import jax
+import numpy as np
+
+from irr_jax.external.vip import VIPConfig, train_vip
+
+
+def load_demo_videos(data, stride: int, image_size: int) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Successful demos' frames, every `stride`-th plus the last, resized to image_size: (videos uint8 [E, T, S, S,
+    3] zero-padded, lengths [E], counts and the frames' own size, which the learner's camera renders at)."""
+    from irr_jax.data.dataset import DemoDataset
+
+    ds = DemoDataset(data)
+    if ds.camera is None:
+        raise ValueError(f"{data}: the dataset has no camera stream (VIP trains on images)")
+    resize = jax.jit(lambda x: jax.image.resize(x.astype(np.float32), (x.shape[0], image_size, image_size, 3),
+                                                "linear"))
+    clips, size = [], None
+    for i in range(ds.num_episodes):
+        if not ds.episodes[i].get("success", False):
+            continue
+        frames = ds.frames(i)
+        size = frames.shape[1]
+        keep = sorted(set(range(0, len(frames), stride)) | {len(frames) - 1})
+        f = frames[keep]
+        if f.shape[1:3] != (image_size, image_size):
+            f = np.clip(np.round(np.asarray(resize(f))), 0, 255).astype(np.uint8)
+        clips.append(f)
+    if len(clips) < 2:
+        raise ValueError(f"{data}: {len(clips)} successful demos; VIP needs at least 2")
+    lengths = np.array([len(c) for c in clips], np.int32)
+    videos = np.zeros((len(clips), lengths.max(), image_size, image_size, 3), np.uint8)
+    for i, c in enumerate(clips):
+        videos[i, :len(c)] = c
+    return videos, lengths, {"demos": ds.num_episodes, "successful": len(clips), "source_frame_size": int(size)}
+
+
+def _parser() -> argparse.ArgumentParser:
+    d = VIPConfig()
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--data", required=True, help="a LeRobot v3.0 demo dataset (irr-jax demos) with a camera")
+    ap.add_argument("--out", required=True, help="directory for vip.safetensors and vip.json")
+    ap.add_argument("--steps", type=int, default=d.steps, help="gradient steps")
+    ap.add_argument("--batch", type=int, default=d.batch_size, help="segments per step (4 frames each)")
+    ap.add_argument("--image-size", type=int, default=d.image_size, help="px, square input of the encoder")
+    ap.add_argument("--dim", type=int, default=d.dim, help="embedding size")
+    ap.add_argument("--stride", type=int, default=3, help="keep every STRIDE-th demo frame (5 fps demos: ~50 per "
+                    "demo at 3)")
+    ap.add_argument("--lr", type=float, default=d.learning_rate, help="Adam learning rate")
+    ap.add_argument("--gamma", type=float, default=d.gamma, help="VIP's discount per kept frame")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--progress", action="store_true", help="a progress bar on stderr")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli_support import run_json
+
+    args = _parser().parse_args(argv)
+
+    def go() -> dict:
+        if args.stride < 1:
+            raise ValueError(f"--stride must be >= 1, got {args.stride}")
+        cfg = VIPConfig(image_size=args.image_size, dim=args.dim, learning_rate=args.lr, gamma=args.gamma,
+                        batch_size=args.batch, steps=args.steps)
+        videos, lengths, counts = load_demo_videos(args.data, args.stride, cfg.image_size)
+        bar = None
+        if args.progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=cfg.steps, desc="train-vip", unit="step", file=sys.stderr)
+        show = (lambda n, row: (bar.update(n - bar.n), bar.set_postfix(loss=f"{row['loss']:.3f}"))) if bar else None
+        enc = train_vip(videos, lengths, cfg, jax.random.PRNGKey(args.seed), progress=show)
+        if bar:
+            bar.close()
+        enc = dataclasses.replace(enc, report={**enc.report, **counts, "data": str(args.data),
+                                               "stride": args.stride, "seed": args.seed})
+        out = enc.save(pathlib.Path(args.out))
+        r = enc.report
+        return {"out": str(out), "successful_demos": counts["successful"], "frames": r["frames"],
+                "steps": r["steps"], "train_wall_s": r["train_wall_s"], "final_loss": r["curve"][-1]["loss"],
+                "heldout": r["heldout"], "d_start": r["d_start"],
+                "d_final_to_goal_median": r["d_final_to_goal_median"]}
+
+    return run_json(go)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
