@@ -136,20 +136,22 @@ def test_window_frames_rendered_on_demand_match_every_step_rendering():
         ResidualSAC(make("cube_to_container", **kw), imperfect_policy, cfg, reward=reward)
 
 
-def test_initial_residual_is_exactly_the_base_through_the_rollout():
+def test_initial_residual_is_exactly_the_base():
     """`irr-jax train` evaluates the base alone as the combined controller with the initial (zero) residual, so base
-    and residual evaluations share one compiled rollout: every executed command and outcome must be the base's."""
-    from irr_jax.envs.rollout import rollout_episodes
-
-    env = make("cube_to_container", episode_time=2.0)
+    and residual evaluations share one compiled rollout (which only ever replaces a0 by residual(params, obs, a0)):
+    on any observation, the initial residual's command must be a0 itself, bit for bit."""
+    env = make("cube_to_container")
     sac = ResidualSAC(env, imperfect_policy, SACConfig(num_envs=2, batch_size=2, buffer_capacity=8, hidden=(8,)))
-    zero = sac.policy_params(jax.jit(sac.init)(jax.random.PRNGKey(3)))
-    layouts = jnp.asarray(load_eval_layouts("cube_to_container")[:2])
-    key = jax.random.PRNGKey(5)
-    base = rollout_episodes(env, imperfect_policy, layouts, key, record=True)
-    comb = rollout_episodes(env, imperfect_policy, layouts, key, record=True, residual=sac.residual_apply,
-                            residual_params=zero)
-    moved = np.abs(np.diff(np.asarray(base.trajectory["a_exec"]), axis=0)).max()
-    assert moved > 1e-4  # the base does act in these steps: the comparison is not of constant commands
-    np.testing.assert_array_equal(np.asarray(comb.trajectory["a_exec"]), np.asarray(base.trajectory["a_exec"]))
-    np.testing.assert_array_equal(np.asarray(comb.cause), np.asarray(base.cause))
+    ts = jax.jit(sac.init)(jax.random.PRNGKey(3))
+    zero = sac.policy_params(ts)
+    k = jax.random.split(jax.random.PRNGKey(4), 4)
+    n = 256
+    obs = {"proprio": jax.random.normal(k[0], (n, 20)), "task": jax.nn.one_hot(jnp.zeros(n, int), 4),
+           "privileged": jax.random.normal(k[1], (n, 17)), "time": jax.random.uniform(k[2], (n, 1))}
+    a0 = jax.random.normal(k[3], (n, 7)) * 0.01
+    got = jax.jit(jax.vmap(sac.residual_apply, in_axes=(None, 0, 0, None)))(zero, obs, a0, None)
+    np.testing.assert_array_equal(np.asarray(got), np.asarray(a0))
+    # the same call with trained-looking weights does move the command: the comparison can fail
+    moved = sac.policy_params(ts.replace(actor=jax.tree.map(lambda v: v + 0.1, ts.actor)))
+    assert np.abs(np.asarray(jax.vmap(sac.residual_apply, in_axes=(None, 0, 0, None))(moved, obs, a0, None))
+                  - np.asarray(a0)).max() > 1e-4

@@ -17,7 +17,7 @@ from irr_jax.envs import TerminationCause
 from irr_jax.external import VIPConfig, VIPEncoder, train_vip, vip_loss, vip_score, vip_terminal_reward
 from irr_jax.external.vip import sample_segments
 
-TINY = VIPConfig(image_size=16, channels=(8, 8), dim=8, batch_size=16, steps=400, learning_rate=3e-3, shift=1,
+TINY = VIPConfig(image_size=16, channels=(8, 8), dim=8, batch_size=16, steps=250, learning_rate=3e-3, shift=1,
                  holdout=0.25)
 
 

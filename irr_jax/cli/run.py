@@ -61,7 +61,7 @@ SCALES = {
     # costs the 2-core CPU what UTD 2 on 256 x 256 / 512 did, and the oracle run gained from 64 k env steps (0.70 on
     # validation at 192 k) where the old recipe waited ~450 k; budget sized for <= 15 min with the install
     "cpu": Scale("mujoco", envs=64, batch=256, utd=8, hidden="128,128", warmup=2000, eval_every=10,
-                 time_budget_s=540, final_seeds="0,1", init_alpha=0.01),
+                 time_budget_s=600, final_seeds="0,1", init_alpha=0.01),
     "full": Scale("mjx", envs=1024, batch=4096, utd=8, hidden="256,256", warmup=2000, eval_every=4,
                   time_budget_s=1500, final_seeds="0,1,2,3", init_alpha=0.01),
 }
@@ -71,7 +71,7 @@ def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default="runs/main", help="run directory")
     ap.add_argument("--scale", default="cpu", choices=sorted(SCALES),
-                    help="cpu: 64 MuJoCo envs, 540 s of training (<= 15 min in all on 2 cores); full: 1024 MJX envs, "
+                    help="cpu: 64 MuJoCo envs, 600 s of training (<= 15 min in all on 2 cores); full: 1024 MJX envs, "
                     "1500 s (a GPU)")
     ap.add_argument("--time-budget", type=float, help="training wall clock in s (default: the scale's)")
     ap.add_argument("--demos", default=str(DEFAULT_DEMOS),

@@ -29,8 +29,6 @@ def load_demo_videos(data, stride: int, image_size: int) -> tuple[np.ndarray, np
     ds = DemoDataset(data)
     if ds.camera is None:
         raise ValueError(f"{data}: the dataset has no camera stream (VIP trains on images)")
-    resize = jax.jit(lambda x: jax.image.resize(x.astype(np.float32), (x.shape[0], image_size, image_size, 3),
-                                                "linear"))
     clips, size = [], None
     for i in range(ds.num_episodes):
         if not ds.episodes[i].get("success", False):
@@ -38,10 +36,16 @@ def load_demo_videos(data, stride: int, image_size: int) -> tuple[np.ndarray, np
         frames = ds.frames(i)
         size = frames.shape[1]
         keep = sorted(set(range(0, len(frames), stride)) | {len(frames) - 1})
-        f = frames[keep]
-        if f.shape[1:3] != (image_size, image_size):
-            f = np.clip(np.round(np.asarray(resize(f))), 0, 255).astype(np.uint8)
-        clips.append(f)
+        clips.append(frames[keep])
+    if clips and size != image_size:  # one compiled resize over fixed-size chunks of all the kept frames
+        resize = jax.jit(lambda x: jax.image.resize(x.astype(np.float32), (x.shape[0], image_size, image_size, 3),
+                                                    "linear"))
+        flat, chunk = np.concatenate(clips), 256
+        pad = -len(flat) % chunk
+        flat = np.concatenate([flat, np.zeros((pad,) + flat.shape[1:], np.uint8)])
+        out = np.concatenate([np.clip(np.round(np.asarray(resize(flat[i:i + chunk]))), 0, 255).astype(np.uint8)
+                              for i in range(0, len(flat), chunk)])[:len(flat) - pad]
+        clips = np.split(out, np.cumsum([len(c) for c in clips])[:-1])
     if len(clips) < 2:
         raise ValueError(f"{data}: {len(clips)} successful demos; VIP needs at least 2")
     lengths = np.array([len(c) for c in clips], np.int32)

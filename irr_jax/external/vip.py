@@ -191,8 +191,8 @@ def _embed_all(apply, params, videos: np.ndarray, lengths: np.ndarray, chunk: in
     flat = np.concatenate([videos[i, :n] for i, n in enumerate(lengths)])
     pad = -len(flat) % chunk
     flat = np.concatenate([flat, np.zeros((pad,) + flat.shape[1:], flat.dtype)])
-    f = jax.jit(lambda x: apply(params, x))
-    emb = np.concatenate([np.asarray(f(flat[i:i + chunk])) for i in range(0, len(flat), chunk)])
+    f = jax.jit(apply)
+    emb = np.concatenate([np.asarray(f(params, flat[i:i + chunk])) for i in range(0, len(flat), chunk)])
     return np.split(emb[:len(emb) - pad], np.cumsum(lengths)[:-1])
 
 
@@ -231,7 +231,7 @@ def train_vip(videos: np.ndarray, lengths: np.ndarray, config: VIPConfig, key: j
     params = _init(config, k_init)
     opt_state = opt.init(params)
 
-    def step(carry, k):
+    def step(carry, k, train_v, train_n):  # the videos are arguments: as closure constants XLA would fold them
         params, opt_state = carry
         k_seg, k_shift = jax.random.split(k)
         idx, ep = sample_segments(k_seg, train_n, config.batch_size, config.first_last)
@@ -245,12 +245,12 @@ def train_vip(videos: np.ndarray, lengths: np.ndarray, config: VIPConfig, key: j
         updates, opt_state = opt.update(grads, opt_state, params)
         return (optax.apply_updates(params, updates), opt_state), {"loss": loss, **parts}
 
-    run = jax.jit(lambda carry, keys: jax.lax.scan(step, carry, keys))
+    run = jax.jit(lambda carry, keys, v, n: jax.lax.scan(lambda c, k: step(c, k, v, n), carry, keys))
     curve, start, done = [], time.perf_counter(), 0
     while done < config.steps:
         n = min(log_every, config.steps - done)
         key, sub = jax.random.split(key)
-        (params, opt_state), info = run((params, opt_state), jax.random.split(sub, n))
+        (params, opt_state), info = run((params, opt_state), jax.random.split(sub, n), train_v, train_n)
         done += n
         row = {"step": done, "wall_s": time.perf_counter() - start, **{k: float(v[-1]) for k, v in info.items()}}
         curve.append(row)
