@@ -55,3 +55,15 @@ def run_json(thunk: Callable[[], dict]) -> int:
         return 2
     emit_summary(summary)
     return 0
+
+
+def pick_subcommand(argv: list[str], names, usage: str, kind: str) -> tuple[str, list[str]] | int:
+    """`PROG NAME ARGS` -> (NAME, ARGS); or the exit status when there is nothing to run: --help (the usage on
+    standard output, 0), no NAME (the usage on stderr, 2), an unknown NAME (one line naming the choices, 2)."""
+    if not argv or argv[0] in ("-h", "--help"):
+        print(usage, end="", file=sys.stdout if argv else sys.stderr)
+        return 0 if argv else 2
+    if argv[0] not in names:
+        print(f"error: unknown {kind} {argv[0]!r}; choose from {', '.join(names)}", file=sys.stderr)
+        return 2
+    return argv[0], argv[1:]

@@ -97,14 +97,12 @@ def _version() -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """Dispatch `irr-jax COMMAND ARGS` to the command's module; returns its exit status."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if not argv or argv[0] in ("-h", "--help"):
-        print(_usage(), end="", file=sys.stdout if argv else sys.stderr)
-        return 0 if argv else 2
-    name, rest = argv[0], argv[1:]
-    if name not in COMMANDS:
-        print(f"error: unknown command {name!r}; choose from {', '.join(COMMANDS)}", file=sys.stderr)
-        return 2
+    from irr_jax.cli_support import pick_subcommand
+
+    picked = pick_subcommand(list(sys.argv[1:] if argv is None else argv), COMMANDS, _usage(), "command")
+    if isinstance(picked, int):
+        return picked
+    name, rest = picked
     cmd = COMMANDS[name]
     started = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
     module = importlib.import_module(cmd.module)

@@ -235,6 +235,21 @@ def save_native(params: dict, path: str | pathlib.Path) -> None:
     save_file(flat, str(path))
 
 
+def load_native_like(path: str | pathlib.Path, like) -> dict:
+    """Params of the tree structure and shapes of `like` (e.g. `jax.eval_shape` of an init) from a `save_native`
+    file; a tensor missing or of another shape is a ValueError naming it."""
+    from safetensors.numpy import load_file
+
+    flat = load_file(str(path))
+    leaves = []
+    for p, shape in jax.tree_util.tree_flatten_with_path(like)[0]:
+        key = "/".join(str(getattr(k, "key", k)) for k in p)
+        if key not in flat or flat[key].shape != shape.shape:
+            raise ValueError(f"{path}: tensor {key!r} missing or of another shape (want {shape.shape})")
+        leaves.append(jax.numpy.asarray(flat[key]))
+    return jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(like), leaves)
+
+
 def load_params(encoder, source, naming: str = "openvla") -> dict:
     if naming not in ("openvla", "timm", "hf", "native"):
         raise ValueError(f"naming must be 'openvla', 'timm', 'hf' or 'native', got {naming!r}")

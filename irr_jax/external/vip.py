@@ -32,6 +32,8 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from irr_jax.encoders.loading import load_native_like, save_native
+
 FORMAT = "irr_jax.vip_encoder/1"
 
 
@@ -140,13 +142,9 @@ class VIPEncoder:
         return VIPNet(self.config).apply(self.params, images)
 
     def save(self, directory) -> pathlib.Path:
-        from safetensors.numpy import save_file
-
         d = pathlib.Path(directory)
         d.mkdir(parents=True, exist_ok=True)
-        flat = {"/".join(str(getattr(k, "key", k)) for k in path): np.ascontiguousarray(np.asarray(v, np.float32))
-                for path, v in jax.tree_util.tree_flatten_with_path(self.params)[0]}
-        save_file(flat, str(d / "vip.safetensors"))
+        save_native(self.params, d / "vip.safetensors")
         meta = {"format": FORMAT, "config": dataclasses.asdict(self.config), "goal": np.asarray(self.goal).tolist(),
                 "d_start": float(self.d_start), "report": self.report,
                 "weights_sha256": hashlib.sha256((d / "vip.safetensors").read_bytes()).hexdigest()}
@@ -155,8 +153,6 @@ class VIPEncoder:
 
     @classmethod
     def load(cls, directory) -> VIPEncoder:
-        from safetensors.numpy import load_file
-
         d = pathlib.Path(directory)
         for name in ("vip.json", "vip.safetensors"):
             if not (d / name).exists():
@@ -170,15 +166,7 @@ class VIPEncoder:
         c = dict(meta["config"])
         config = VIPConfig(**{**c, "channels": tuple(c["channels"])})
         like = jax.eval_shape(lambda: _init(config, jax.random.PRNGKey(0)))
-        flat = load_file(str(d / "vip.safetensors"))
-        leaves = []
-        for path, shape in jax.tree_util.tree_flatten_with_path(like)[0]:
-            key = "/".join(str(getattr(k, "key", k)) for k in path)
-            if key not in flat or flat[key].shape != shape.shape:
-                raise ValueError(f"{d / 'vip.safetensors'}: tensor {key!r} missing or of another shape "
-                                 f"(want {shape.shape})")
-            leaves.append(jnp.asarray(flat[key]))
-        params = jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(like), leaves)
+        params = load_native_like(d / "vip.safetensors", like)
         return cls(config, params, np.asarray(meta["goal"], np.float32), float(meta["d_start"]), meta["report"])
 
 

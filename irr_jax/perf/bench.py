@@ -32,14 +32,12 @@ def _usage() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if not argv or argv[0] in ("-h", "--help"):
-        print(_usage(), end="", file=sys.stdout if argv else sys.stderr)
-        return 0 if argv else 2
-    name, rest = argv[0], argv[1:]
-    if name not in BENCHMARKS:
-        print(f"error: unknown benchmark {name!r}; choose from {', '.join(BENCHMARKS)}", file=sys.stderr)
-        return 2
+    from irr_jax.cli_support import pick_subcommand
+
+    picked = pick_subcommand(list(sys.argv[1:] if argv is None else argv), BENCHMARKS, _usage(), "benchmark")
+    if isinstance(picked, int):
+        return picked
+    name, rest = picked
     prog, sys.argv[0] = sys.argv[0], f"irr-jax bench {name}"
     try:
         return int(importlib.import_module(BENCHMARKS[name][0]).main(rest) or 0)

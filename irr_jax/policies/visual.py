@@ -31,6 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from irr_jax.encoders import EmbeddingSpec, create, params_hash
+from irr_jax.encoders.loading import load_native_like, save_native
 
 FORMAT = "irr_jax.visual_policy/1"
 
@@ -226,13 +227,9 @@ class VisualPolicy:
     def save(self, directory, extra_meta: dict | None = None) -> pathlib.Path:
         """policy.safetensors (encoder + head, "/"-joined paths) and policy.json (config, normalization, phi's
         spec, file hash, and `extra_meta`: how it was made)."""
-        from safetensors.numpy import save_file
-
         d = pathlib.Path(directory)
         d.mkdir(parents=True, exist_ok=True)
-        flat = {"/".join(str(getattr(k, "key", k)) for k in path): np.ascontiguousarray(np.asarray(v, np.float32))
-                for path, v in jax.tree_util.tree_flatten_with_path(self.params)[0]}
-        save_file(flat, str(d / "policy.safetensors"))
+        save_native(self.params, d / "policy.safetensors")
         digest = hashlib.sha256((d / "policy.safetensors").read_bytes()).hexdigest()
         spec = dataclasses.asdict(self.embedding_spec())
         meta = {"format": FORMAT, "config": dataclasses.asdict(self.config), "normalization": self.norm.to_json(),
@@ -243,8 +240,6 @@ class VisualPolicy:
 
     @classmethod
     def load(cls, directory) -> VisualPolicy:
-        from safetensors.numpy import load_file
-
         d = pathlib.Path(directory)
         for name in ("policy.json", "policy.safetensors"):
             if not (d / name).exists():
@@ -265,15 +260,7 @@ class VisualPolicy:
         c.setdefault("relative_control", False)
         config = VisualPolicyConfig(**c)
         like = jax.eval_shape(lambda k: cls.init_params(config, k), jax.random.PRNGKey(0))
-        flat = load_file(str(d / "policy.safetensors"))
-        leaves = []
-        for path, shape in jax.tree_util.tree_flatten_with_path(like)[0]:
-            key = "/".join(str(getattr(k, "key", k)) for k in path)
-            if key not in flat or flat[key].shape != shape.shape:
-                raise ValueError(f"{d / 'policy.safetensors'}: tensor {key!r} missing or of another shape "
-                                 f"(want {shape.shape})")
-            leaves.append(jnp.asarray(flat[key]))
-        params = jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(like), leaves)
+        params = load_native_like(d / "policy.safetensors", like)
         policy = cls(config, params, Normalization.from_json(meta["normalization"]),
                      {k: v for k, v in meta.items() if k not in ("config", "normalization", "format")})
         want = meta["phi"]["encoder_params_hash"]
