@@ -27,7 +27,14 @@ import sys
 
 import numpy as np
 
-from irr_jax.experiments.seed_spread import condition_summary, gain_ratio_over_seeds, group_runs, seeds_markdown
+from irr_jax.experiments.seed_spread import (
+    condition_summary,
+    gain_ratio_over_seeds,
+    group_runs,
+    seeds_markdown,
+    validation_curve,
+    validation_rows,
+)
 from irr_jax.stats import wilson_interval
 
 
@@ -54,20 +61,9 @@ def load_run(spec: str) -> tuple[str, list[dict], dict]:
     return name, rows, summary
 
 
-def _evaluations(rows: list[dict]) -> list[dict]:
-    return [r for r in rows if r.get("success") is not None]
-
-
-def validation_curve(rows: list[dict]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(env steps, wall s, success) of the validation evaluations (the first is the base alone)."""
-    pts = _evaluations(rows)
-    return (np.array([r["env_steps"] for r in pts], float), np.array([r["wall_s"] for r in pts], float),
-            np.array([r["success"] for r in pts], float))
-
-
 def validation_wilson(rows: list[dict]) -> np.ndarray:
     """[n, 2]: the Wilson 95 % interval the learner logged with each validation evaluation."""
-    return np.array([r["wilson95"] for r in _evaluations(rows)], float)
+    return np.array([r["wilson95"] for r in validation_rows(rows)], float)
 
 
 def training_windows(rows: list[dict], per: int = 10) -> list[dict]:

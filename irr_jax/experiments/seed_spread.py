@@ -25,14 +25,20 @@ def group_runs(runs: list[tuple[str, list[dict], dict]]) -> dict[str, list[tuple
     return groups
 
 
-def _validation(rows: list[dict]) -> tuple[np.ndarray, np.ndarray]:
-    pts = [r for r in rows if r.get("success") is not None]
-    return np.array([r["env_steps"] for r in pts], float), np.array([r["success"] for r in pts], float)
+def validation_rows(rows: list[dict]) -> list[dict]:
+    return [r for r in rows if r.get("success") is not None]
+
+
+def validation_curve(rows: list[dict]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(env steps, wall s, success) of the validation evaluations (the first is the base alone)."""
+    pts = validation_rows(rows)
+    return (np.array([r["env_steps"] for r in pts], float), np.array([r["wall_s"] for r in pts], float),
+            np.array([r["success"] for r in pts], float))
 
 
 def mean_curve(members: list[tuple[list[dict], dict]]) -> dict:
     """The seeds' validation success at the env steps all of them logged: mean, min and max per point."""
-    curves = [_validation(rows) for rows, _ in members]
+    curves = [validation_curve(rows)[::2] for rows, _ in members]  # (env steps, success)
     common = sorted(set.intersection(*(set(s.tolist()) for s, _ in curves)))
     at = np.array([[succ[list(steps).index(x)] for x in common] for steps, succ in curves])
     return {"env_steps": [int(x) for x in common], "mean": at.mean(0).tolist(), "min": at.min(0).tolist(),
@@ -44,7 +50,7 @@ def condition_summary(name: str, members: list[tuple[list[dict], dict]]) -> dict
     report count only in the validation curve)."""
     seeds = []
     for rows, summ in members:
-        row = {"seed": summ.get("seed"), "env_steps": summ.get("env_steps", _validation(rows)[0][-1]),
+        row = {"seed": summ.get("seed"), "env_steps": summ.get("env_steps", validation_curve(rows)[0][-1]),
                "wall_s": summ.get("wall_s")}
         base = summ.get("base_eval")
         for key in _EVALS:
