@@ -235,6 +235,26 @@ def save_native(params: dict, path: str | pathlib.Path) -> None:
     save_file(flat, str(path))
 
 
+def read_weights_meta(directory, meta_name: str, weights_name: str, fmt: str, what: str) -> dict:
+    """The JSON beside a `save_native` weights file, checked: both files present (else FileNotFoundError naming
+    `what`, e.g. "a visual policy directory"), its "format" is `fmt`, and its "weights_sha256" is the file's."""
+    import hashlib
+    import json
+
+    d = pathlib.Path(directory)
+    for name in (meta_name, weights_name):
+        if not (d / name).exists():
+            raise FileNotFoundError(f"{d / name} missing ({what} holds {meta_name} and {weights_name})")
+    meta = json.loads((d / meta_name).read_text())
+    if meta.get("format") != fmt:
+        raise ValueError(f"{d / meta_name}: format {meta.get('format')!r}, expected {fmt!r}")
+    digest = hashlib.sha256((d / weights_name).read_bytes()).hexdigest()
+    if digest != meta["weights_sha256"]:
+        raise ValueError(f"{d / weights_name}: SHA-256 {digest[:12]}... differs from {meta_name}'s "
+                         f"{meta['weights_sha256'][:12]}... (edited or truncated)")
+    return meta
+
+
 def load_native_like(path: str | pathlib.Path, like) -> dict:
     """Params of the tree structure and shapes of `like` (e.g. `jax.eval_shape` of an init) from a `save_native`
     file; a tensor missing or of another shape is a ValueError naming it."""

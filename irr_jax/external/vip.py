@@ -32,7 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from irr_jax.encoders.loading import load_native_like, save_native
+from irr_jax.encoders.loading import load_native_like, read_weights_meta, save_native
 
 FORMAT = "irr_jax.vip_encoder/1"
 
@@ -154,15 +154,8 @@ class VIPEncoder:
     @classmethod
     def load(cls, directory) -> VIPEncoder:
         d = pathlib.Path(directory)
-        for name in ("vip.json", "vip.safetensors"):
-            if not (d / name).exists():
-                raise FileNotFoundError(f"{d / name} missing (a VIP encoder directory holds vip.json and "
-                                        "vip.safetensors: `irr-jax train-vip`)")
-        meta = json.loads((d / "vip.json").read_text())
-        if meta.get("format") != FORMAT:
-            raise ValueError(f"{d / 'vip.json'}: format {meta.get('format')!r}, expected {FORMAT!r}")
-        if hashlib.sha256((d / "vip.safetensors").read_bytes()).hexdigest() != meta["weights_sha256"]:
-            raise ValueError(f"{d / 'vip.safetensors'}: SHA-256 differs from vip.json's (edited or truncated)")
+        meta = read_weights_meta(d, "vip.json", "vip.safetensors", FORMAT,
+                                 "a VIP encoder directory (`irr-jax train-vip`)")
         c = dict(meta["config"])
         config = VIPConfig(**{**c, "channels": tuple(c["channels"])})
         like = jax.eval_shape(lambda: _init(config, jax.random.PRNGKey(0)))

@@ -31,7 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from irr_jax.encoders import EmbeddingSpec, create, params_hash
-from irr_jax.encoders.loading import load_native_like, save_native
+from irr_jax.encoders.loading import load_native_like, read_weights_meta, save_native
 
 FORMAT = "irr_jax.visual_policy/1"
 
@@ -241,17 +241,7 @@ class VisualPolicy:
     @classmethod
     def load(cls, directory) -> VisualPolicy:
         d = pathlib.Path(directory)
-        for name in ("policy.json", "policy.safetensors"):
-            if not (d / name).exists():
-                raise FileNotFoundError(f"{d / name} missing (a visual policy directory holds policy.json and "
-                                        "policy.safetensors)")
-        meta = json.loads((d / "policy.json").read_text())
-        if meta.get("format") != FORMAT:
-            raise ValueError(f"{d / 'policy.json'}: format {meta.get('format')!r}, expected {FORMAT!r}")
-        digest = hashlib.sha256((d / "policy.safetensors").read_bytes()).hexdigest()
-        if digest != meta["weights_sha256"]:
-            raise ValueError(f"{d / 'policy.safetensors'}: SHA-256 {digest[:12]}... differs from policy.json's "
-                             f"{meta['weights_sha256'][:12]}... (edited or truncated)")
+        meta = read_weights_meta(d, "policy.json", "policy.safetensors", FORMAT, "a visual policy directory")
         c = dict(meta["config"])
         c["hidden"] = tuple(c["hidden"])
         c.setdefault("goal_offsets", False)  # checkpoints from before the fields
