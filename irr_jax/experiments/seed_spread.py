@@ -81,7 +81,6 @@ def condition_summary(name: str, members: list[tuple[list[dict], dict]]) -> dict
         if bases:
             bk, bn = next(iter(bases))
             agg["gain_mean"] = agg["mean"] - bk / bn
-            agg["gain_sd"] = agg["sd"]
             agg["seeds_better_than_base"] = int(sum(r > bk / bn for r in rates))
         out[key] = agg
     if bases:
