@@ -13,6 +13,7 @@ from irr_jax.benchmarks.nearmiss import (
     WALL_TOP,
     NearMissConfig,
     generate,
+    read_dataset,
     summarize,
     write_dataset,
 )
@@ -61,6 +62,16 @@ def test_windows_write_to_the_demo_format_with_their_categories(windows, tmp_pat
     frames = ds.window_frames(0)
     assert frames.shape == (3, 16, 16, 3)
     assert np.abs(frames.astype(int) - windows["beside"]["images"][0].astype(int)).mean() < 12  # lossy video
+    back = read_dataset(tmp_path / "nm")  # what `irr-jax nearmiss --from` scores
+    assert list(back) == ["beside", "held_above"]
+    for c in back:
+        for key in ("success", "cause", "task_id"):
+            np.testing.assert_array_equal(back[c][key], windows[c][key])
+        assert back[c]["images"].shape == windows[c]["images"].shape
+        np.testing.assert_allclose(back[c]["proprio"][:, -1], windows[c]["proprio"], rtol=0, atol=1e-6)
+    assert list(read_dataset(tmp_path / "nm", ["held_above"])) == ["held_above"]
+    with pytest.raises(ValueError, match="no windows of categories"):
+        read_dataset(tmp_path / "nm", ["rim"])
 
 
 def test_bad_config_is_refused():

@@ -26,6 +26,7 @@ import jax.numpy as jnp
 from irr_jax.envs.config import TABLE_HEIGHT
 from irr_jax.envs.termination import ABORTED_CAUSES, CUBE_HALF, TerminationCause
 from irr_jax.rewards.knn import success_decision, terminal_reward
+from irr_jax.rewards.proprio_gate import gate_passes
 
 
 @dataclasses.dataclass(frozen=True)
@@ -90,7 +91,9 @@ def irr_bank_reward(phi, bank, k: int, pooling: str | None = None, decision: boo
     own (eq. 1's P is part of the spec). bank.tau is required;
     bank.eta (eq. 6), if recorded, is the reward's `eta` when every task with references shares it.
     decision: r_T = y-hat = [eq. 5's score >= eta_g] (eq. 6; the task's own eta, required), the reward of the
-    calibrated variant whose eta was chosen on labelled attempts; otherwise r_T is eq. 5's graded score."""
+    calibrated variant whose eta was chosen on labelled attempts; otherwise r_T is eq. 5's graded score.
+    A bank with a proprioceptive gate (`irr_jax.rewards.proprio_gate`) sets q_T = 0 for a window with a frame
+    whose gated p_t dimensions (obs["proprio"]) leave the task's range of successful demo windows."""
     if decision and (bank.eta is None or len(bank.eta) != bank.num_tasks):
         raise ValueError("decision=True needs an eta per task in the bank (irr_jax.rewards.demo_bank or "
                          "scripts/irr_agreement.py --calibrate)")
@@ -102,15 +105,24 @@ def irr_bank_reward(phi, bank, k: int, pooling: str | None = None, decision: boo
     taus = jnp.asarray(bank.tau, jnp.float32)
     num = bank.num_tasks
     etas_g = jnp.asarray(bank.eta if decision else [0.0] * num, jnp.float32)
+    gate = bank.proprio_gate
+    if gate is not None:
+        gate_low, gate_high = gate.arrays()
+        gate_dims = jnp.asarray(gate.dims)
 
     def frame(obs):
-        return {"z": phi.embed(obs["image"][None], pooling)[0], "task": jnp.argmax(obs["task"]).astype(jnp.int32)}
+        rec = {"z": phi.embed(obs["image"][None], pooling)[0], "task": jnp.argmax(obs["task"]).astype(jnp.int32)}
+        if gate is not None:
+            rec["p"] = obs["proprio"][gate_dims]
+        return rec
 
     def window(rec, valid, cause):
         g = rec["task"][0]
         known = g < num
         g = jnp.minimum(g, num - 1)
         r = terminal_reward(rec["z"], valid, emb[g], k, taus[g], mask[g], aborted=aborted(cause))
+        if gate is not None:  # q_T = 0 outside the successes' proprioceptive range
+            r = jnp.where(gate_passes(rec["p"], valid, gate_low[g], gate_high[g]), r, 0.0)
         if decision:  # eq. 6; an aborted or invalid attempt (r = 0) is never accepted
             r = success_decision(r, etas_g[g])
         return jnp.where(known & jnp.any(mask[g]), r, 0.0)

@@ -186,9 +186,10 @@ def summarize(windows: dict[str, dict]) -> dict:
     for c, w in windows.items():
         causes = [TerminationCause(int(v)).name.lower() for v in w["cause"]]
         out[c] = {"windows": int(len(w["success"])), "successes": int(w["success"].sum()),
-                  "causes": {k: causes.count(k) for k in sorted(set(causes))},
-                  "cube_offset_median_m": float(np.median(w["cube_offset_m"])),
-                  "cube_height_median_m": float(np.median(w["cube_height_m"]))}
+                  "causes": {k: causes.count(k) for k in sorted(set(causes))}}
+        for key in ("cube_offset_m", "cube_height_m"):  # generate()'s realised geometry (not in read_dataset's)
+            if key in w:
+                out[c][key.replace("_m", "_median_m")] = float(np.median(w[key]))
     return out
 
 
@@ -206,21 +207,24 @@ def score_irr(windows: dict[str, dict], phi, banks: dict, k: int = 5) -> dict:
 
     rewards = {b: irr_bank_reward(phi, bank, k=k) for b, bank in banks.items()}
     windows_fn = {b: jax.jit(jax.vmap(rw.window)) for b, rw in rewards.items()}
-    poolings = {b: bank.spec.pooling for b, bank in banks.items()}
-    frames_fn = {pool: jax.jit(jax.vmap(jax.vmap(next(rewards[b].frame for b in banks if poolings[b] == pool))))
-                 for pool in set(poolings.values())}  # the frame records depend on phi and the pooling alone
+    keys = {b: (bank.spec.pooling, bank.proprio_gate.names if bank.proprio_gate else ()) for b, bank in banks.items()}
+    frames_fn = {key: jax.jit(jax.vmap(jax.vmap(next(rewards[b].frame for b in banks if keys[b] == key))))
+                 for key in set(keys.values())}  # the records depend on phi, the pooling and the gated dims alone
     out, all_r, all_y = {"categories": {}}, {b: [] for b in banks}, []
     for c, w in windows.items():
         imgs = jnp.asarray(w["images"])
         n, m = imgs.shape[:2]
         task = jnp.asarray(np.eye(NUM_TASK_IDS, dtype=np.float32)[w["task_id"]])[:, None].repeat(m, 1)
-        records = {pool: fn({"image": imgs, "task": task}) for pool, fn in frames_fn.items()}
+        proprio = jnp.asarray(w["proprio"], jnp.float32)
+        if proprio.ndim == 2:  # the final p_t: the arm is held still over the window
+            proprio = proprio[:, None].repeat(m, 1)
+        records = {pool: fn({"image": imgs, "task": task, "proprio": proprio}) for pool, fn in frames_fn.items()}
         row = {"windows": int(n), "successes": int(w["success"].sum())}
         y = w["success"].astype(bool)
         all_y.append(y)
         fails = int((~y).sum())
         for b, reward in rewards.items():
-            r = np.asarray(windows_fn[b](records[poolings[b]], jnp.ones((n, m), bool), jnp.asarray(w["cause"])))
+            r = np.asarray(windows_fn[b](records[keys[b]], jnp.ones((n, m), bool), jnp.asarray(w["cause"])))
             all_r[b].append(r)
             acc = r >= reward.eta if reward.eta is not None else np.zeros(n, bool)
             row[b] = {"r_T_median": float(np.median(r)), "eta": reward.eta, "accepted": int(acc.sum()),
@@ -232,6 +236,31 @@ def score_irr(windows: dict[str, dict], phi, banks: dict, k: int = 5) -> dict:
     for b in banks:
         r = np.concatenate(all_r[b])
         out[f"{b}_auc"] = float(auc(jnp.asarray(r), jnp.asarray(y))) if 0 < y.sum() < len(y) else None
+    return out
+
+
+def read_dataset(path, categories=None) -> dict[str, dict]:
+    """A benchmark written by `write_dataset` back as generate()'s windows (images, success, cause, task_id,
+    proprio [n, m, 20], layouts), per category, in the order written: any detector can be scored on it."""
+    from irr_jax.data.dataset import DemoDataset
+
+    ds = DemoDataset(path)
+    rows = ds.episodes
+    if not rows or "category" not in rows[0]:
+        raise ValueError(f"{path}: not a near-miss benchmark dataset (its episodes have no category)")
+    names = [c for c in dict.fromkeys(r["category"] for r in rows) if categories is None or c in categories]
+    if categories is not None and (missing := sorted(set(categories) - set(names))):
+        have = sorted({r["category"] for r in rows})
+        raise ValueError(f"{path}: no windows of categories {missing}; it has {have}")
+    out = {}
+    for c in names:
+        sel = [r for r in rows if r["category"] == c]
+        out[c] = {"images": np.stack([ds.window_frames(r["episode_index"]) for r in sel]),
+                  "proprio": np.stack([ds.window_states(r["episode_index"]) for r in sel]),
+                  "success": np.array([bool(r["success"]) for r in sel]),
+                  "cause": np.array([int(TerminationCause[r["cause"].upper()]) for r in sel], np.int32),
+                  "task_id": np.array([int(r["env_task_id"]) for r in sel]),
+                  "layouts": np.array([r["layout"] for r in sel], np.float32)}
     return out
 
 
@@ -272,7 +301,10 @@ def main(argv: list[str] | None = None) -> int:
     from irr_jax.cli_support import run_json
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", required=True, help="dataset directory (LeRobot layout); OUT/summary.json beside")
+    ap.add_argument("--out", required=True, help="dataset directory (LeRobot layout); OUT/summary.json beside "
+                    "(with --from: the directory of summary.json alone)")
+    ap.add_argument("--from", dest="source", help="score an existing benchmark dataset (written by this command) "
+                    "instead of generating one; the generation flags are then ignored")
     ap.add_argument("--per-category", type=int, default=NearMissConfig.per_category)
     ap.add_argument("--categories", default=",".join(CATEGORIES))
     ap.add_argument("--image-size", type=int, default=NearMissConfig.image_size, help="px, square")
@@ -287,10 +319,17 @@ def main(argv: list[str] | None = None) -> int:
         cfg = NearMissConfig(per_category=args.per_category, categories=tuple(args.categories.split(",")),
                              image_size=args.image_size, seed=args.seed).validate()
         t0 = time.perf_counter()
-        windows = generate(cfg)
-        t_gen = time.perf_counter() - t0
-        write_dataset(windows, cfg, args.out, overwrite=args.overwrite)
-        summary = {"config": dataclasses.asdict(cfg), "categories": summarize(windows), "generate_s": t_gen}
+        if args.source:
+            if not args.policy:
+                raise ValueError("--from scores an existing dataset: it needs --policy and --bank")
+            windows = read_dataset(args.source, cfg.categories if args.categories != ",".join(CATEGORIES) else None)
+            pathlib.Path(args.out).mkdir(parents=True, exist_ok=True)
+            summary = {"source": str(args.source), "categories": summarize(windows), "read_s": time.perf_counter() - t0}
+        else:
+            windows = generate(cfg)
+            t_gen = time.perf_counter() - t0
+            write_dataset(windows, cfg, args.out, overwrite=args.overwrite)
+            summary = {"config": dataclasses.asdict(cfg), "categories": summarize(windows), "generate_s": t_gen}
         if args.policy:
             from irr_jax.policies.visual import VisualPolicy
             from irr_jax.rewards import ReferenceBank

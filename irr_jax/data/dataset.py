@@ -174,3 +174,11 @@ class DemoDataset:
         if "window_frames" not in row:
             raise DatasetError(f"episode {index}: no window_frames column (recorded without the window)")
         return self.frames(index)[np.asarray(row["window_frames"], int)]
+
+    def window_states(self, index: int) -> np.ndarray:
+        """float32 [m, 20]: p_t (`observation.state`) of the episode's observation-window frames."""
+        row = self._row(index)
+        if "window_frames" not in row:
+            raise DatasetError(f"episode {index}: no window_frames column (recorded without the window)")
+        state = np.asarray(self.episode(index, images=False)["observation.state"], np.float32)
+        return state[np.asarray(row["window_frames"], int)]

@@ -58,3 +58,7 @@ class InMemoryDemos:
     def window_frames(self, index: int) -> np.ndarray:
         frames = self.episode(index)["frames"]
         return frames[np.asarray(self.episodes[index]["window_frames"], int)]
+
+    def window_states(self, index: int) -> np.ndarray:
+        state = self.episode(index, images=False)["observation.state"]
+        return state[np.asarray(self.episodes[index]["window_frames"], int)]

@@ -5,9 +5,11 @@
     bank, report = build_demo_bank(demos, phi, config)                   # irr_jax.rewards.demo_bank
 
 A bank is built from each demo's observation window (the m frames after the release) and its row: success,
-session, task. `WindowDemos` holds exactly that, as the dataset readers do (`episodes`, `window_frames(i)`), with
-the frames stored as the reader decoded them, so a bank built from the export equals one built from the dataset
-(test). Full episodes (states, actions, every frame) stay in the dataset: `episode(i)` says so.
+session, task. `WindowDemos` holds exactly that, as the dataset readers do (`episodes`, `window_frames(i)`,
+`window_states(i)`: p_t of the window frames, for a bank's proprioceptive gate), with the frames stored as the
+reader decoded them, so a bank built from the export equals one built from the dataset (test). Full episodes
+(every frame's state, actions, every frame) stay in the dataset: `episode(i)` says so. Exports made before the
+window states were added load as before; asking them for `window_states` is an error that says to re-export.
 """
 
 from __future__ import annotations
@@ -41,6 +43,16 @@ def stack_windows(demos, episodes: list[int]) -> np.ndarray:
     return np.stack(wins).astype(np.uint8)
 
 
+def stack_window_states(demos, episodes: list[int]) -> np.ndarray:
+    """float32 [n, m, 20]: p_t of the episodes' observation-window frames (one m for all, as `stack_windows`)."""
+    states = [np.asarray(demos.window_states(e), np.float32) for e in episodes]
+    lengths = sorted({len(s) for s in states})
+    if len(lengths) > 1 or 0 in lengths:
+        raise DatasetError(f"{demos.root}: window lengths {lengths} across episodes: need one m > 0 for every "
+                           "episode")
+    return np.stack(states)
+
+
 def export_windows(demos, out) -> dict:
     """Write every episode's observation window ([E, m, H, W, 3] uint8, one m for all) and its row to OUT.npz and
     OUT.json; returns the JSON's summary part."""
@@ -50,7 +62,8 @@ def export_windows(demos, out) -> dict:
     frames = stack_windows(demos, [r["episode_index"] for r in rows])
     npz, meta = _paths(out)
     npz.parent.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(npz, frames=frames)
+    states = stack_window_states(demos, [r["episode_index"] for r in rows])
+    np.savez_compressed(npz, frames=frames, states=states)
     summary = {"source": str(demos.root), "episodes": len(rows), "window_frames": frames.shape[1],
                "image": list(frames.shape[2:]), "successes": int(sum(bool(r.get("success")) for r in rows)),
                "sessions": sorted({int(r.get("session", 0)) for r in rows}), "fps": float(demos.fps)}
@@ -71,6 +84,7 @@ class WindowDemos:
             raise DatasetError(f"{meta}: format {m.get('format')!r}, expected {FORMAT!r}")
         with np.load(npz) as z:
             self.frames = z["frames"]
+            self.states = z["states"] if "states" in z else None
         self.root, self.fps, self.episodes = str(path), float(m["fps"]), list(m["rows"])
         if self.frames.shape[0] != len(self.episodes):
             raise DatasetError(f"{npz}: {self.frames.shape[0]} windows for {len(self.episodes)} rows")
@@ -87,6 +101,14 @@ class WindowDemos:
         if index not in self._row:
             raise IndexError(f"{self.root}: no episode {index}")
         return self.frames[self._row[index]]
+
+    def window_states(self, index: int) -> np.ndarray:
+        if self.states is None:
+            raise DatasetError(f"{self.root} was exported without the window states (p_t); re-export it with "
+                               "irr-jax windows from its dataset")
+        if index not in self._row:
+            raise IndexError(f"{self.root}: no episode {index}")
+        return self.states[self._row[index]]
 
     def episode(self, index: int, images: bool = True) -> dict:
         raise DatasetError(f"{self.root} holds observation windows only (for banks); full episodes are in "

@@ -21,6 +21,7 @@ import numpy as np
 
 from irr_jax.encoders.embedding import EmbeddingSpec
 from irr_jax.rewards.knn import knn_distance, score
+from irr_jax.rewards.proprio_gate import ProprioGate
 
 
 @dataclasses.dataclass(frozen=True)
@@ -32,6 +33,7 @@ class ReferenceBank:
     session_ids: tuple[tuple[str, ...], ...]
     tau: tuple[float, ...] | None = None  # per task, fixed before learning (see calibration.select_tau)
     eta: tuple[float, ...] | None = None  # per task, eq. 6's threshold (see calibration.threshold_*), if chosen
+    proprio_gate: ProprioGate | None = None  # per task, p_t ranges of the successful windows (q_T = 0 outside)
 
     @staticmethod
     def from_endpoints(embeddings, task_ids, episode_ids, session_ids, spec: EmbeddingSpec,
@@ -105,6 +107,11 @@ class ReferenceBank:
             raise ValueError(f"need one eta in [0, 1] per task ({self.num_tasks}), got {eta}")
         return dataclasses.replace(self, eta=eta)
 
+    def with_proprio_gate(self, gate: ProprioGate | None) -> ReferenceBank:
+        if gate is not None and len(gate.low) != self.num_tasks:
+            raise ValueError(f"the proprio gate has ranges for {len(gate.low)} tasks, the bank {self.num_tasks}")
+        return dataclasses.replace(self, proprio_gate=gate)
+
     def save(self, path: str | pathlib.Path) -> None:
         from safetensors.numpy import save_file
 
@@ -113,6 +120,8 @@ class ReferenceBank:
                   str(path.with_suffix(".safetensors")))
         meta = {"spec": dataclasses.asdict(self.spec), "episode_ids": self.episode_ids,
                 "session_ids": self.session_ids, "tau": self.tau, "eta": self.eta, "format": "irr_jax.ReferenceBank/1"}
+        if self.proprio_gate is not None:  # optional key: banks without it load as before
+            meta["proprio_gate"] = self.proprio_gate.to_json()
         path.with_suffix(".json").write_text(json.dumps(meta, indent=1))
 
     @staticmethod
@@ -132,9 +141,11 @@ class ReferenceBank:
             raise ValueError(f"{path}: embeddings {emb.shape} and mask {mask.shape} disagree")
         tau = tuple(meta["tau"]) if meta.get("tau") is not None else None
         eta = tuple(meta["eta"]) if meta.get("eta") is not None else None
-        return ReferenceBank(emb, mask, EmbeddingSpec(**meta["spec"]),
+        gate = ProprioGate.from_json(meta["proprio_gate"]) if meta.get("proprio_gate") is not None else None
+        bank = ReferenceBank(emb, mask, EmbeddingSpec(**meta["spec"]),
                              tuple(tuple(e) for e in meta["episode_ids"]),
                              tuple(tuple(s) for s in meta["session_ids"]), tau, eta)
+        return bank.with_proprio_gate(gate)
 
 
 def split_episodes(episode_ids, session_ids, fractions=(0.6, 0.2, 0.2), by: str = "session",

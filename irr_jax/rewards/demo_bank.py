@@ -16,6 +16,9 @@ would put a new session's successes far out on eq. 4's tail. eta per task, posit
 - `eta_leave_out="episode"`: the bank's own successful windows, each scored with its own endpoint left out, what a
   success scores under conditions the bank has seen (a simulator's fixed scene, the same sitting on a robot).
 The held-out sessions' rewards (successes and failures) are reported either way, for information only.
+`proprio_gate` (names of p_t dimensions, e.g. "gripper.width") adds a positive-only proprioceptive gate
+(`irr_jax.rewards.proprio_gate`): the range of those dimensions over the bank's successful windows, widened by
+`proprio_margin`; eta is then chosen on the gated rewards.
 """
 
 from __future__ import annotations
@@ -30,10 +33,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from irr_jax.data.window_export import stack_windows
+from irr_jax.data.window_export import stack_window_states, stack_windows
 from irr_jax.rewards.bank import ReferenceBank
 from irr_jax.rewards.calibration import select_tau, threshold_positive_only
 from irr_jax.rewards.knn import terminal_reward
+from irr_jax.rewards.proprio_gate import fit_proprio_gate, gate_passes
 
 
 @dataclasses.dataclass(frozen=True)
@@ -48,6 +52,8 @@ class DemoBankConfig:
     holdout_sessions: tuple[int, ...] = (4,)  # sessions that choose eta and never enter the bank
     pooling: str = "mean"  # eq. 1's P
     batch: int = 64  # images per embedding call (one compiled shape)
+    proprio_gate: tuple[str, ...] = ()  # p_t dimensions gated to the successes' range (empty: no gate)
+    proprio_margin: float = 0.002  # widening of the gate's range on both sides (the dimensions' units: m, rad)
 
     def validate(self) -> DemoBankConfig:
         if self.k < 1 or self.batch < 1:
@@ -58,6 +64,12 @@ class DemoBankConfig:
             raise ValueError(f"tau_leave_out must be 'session' or 'episode', got {self.tau_leave_out!r}")
         if self.eta_leave_out not in ("session", "episode"):
             raise ValueError(f"eta_leave_out must be 'session' or 'episode', got {self.eta_leave_out!r}")
+        if self.proprio_gate:
+            from irr_jax.rewards.proprio_gate import proprio_dims
+
+            proprio_dims(self.proprio_gate)  # names checked here, before any embedding
+        if not self.proprio_margin >= 0:
+            raise ValueError(f"proprio_margin must be >= 0, got {self.proprio_margin}")
         return self
 
 
@@ -89,9 +101,11 @@ def _windows(demos, rows: list[dict], size: int) -> np.ndarray:
     return wins
 
 
-def _window_rewards(bank, phi, wins, rows, row_tasks, cfg, leave_own_out: bool = False) -> np.ndarray:
+def _window_rewards(bank, phi, wins, rows, row_tasks, cfg, leave_own_out: bool = False,
+                    states: np.ndarray | None = None) -> np.ndarray:
     """Eq. 5 reward of each row's observation window (wins [n, m, H, W, 3]) against its task's bank [n];
-    leave_own_out: the episode's own bank endpoint (matched by episode id) is masked out of its kNN."""
+    leave_own_out: the episode's own bank endpoint (matched by episode id) is masked out of its kNN; states
+    [n, m, 20]: the windows' p_t, for the bank's proprioceptive gate (required when it has one)."""
     n, m = wins.shape[:2]
     zw = embed_images(phi, wins.reshape(n * m, *wins.shape[2:]), cfg.pooling, cfg.batch).reshape(n, m, -1)
     rewards = np.zeros(n, np.float32)
@@ -106,6 +120,14 @@ def _window_rewards(bank, phi, wins, rows, row_tasks, cfg, leave_own_out: bool =
                 masks[j, slot[str(rows[i]["episode_index"])]] = False
         fn = jax.vmap(lambda z, msk, e=emb, t=bank.tau[int(g)]: terminal_reward(z[None], valid, e, cfg.k, t, msk)[0])
         rewards[sel] = np.asarray(fn(jnp.asarray(zw[sel]), jnp.asarray(masks)))
+    if bank.proprio_gate is not None:
+        if states is None:
+            raise ValueError("the bank has a proprioceptive gate: the windows' states are needed")
+        low, high = bank.proprio_gate.arrays()
+        dims = np.asarray(bank.proprio_gate.dims)
+        ok = jax.vmap(lambda p, g: gate_passes(p, jnp.ones(m, bool), low[g], high[g]))(
+            jnp.asarray(states[:, :, dims]), jnp.asarray(row_tasks))
+        rewards = np.where(np.asarray(ok), rewards, 0.0).astype(np.float32)
     return rewards
 
 
@@ -141,11 +163,17 @@ def build_demo_bank(demos, phi, config: DemoBankConfig = DemoBankConfig()) -> tu
     bank = bank.with_tau(taus)
     held_tasks = np.array([int(r.get("env_task_id", 0) or 0) for r in held])
     held_wins = _windows(demos, held, spec.image_size)
-    rewards = _window_rewards(bank, phi, held_wins, held, held_tasks, cfg)
+    bank_states = held_states = None
+    if cfg.proprio_gate:  # positive-only: the successful bank windows' ranges
+        bank_states = stack_window_states(demos, [r["episode_index"] for r in bank_rows])
+        held_states = stack_window_states(demos, [r["episode_index"] for r in held])
+        bank = bank.with_proprio_gate(fit_proprio_gate(bank_states, tasks, num_tasks, cfg.proprio_gate,
+                                                       cfg.proprio_margin))
+    rewards = _window_rewards(bank, phi, held_wins, held, held_tasks, cfg, states=held_states)
     success = np.array([bool(r.get("success", False)) for r in held])
     own = None
     if cfg.eta_leave_out == "episode":  # the bank's successes, each scored without its own endpoint
-        own = _window_rewards(bank, phi, bank_wins, bank_rows, tasks, cfg, leave_own_out=True)
+        own = _window_rewards(bank, phi, bank_wins, bank_rows, tasks, cfg, leave_own_out=True, states=bank_states)
     etas, per_task = [], {}
     for g in range(num_tasks):
         sel = success & (held_tasks == g)
@@ -168,6 +196,8 @@ def build_demo_bank(demos, phi, config: DemoBankConfig = DemoBankConfig()) -> tu
     bank = bank.with_eta(etas)
     report = {"data": str(demos.root), "spec": dataclasses.asdict(spec), "config": dataclasses.asdict(cfg),
               "window_frames": held_wins.shape[1], "tasks": per_task}
+    if bank.proprio_gate is not None:
+        report["proprio_gate"] = bank.proprio_gate.to_json()
     return bank, report
 
 
@@ -198,6 +228,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--eta-leave-out", choices=("session", "episode"), default=DemoBankConfig.eta_leave_out,
                     help="positive-only eta from the held-out sessions' successes (default) or from the bank's own "
                          "successes, each without its own endpoint")
+    ap.add_argument("--proprio-gate", default="", help="comma-separated p_t dimensions (e.g. gripper.width) whose "
+                    "range over the successful bank windows gates eq. 5 (q_T = 0 outside); default: none")
+    ap.add_argument("--proprio-margin", type=float, default=DemoBankConfig.proprio_margin,
+                    help="widening of the gate's range on both sides, in the dimensions' units (m, rad)")
     args = ap.parse_args(argv)
 
     def run() -> dict:
@@ -206,7 +240,8 @@ def main(argv: list[str] | None = None) -> int:
 
         cfg = DemoBankConfig(k=args.k, acceptance=args.acceptance, pooling=args.pooling,
                              tau_quantile=args.tau_quantile, tau_leave_out=args.tau_leave_out,
-                             eta_leave_out=args.eta_leave_out,
+                             eta_leave_out=args.eta_leave_out, proprio_margin=args.proprio_margin,
+                             proprio_gate=tuple(n for n in args.proprio_gate.split(",") if n),
                              holdout_sessions=tuple(int(s) for s in args.holdout_sessions.split(",")))
         bank, report = build_demo_bank(load_demos(args.data), VisualPolicy.load(args.policy), cfg)
         report["policy"] = str(args.policy)
