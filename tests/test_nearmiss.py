@@ -114,3 +114,35 @@ def test_irr_scores_every_category_with_each_bank(windows):
     assert held["r_T_median"] > beside["r_T_median"]
     assert held["fpr"] == held["accepted"] / 3 and beside["fpr"] == beside["accepted"] / 3
     assert held["sensitivity"] is None and out["toy_auc"] is None  # no verified success among these windows
+
+
+def test_ablation_inputs_pair_each_pooling_with_its_bank_of_successful_endpoints(windows):
+    """ablation_inputs: windows of task 0 only, successes labelled -1, failures by category, the bank the
+    successful endpoints outside the held-out sessions (embedded as the windows are); refused without any."""
+    import jax.numpy as jnp
+
+    from irr_jax.benchmarks.ablation_inputs import ablation_inputs
+
+    phi = _StubPhi()
+    ends = windows["held_above"]["images"]
+
+    class Demos:  # three successful demos (sessions 0, 1 and the held-out 4) and a failure
+        root = "<demos>"
+        episodes = [{"episode_index": i, "success": i != 3, "session": [0, 1, 4, 0][i], "env_task_id": 0}
+                    for i in range(4)]
+
+        def window_frames(self, i):
+            return ends[i % 3]
+
+    extra = {**windows, "other_task": {**windows["beside"], "task_id": np.full(3, 2)}}
+    arrays = ablation_inputs(extra, phi, Demos(), poolings=("mean", "grid2x2"), holdout_sessions=(4,), batch=4)
+    assert list(arrays["category_names"]) == ["beside", "held_above"]
+    np.testing.assert_array_equal(arrays["labels"], np.zeros(6))
+    np.testing.assert_array_equal(arrays["categories"], [0, 0, 0, 1, 1, 1])
+    assert arrays["mean/windows"].shape == (6, 3, 48) and arrays["grid2x2/bank"].shape == (2, 48)
+    want = np.asarray(phi.embed(jnp.asarray(ends[[0, 1], -1]), "mean"))
+    np.testing.assert_allclose(arrays["mean/bank"], want, rtol=1e-6)
+    np.testing.assert_allclose(arrays["mean/windows"][3], np.asarray(phi.embed(jnp.asarray(ends[0]), "mean")),
+                               rtol=1e-6)
+    with pytest.raises(ValueError, match="no successful task-0 endpoint"):
+        ablation_inputs(windows, phi, Demos(), holdout_sessions=(0, 1, 4))

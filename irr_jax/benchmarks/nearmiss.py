@@ -313,6 +313,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--policy", help="score with IRR: the visual policy whose frozen encoder is phi")
     ap.add_argument("--bank", action="append", default=[], help="NAME=PATH of a bank with tau and eta (repeat)")
     ap.add_argument("--k", type=int, default=5)
+    ap.add_argument("--ablation-inputs", help="also write the reward ablation's input (.npz; "
+                    "scripts/reward_ablation.py --data) for phi's poolings, with --demos")
+    ap.add_argument("--demos", help="--ablation-inputs: the demos whose successful endpoints form each bank")
+    ap.add_argument("--poolings", default="mean,grid2x2,grid4x4,grid2x2+4x4",
+                    help="--ablation-inputs: comma-separated poolings of phi (one feature variant each)")
     args = ap.parse_args(argv)
 
     def run() -> dict:
@@ -341,6 +346,15 @@ def main(argv: list[str] | None = None) -> int:
             summary["irr"] = score_irr(windows, VisualPolicy.load(args.policy), banks, args.k)
             summary["irr"]["policy"], summary["irr"]["banks"] = args.policy, args.bank
             summary["score_s"] = time.perf_counter() - t1
+            if args.ablation_inputs:
+                from irr_jax.benchmarks.ablation_inputs import ablation_inputs, write_ablation_inputs
+                from irr_jax.data.window_export import load_demos
+
+                if not args.demos:
+                    raise ValueError("--ablation-inputs needs --demos (the bank's demonstrations)")
+                arrays = ablation_inputs(windows, VisualPolicy.load(args.policy), load_demos(args.demos),
+                                         tuple(p for p in args.poolings.split(",") if p))
+                summary["ablation_inputs"] = str(write_ablation_inputs(arrays, args.ablation_inputs))
         summary["total_s"] = time.perf_counter() - t0
         (pathlib.Path(args.out) / "summary.json").write_text(json.dumps(summary, indent=2))
         return summary
