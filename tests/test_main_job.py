@@ -109,6 +109,7 @@ def test_main_job_ctrl_c_and_resume(inputs, tmp_path, monkeypatch, capsys):
     (["--policy", "{tmp}/nopolicy"], "error: --policy: {tmp}/nopolicy/policy.json missing"),
     (["--resume"], "error: --resume: no checkpoint in {tmp}/run/train/ckpt"),
     (["--demos", "{tmp}/nodemos"], "error: {tmp}/nodemos: no meta/info.json"),
+    (["--proprio-gate", "grip"], "error: unknown proprioceptive dimension(s) ['grip']"),
 ])
 def test_main_job_refuses_bad_input(extra, message, inputs, tmp_path, capsys):
     extra = [a.format(tmp=tmp_path) for a in extra]

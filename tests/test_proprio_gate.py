@@ -80,6 +80,7 @@ def test_builder_fits_the_gate_and_the_learner_reward_zeroes_a_closed_gripper(tm
     the same images 0 when the gripper is closed in the window and eq. 5's score when open; a window export
     carries the states, an export without them is refused for a gated bank."""
     import jax
+    from test_demo_bank import _phi, _records
 
     from irr_jax.agents.rewards import irr_bank_reward
     from irr_jax.data import DatasetError
@@ -88,7 +89,6 @@ def test_builder_fits_the_gate_and_the_learner_reward_zeroes_a_closed_gripper(tm
     from irr_jax.envs import TerminationCause
     from irr_jax.envs.config import NUM_TASK_IDS
     from irr_jax.rewards.demo_bank import DemoBankConfig, build_demo_bank
-    from tests.test_demo_bank import _phi, _records
 
     rng = np.random.default_rng(4)
     records = _records(rng)

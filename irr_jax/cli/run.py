@@ -8,7 +8,8 @@ Stages, each into the run directory (default runs/main):
 1. bank/: eq. 2's reference bank of the shipped demonstrations' successful endpoints
    (assets/demos/pi0_windows: 245 simulated teleoperation demos, 5 sessions), embedded by phi, the frozen encoder
    of the shipped visual base policy (assets/policies/visual_pi0), 4x4 grid pooling; tau from other sessions'
-   endpoints, eta positive-only from the bank's own successes (no failure label anywhere: `irr-jax bank`).
+   endpoints, eta positive-only from the bank's own successes (no failure label anywhere: `irr-jax bank`), and
+   the proprioceptive gate: the gripper width must lie in the successful demo windows' range (--proprio-gate).
 2. train/: the residual SAC over the imperfect scripted base with r_T = eq. 6's decision y-hat on eq. 5's score
    (--reward irr-decision; --reward irr: the graded eq. 5 score), the simulator's object poses as the residual's
    features (sim-only, privileged: the fast setting; `irr-jax train --features image` is the exportable one),
@@ -79,6 +80,9 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--policy", default=str(DEFAULT_POLICY), help="the visual policy whose frozen encoder is phi")
     ap.add_argument("--reward", default="irr-decision", choices=["irr-decision", "irr"],
                     help="r_T: eq. 6's y-hat with the positive-only eta, or eq. 5's graded score")
+    ap.add_argument("--proprio-gate", default="gripper.width",
+                    help="comma-separated p_t dimensions gated to the successful demo windows' range (q_T = 0 "
+                    "outside: a cube held closed-fingered above the container is no success); 'none': no gate")
     ap.add_argument("--seed", type=int, default=0, help="learner seed")
     ap.add_argument("--resume", action="store_true", help="continue the training stage from OUT/train/ckpt")
     return ap
@@ -98,7 +102,8 @@ def _bank(args, out: pathlib.Path) -> dict:
     from irr_jax.policies.visual import VisualPolicy
     from irr_jax.rewards.demo_bank import DemoBankConfig, build_demo_bank, save_demo_bank
 
-    cfg = DemoBankConfig(pooling="grid4x4", eta_leave_out="episode")
+    gate = () if args.proprio_gate.strip().lower() == "none" else tuple(n for n in args.proprio_gate.split(",") if n)
+    cfg = DemoBankConfig(pooling="grid4x4", eta_leave_out="episode", proprio_gate=gate).validate()
     bank, report = build_demo_bank(load_demos(args.demos), VisualPolicy.load(args.policy), cfg)
     report["policy"], report["data"] = _shown(args.policy), _shown(args.demos)
     save_demo_bank(bank, report, out)
