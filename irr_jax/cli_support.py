@@ -57,6 +57,30 @@ def run_json(thunk: Callable[[], dict]) -> int:
     return 0
 
 
+def int_list(text: str, flag: str, minimum: int | None = None, nonempty: bool = False) -> tuple[int, ...]:
+    """Comma-separated integers of option `flag` ('0,1,2' -> (0, 1, 2); '' -> ()); ValueError naming the flag, the
+    text and the bad item (a one-line error and exit 2 in every command), as for one below `minimum`."""
+    out = []
+    for t in (t.strip() for t in text.split(",")):
+        if not t:
+            continue
+        try:
+            out.append(int(t))
+        except ValueError:
+            raise ValueError(f"{flag} must be comma-separated integers (e.g. 0,1), got {text!r}: {t!r} is not "
+                             "one") from None
+        if minimum is not None and out[-1] < minimum:
+            raise ValueError(f"{flag} must be integers >= {minimum}, got {text!r}")
+    if nonempty and not out:
+        raise ValueError(f"{flag} needs at least one integer, got {text!r}")
+    return tuple(out)
+
+
+def name_list(text: str) -> tuple[str, ...]:
+    """Comma-separated names ('a, b' -> ('a', 'b'); 'none' or '' -> ())."""
+    return () if text.strip().lower() == "none" else tuple(t.strip() for t in text.split(",") if t.strip())
+
+
 def pick_subcommand(argv: list[str], names, usage: str, kind: str) -> tuple[str, list[str]] | int:
     """`PROG NAME ARGS` -> (NAME, ARGS); or the exit status when there is nothing to run: --help (the usage on
     standard output, 0), no NAME (the usage on stderr, 2), an unknown NAME (one line naming the choices, 2)."""

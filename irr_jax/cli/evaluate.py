@@ -20,6 +20,7 @@ import sys
 
 from irr_jax.agents.checkpoint import CheckpointError, Checkpoints
 from irr_jax.agents.sac import Normalizer, ResidualSAC, config_from_dict
+from irr_jax.cli_support import int_list
 from irr_jax.envs import make
 from irr_jax.evaluation import evaluate_seeds
 from irr_jax.policies import imperfect_policy
@@ -38,7 +39,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-base", action="store_true", help="skip the base policy's evaluation")
     ap.add_argument("--out", help="also write the JSON here")
     args = ap.parse_args(argv)
-    seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
+    try:
+        seeds = list(int_list(args.seeds, "--seeds", minimum=0, nonempty=True))
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     try:
         policy, config, meta = Checkpoints(args.checkpoint).restore_policy(step=args.step, best=args.best)
         cfg = config_from_dict(config)

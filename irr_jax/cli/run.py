@@ -33,7 +33,7 @@ import pathlib
 import sys
 import time
 
-from irr_jax.cli_support import BAD_INPUT, wants_json
+from irr_jax.cli_support import BAD_INPUT, name_list, wants_json
 
 ASSETS = pathlib.Path(__file__).resolve().parents[2] / "assets"
 if not ASSETS.exists():  # installed as a wheel: assets shipped inside the package
@@ -102,8 +102,8 @@ def _bank(args, out: pathlib.Path) -> dict:
     from irr_jax.policies.visual import VisualPolicy
     from irr_jax.rewards.demo_bank import DemoBankConfig, build_demo_bank, save_demo_bank
 
-    gate = () if args.proprio_gate.strip().lower() == "none" else tuple(n for n in args.proprio_gate.split(",") if n)
-    cfg = DemoBankConfig(pooling="grid4x4", eta_leave_out="episode", proprio_gate=gate).validate()
+    cfg = DemoBankConfig(pooling="grid4x4", eta_leave_out="episode",
+                         proprio_gate=name_list(args.proprio_gate)).validate()
     bank, report = build_demo_bank(load_demos(args.demos), VisualPolicy.load(args.policy), cfg)
     report["policy"], report["data"] = _shown(args.policy), _shown(args.demos)
     save_demo_bank(bank, report, out)

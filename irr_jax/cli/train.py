@@ -48,7 +48,7 @@ from irr_jax.agents.checkpoint import Checkpoints
 from irr_jax.agents.residual import ResidualConfig
 from irr_jax.agents.rewards import geometric_reward
 from irr_jax.agents.sac import ResidualSAC, SACConfig
-from irr_jax.cli_support import BAD_INPUT, emit_summary
+from irr_jax.cli_support import BAD_INPUT, emit_summary, int_list
 from irr_jax.envs import make
 from irr_jax.evaluation import evaluate, evaluate_seeds
 from irr_jax.experiments import RunSchedule, TrainingInterrupted, final_report, train_with_selection
@@ -119,17 +119,6 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
 
-def _widths(text: str) -> tuple[int, ...]:
-    """'256,256' -> (256, 256); anything but positive integers is refused with the text."""
-    try:
-        widths = tuple(int(w) for w in text.split(","))
-    except ValueError:
-        widths = ()
-    if not widths or min(widths) < 1:
-        raise ValueError(f"--hidden must be positive integers separated by commas (e.g. 256,256), got {text!r}")
-    return widths
-
-
 def _bank_eta_rule(bank: str) -> dict | None:
     """What chose the bank's eta, from the report its builder wrote beside it (None when there is none)."""
     path = pathlib.Path(str(bank) + ".report.json")
@@ -145,6 +134,8 @@ def _bank_eta_rule(bank: str) -> dict | None:
 
 def _train(args) -> int:
     out = pathlib.Path(args.out)
+    hidden = int_list(args.hidden, "--hidden", minimum=1, nonempty=True)
+    seeds = list(int_list(args.final_seeds, "--final-seeds", minimum=0))
     reward, encoder, embed = None, None, None  # None: the env's own oracle reward; no image features
     env_kw = {}
     if args.features == "image" and not args.phi:
@@ -190,7 +181,7 @@ def _train(args) -> int:
                     updates_per_iteration=args.utd, batch_size=args.batch,
                     buffer_capacity=max(args.batch, 4 * args.envs, 1_000_000 // max(1, args.envs) * args.envs),
                     residual=ResidualConfig(args.bound_translation, args.bound_rotation),
-                    n_step=args.n_step, gamma=args.gamma, tau=args.tau, hidden=_widths(args.hidden),
+                    n_step=args.n_step, gamma=args.gamma, tau=args.tau, hidden=hidden,
                     learning_rate=args.lr, devices=args.devices,
                     seed=args.seed, init_log_std=args.init_log_std, actor_warmup_updates=args.warmup,
                     init_alpha=args.init_alpha,
@@ -214,7 +205,6 @@ def _train(args) -> int:
     named = lambda params, ev: {**ev, "controller": "base policy" if params is None else ev["controller"]}
     validate = lambda params: named(params, evaluate(imperfect_policy, env=env, split="validation",
                                                      **combined(params)))
-    seeds = [int(v) for v in args.final_seeds.split(",") if v.strip()]
     report = (lambda params: evaluate_seeds(imperfect_policy, seeds, env=env, **combined(params))["pooled"]) \
         if seeds else None
     schedule = RunSchedule(args.epochs, args.eval_every, args.time_budget)

@@ -27,7 +27,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from irr_jax.cli_support import run_json
+from irr_jax.cli_support import int_list, run_json
 from irr_jax.data import DemoDataset
 from irr_jax.policies.visual import GOAL_OFFSET_SCALE, Normalization, VisualPolicy, VisualPolicyConfig
 from irr_jax.progress import progress_bar
@@ -294,14 +294,19 @@ def main(argv: list[str] | None = None) -> int:
                     help="m: control learns from the hindsight offsets + this Gaussian noise (0: from predictions)")
     ap.add_argument("--resume", action="store_true")
     args = ap.parse_args(argv)
-    cfg = TrainConfig(epochs=args.epochs, time_budget_s=args.time_budget, batch_size=args.batch,
-                      learning_rate=args.lr, val_sessions=tuple(int(s) for s in args.val_sessions.split(",")),
-                      max_episodes=args.max_episodes, seed=args.seed, shift_px=args.shift_px,
-                      offset_weight=args.offset_weight, control_noise_m=args.control_noise)
-    layouts = ("validation", "evaluation") if args.final_eval else ("validation",)
-    pcfg = VisualPolicyConfig(encoder=args.encoder, token_dim=args.token_dim, keypoints=args.keypoints,
-                              stem_keypoints=args.stem_keypoints, goal_offsets=not args.no_goal_offsets)
-    return run_json(lambda: train(args.data, args.out, cfg, pcfg, resume=args.resume, evaluate_layouts=layouts))
+
+    def run() -> dict:
+        val_sessions = int_list(args.val_sessions, "--val-sessions", nonempty=True)
+        cfg = TrainConfig(epochs=args.epochs, time_budget_s=args.time_budget, batch_size=args.batch,
+                          learning_rate=args.lr, val_sessions=val_sessions,
+                          max_episodes=args.max_episodes, seed=args.seed, shift_px=args.shift_px,
+                          offset_weight=args.offset_weight, control_noise_m=args.control_noise)
+        layouts = ("validation", "evaluation") if args.final_eval else ("validation",)
+        pcfg = VisualPolicyConfig(encoder=args.encoder, token_dim=args.token_dim, keypoints=args.keypoints,
+                                  stem_keypoints=args.stem_keypoints, goal_offsets=not args.no_goal_offsets)
+        return train(args.data, args.out, cfg, pcfg, resume=args.resume, evaluate_layouts=layouts)
+
+    return run_json(run)
 
 
 if __name__ == "__main__":

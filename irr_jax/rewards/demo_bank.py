@@ -210,7 +210,7 @@ def save_demo_bank(bank: ReferenceBank, report: dict, out) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from irr_jax.cli_support import run_json
+    from irr_jax.cli_support import int_list, name_list, run_json
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", required=True, help="demo dataset directory (the project's LeRobot layout) or a "
@@ -241,8 +241,8 @@ def main(argv: list[str] | None = None) -> int:
         cfg = DemoBankConfig(k=args.k, acceptance=args.acceptance, pooling=args.pooling,
                              tau_quantile=args.tau_quantile, tau_leave_out=args.tau_leave_out,
                              eta_leave_out=args.eta_leave_out, proprio_margin=args.proprio_margin,
-                             proprio_gate=tuple(n for n in args.proprio_gate.split(",") if n),
-                             holdout_sessions=tuple(int(s) for s in args.holdout_sessions.split(",")))
+                             proprio_gate=name_list(args.proprio_gate),
+                             holdout_sessions=int_list(args.holdout_sessions, "--holdout-sessions", nonempty=True))
         bank, report = build_demo_bank(load_demos(args.data), VisualPolicy.load(args.policy), cfg)
         report["policy"] = str(args.policy)
         save_demo_bank(bank, report, args.out)
