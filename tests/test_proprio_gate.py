@@ -128,3 +128,20 @@ def test_builder_fits_the_gate_and_the_learner_reward_zeroes_a_closed_gripper(tm
         build_demo_bank(load_demos(tmp_path / "old"), _phi(), cfg)
     with pytest.raises(ValueError, match="unknown proprioceptive"):
         DemoBankConfig(proprio_gate=("grip",)).validate()
+
+
+def test_disagreement_gallery_shows_each_kind(tmp_path):
+    """`irr-jax calibrate --gallery`: one row per kind of disagreement, at most `per_kind` frames each."""
+    import matplotlib.image as mpimg
+
+    from irr_jax.envs import TerminationCause
+    from irr_jax.experiments.agreement import write_gallery
+
+    frames = np.random.default_rng(0).integers(0, 255, (6, 16, 16, 3)).astype(np.uint8)
+    r = np.linspace(0.1, 0.9, 6).astype(np.float32)
+    cause = np.full(6, int(TerminationCause.SUCCESS))
+    found = {"false_negatives": [0, 1, 2], "false_positives": [5]}
+    two = mpimg.imread(write_gallery(tmp_path / "g" / "two.png", frames, r, cause, found, per_kind=2))
+    three = mpimg.imread(write_gallery(tmp_path / "g" / "three.png", frames, r, cause, found, per_kind=3))
+    assert two.shape[0] == three.shape[0] and three.shape[1] > two.shape[1]  # one column per shown attempt
+    assert three.std() > 0.05  # the frames are drawn (not a blank canvas)

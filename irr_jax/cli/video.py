@@ -74,7 +74,8 @@ def main(argv: list[str] | None = None) -> int:
         write_png(out / "window.png", image_grid(frames[window], cols=int(window.sum())))
     cause = TerminationCause(int(r.cause[0])).name.lower()
     if scorer is not None:
-        s, r_t = scorer["score"](frames, window, int(r.cause[0]))
+        proprio = np.asarray(r.trajectory["obs"]["state"][:steps, 0, :20])  # obs "state": p_t [20], then the task
+        s, r_t = scorer["score"](frames, window, int(r.cause[0]), proprio)
         scale = args.scale or max(1, -(-256 // args.size))
         annotated = annotate_frames(frames, s, window, scale, caption=f"{cause}, r_T={r_t:.2f}")
         write_mp4(out / "episode.mp4", annotated)
@@ -89,7 +90,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _irr_scorer(args) -> dict:
-    """phi and the bank, checked against each other; score(frames, window, cause) -> (eq. 4 per frame, r_T).
+    """phi and the bank, checked against each other; score(frames, window, cause, proprio) -> (eq. 4 per frame, r_T)
+    (proprio [T, 20]: p_t of every frame, which a bank's proprioceptive gate reads).
 
     r_T is the learner's own reward (`irr_bank_reward`: eq. 5 over the window frames, 0 for an aborted attempt),
     so the video shows what training would have been paid."""
@@ -106,14 +108,14 @@ def _irr_scorer(args) -> dict:
         raise ValueError(f"{args.bank} has no references for task {args.task!r}")
     frame_records = jax.jit(jax.vmap(reward.frame))
 
-    def score(frames, window, cause):
+    def score(frames, window, cause, proprio):
         z = jnp.concatenate([phi.embed(jnp.asarray(frames[i:i + 32]), bank.spec.pooling)
                              for i in range(0, len(frames), 32)])
         s = np.asarray(bank.score(z, task, args.k, spec))
         if not window.any():
             return s, 0.0
         m = int(window.sum())
-        rec = frame_records({"image": jnp.asarray(frames[window]),
+        rec = frame_records({"image": jnp.asarray(frames[window]), "proprio": jnp.asarray(proprio[window]),
                              "task": jnp.broadcast_to(jax.nn.one_hot(task, NUM_TASK_IDS), (m, NUM_TASK_IDS))})
         return s, float(reward.window(rec, jnp.ones(m, bool), jnp.asarray(cause)))
 

@@ -12,6 +12,9 @@ eta, the reward by termination cause, and the time. Tune on validation layouts, 
 --calibrate OUT: the calibrated variant (paper section 4.3): eta chosen on these labelled attempts
 (`threshold_calibrated`: the highest eta that keeps --target-sensitivity), written as a copy of the bank with that
 eta (OUT.safetensors, OUT.json) and OUT.report.json recording the rule and the number of labels it used.
+--gallery PNG: the disagreements as images, the last window frame of each (up to --gallery-max each): verified
+successes that y-hat rejects (false negatives) and failures it accepts (false positives), each titled with its
+r_T and termination cause; the same attempts' indices in the JSON (`disagreements`).
 """
 
 from __future__ import annotations
@@ -51,6 +54,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--calibrate", help="write the bank with eta calibrated on these attempts here")
     ap.add_argument("--target-sensitivity", type=float, default=0.9, help="--calibrate: sensitivity kept")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--gallery", help="write the disagreements (y-hat != verified success) as a PNG here")
+    ap.add_argument("--gallery-max", type=int, default=16, help="--gallery: attempts shown per kind")
     args = ap.parse_args(argv)
     try:
         return _agreement(args)
@@ -59,7 +64,39 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
 
+def write_gallery(path, last_frames: np.ndarray, r: np.ndarray, cause: np.ndarray, disagreements: dict,
+                  per_kind: int) -> str:
+    """A PNG of the disagreements' last window frames, one row of up to `per_kind` per kind, titled r_T and cause."""
+    import pathlib
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    kinds = [(k, disagreements[k][:per_kind]) for k in ("false_negatives", "false_positives")]
+    cols = max(1, max(len(v) for _, v in kinds))
+    fig, axes = plt.subplots(2, cols, figsize=(1.6 * cols, 4.0), squeeze=False)
+    for row, (kind, idx) in enumerate(kinds):
+        for c in range(cols):
+            ax = axes[row, c]
+            ax.axis("off")
+            if c < len(idx):
+                i = idx[c]
+                ax.imshow(last_frames[i])
+                ax.set_title(f"#{i} r={r[i]:.2f}\n{TerminationCause(int(cause[i])).name.lower()}", fontsize=7)
+        axes[row, 0].text(-0.1, 0.5, kind.replace("_", " ") + f" ({len(disagreements[kind])})", rotation=90,
+                          transform=axes[row, 0].transAxes, ha="right", va="center", fontsize=8)
+    fig.tight_layout()
+    pathlib.Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return str(path)
+
+
 def _agreement(args) -> int:
+    if args.gallery and args.gallery_max < 1:
+        raise ValueError(f"--gallery-max must be >= 1, got {args.gallery_max}")
     t0 = time.perf_counter()
     phi = VisualPolicy.load(args.policy)
     bank = ReferenceBank.load(args.bank)
@@ -76,7 +113,9 @@ def _agreement(args) -> int:
     n, m = images.shape[:2]
     cause = np.asarray(res.cause)
     task = jnp.broadcast_to(jax.nn.one_hot(0, NUM_TASK_IDS), (n, m, NUM_TASK_IDS))  # cube_to_container
-    obs = {"image": jnp.asarray(images), "task": task}
+    # p_t of the window frames (a gated bank reads it): the arm is held still over the window, so the final one
+    proprio = jnp.broadcast_to(jax.vmap(env.policy_obs)(res.final_state)["proprio"][:, None], (n, m, 20))
+    obs = {"image": jnp.asarray(images), "task": task, "proprio": proprio}
     records = jax.jit(jax.vmap(jax.vmap(reward.frame)))(obs)
     r = np.asarray(jax.jit(jax.vmap(reward.window))(records, jnp.ones((n, m), bool), jnp.asarray(cause)))
     y = np.asarray(res.success)
@@ -96,6 +135,13 @@ def _agreement(args) -> int:
                                                           "reward_median": float(np.median(r[cause == c])),
                                                           "accepted": int((r[cause == c] >= (eta or 1.0)).sum())}
                        for c in np.unique(cause)}
+    if eta is not None:
+        acc = r >= eta
+        out["disagreements"] = {"false_negatives": np.flatnonzero(y & ~acc).tolist(),
+                                "false_positives": np.flatnonzero(~y & acc).tolist()}
+        if args.gallery:
+            out["gallery"] = write_gallery(args.gallery, images[:, -1], r, cause, out["disagreements"],
+                                           args.gallery_max)
     if args.calibrate:
         th = threshold_calibrated(r, y, args.target_sensitivity)
         if bank.num_tasks > 1 and bank.eta is None:
