@@ -323,6 +323,8 @@ def main(argv: list[str] | None = None) -> int:
     def run() -> dict:
         cfg = NearMissConfig(per_category=args.per_category, categories=tuple(args.categories.split(",")),
                              image_size=args.image_size, seed=args.seed).validate()
+        if args.ablation_inputs and not (args.demos and args.policy):
+            raise ValueError("--ablation-inputs needs --policy (phi) and --demos (the banks' demonstrations)")
         t0 = time.perf_counter()
         if args.source:
             if not args.policy:
@@ -350,8 +352,6 @@ def main(argv: list[str] | None = None) -> int:
                 from irr_jax.benchmarks.ablation_inputs import ablation_inputs, write_ablation_inputs
                 from irr_jax.data.window_export import load_demos
 
-                if not args.demos:
-                    raise ValueError("--ablation-inputs needs --demos (the bank's demonstrations)")
                 arrays = ablation_inputs(windows, VisualPolicy.load(args.policy), load_demos(args.demos),
                                          tuple(p for p in args.poolings.split(",") if p))
                 summary["ablation_inputs"] = str(write_ablation_inputs(arrays, args.ablation_inputs))
