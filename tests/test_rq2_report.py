@@ -48,6 +48,12 @@ def test_gain_ratio_agreement_and_report_files(tmp_path):
     assert "FPR 20/60 = 33.3 %" in md and "150/200 = 75.0 %" in md
     assert (tmp_path / "report" / "curves.png").stat().st_size > 1000
     assert (tmp_path / "report" / "agreement.png").exists()
+    fast = tmp_path / "fast"  # epochs quicker than the oracle's: timed under other load, no cost claimed
+    fast.mkdir()
+    _log(fast / "progress.jsonl", [(0, 0.5), (100, 0.6)], [(10 * i, 10, 4, 5.0, 6, 4) for i in range(1, 11)], 0.005)
+    out = report([*runs, load_run(f"fast={fast}")], tmp_path / "report2")
+    assert out["runs"][2]["cost"]["reward_ms_per_episode"] is None
+    assert "timed under other CPU load" in (tmp_path / "report2" / "report.md").read_text()
     # beyond the oracle's log: no ratio, and a note that says why
     assert "note" in gain_ratio(([0, 300], [0.5, 0.9]), ([0, 200], [0.5, 0.9]))
 

@@ -8,8 +8,8 @@ Stages, each into the run directory (default runs/main):
 1. bank/: eq. 2's reference bank of the shipped demonstrations' successful endpoints
    (assets/demos/pi0_windows: 245 simulated teleoperation demos, 5 sessions), embedded by phi, the frozen encoder
    of the shipped visual base policy (assets/policies/visual_pi0), 4x4 grid pooling; tau from other sessions'
-   endpoints, eta positive-only from the bank's own successes (no failure label anywhere: `irr-jax bank`), and
-   the proprioceptive gate: the gripper width must lie in the successful demo windows' range (--proprio-gate).
+   endpoints, eta positive-only from the bank's own successes (no failure label anywhere: `irr-jax bank`);
+   --proprio-gate gripper.width adds the gate on the successful demo windows' gripper range (off by default).
 2. train/: the residual SAC over the imperfect scripted base with r_T = eq. 6's decision y-hat on eq. 5's score
    (--reward irr-decision; --reward irr: the graded eq. 5 score), the simulator's object poses as the residual's
    features (sim-only, privileged: the fast setting; `irr-jax train --features image` is the exportable one),
@@ -80,9 +80,11 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--policy", default=str(DEFAULT_POLICY), help="the visual policy whose frozen encoder is phi")
     ap.add_argument("--reward", default="irr-decision", choices=["irr-decision", "irr"],
                     help="r_T: eq. 6's y-hat with the positive-only eta, or eq. 5's graded score")
-    ap.add_argument("--proprio-gate", default="gripper.width",
-                    help="comma-separated p_t dimensions gated to the successful demo windows' range (q_T = 0 "
-                    "outside: a cube held closed-fingered above the container is no success); 'none': no gate")
+    ap.add_argument("--proprio-gate", default="none",
+                    help="comma-separated p_t dimensions (e.g. gripper.width) gated to the successful demo windows' "
+                    "range (q_T = 0 outside: a cube held closed-fingered above the container is no success); "
+                    "default none: the gate removes IRR's false positives but learned less over 3 seeds "
+                    "(docs/benchmarks.md)")
     ap.add_argument("--seed", type=int, default=0, help="learner seed")
     ap.add_argument("--resume", action="store_true", help="continue the training stage from OUT/train/ckpt")
     return ap

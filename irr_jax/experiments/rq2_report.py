@@ -140,6 +140,9 @@ def report(runs: list[tuple[str, list[dict], dict]], out: pathlib.Path) -> dict:
     for r in table:  # what the reward adds to the same learner: rendering + phi + kNN of the window frames
         if ref and r["cost"] and r["cost"]["epoch_s"] > 0 and r["name"] != "oracle":
             extra = r["cost"]["epoch_s"] - ref["epoch_s"]
+            if extra < 0:  # a reward cannot cost less than none: the two runs' epochs ran under different CPU load
+                r["cost"]["reward_ms_per_episode"] = r["cost"]["reward_share_of_epoch"] = None
+                continue
             r["cost"]["reward_ms_per_episode"] = 1e3 * extra / max(1.0, r["cost"]["episodes_per_epoch"])
             r["cost"]["reward_share_of_epoch"] = extra / r["cost"]["epoch_s"]
     groups = group_runs(runs)
@@ -274,8 +277,11 @@ def _markdown(table, out, conds=()) -> str:
         ref = next(r["cost"] for r in table if r["name"] == "oracle" and r["cost"])
         for r in costs:
             c = r["cost"]
+            ms, share = ("— (faster than the oracle's: timed under other CPU load)", "—") \
+                if c["reward_ms_per_episode"] is None else \
+                (f"{c['reward_ms_per_episode']:.0f}", f"{100 * c['reward_share_of_epoch']:.0f} %")
             lines.append(f"| {r['run']} | {c['epoch_s']:.1f} | {ref['epoch_s']:.1f} | {c['episodes_per_epoch']:.1f} | "
-                         f"{c['reward_ms_per_episode']:.0f} | {100 * c['reward_share_of_epoch']:.0f} % |")
+                         f"{ms} | {share} |")
     if conds:
         lines += seeds_markdown(conds) + ["", "![seeds](seeds.png)"]
     lines += ["", "![curves](curves.png)"]
