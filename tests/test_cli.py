@@ -60,6 +60,8 @@ def test_dispatcher_lists_commands_and_refuses_unknown_ones(capsys):
     (["video", "--layout", "50", "--out", "{tmp}/run"], "error: --layout must be in 0..49 (got 50)"),
     (["nearmiss", "--from", "{tmp}/nm", "--out", "{tmp}/run"],
      "error: --from scores an existing dataset: it needs --policy and --bank"),
+    (["nearmiss", "--from", "{tmp}/run", "--out", "{tmp}/run", "--policy", "p", "--bank", "b=c"],
+     "error: --out {tmp}/run is the --from dataset"),
     (["nearmiss", "--from", "{tmp}/nm", "--out", "{tmp}/run", "--ablation-inputs", "{tmp}/run/o.npz"],
      "error: --ablation-inputs needs --policy (phi) and --demos"),
     (["video", "--bank", "{tmp}/nobank", "--out", "{tmp}/run"], "error: --bank and --phi go together"),

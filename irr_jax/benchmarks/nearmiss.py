@@ -218,7 +218,7 @@ def score_irr(windows: dict[str, dict], phi, banks: dict, k: int = 5) -> dict:
         proprio = jnp.asarray(w["proprio"], jnp.float32)
         if proprio.ndim == 2:  # the final p_t: the arm is held still over the window
             proprio = proprio[:, None].repeat(m, 1)
-        records = {pool: fn({"image": imgs, "task": task, "proprio": proprio}) for pool, fn in frames_fn.items()}
+        records = {key: fn({"image": imgs, "task": task, "proprio": proprio}) for key, fn in frames_fn.items()}
         row = {"windows": int(n), "successes": int(w["success"].sum())}
         y = w["success"].astype(bool)
         all_y.append(y)
@@ -329,6 +329,9 @@ def main(argv: list[str] | None = None) -> int:
         if args.source:
             if not args.policy:
                 raise ValueError("--from scores an existing dataset: it needs --policy and --bank")
+            if pathlib.Path(args.out).resolve() == pathlib.Path(args.source).resolve():
+                raise ValueError(f"--out {args.out} is the --from dataset: its summary.json (the generation's) "
+                                 "would be overwritten; give another directory")
             windows = read_dataset(args.source, cfg.categories if args.categories != ",".join(CATEGORIES) else None)
             pathlib.Path(args.out).mkdir(parents=True, exist_ok=True)
             summary = {"source": str(args.source), "categories": summarize(windows), "read_s": time.perf_counter() - t0}
