@@ -33,24 +33,21 @@ def _paths(path) -> tuple[pathlib.Path, pathlib.Path]:
     return base.with_name(base.name + ".npz"), base.with_name(base.name + ".json")
 
 
+def _stack_one_length(root, parts: list[np.ndarray]) -> np.ndarray:
+    lengths = sorted({len(p) for p in parts})
+    if len(lengths) > 1 or 0 in lengths:
+        raise DatasetError(f"{root}: window lengths {lengths} across episodes: need one m > 0 for every episode")
+    return np.stack(parts)
+
+
 def stack_windows(demos, episodes: list[int]) -> np.ndarray:
     """uint8 [n, m, H, W, 3]: the episodes' observation-window frames, refused unless all have one length m > 0."""
-    wins = [demos.window_frames(e) for e in episodes]
-    lengths = sorted({len(w) for w in wins})
-    if len(lengths) > 1 or 0 in lengths:
-        raise DatasetError(f"{demos.root}: window lengths {lengths} across episodes: need one m > 0 for every "
-                           "episode")
-    return np.stack(wins).astype(np.uint8)
+    return _stack_one_length(demos.root, [demos.window_frames(e) for e in episodes]).astype(np.uint8)
 
 
 def stack_window_states(demos, episodes: list[int]) -> np.ndarray:
     """float32 [n, m, 20]: p_t of the episodes' observation-window frames (one m for all, as `stack_windows`)."""
-    states = [np.asarray(demos.window_states(e), np.float32) for e in episodes]
-    lengths = sorted({len(s) for s in states})
-    if len(lengths) > 1 or 0 in lengths:
-        raise DatasetError(f"{demos.root}: window lengths {lengths} across episodes: need one m > 0 for every "
-                           "episode")
-    return np.stack(states)
+    return _stack_one_length(demos.root, [np.asarray(demos.window_states(e), np.float32) for e in episodes])
 
 
 def export_windows(demos, out) -> dict:
