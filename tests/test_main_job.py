@@ -77,7 +77,7 @@ def test_main_job_builds_the_bank_trains_reports_and_sums_up(inputs, tmp_path, m
     (got,) = calls
     flags = dict(zip(got[::2], got[1::2], strict=False))
     assert flags["--bank"] == str(out / "bank" / "bank") and flags["--phi"] == str(inputs / "policy")
-    assert flags["--reward"] == "irr-decision" and flags["--time-budget"] == "30.0" and flags["--envs"] == "64"
+    assert flags["--reward"] == "irr" and flags["--time-budget"] == "30.0" and flags["--envs"] == "64"
     assert "--progress" in got and "--resume" not in got
     # the gain is the selected combined controller's over the base alone, both on the evaluation layouts
     assert summary["gain"] == pytest.approx(0.18) and summary["selected_step"] == 100

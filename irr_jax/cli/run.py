@@ -10,8 +10,9 @@ Stages, each into the run directory (default runs/main):
    of the shipped visual base policy (assets/policies/visual_pi0), 4x4 grid pooling; tau from other sessions'
    endpoints, eta positive-only from the bank's own successes (no failure label anywhere: `irr-jax bank`);
    --proprio-gate gripper.width adds the gate on the successful demo windows' gripper range (off by default).
-2. train/: the residual SAC over the imperfect scripted base with r_T = eq. 6's decision y-hat on eq. 5's score
-   (--reward irr-decision; --reward irr: the graded eq. 5 score), the simulator's object poses as the residual's
+2. train/: the residual SAC over the imperfect scripted base with r_T = eq. 5's graded score (--reward irr; over 3
+   learner seeds at 320 k env steps it gained 0.94 of the oracle's on validation against 0.47 for eq. 6's decision,
+   --reward irr-decision: docs/benchmarks.md), the simulator's object poses as the residual's
    features (sim-only, privileged: the fast setting; `irr-jax train --features image` is the exportable one),
    selected on the 50 validation layouts; the base alone and the selected combined controller reported once on the
    50 evaluation layouts (`irr-jax train`).
@@ -78,8 +79,8 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--demos", default=str(DEFAULT_DEMOS),
                     help="demonstrations for the bank: a dataset directory or a window export (irr-jax windows)")
     ap.add_argument("--policy", default=str(DEFAULT_POLICY), help="the visual policy whose frozen encoder is phi")
-    ap.add_argument("--reward", default="irr-decision", choices=["irr-decision", "irr"],
-                    help="r_T: eq. 6's y-hat with the positive-only eta, or eq. 5's graded score")
+    ap.add_argument("--reward", default="irr", choices=["irr", "irr-decision"],
+                    help="r_T: eq. 5's graded score (default), or eq. 6's y-hat with the positive-only eta")
     ap.add_argument("--proprio-gate", default="none",
                     help="comma-separated p_t dimensions (e.g. gripper.width) gated to the successful demo windows' "
                     "range (q_T = 0 outside: a cube held closed-fingered above the container is no success); "
