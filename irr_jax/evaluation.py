@@ -150,7 +150,12 @@ def main(argv: list[str] | None = None) -> int:
                       "phi": policy.meta["phi"]["spec"]["encoder"] + "@" + policy.meta["phi"]["encoder_params_hash"]}
     else:
         policy, env, checkpoint = POLICIES[args.policy], None, None
-    summary = evaluate(policy, args.task, args.backend, args.seed, execute=args.execute, split=args.split, env=env)
+    try:
+        summary = evaluate(policy, args.task, args.backend, args.seed, execute=args.execute, split=args.split,
+                           env=env)
+    except (ValueError, FileNotFoundError, NotImplementedError) as e:  # an unknown task, a bad --execute
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     summary["policy"] = args.policy
     if checkpoint:
         summary["checkpoint"] = checkpoint
