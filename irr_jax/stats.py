@@ -40,6 +40,12 @@ def paired_exact_test(before: str, after: str) -> dict:
             "p_value": min(1.0, 2 * tail)}
 
 
+def p_text(p: float, sep: str = " ") -> str:
+    """A p-value as printed in the reports: 'p = 0.118', or 'p < 0.001' where three decimals would show 0.000
+    (sep: what stands around the sign; "" for the compact table cells 'p=0.118', 'p<0.001')."""
+    return f"p{sep}<{sep}0.001" if p < 1e-3 else f"p{sep}={sep}{p:.3f}"
+
+
 def bootstrap_interval(values: np.ndarray, statistic, rng: np.random.Generator, n_boot: int = 1000,
                        level: float = 0.95) -> tuple[float, float]:
     """Percentile bootstrap interval of `statistic(resampled values)` over the first axis."""

@@ -15,7 +15,7 @@ from irr_jax.envs.assets import load_eval_layouts
 from irr_jax.envs.rollout import rollout_episodes
 from irr_jax.evaluation import summarize, wilson_interval
 from irr_jax.policies import imperfect_policy, scripted_expert
-from irr_jax.stats import paired_exact_test
+from irr_jax.stats import p_text, paired_exact_test
 
 TC = TerminationCause
 
@@ -69,6 +69,12 @@ def test_paired_exact_test_binomial_tails():
         paired_exact_test("01", "011")
     with pytest.raises(ValueError, match="only"):
         paired_exact_test("0x", "01")
+
+
+def test_p_values_print_three_decimals_or_below_one_thousandth():
+    assert p_text(74 / 256) == "p = 0.289" and p_text(2 / 1024) == "p = 0.002"
+    assert p_text(2.98e-8) == "p < 0.001" and p_text(2.98e-8, sep="") == "p<0.001"
+    assert p_text(0.118469, sep="") == "p=0.118"
 
 
 def test_timeout_and_rollout_traced_once(eval_layouts):

@@ -68,7 +68,7 @@ def test_windows_write_to_the_demo_format_with_their_categories(windows, tmp_pat
         for key in ("success", "cause", "task_id"):
             np.testing.assert_array_equal(back[c][key], windows[c][key])
         assert back[c]["images"].shape == windows[c]["images"].shape
-        np.testing.assert_allclose(back[c]["proprio"][:, -1], windows[c]["proprio"], rtol=0, atol=1e-6)
+        np.testing.assert_allclose(back[c]["proprio"], windows[c]["proprio"], rtol=0, atol=1e-6)
     assert list(read_dataset(tmp_path / "nm", ["held_above"])) == ["held_above"]
     with pytest.raises(ValueError, match="no windows of categories"):
         read_dataset(tmp_path / "nm", ["rim"])

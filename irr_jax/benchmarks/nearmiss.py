@@ -154,7 +154,8 @@ def _env(category: str, cfg: NearMissConfig):
 
 
 def generate_category(category: str, cfg: NearMissConfig) -> dict:
-    """One category's windows: images uint8 [n, m, H, W, 3] and per-window labels, causes, parameters, outcome."""
+    """One category's windows: images uint8 [n, m, H, W, 3], p_t [n, m, 20] and per-window labels, causes,
+    parameters, outcome."""
     env = _env(category, cfg)
     key = jax.random.fold_in(jax.random.PRNGKey(cfg.seed), CATEGORIES.index(category))
     k_layout, k_roll = jax.random.split(key)
@@ -167,7 +168,8 @@ def generate_category(category: str, cfg: NearMissConfig) -> dict:
     priv = np.asarray(final["privileged"])
     rel = priv[:, 0:2] - priv[:, 10:12]
     return {"images": images, "success": np.asarray(res.success), "cause": np.asarray(res.cause),
-            "layouts": np.asarray(layouts), "proprio": np.asarray(final["proprio"]),
+            "layouts": np.asarray(layouts),  # p_t of the m window frames: the final one (the arm is held still)
+            "proprio": np.repeat(np.asarray(final["proprio"])[:, None], images.shape[1], 1),
             "task_id": np.argmax(np.asarray(final["task"]), axis=1),
             "offset_m": np.asarray(params["offset"]), "release_height_m": np.asarray(params["release_height"]),
             "hold_height_m": np.asarray(params["hold_height"]),
@@ -216,8 +218,6 @@ def score_irr(windows: dict[str, dict], phi, banks: dict, k: int = 5) -> dict:
         n, m = imgs.shape[:2]
         task = jnp.asarray(np.eye(NUM_TASK_IDS, dtype=np.float32)[w["task_id"]])[:, None].repeat(m, 1)
         proprio = jnp.asarray(w["proprio"], jnp.float32)
-        if proprio.ndim == 2:  # the final p_t: the arm is held still over the window
-            proprio = proprio[:, None].repeat(m, 1)
         records = {key: fn({"image": imgs, "task": task, "proprio": proprio}) for key, fn in frames_fn.items()}
         row = {"windows": int(n), "successes": int(w["success"].sum())}
         y = w["success"].astype(bool)
@@ -283,7 +283,7 @@ def write_dataset(windows: dict[str, dict], cfg: NearMissConfig, out, overwrite:
         for i in range(len(w["success"])):
             m = w["images"].shape[1]
             writer.add_episode(EpisodeRecord(
-                frames=w["images"][i], state=np.repeat(w["proprio"][i][None], m, 0).astype(np.float32),
+                frames=w["images"][i], state=w["proprio"][i].astype(np.float32),
                 action=np.zeros((m, 7), np.float32), task=task_text[int(w["task_id"][i])],
                 window_frame=np.ones(m, bool), phase=np.full(m, 2, np.int64), env_task_id=int(w["task_id"][i]),
                 session=CATEGORIES.index(c), seed=cfg.seed, layout=w["layouts"][i],
@@ -348,14 +348,15 @@ def main(argv: list[str] | None = None) -> int:
             banks = {b.split("=", 1)[0]: ReferenceBank.load(b.split("=", 1)[1]) for b in args.bank}
             if not banks:
                 raise ValueError("--policy needs at least one --bank NAME=PATH")
-            summary["irr"] = score_irr(windows, VisualPolicy.load(args.policy), banks, args.k)
+            phi = VisualPolicy.load(args.policy)  # one object: its jitted embeddings compile once
+            summary["irr"] = score_irr(windows, phi, banks, args.k)
             summary["irr"]["policy"], summary["irr"]["banks"] = args.policy, args.bank
             summary["score_s"] = time.perf_counter() - t1
             if args.ablation_inputs:
                 from irr_jax.benchmarks.ablation_inputs import ablation_inputs, write_ablation_inputs
                 from irr_jax.data.window_export import load_demos
 
-                arrays = ablation_inputs(windows, VisualPolicy.load(args.policy), load_demos(args.demos),
+                arrays = ablation_inputs(windows, phi, load_demos(args.demos),
                                          tuple(p for p in args.poolings.split(",") if p))
                 summary["ablation_inputs"] = str(write_ablation_inputs(arrays, args.ablation_inputs))
         summary["total_s"] = time.perf_counter() - t0

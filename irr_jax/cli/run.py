@@ -35,6 +35,7 @@ import sys
 import time
 
 from irr_jax.cli_support import BAD_INPUT, name_list, wants_json
+from irr_jax.stats import p_text
 
 ASSETS = pathlib.Path(__file__).resolve().parents[2] / "assets"
 if not ASSETS.exists():  # installed as a wheel: assets shipped inside the package
@@ -119,11 +120,6 @@ def _quiet(fn, *a) -> int:
         return fn(*a)
 
 
-def _p_text(p: float) -> str:
-    """'p = 0.118', or 'p < 0.001' where three decimals would print 0.000."""
-    return "p < 0.001" if p < 0.001 else f"p = {p:.3f}"
-
-
 def _table(summary: dict) -> str:
     base, comb = summary["base_eval"], summary["combined_eval"]
     fmt = lambda e: (f"{e['successes']}/{e['episodes']} = {100 * e['success_rate']:.1f} % "  # noqa: E731
@@ -137,7 +133,7 @@ def _table(summary: dict) -> str:
     paired = summary.get("paired_vs_base")
     if paired:  # the same layouts and base-noise seeds: episode by episode
         lines.append(f"  paired (same {paired['episodes']} episodes) {paired['improved']} fixed, {paired['worsened']} "
-                     f"broken: exact McNemar {_p_text(paired['p_value'])}")
+                     f"broken: exact McNemar {p_text(paired['p_value'])}")
     lines += ["  wall clock                 " + ", ".join(f"{k} {v:.0f} s" for k, v in summary["wall_s"].items()),
               f"  report                     {summary['report']}", ""]
     return "\n".join(lines)

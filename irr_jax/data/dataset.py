@@ -170,15 +170,17 @@ class DemoDataset:
 
     def window_frames(self, index: int) -> np.ndarray:
         """uint8 [m, H, W, 3]: the episode's observation-window frames (its `window_frames` indices)."""
-        row = self._row(index)
-        if "window_frames" not in row:
-            raise DatasetError(f"episode {index}: no window_frames column (recorded without the window)")
-        return self.frames(index)[np.asarray(row["window_frames"], int)]
+        rows = self._window_index(index)  # checked before any decoding
+        return self.frames(index)[rows]
 
     def window_states(self, index: int) -> np.ndarray:
         """float32 [m, 20]: p_t (`observation.state`) of the episode's observation-window frames."""
+        rows = self._window_index(index)
+        return np.asarray(self.episode(index, images=False)["observation.state"], np.float32)[rows]
+
+    def _window_index(self, index: int) -> np.ndarray:
+        """The episode's window frame indices (its `window_frames` column)."""
         row = self._row(index)
         if "window_frames" not in row:
             raise DatasetError(f"episode {index}: no window_frames column (recorded without the window)")
-        state = np.asarray(self.episode(index, images=False)["observation.state"], np.float32)
-        return state[np.asarray(row["window_frames"], int)]
+        return np.asarray(row["window_frames"], int)

@@ -114,7 +114,8 @@ def _agreement(args) -> int:
     cause = np.asarray(res.cause)
     task = jnp.broadcast_to(jax.nn.one_hot(0, NUM_TASK_IDS), (n, m, NUM_TASK_IDS))  # cube_to_container
     # p_t of the window frames (a gated bank reads it): the arm is held still over the window, so the final one
-    proprio = jnp.broadcast_to(jax.vmap(env.policy_obs)(res.final_state)["proprio"][:, None], (n, m, 20))
+    final_p = jax.vmap(env.policy_obs)(res.final_state)["proprio"]
+    proprio = jnp.broadcast_to(final_p[:, None], (n, m, final_p.shape[-1]))
     obs = {"image": jnp.asarray(images), "task": task, "proprio": proprio}
     records = jax.jit(jax.vmap(jax.vmap(reward.frame)))(obs)
     r = np.asarray(jax.jit(jax.vmap(reward.window))(records, jnp.ones((n, m), bool), jnp.asarray(cause)))
@@ -131,17 +132,15 @@ def _agreement(args) -> int:
         out["sensitivity"] = float(acc[y].mean()) if y.any() else None
         out["fpr"] = float(acc[~y].mean()) if (~y).any() else None
         out["fpr_wilson95"] = wilson_interval(int(acc[~y].sum()), int((~y).sum())) if (~y).any() else None
-    out["by_cause"] = {TerminationCause(c).name.lower(): {"n": int((cause == c).sum()),
-                                                          "reward_median": float(np.median(r[cause == c])),
-                                                          "accepted": int((r[cause == c] >= (eta or 1.0)).sum())}
-                       for c in np.unique(cause)}
-    if eta is not None:
-        acc = r >= eta
         out["disagreements"] = {"false_negatives": np.flatnonzero(y & ~acc).tolist(),
                                 "false_positives": np.flatnonzero(~y & acc).tolist()}
         if args.gallery:
             out["gallery"] = write_gallery(args.gallery, images[:, -1], r, cause, out["disagreements"],
                                            args.gallery_max)
+    out["by_cause"] = {TerminationCause(c).name.lower(): {"n": int((cause == c).sum()),
+                                                          "reward_median": float(np.median(r[cause == c])),
+                                                          "accepted": int((r[cause == c] >= (eta or 1.0)).sum())}
+                       for c in np.unique(cause)}
     if args.calibrate:
         th = threshold_calibrated(r, y, args.target_sensitivity)
         if bank.num_tasks > 1 and bank.eta is None:

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from irr_jax.stats import paired_exact_test, wilson_interval
+from irr_jax.stats import p_text, paired_exact_test, wilson_interval
 
 _EVALS = ("selected_eval", "final_eval")
 
@@ -120,8 +120,7 @@ def seeds_markdown(conds: list[dict]) -> list[str]:
             continue
         tests = [s["selected_eval"]["paired_vs_base"] for s in c["seeds"]
                  if "paired_vs_base" in s.get("selected_eval", {})]
-        pv = lambda p: f"p={p:.3f}" if p >= 1e-3 else "p<0.001"  # noqa: E731
-        ps = ", ".join(f"{t['improved']}↑{t['worsened']}↓ {pv(t['p_value'])}" for t in tests)
+        ps = ", ".join(f"{t['improved']}↑{t['worsened']}↓ {p_text(t['p_value'], sep='')}" for t in tests)
         lo, hi = sel["pooled_wilson95"]
         lines.append(
             f"| {c['condition']} | {sel['seeds']} | {100 * sel['mean']:.1f} ± {100 * sel['sd']:.1f} "
