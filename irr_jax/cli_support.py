@@ -40,10 +40,15 @@ def wants_json(stream=None) -> bool:
     return os.environ.get("IRR_JAX_JSON", "") not in ("", "0") or not getattr(stream, "isatty", lambda: False)()
 
 
-def emit_summary(summary: dict, stream=None) -> None:
-    """Print a command's summary: JSON when standard output is not a terminal (or IRR_JAX_JSON=1), else a table."""
+def emit_summary(summary: dict, stream=None, table: Callable[[dict], str] | None = None) -> None:
+    """Print a command's summary: JSON when standard output is not a terminal (or IRR_JAX_JSON=1), else a table
+    (`table(summary)`, default `summary_table`); the summary also goes into the command's run record."""
+    from irr_jax.cli.run_record import record_summary
+
+    record_summary(summary)
     stream = sys.stdout if stream is None else stream
-    print(json.dumps(summary, indent=2, default=str) if wants_json(stream) else summary_table(summary), file=stream)
+    text = json.dumps(summary, indent=2, default=str) if wants_json(stream) else (table or summary_table)(summary)
+    print(text, file=stream)
 
 
 def run_json(thunk: Callable[[], dict]) -> int:

@@ -99,12 +99,13 @@ def evaluate_seeds(policy: Callable, seeds, **kwargs) -> dict:
                                       "outcomes": "".join(r["outcomes"] for r in rows)}}
 
 
-def _print_table(summary: dict) -> None:
-    try:
-        from rich.console import Console
-        from rich.table import Table
-    except ImportError:  # rich is a dependency, but keep the JSON path alive without it
-        return
+def summary_text(summary: dict) -> str:
+    """The summary as a rich table's text (what `irr-jax eval-base` shows on a terminal)."""
+    import io
+
+    from rich.console import Console
+    from rich.table import Table
+
     t = Table(title=f"{summary['policy']} on {summary['task']} ({summary['episodes']} {summary['layouts']} "
                     f"layouts, {summary['backend']} backend)")
     t.add_column("measure")
@@ -118,10 +119,15 @@ def _print_table(summary: dict) -> None:
     ct = summary["completion_time_s"]
     if ct["mean"] is not None:
         t.add_row("completion time (successes)", f"{ct['mean']:.2f} ± {ct['std'] or 0:.2f} s")
-    Console(stderr=True).print(t)
+    buf = io.StringIO()
+    Console(file=buf, width=100).print(t)
+    return buf.getvalue().rstrip("\n")
 
 
 def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli.run_record import parse_args
+    from irr_jax.cli_support import emit_summary
+
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--policy", default="imperfect", choices=sorted(POLICIES) + ["visual"],
                     help="base policy: a scripted one (privileged poses; imperfect: the paper's 56 %% regime) or the "
@@ -135,7 +141,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="which fixed 50-layout set (validation: for tuning and selection)")
     ap.add_argument("--execute", type=int, default=2, help="actions executed per chunk (OFT: 2 of 5)")
     ap.add_argument("--out", help="also write the JSON summary here")
-    args = ap.parse_args(argv)
+    args = parse_args(ap, argv, "eval-base")
     if args.policy == "visual":  # the imitation-trained pi_0: the env renders at its encoder's resolution
         from irr_jax.policies.visual import VisualPolicy, default_checkpoint
 
@@ -159,12 +165,10 @@ def main(argv: list[str] | None = None) -> int:
     summary["policy"] = args.policy
     if checkpoint:
         summary["checkpoint"] = checkpoint
-    _print_table(summary)
-    text = json.dumps(summary, indent=2)
-    print(text)
     if args.out:
         with open(args.out, "w") as f:
-            f.write(text + "\n")
+            f.write(json.dumps(summary, indent=2) + "\n")
+    emit_summary(summary, table=summary_text)
     return 0
 
 

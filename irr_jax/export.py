@@ -33,6 +33,9 @@ def export_checkpoint(checkpoint_dir, out_dir, step: int | None = None, best: bo
 
 
 def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli.run_record import parse_args
+    from irr_jax.cli_support import emit_summary
+
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("checkpoint", help="the Checkpoints directory of a training run")
     ap.add_argument("out", help="directory to write the export into")
@@ -41,7 +44,7 @@ def main(argv: list[str] | None = None) -> int:
     pick.add_argument("--best", action="store_true", help="the best-so-far checkpoint")
     ap.add_argument("--encoder-spec", help="JSON file with the EmbeddingSpec that produced z_t")
     ap.add_argument("--no-onnx", action="store_true", help="skip actor.onnx (no jax2onnx needed)")
-    args = ap.parse_args(argv)
+    args = parse_args(ap, argv, "export")
     spec = json.loads(pathlib.Path(args.encoder_spec).read_text()) if args.encoder_spec else None
     try:
         out = export_checkpoint(args.checkpoint, args.out, args.step, args.best, spec, onnx=not args.no_onnx)
@@ -49,8 +52,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"export failed: {e}", file=sys.stderr)
         return 2
     manifest = json.loads((out / "manifest.json").read_text())
-    print(json.dumps({"out": str(out), "feature_dim": manifest["feature_dim"], "encoder": manifest["encoder"],
-                      "files": manifest["files"]}, indent=1))
+    emit_summary({"out": str(out), "feature_dim": manifest["feature_dim"], "encoder": manifest["encoder"],
+                  "files": manifest["files"]})
     return 0
 
 

@@ -118,3 +118,34 @@ def test_main_job_refuses_bad_input(extra, message, inputs, tmp_path, capsys):
     assert main(argv) == 2
     err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
     assert err[-1].startswith(message.format(tmp=tmp_path)), err
+
+
+def test_main_job_config_file_sets_its_stages_checked_before_any_runs(inputs, tmp_path, monkeypatch, capsys):
+    from irr_jax.cli.run_record import _CHECK_ONLY
+
+    real_train, calls = train_cli.main, []
+    fake = _fake_train(calls)
+    # the check before the first stage parses with the real train parser; the stage itself is the fake
+    monkeypatch.setattr(train_cli, "main", lambda argv: real_train(argv) if _CHECK_ONLY else fake(argv))
+    cfg = tmp_path / "pipeline.toml"
+    cfg.write_text('[run]\nseed = 3\n[train]\nenvs = 128\ntau = 0.01\n[bank]\nk = 3\n')
+    out = tmp_path / "run"
+    argv = ["run", "--demos", str(inputs / "windows"), "--policy", str(inputs / "policy"), "--out", str(out),
+            "--time-budget", "30", "--config", str(cfg)]
+    assert main(argv) == 0
+    capsys.readouterr()
+    (got,) = calls
+    flags = dict(zip(got[::2], got[1::2], strict=False))
+    assert "--envs" not in got and "--tau" not in got  # the table's values, read by train from the file, win
+    assert flags["--config"] == str(cfg) and flags["--seed"] == "3" and flags["--batch"] == "256"
+    bank_record = json.loads((out / "bank" / "bank.command.json").read_text())
+    assert bank_record["config"]["k"] == 3 and bank_record["config"]["pooling"] == "grid4x4"
+    assert json.loads((out / "command.json").read_text())["config"]["seed"] == 3
+    for table, message in [("[train]\nenvz = 128\n", "[train]: 'envz' is no flag of this command"),
+                           ("[train]\nout = 'x'\n", "[train] out is set by `irr-jax run` itself")]:
+        cfg.write_text(table)
+        calls.clear()
+        assert main([*argv[:6], str(tmp_path / "bad"), "--config", str(cfg)]) == 2
+        err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+        assert len(err) == 1 and err[0].startswith(f"error: --config {cfg}") and message in err[0], err
+        assert not (tmp_path / "bad").exists() and not calls  # refused before the bank stage

@@ -146,3 +146,42 @@ def test_ablation_inputs_pair_each_pooling_with_its_bank_of_successful_endpoints
                                rtol=1e-6)
     with pytest.raises(ValueError, match="no successful task-0 endpoint"):
         ablation_inputs(windows, phi, Demos(), holdout_sessions=(0, 1, 4))
+
+
+def test_wrong_object_and_occluded_windows():
+    """wrong_object: the red twin goes into the container and the green cube stays on the table (every window a
+    failure by the simulator's verdict); occluded: the arm does not retreat, the gripper stays over the container."""
+    from irr_jax.envs.config import TABLE_HEIGHT
+    from irr_jax.policies.scripted import ScriptConfig
+
+    cfg = NearMissConfig(per_category=2, categories=("wrong_object", "occluded"), image_size=16, batch=8)
+    w = generate(cfg)
+    wo, oc = w["wrong_object"], w["occluded"]
+    assert not wo["success"].any() and np.all(wo["cause"] == TerminationCause.FAILURE)
+    assert np.all(wo["distractor_offset_m"] < 0.05 - CUBE_HALF)  # the twin inside the inner walls
+    assert np.all(wo["cube_offset_m"] > 0.1)  # the green cube where the layout put it (>= 15 cm away)
+    assert "distractor_offset_m" not in oc
+    tcp_z = oc["proprio"][:, -1, 14] - TABLE_HEIGHT  # p_t's TCP height in the last window frame
+    assert np.all(tcp_z < ScriptConfig.release_height + 0.01), tcp_z  # still at the release height: no retreat
+    lo, hi = cfg.occluded_offset_m
+    assert np.all((np.abs(oc["offset_m"]).max(axis=1) >= lo) & (np.abs(oc["offset_m"]).max(axis=1) <= hi))
+    assert summarize(w)["wrong_object"]["distractor_offset_median_m"] < 0.05
+
+
+def test_the_distractor_env_places_a_red_twin_at_the_layouts_third_slot():
+    import jax
+
+    from irr_jax.envs import make
+    from irr_jax.envs.layouts import sample_layout
+
+    plain, twin = make("cube_to_container"), make("cube_to_container", distractor=True)
+    assert plain.ids.distractor_qpos == -1 and twin.mj_model.nq == plain.mj_model.nq + 7
+    assert twin.ids.cube_qpos == plain.ids.cube_qpos  # added last: every other joint keeps its address
+    layout = sample_layout(jax.random.PRNGKey(5), twin.config)
+    assert np.linalg.norm(layout[6:8] - layout[0:2]) >= twin.config.layout.min_cube_container_distance
+    assert abs(float(layout[8])) <= twin.config.layout.cube_yaw_range
+    priv = twin.privileged(twin.reset_to_layout(layout))
+    np.testing.assert_allclose(priv[13:16], layout[6:9], atol=1e-5)  # its pose where the other container's goes
+    assert priv[16] == 0.0  # still one container
+    with pytest.raises(ValueError, match="distractor=True needs task 'cube_to_container'"):
+        make("cube_to_target_container", distractor=True)

@@ -17,7 +17,13 @@ seed and the layout, within the ranges of `NearMissConfig`:
 - `dropped`: released from transport height 8–20 cm short of the container, toward the workspace centre;
 - `transient`: released 7–12 cm above the table (at most the transport height) just inside a wall, so the cube
   may enter and bounce out;
-- `wrong_container`: task 2 (`cube_to_target_container`), placed into the other container.
+- `wrong_container`: task 2 (`cube_to_target_container`), placed into the other container;
+- `wrong_object`: a red twin of the cube on the table (`EnvConfig.distractor`), picked and placed into the
+  container instead of the green cube (which stays where it was);
+- `occluded`: released 0–7.5 cm from the container centre (in it, on the rim or just beside), and the arm never
+  retreats (`retreat_steps` 0): the open gripper hangs over the container in every window frame;
+- `correct_target`: task 2 unchanged, placed into the target container (the successes that `wrong_container`'s
+  false positives are weighed against, for a bank with task 2's endpoints).
 
 Labels come from the simulator's verdict on every window frame (`success`, `cause`), never from the intent; the
 category records the intent, and what happened is recorded beside it (the cube's final offset from the container
@@ -40,11 +46,14 @@ import numpy as np
 from irr_jax.benchmarks.windows import render_windows, rollout_windows
 from irr_jax.envs import TerminationCause, make
 from irr_jax.envs.config import TABLE_HEIGHT, LayoutConfig
+from irr_jax.envs.kinematics import yaw_quat
 from irr_jax.envs.layouts import sample_layout
 from irr_jax.envs.termination import CUBE_HALF
 from irr_jax.policies.scripted import ScriptConfig, holding_cube, scripted_expert
 
-CATEGORIES = ("correct", "beside", "rim", "held_above", "dropped", "transient", "wrong_container")
+CATEGORIES = ("correct", "beside", "rim", "held_above", "dropped", "transient", "wrong_container", "wrong_object",
+              "occluded", "correct_target")
+TASK2 = ("wrong_container", "correct_target")  # categories on cube_to_target_container (task ids 1 and 2)
 WALL_CENTRE = 0.054  # m, container wall centre from the container centre (assets/racer3/scene.xml)
 WALL_OUTER = 0.058  # m, outer face of the wall
 WALL_TOP = 0.04  # m, rim height above the table
@@ -63,6 +72,7 @@ class NearMissConfig:
     drop_short_m: tuple[float, float] = (0.08, 0.20)  # release point short of the container centre
     transient_height_m: tuple[float, float] = (0.07, 0.12)  # fingertips' release height above the table (at
     #                                                           most the transport height: released on arrival)
+    occluded_offset_m: tuple[float, float] = (0.0, 0.075)  # release point from the container centre (L-inf)
     held_episode_time_s: float = 12.0  # deadline of the never-released attempts
     batch: int = 32  # window frames per render call
 
@@ -73,7 +83,8 @@ class NearMissConfig:
         if self.per_category < 1 or self.image_size < 8:
             raise ValueError(f"per_category ({self.per_category}) must be >= 1 and image_size ({self.image_size}) "
                              ">= 8 px")
-        for name in ("beside_gap_m", "rim_offset_m", "held_height_m", "drop_short_m", "transient_height_m"):
+        for name in ("beside_gap_m", "rim_offset_m", "held_height_m", "drop_short_m", "transient_height_m",
+                     "occluded_offset_m"):
             lo, hi = getattr(self, name)
             if not lo <= hi:
                 raise ValueError(f"{name} must be (low, high) with low <= high, got {(lo, hi)}")
@@ -113,6 +124,8 @@ def category_params(category: str, priv: jax.Array, cfg: NearMissConfig) -> dict
         to_centre = centre - box
         offset = to_centre / (jnp.linalg.norm(to_centre) + 1e-9) * lerp(cfg.drop_short_m, u[1])
         release_z = jnp.asarray(ScriptConfig.transport_height)
+    elif category == "occluded":
+        offset = _square_dir(angle) * lerp(cfg.occluded_offset_m, u[1])
     elif category == "transient":
         offset = _square_dir(angle) * (INNER - CUBE_HALF - 0.004)
         release_z = lerp(cfg.transient_height_m, u[1])
@@ -123,11 +136,14 @@ def category_policy(category: str, cfg: NearMissConfig):
     """(obs, rng) -> chunk: the expert deviating as the category says (see the module docstring)."""
     def policy(obs, rng):
         priv, prop = obs["privileged"], obs["proprio"]
-        if category == "correct":
+        if category in ("correct", "correct_target"):
             return scripted_expert(obs, rng)
         if category == "wrong_container":  # the other container taken for the target
             return scripted_expert({**obs, "privileged": priv.at[10:13].set(priv[13:16]).at[13:16].set(
                 priv[10:13])}, rng)
+        if category == "wrong_object":  # the distractor (its pose in the other-container slot) taken for the cube
+            twin = priv.at[0:2].set(priv[13:15]).at[3:7].set(yaw_quat(priv[15]))
+            return scripted_expert({**obs, "privileged": twin}, rng)
         par = category_params(category, priv, cfg)
         priv = priv.at[10:12].add(par["offset"])
         holding = holding_cube(prop[19])
@@ -148,8 +164,9 @@ def category_policy(category: str, cfg: NearMissConfig):
 
 
 def _env(category: str, cfg: NearMissConfig):
-    task = "cube_to_target_container" if category == "wrong_container" else "cube_to_container"
-    kw = {"episode_time": cfg.held_episode_time_s} if category == "held_above" else {}
+    task = "cube_to_target_container" if category in TASK2 else "cube_to_container"
+    kw = {"held_above": {"episode_time": cfg.held_episode_time_s}, "wrong_object": {"distractor": True},
+          "occluded": {"retreat_steps": 0}}.get(category, {})
     return make(task, camera=True, render_size=cfg.image_size, **kw)
 
 
@@ -167,7 +184,9 @@ def generate_category(category: str, cfg: NearMissConfig) -> dict:
     params = jax.vmap(lambda p: category_params(category, p, cfg))(final["privileged"])
     priv = np.asarray(final["privileged"])
     rel = priv[:, 0:2] - priv[:, 10:12]
-    return {"images": images, "success": np.asarray(res.success), "cause": np.asarray(res.cause),
+    extra = {"distractor_offset_m": np.abs(priv[:, 13:15] - priv[:, 10:12]).max(axis=1)} if (
+        env.config.distractor) else {}  # where the wrong object ended (the other-container slot holds its pose)
+    return {**extra, "images": images, "success": np.asarray(res.success), "cause": np.asarray(res.cause),
             "layouts": np.asarray(layouts),  # p_t of the m window frames: the final one (the arm is held still)
             "proprio": np.repeat(np.asarray(final["proprio"])[:, None], images.shape[1], 1),
             "task_id": np.argmax(np.asarray(final["task"]), axis=1),
@@ -189,7 +208,7 @@ def summarize(windows: dict[str, dict]) -> dict:
         causes = [TerminationCause(int(v)).name.lower() for v in w["cause"]]
         out[c] = {"windows": int(len(w["success"])), "successes": int(w["success"].sum()),
                   "causes": {k: causes.count(k) for k in sorted(set(causes))}}
-        for key in ("cube_offset_m", "cube_height_m"):  # generate()'s realised geometry (not in read_dataset's)
+        for key in ("cube_offset_m", "cube_height_m", "distractor_offset_m"):  # generate()'s realised geometry
             if key in w:
                 out[c][key.replace("_m", "_median_m")] = float(np.median(w[key]))
     return out
@@ -292,12 +311,15 @@ def write_dataset(windows: dict[str, dict], cfg: NearMissConfig, out, overwrite:
                        "offset_y_m": float(w["offset_m"][i, 1]),
                        "release_height_m": float(w["release_height_m"][i]),
                        "hold_height_m": float(w["hold_height_m"][i]), "cube_offset_m": float(w["cube_offset_m"][i]),
-                       "cube_height_m": float(w["cube_height_m"][i])}))
+                       "cube_height_m": float(w["cube_height_m"][i]),  # NaN: no distractor in the scene
+                       "distractor_offset_m": float(w["distractor_offset_m"][i]) if "distractor_offset_m" in w
+                       else float("nan")}))
     writer.close()
     return pathlib.Path(out)
 
 
 def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli.run_record import parse_args
     from irr_jax.cli_support import run_json
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -318,7 +340,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--demos", help="--ablation-inputs: the demos whose successful endpoints form each bank")
     ap.add_argument("--poolings", default="mean,grid2x2,grid4x4,grid2x2+4x4",
                     help="--ablation-inputs: comma-separated poolings of phi (one feature variant each)")
-    args = ap.parse_args(argv)
+    args = parse_args(ap, argv, "nearmiss")
 
     def run() -> dict:
         cfg = NearMissConfig(per_category=args.per_category, categories=tuple(args.categories.split(",")),

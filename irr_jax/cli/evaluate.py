@@ -6,7 +6,8 @@
 (`python scripts/eval_residual.py ...` is the same command.)
 
 The base policy is stochastic (per-query perception noise, hesitation), so each seed is a new draw of the
-protocol on the same layouts; the residual is the deterministic B * tanh(mean). Prints JSON: per seed success
+protocol on the same layouts; the residual is the deterministic B * tanh(mean). Prints a table on a terminal, JSON
+when piped (or IRR_JAX_JSON=1; also in --out): per seed success
 and causes, the pooled success with its 95 % Wilson interval, and the base policy's pooled figure on the same
 seeds. The env is the default cell with the checkpoint's timing fields (a mismatch is an error).
 """
@@ -16,11 +17,12 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import pathlib
 import sys
 
 from irr_jax.agents.checkpoint import CheckpointError, Checkpoints
 from irr_jax.agents.sac import Normalizer, ResidualSAC, config_from_dict
-from irr_jax.cli_support import int_list
+from irr_jax.cli_support import emit_summary, int_list
 from irr_jax.envs import make
 from irr_jax.evaluation import evaluate_seeds
 from irr_jax.policies import imperfect_policy
@@ -28,7 +30,20 @@ from irr_jax.policies import imperfect_policy
 TIMING = ("ctrl_dt", "sim_dt", "episode_time", "window_steps", "retreat_steps")
 
 
+def _table(out: dict) -> str:
+    """Pooled success of the combined controller and of the base alone, then each seed's (a terminal's view)."""
+    fmt = lambda p: (f"{p['successes']}/{p['episodes']} = {100 * p['success_rate']:.1f} % "  # noqa: E731
+                     f"(Wilson 95 % {100 * p['wilson95'][0]:.1f}-{100 * p['wilson95'][1]:.1f})")
+    lines = [f"{out['controller']}, {out['checkpoint']} ({out['which']})", f"  combined   {fmt(out['pooled'])}"]
+    if "base" in out:
+        lines.append(f"  base alone {fmt(out['base']['pooled'])}")
+    lines += [f"  seed {r['seed']}: {r['successes']}/{r['episodes']}" for r in out["seeds"]]
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli.run_record import parse_args
+
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("checkpoint", help="the ckpt/ directory of a training run")
     pick = ap.add_mutually_exclusive_group()
@@ -38,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--backend", default="mujoco", choices=["mujoco", "mjx"])
     ap.add_argument("--no-base", action="store_true", help="skip the base policy's evaluation")
     ap.add_argument("--out", help="also write the JSON here")
-    args = ap.parse_args(argv)
+    args = parse_args(ap, argv, "eval")
     try:
         seeds = list(int_list(args.seeds, "--seeds", minimum=0, nonempty=True))
     except ValueError as e:
@@ -64,10 +79,9 @@ def main(argv: list[str] | None = None) -> int:
            **res}
     if not args.no_base:
         out["base"] = evaluate_seeds(imperfect_policy, seeds, env=env)
-    text = json.dumps(out, indent=1)
     if args.out:
-        open(args.out, "w").write(text + "\n")
-    print(text)
+        pathlib.Path(args.out).write_text(json.dumps(out, indent=1) + "\n")
+    emit_summary(out, table=_table)
     return 0
 
 

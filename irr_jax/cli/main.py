@@ -18,10 +18,12 @@
     irr-jax bench reward --quick                                     # a benchmark's report (JSON when piped)
 
 Each command is its module's own parser (`irr-jax COMMAND --help` lists its flags with units and defaults) and
-keeps its exit codes: 0 done, 2 bad input with a one-line message on stderr. A command given `--out DIR` that
-writes a directory also gets DIR/command.json: the exact command line, the package version, start and end
-times and the exit status, so every run directory says how it was made. `scripts/bench_*.py` are wrappers of
-`irr-jax bench` (the same modules, `irr_jax.perf`).
+keeps its exit codes: 0 done, 2 bad input with a one-line message on stderr. Every command takes `--config FILE`
+(a TOML or JSON file with one table of flags per command, or a run record to replay: `irr_jax.cli.run_record`),
+and every command that writes something leaves its run record beside it (OUT/command.json in a run directory):
+the exact command line, the resolved config (every flag after defaults and the file), the summary it printed,
+the package version, start and end times and the exit status, so every output says how it was made.
+`scripts/bench_*.py` are wrappers of `irr-jax bench` (the same modules, `irr_jax.perf`).
 """
 
 from __future__ import annotations
@@ -30,43 +32,44 @@ import dataclasses
 import datetime
 import importlib
 import json
-import pathlib
 import sys
+
+from irr_jax.cli.run_record import record_path, recording
+
+DIR = (("out", "dir"),)  # the run record's place: (flag dest, kind) candidates, first that names an output wins
+PREFIX = (("out", "prefix"),)
+FILE = (("out", "file"),)
 
 
 @dataclasses.dataclass(frozen=True)
 class Command:
     module: str  # the module whose main(argv) -> int runs the command
     summary: str
-    run_dir: bool = True  # --out names a directory of the run (command.json is written into it)
-    default_out: str | None = None  # the run directory when --out is not given (the command's own default)
+    record: tuple[tuple[str, str], ...] = DIR  # where the run record goes (`run_record.record_path`)
 
 
 COMMANDS: dict[str, Command] = {
-    "run": Command("irr_jax.cli.run", "the main job: demo bank, residual trained with positive-only IRR, report",
-                   default_out="runs/main"),
+    "run": Command("irr_jax.cli.run", "the main job: demo bank, residual trained with positive-only IRR, report"),
     "demos": Command("irr_jax.data.collect", "collect demonstrations into the LeRobot layout"),
     "windows": Command("irr_jax.data.window_export", "export the demos' observation windows: all a bank needs",
-                       run_dir=False),
+                       PREFIX),
     "train-base": Command("irr_jax.policies.train", "imitation-train the visual base policy pi_0 on demos"),
     "train-vip": Command("irr_jax.external.train_vip", "train the VIP encoder: an external reward (RQ2 condition 4)"),
     "bank": Command("irr_jax.rewards.demo_bank", "reference bank of demo endpoints embedded by phi (eq. 2)",
-                    run_dir=False),
+                    PREFIX),
     "calibrate": Command("irr_jax.experiments.agreement",
                          "IRR's agreement with verified success; --calibrate: eta from labels (eq. 6)",
-                         run_dir=False),
+                         (("out", "file"), ("calibrate", "prefix"))),
     "train": Command("irr_jax.cli.train",
-                     "train the residual SAC (oracle | geometric | irr | irr-decision | irr-calibrated | vip)",
-                     default_out="runs/residual"),
-    "eval": Command("irr_jax.cli.evaluate", "evaluate a checkpointed residual with its base over seeds",
-                    run_dir=False),
-    "eval-base": Command("irr_jax.evaluation", "evaluate a base policy alone on 50 fixed layouts", run_dir=False),
+                     "train the residual SAC (oracle | geometric | irr | irr-decision | irr-calibrated | vip)"),
+    "eval": Command("irr_jax.cli.evaluate", "evaluate a checkpointed residual with its base over seeds", FILE),
+    "eval-base": Command("irr_jax.evaluation", "evaluate a base policy alone on 50 fixed layouts", FILE),
     "nearmiss": Command("irr_jax.benchmarks.nearmiss", "RQ1's labelled near-miss windows, scored by IRR"),
     "report": Command("irr_jax.experiments.rq2_report", "RQ2 report: curves, agreement, gain vs the oracle"),
-    "export": Command("irr_jax.export", "export a residual for the robot's NumPy runtime", run_dir=False),
+    "export": Command("irr_jax.export", "export a residual for the robot's NumPy runtime"),
     "video": Command("irr_jax.cli.video", "render an episode to MP4 and PNG frame grids"),
     "bench": Command("irr_jax.perf.bench", "benchmarks: env | render | render-variants | reward | encoder | learner",
-                     run_dir=False),
+                     FILE),
 }
 
 
@@ -74,16 +77,6 @@ def _usage() -> str:
     width = max(map(len, COMMANDS))
     rows = "\n".join(f"  {name:<{width}}  {c.summary}" for name, c in COMMANDS.items())
     return f"usage: irr-jax COMMAND [ARGS] (irr-jax COMMAND --help for its flags)\n\ncommands:\n{rows}\n"
-
-
-def _out_dir(argv: list[str]) -> pathlib.Path | None:
-    """The value of --out (either spelling), or None."""
-    for i, a in enumerate(argv):
-        if a == "--out" and i + 1 < len(argv):
-            return pathlib.Path(argv[i + 1])
-        if a.startswith("--out="):
-            return pathlib.Path(a.split("=", 1)[1])
-    return None
 
 
 def _version() -> str:
@@ -107,21 +100,31 @@ def main(argv: list[str] | None = None) -> int:
     started = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
     module = importlib.import_module(cmd.module)
     prog, sys.argv[0] = sys.argv[0], f"irr-jax {name}"  # argparse's usage line names the command as typed
-    try:
-        status = module.main(rest)
-    except SystemExit as e:  # argparse: --help (0) and usage errors (2)
-        status = e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
-    finally:
-        sys.argv[0] = prog
+    with recording(name) as record:
+        try:
+            status = module.main(rest)
+        except SystemExit as e:  # argparse: --help (0) and usage errors (2)
+            status = e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
+        finally:
+            sys.argv[0] = prog
     status = 0 if status is None else int(status)
-    out = (_out_dir(rest) or (pathlib.Path(cmd.default_out) if cmd.default_out else None)) if cmd.run_dir else None
-    if out is not None and out.is_dir() and "--help" not in rest and "-h" not in rest:
-        record = {"command": ["irr-jax", name, *rest], "irr_jax_version": _version(), "started": started,
-                  "finished": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
-                  "exit_status": status}
-        (out / "command.json").write_text(json.dumps(record, indent=2) + "\n")
+    if record.config is not None:  # parsed: not --help, not a usage error
+        _write_record(cmd, record, ["irr-jax", name, *rest], started, status)
     return status
 
+
+def _write_record(cmd: Command, record, command: list[str], started: str, status: int) -> None:
+    """The run record beside the command's output (nothing when it wrote none, e.g. refused bad input)."""
+    for dest, kind in cmd.record:
+        path = record_path(record.config.get(dest), kind)
+        if path is not None:
+            break
+    else:
+        return
+    doc = {"command": command, "irr_jax_version": _version(), "started": started,
+           "finished": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"), "exit_status": status,
+           "config": record.config, "config_file": record.config_file, "summary": record.summary}
+    path.write_text(json.dumps(doc, indent=2, default=str) + "\n")
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -3,6 +3,7 @@
     irr-jax run                                    # CPU scale: about 14 min on a 2-core CPU
     irr-jax run --scale full --out runs/main_full  # MJX, 1024 envs: for a GPU (not yet run on one)
     irr-jax run --resume                           # continue a stopped run (Ctrl-C checkpoints first)
+    irr-jax run --config pipeline.toml             # [run] sets the job's flags, [bank]/[train]/[report] its stages'
 
 Stages, each into the run directory (default runs/main):
 1. bank/: eq. 2's reference bank of the shipped demonstrations' successful endpoints
@@ -18,6 +19,9 @@ Stages, each into the run directory (default runs/main):
    50 evaluation layouts (`irr-jax train`).
 3. report/: learning curves (verified success on validation and the training episodes' mean IRR reward against
    env steps and wall clock), eq. 6's agreement with verified success (`irr-jax report`).
+With --config FILE, each stage also reads its own table of the file ([train] envs = 128 wins over the scale's 64),
+all of them checked before the first stage starts; the flags that join the stages (out, data, policy, bank, phi,
+run, resume, reward) are the job's own. Each stage leaves its run record (resolved flags, summary) in its output.
 Prints a table on stderr (base vs combined controller, Wilson 95 %, the gain, each stage's wall clock) and, when
 standard output is not a terminal (or IRR_JAX_JSON=1), the summary as JSON on it (always in OUT/summary.json).
 Verified success (the simulator's judgement) is measured for the report and never enters training.
@@ -34,7 +38,7 @@ import pathlib
 import sys
 import time
 
-from irr_jax.cli_support import BAD_INPUT, name_list, wants_json
+from irr_jax.cli_support import BAD_INPUT, wants_json
 from irr_jax.stats import p_text
 
 ASSETS = pathlib.Path(__file__).resolve().parents[2] / "assets"
@@ -101,17 +105,68 @@ def _shown(path) -> str:
         return str(path)
 
 
-def _bank(args, out: pathlib.Path) -> dict:
-    from irr_jax.data.window_export import load_demos
-    from irr_jax.policies.visual import VisualPolicy
-    from irr_jax.rewards.demo_bank import DemoBankConfig, build_demo_bank, save_demo_bank
+WIRED = {"out", "data", "policy", "bank", "phi", "run", "resume", "reward"}  # what joins the stages: the job's own
 
-    cfg = DemoBankConfig(pooling="grid4x4", eta_leave_out="episode",
-                         proprio_gate=name_list(args.proprio_gate)).validate()
-    bank, report = build_demo_bank(load_demos(args.demos), VisualPolicy.load(args.policy), cfg)
-    report["policy"], report["data"] = _shown(args.policy), _shown(args.demos)
-    save_demo_bank(bank, report, out)
-    return report
+
+class StageFailed(RuntimeError):
+    """A stage ended with a non-zero exit status (it said why on stderr)."""
+
+    def __init__(self, name: str, status: int):
+        super().__init__(f"the {name} stage ended with exit {status} (see above)")
+        self.status = status
+
+
+def _stage_argv(name: str, argv: list[str], config: str | None) -> list[str]:
+    """The stage's flags: with the job's --config file, its [NAME] table wins over the job's choices for that stage
+    (e.g. [train] envs = 128), except the flags that wire the stages together (WIRED: the job's own flags)."""
+    from irr_jax.cli.run_record import load_config
+
+    if not config:
+        return argv
+    table, _ = load_config(config, name)
+    wired = sorted(WIRED & set(table))
+    if wired:
+        raise ValueError(f"--config {config}: [{name}] {wired[0]} is set by `irr-jax run` itself (it joins the "
+                         "stages); give the job's own flag instead")
+    return _without(argv, {"--" + k.replace("_", "-") for k in table}) + ["--config", config]
+
+
+def _stage(name: str, argv: list[str], config: str | None) -> None:
+    """Run `irr-jax NAME ARGV` with its stdout (its own summary) discarded: the job prints one; the stage leaves its
+    run record in its own output. StageFailed on a non-zero exit (KeyboardInterrupt on 130: Ctrl-C)."""
+    from irr_jax.cli.main import main as dispatch
+
+    status = _quiet(dispatch, [name, *_stage_argv(name, argv, config)])
+    if status == 130:
+        raise KeyboardInterrupt
+    if status != 0:
+        raise StageFailed(name, status)
+
+
+def _check_stages(stages: dict[str, list[str]], config: str) -> None:
+    """Parse every stage's flags with the --config file before the first stage runs (a bad key in [train] is
+    refused before the bank is built): StageFailed with the stage's exit status (its one-line error printed)."""
+    import importlib
+
+    from irr_jax.cli.main import COMMANDS
+    from irr_jax.cli.run_record import check_args
+
+    for name, argv in stages.items():
+        status = check_args(importlib.import_module(COMMANDS[name].module).main, _stage_argv(name, argv, config))
+        if status != 0:
+            raise StageFailed(name, status)
+
+
+def _without(argv: list[str], flags: set[str]) -> list[str]:
+    """`argv` without the given flags and each one's value (a flag followed by a token not starting with --)."""
+    out, i = [], 0
+    while i < len(argv):
+        if argv[i] in flags:
+            i += 2 if i + 1 < len(argv) and not argv[i + 1].startswith("--") else 1
+            continue
+        out.append(argv[i])
+        i += 1
+    return out
 
 
 def _quiet(fn, *a) -> int:
@@ -140,9 +195,6 @@ def _table(summary: dict) -> str:
 
 
 def run(args) -> dict:
-    from irr_jax.cli import train
-    from irr_jax.experiments import rq2_report
-
     out = pathlib.Path(args.out)
     scale = SCALES[args.scale]
     budget = scale.time_budget_s if args.time_budget is None else args.time_budget
@@ -152,34 +204,34 @@ def run(args) -> dict:
         raise FileNotFoundError(f"--policy: {pathlib.Path(args.policy) / 'policy.json'} missing")
     if args.resume and not (out / "train" / "ckpt").exists():
         raise FileNotFoundError(f"--resume: no checkpoint in {out / 'train' / 'ckpt'}")
-    walls, t0 = {}, time.perf_counter()
     bank_path = out / "bank" / "bank"
-    if args.resume and pathlib.Path(str(bank_path) + ".json").exists():
-        bank_report = json.loads(pathlib.Path(str(bank_path) + ".report.json").read_text())
-    else:
+    stages = {
+        "bank": ["--data", _shown(args.demos), "--policy", _shown(args.policy), "--pooling", "grid4x4",
+                 "--eta-leave-out", "episode", "--proprio-gate", args.proprio_gate, "--out", str(bank_path)],
+        "train": ["--backend", scale.backend, "--envs", str(scale.envs), "--batch", str(scale.batch),
+                  "--utd", str(scale.utd), "--hidden", scale.hidden, "--warmup", str(scale.warmup),
+                  "--init-alpha", str(scale.init_alpha), "--eval-every", str(scale.eval_every),
+                  "--time-budget", str(budget), "--final-seeds", scale.final_seeds, "--reward", args.reward,
+                  "--bank", str(bank_path), "--phi", _shown(args.policy), "--seed", str(args.seed),
+                  "--no-replay-ckpt", "--progress", "--out", str(out / "train"),
+                  *(["--resume"] if args.resume else [])],
+        "report": ["--run", f"irr={out / 'train'}", "--out", str(out / "report")],
+    }
+    if args.config:
+        _check_stages(stages, args.config)
+    walls, t0 = {}, time.perf_counter()
+    if not (args.resume and pathlib.Path(str(bank_path) + ".json").exists()):
         print(f"[1/3] bank: {_shown(args.demos)} embedded by phi ({_shown(args.policy)})", file=sys.stderr)
-        bank_report = _bank(args, bank_path)
+        _stage("bank", stages["bank"], args.config)
+    bank_report = json.loads(pathlib.Path(str(bank_path) + ".report.json").read_text())
     walls["bank"] = time.perf_counter() - t0
     t1 = time.perf_counter()
     print(f"[2/3] train: residual SAC, r_T = {args.reward}, {budget:.0f} s ({args.scale} scale)", file=sys.stderr)
-    argv = ["--backend", scale.backend, "--envs", str(scale.envs), "--batch", str(scale.batch),
-            "--utd", str(scale.utd), "--hidden", scale.hidden, "--warmup", str(scale.warmup),
-            "--init-alpha", str(scale.init_alpha), "--eval-every", str(scale.eval_every),
-            "--time-budget", str(budget),
-            "--final-seeds", scale.final_seeds, "--reward", args.reward, "--bank", str(bank_path),
-            "--phi", _shown(args.policy), "--seed", str(args.seed), "--no-replay-ckpt", "--progress",
-            "--out", str(out / "train")] + (["--resume"] if args.resume else [])
-    status = _quiet(train.main, argv)
-    if status == 130:
-        raise KeyboardInterrupt
-    if status != 0:
-        raise RuntimeError(f"the training stage ended with exit {status} (see above)")
+    _stage("train", stages["train"], args.config)
     walls["train"] = time.perf_counter() - t1
     t2 = time.perf_counter()
     print("[3/3] report", file=sys.stderr)
-    status = _quiet(rq2_report.main, ["--run", f"irr={out / 'train'}", "--out", str(out / "report")])
-    if status != 0:
-        raise RuntimeError(f"the report stage ended with exit {status}")
+    _stage("report", stages["report"], args.config)
     walls["report"] = time.perf_counter() - t2
     walls["total"] = time.perf_counter() - t0
     summ = json.loads((out / "train" / "summary.json").read_text())
@@ -202,7 +254,9 @@ def run(args) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+    from irr_jax.cli.run_record import parse_args, record_summary
+
+    args = parse_args(_parser(), argv, "run")
     try:
         summary = run(args)
     except KeyboardInterrupt:
@@ -211,6 +265,9 @@ def main(argv: list[str] | None = None) -> int:
     except BAD_INPUT as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    except StageFailed as e:  # the stage printed its own error: one line, its status (2 on bad input)
+        return e.status
+    record_summary(summary)
     if wants_json():  # on a terminal the table above is the output
         print(json.dumps(summary, indent=2))
     return 0

@@ -57,6 +57,8 @@ from irr_jax.policies import imperfect_policy
 
 
 def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli.run_record import parse_args
+
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--backend", default="mujoco", choices=["mujoco", "mjx"])
     ap.add_argument("--envs", type=int, default=64, help="parallel envs")
@@ -108,7 +110,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="a progress bar on stderr (over --time-budget, or the epochs) instead of a JSON line per "
                     "epoch on stdout")
     ap.add_argument("--out", default="runs/residual", help="run directory")
-    args = ap.parse_args(argv)
+    args = parse_args(ap, argv, "train")
     try:
         return _train(args)
     except TrainingInterrupted as e:  # Ctrl-C: the last logged epoch is checkpointed

@@ -23,7 +23,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from irr_jax.cli_support import BAD_INPUT
+from irr_jax.cli_support import BAD_INPUT, emit_summary
 from irr_jax.envs import TerminationCause, make
 from irr_jax.envs.assets import load_eval_layouts
 from irr_jax.envs.config import NUM_TASK_IDS, TASK_IDS
@@ -33,6 +33,8 @@ from irr_jax.policies import POLICIES
 
 
 def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli.run_record import parse_args
+
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default="runs/render", help="output directory")
     ap.add_argument("--size", type=int, default=224, help="image side, px")
@@ -43,7 +45,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--phi", help="the visual policy directory whose frozen encoder made the bank")
     ap.add_argument("--k", type=int, default=5, help="neighbours of eq. 3")
     ap.add_argument("--scale", type=int, default=0, help="enlargement of annotated frames (0: to >= 256 px)")
-    args = ap.parse_args(argv)
+    args = parse_args(ap, argv, "video")
     if not 0 <= args.layout < 50 or args.size < 8:
         print(f"error: --layout must be in 0..49 (got {args.layout}) and --size >= 8 px (got {args.size})",
               file=sys.stderr)
@@ -84,8 +86,10 @@ def main(argv: list[str] | None = None) -> int:
             "bank": args.bank, "phi": args.phi, "k": args.k, "cause": cause, "r_T": r_t,
             "window_frames": np.flatnonzero(window).tolist(), "frame_scores": [round(float(v), 5) for v in s]},
             indent=1) + "\n")
-    print(f"{steps} steps, {cause}; wrote {out}/episode.mp4, frames.png, window.png"
-          + (f", reward.json (r_T {r_t:.3f})" if scorer is not None else ""))
+    files = ["episode.mp4", "frames.png"] + (["window.png"] if window.any() else []) + (
+        ["reward.json"] if scorer is not None else [])
+    emit_summary({"out": str(out), "steps": steps, "cause": cause, "files": files,
+                  "r_T": None if scorer is None else r_t})
     return 0
 
 

@@ -230,6 +230,8 @@ def _jsonable(obj):
 
 
 def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli.run_record import parse_args
+
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", required=True, help="dataset directory (LeRobot v3.0 layout)")
     ap.add_argument("--task", default="cube_to_container", choices=sorted(INSTRUCTIONS))
@@ -240,7 +242,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--episode-time", type=float, default=CollectConfig.episode_time_s,
                     help="s, each attempt's deadline (a demo still running then is kept, labelled timeout)")
     ap.add_argument("--overwrite", action="store_true", help="replace an existing dataset at --out")
-    args = ap.parse_args(argv)
+    args = parse_args(ap, argv, "demos")
     cfg = CollectConfig(task=args.task, sessions=args.sessions, per_session=args.per_session,
                         image_size=args.image_size, seed=args.seed, episode_time_s=args.episode_time)
     return run_json(lambda: collect(cfg, args.out, overwrite=args.overwrite))

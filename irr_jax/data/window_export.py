@@ -124,12 +124,13 @@ def load_demos(path):
 
 
 def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli.run_record import parse_args
     from irr_jax.cli_support import run_json
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", required=True, help="demo dataset directory (the project's LeRobot layout)")
     ap.add_argument("--out", required=True, help="export path: writes OUT.npz and OUT.json")
-    args = ap.parse_args(argv)
+    args = parse_args(ap, argv, "windows")
 
     def run() -> dict:
         from irr_jax.data.dataset import DemoDataset

@@ -65,6 +65,8 @@ def load_model(config: EnvConfig | None = None) -> mujoco.MjModel:
         spec.option.iterations = config.solver_iterations
         spec.option.ls_iterations = config.solver_ls_iterations
         spec.option.impratio = config.impratio
+        if config.distractor:
+            _add_distractor(spec)
         if config.finger_container_contacts:
             for geom in spec.geoms:
                 if geom.conaffinity == CONTAINER_WALL_AFFINITY:
@@ -95,6 +97,7 @@ class ModelIds:
     cube_dof: int  # first of 6
     cube_body: int
     cube_geom: int
+    distractor_qpos: int  # first of 7 of the distractor's free joint; -1 without one (EnvConfig.distractor)
     pad_geoms: tuple[int, int]
     table_geom: int
     tcp_site: int
@@ -140,6 +143,7 @@ def model_ids(model: mujoco.MjModel, check_sites: tuple[str, ...] = ("elbow", "w
         cube_dof=int(model.jnt_dofadr[cube_j]),
         cube_body=int(model.jnt_bodyid[cube_j]),
         cube_geom=gid("cube"),
+        distractor_qpos=int(model.jnt_qposadr[jid("distractor")]) if jid("distractor") >= 0 else -1,
         pad_geoms=(gid("left_pad"), gid("right_pad")),
         table_geom=gid("table"),
         tcp_site=sid("tcp"),
@@ -153,6 +157,21 @@ def model_ids(model: mujoco.MjModel, check_sites: tuple[str, ...] = ("elbow", "w
         arm_geoms=_arm_geoms(model),
         nu=int(model.nu),
     )
+
+
+DISTRACTOR_RGBA = (0.80, 0.12, 0.10, 1.0)  # red: the wrong object beside the green cube
+
+
+def _add_distractor(spec: mujoco.MjSpec) -> None:
+    """A red twin of the cube (same size, mass, friction and contacts) on its own free joint, added last so every
+    other joint keeps its qpos address; the layout places it at reset (`Racer3PickPlace.reset_to_layout`)."""
+    cube = spec.geom("cube")
+    spec.add_material(name="distractor_red", rgba=list(DISTRACTOR_RGBA))
+    body = spec.worldbody.add_body(name="distractor", pos=[0.30, 0.15, 0.165])
+    body.add_freejoint(name="distractor")
+    body.add_geom(name="distractor", type=mujoco.mjtGeom.mjGEOM_BOX, size=cube.size, mass=cube.mass,
+                  material="distractor_red", contype=cube.contype, conaffinity=cube.conaffinity, condim=cube.condim,
+                  friction=cube.friction, priority=cube.priority)
 
 
 def _arm_geoms(model: mujoco.MjModel) -> tuple[int, ...]:

@@ -117,6 +117,8 @@ class EnvConfig:
     finger_speed: float = 0.15  # m/s per finger (Hand-E)
     gripper_closed_threshold: float = 0.0  # gripper command above this means "closed"
     finger_container_contacts: bool = False  # let finger pads collide with container rims (slower in MJX)
+    distractor: bool = False  # a red twin of the cube on the table (RQ1's wrong-object near misses): placed at the
+    #                           layout's container-1 slot (`sample_layout` fills it); cube_to_container only
     home_qpos: tuple[float, ...] = (0.0, 0.1610, -0.1467, 0.0, 1.2631, 0.0)  # rad: TCP (0.40, 0, 0.35) m, gripper down
     home_noise: float = 0.0  # rad, uniform joint noise at reset (training only)
     mujoco_threads: int = 0  # threads for the MuJoCo C backend; 0 = all cores
@@ -156,6 +158,9 @@ class EnvConfig:
             raise NotImplementedError(
                 "task 'cube_to_fixture' (placement into a fixture with a yaw tolerance) has a reserved task id "
                 f"({TASK_IDS['cube_to_fixture']}) but is not implemented yet")
+        if self.distractor and self.task != "cube_to_container":
+            raise ValueError(f"distractor=True needs task 'cube_to_container' (its layout's container-1 slot holds "
+                             f"the distractor), got task {self.task!r}")
         if self.backend not in ("mjx", "mujoco"):
             raise ValueError(f"backend must be 'mjx' or 'mujoco', got {self.backend!r}")
         if self.sim_dt <= 0 or self.ctrl_dt <= 0:

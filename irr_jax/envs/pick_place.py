@@ -125,6 +125,9 @@ class Racer3PickPlace(Env):
         qpos = qpos.at[jnp.asarray(ids.finger_qpos)].set(FINGER_OPEN)
         cube = jnp.concatenate([layout[0:2], jnp.array([TABLE_HEIGHT + CUBE_HALF]), kin.yaw_quat(layout[2])])
         qpos = qpos.at[ids.cube_qpos:ids.cube_qpos + 7].set(cube)
+        if c.distractor:  # container 1's slot of the layout
+            twin = jnp.concatenate([layout[6:8], jnp.array([TABLE_HEIGHT + CUBE_HALF]), kin.yaw_quat(layout[8])])
+            qpos = qpos.at[ids.distractor_qpos:ids.distractor_qpos + 7].set(twin)
         mocap_pos, mocap_quat = self._data0.mocap_pos, self._data0.mocap_quat
         for slot, mocap in enumerate(ids.containers):
             xy_yaw = layout[3 + 3 * slot: 6 + 3 * slot]
@@ -307,11 +310,15 @@ class Racer3PickPlace(Env):
 
     def _privileged(self, cs: CellState) -> jax.Array:
         """[17]: cube position (3, m), quaternion (4), linear velocity (3, m/s), target container (x, y, yaw),
-        other container (x, y, yaw; zeros if absent), has_other (1)."""
+        other container (x, y, yaw; zeros if absent; with `EnvConfig.distractor` the distractor cube's current
+        x, y, yaw instead), has_other (1: a second container)."""
         d, ids, lay = cs.data, self.ids, cs.layout
         target = lay[9] > 0.5
         tgt = jnp.where(target, lay[6:9], lay[3:6])
         other = jnp.where(target, lay[3:6], lay[6:9]) * self._two
+        if self.config.distractor:
+            q = d.qpos[ids.distractor_qpos:ids.distractor_qpos + 7]
+            other = jnp.concatenate([q[0:2], kin.quat_yaw(q[3:7])[None]])
         return jnp.concatenate([
             d.qpos[ids.cube_qpos:ids.cube_qpos + 7], d.qvel[ids.cube_dof:ids.cube_dof + 3], tgt, other,
             jnp.array([float(self._two)])]).astype(jnp.float32)

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import pathlib
 import sys
 import time
 
@@ -44,6 +45,8 @@ from irr_jax.stats import wilson_interval
 
 
 def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli.run_record import parse_args
+
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--policy", required=True, help="visual policy directory (phi)")
     ap.add_argument("--bank", required=True, help="reference bank path (with tau and eta)")
@@ -56,7 +59,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--gallery", help="write the disagreements (y-hat != verified success) as a PNG here")
     ap.add_argument("--gallery-max", type=int, default=16, help="--gallery: attempts shown per kind")
-    args = ap.parse_args(argv)
+    ap.add_argument("--out", help="also write the JSON summary here (its run record goes beside it)")
+    args = parse_args(ap, argv, "calibrate")
     try:
         return _agreement(args)
     except BAD_INPUT as e:  # a missing policy or bank, a refused option: one line, exit 2
@@ -67,8 +71,6 @@ def main(argv: list[str] | None = None) -> int:
 def write_gallery(path, last_frames: np.ndarray, r: np.ndarray, cause: np.ndarray, disagreements: dict,
                   per_kind: int) -> str:
     """A PNG of the disagreements' last window frames, one row of up to `per_kind` per kind, titled r_T and cause."""
-    import pathlib
-
     import matplotlib
 
     matplotlib.use("Agg")
@@ -153,6 +155,9 @@ def _agreement(args) -> int:
                              "from_bank": args.bank, "layouts": out["layouts"]}
         with open(f"{args.calibrate}.report.json", "w") as f:
             json.dump(out, f, indent=2)
+    if args.out:
+        pathlib.Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        pathlib.Path(args.out).write_text(json.dumps(out, indent=2) + "\n")
     emit_summary(out)
     return 0
 

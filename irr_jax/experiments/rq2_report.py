@@ -291,12 +291,13 @@ def _markdown(table, out, conds=()) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli.run_record import parse_args
     from irr_jax.cli_support import run_json
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--run", action="append", required=True, help="NAME=DIR or NAME=progress.jsonl (repeat)")
     ap.add_argument("--out", required=True, help="report directory")
-    args = ap.parse_args(argv)
+    args = parse_args(ap, argv, "report")
     return run_json(lambda: report([load_run(s) for s in args.run], pathlib.Path(args.out)))
 
 

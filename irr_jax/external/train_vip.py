@@ -74,9 +74,10 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli.run_record import parse_args
     from irr_jax.cli_support import run_json
 
-    args = _parser().parse_args(argv)
+    args = parse_args(_parser(), argv, "train-vip")
 
     def go() -> dict:
         if args.stride < 1:

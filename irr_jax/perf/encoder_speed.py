@@ -87,10 +87,12 @@ def bf16_rate() -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli.run_record import parse_args
+
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out")
-    args = ap.parse_args(argv)
+    args = parse_args(ap, argv, "bench encoder")
     if args.quick:
         cases, batches, ref_batch = ["tiny_dinov2", "tiny_dinosiglip"], [2, 4], 4
     else:

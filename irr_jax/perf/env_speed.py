@@ -115,6 +115,8 @@ def peak_memory_bytes() -> int | None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli.run_record import parse_args
+
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="tiny CPU run with the same JSON keys")
     ap.add_argument("--envs", default="1024,4096,8192,16384")
@@ -122,7 +124,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, default=20, help="control steps timed per run")
     ap.add_argument("--variants", action="store_true", help="also sweep solver iterations / sim_dt at 4096")
     ap.add_argument("--out", help="write the JSON here too")
-    args = ap.parse_args(argv)
+    args = parse_args(ap, argv, "bench env")
     if args.quick:
         envs, mj_envs, steps = [4], [4], 2
     else:

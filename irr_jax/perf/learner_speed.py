@@ -69,6 +69,8 @@ def iteration_speed(env, cfg: SACConfig) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli.run_record import parse_args
+
     ap = argparse.ArgumentParser()
     ap.add_argument("--backend", default="mujoco", choices=["mujoco", "mjx"])
     ap.add_argument("--envs", type=int, default=2048)
@@ -78,7 +80,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--utd", type=int, default=2, help="gradient updates per iteration (all envs stepped once)")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out")
-    args = ap.parse_args(argv)
+    args = parse_args(ap, argv, "bench learner")
     batches = [int(b) for b in args.batches.split(",")]
     if args.quick:
         args.envs, batches, args.updates, args.iterations = 8, [64], 10, 4

@@ -107,6 +107,8 @@ def bench_mujoco(env, single, size: int, frames: int) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli.run_record import parse_args
+
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="4 envs at 32^2 (a smoke run with the same keys)")
     ap.add_argument("--sizes", default="64,96,128,224", help="square image sizes, px")
@@ -114,7 +116,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--reps", type=int, default=7, help="timed calls per case (median)")
     ap.add_argument("--mujoco-frames", type=int, default=100)
     ap.add_argument("--out", help="also write the JSON here")
-    args = ap.parse_args(argv)
+    args = parse_args(ap, argv, "bench render")
     sizes = [32] if args.quick else [int(s) for s in args.sizes.split(",")]
     envs = [4] if args.quick else [int(s) for s in args.envs.split(",")]
     reps, mj_frames = (3, 5) if args.quick else (args.reps, args.mujoco_frames)

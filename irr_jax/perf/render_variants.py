@@ -20,12 +20,14 @@ from irr_jax.perf.timing import emit, median_seconds
 
 
 def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli.run_record import parse_args
+
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--envs", type=int, default=16)
     ap.add_argument("--sizes", default="64,224")
     ap.add_argument("--reps", type=int, default=5)
     ap.add_argument("--out")
-    args = ap.parse_args(argv)
+    args = parse_args(ap, argv, "bench render-variants")
     env = make("cube_to_container")
     data = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), args.envs)).pipeline_state.data
     rows = []

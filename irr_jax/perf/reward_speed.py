@@ -61,10 +61,12 @@ def bench_ablation(w: int, n: int, d: int, grid: AblationGrid) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli.run_record import parse_args
+
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out")
-    args = ap.parse_args(argv)
+    args = parse_args(ap, argv, "bench reward")
     if args.quick:
         cases = [(64, 256, 64, 5, None), (256, 1024, 32, 5, 256)]
         abl = (200, 64, 32, AblationGrid(ks=(1, 3), taus=(0.1, 0.2), ms=(1, 3), bank_sizes=(1, 0)))

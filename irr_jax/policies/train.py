@@ -270,6 +270,8 @@ def _made(data, cfg: TrainConfig, epoch: int, val: float) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli.run_record import parse_args
+
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", required=True, help="demonstration dataset (LeRobot v3.0 layout)")
     ap.add_argument("--out", required=True)
@@ -293,7 +295,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--control-noise", type=float, default=TrainConfig.control_noise_m,
                     help="m: control learns from the hindsight offsets + this Gaussian noise (0: from predictions)")
     ap.add_argument("--resume", action="store_true")
-    args = ap.parse_args(argv)
+    args = parse_args(ap, argv, "train-base")
 
     def run() -> dict:
         val_sessions = int_list(args.val_sessions, "--val-sessions", nonempty=True)

@@ -210,6 +210,7 @@ def save_demo_bank(bank: ReferenceBank, report: dict, out) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli.run_record import parse_args
     from irr_jax.cli_support import int_list, name_list, run_json
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -232,7 +233,7 @@ def main(argv: list[str] | None = None) -> int:
                     "range over the successful bank windows gates eq. 5 (q_T = 0 outside); default: none")
     ap.add_argument("--proprio-margin", type=float, default=DemoBankConfig.proprio_margin,
                     help="widening of the gate's range on both sides, in the dimensions' units (m, rad)")
-    args = ap.parse_args(argv)
+    args = parse_args(ap, argv, "bank")
 
     def run() -> dict:
         from irr_jax.data.window_export import load_demos
@@ -244,7 +245,7 @@ def main(argv: list[str] | None = None) -> int:
                              proprio_gate=name_list(args.proprio_gate),
                              holdout_sessions=int_list(args.holdout_sessions, "--holdout-sessions", nonempty=True))
         bank, report = build_demo_bank(load_demos(args.data), VisualPolicy.load(args.policy), cfg)
-        report["policy"] = str(args.policy)
+        report["policy"], report["data"] = str(args.policy), str(args.data)
         save_demo_bank(bank, report, args.out)
         return report
 
