@@ -206,3 +206,25 @@ def test_learner_reward_selects_the_task_bank_and_decides_with_eta():
         irr_bank_reward(phi, bank, k=k, decision=True)
     with pytest.raises(ValueError, match="pooling"):
         irr_bank_reward(phi, bank, k=k, pooling="cls")
+
+
+def test_two_demo_sources_make_one_bank_with_each_tasks_endpoints():
+    """`irr-jax bank --data A --data B`: task 0's demos and task 1's pooled; every task gets its own endpoints,
+    tau and eta, and a window is read from the source that holds it."""
+    import dataclasses
+
+    from irr_jax.data.concat import ConcatDemos
+
+    a = _records(np.random.default_rng(10), sessions=3, per_session=8)
+    b = [dataclasses.replace(r, env_task_id=1) for r in _records(np.random.default_rng(11), sessions=3, per_session=4)]
+    demos = ConcatDemos([InMemoryDemos(a, fps=5), InMemoryDemos(b, fps=5)])
+    assert [r["episode_index"] for r in demos.episodes] == list(range(len(a) + len(b)))
+    assert demos.episodes[len(a)]["source_episode_index"] == 0
+    np.testing.assert_array_equal(demos.window_frames(len(a) + 2), b[2].frames[-M:])
+    with pytest.raises(KeyError, match="no episode 99"):
+        demos.window_frames(99)
+    bank, report = build_demo_bank(demos, _phi(), DemoBankConfig(k=2, holdout_sessions=(2,), batch=8))
+    assert bank.num_tasks == 2
+    assert bank.size(0) == sum(r.success and r.session != 2 for r in a) == 12
+    assert bank.size(1) == sum(r.success and r.session != 2 for r in b) == 6
+    assert set(report["tasks"]) == {"0", "1"} and all(report["tasks"][t]["eta"] is not None for t in ("0", "1"))

@@ -183,3 +183,16 @@ def test_the_shipped_rq2_config_parses_for_every_command_it_configures(monkeypat
         train_cli.main(["--config", cfg, "--seed", "2"])
     assert (seen["envs"], seen["batch"], seen["hidden"], seen["utd"], seen["epochs"]) == (64, 256, "128,128", 8, 50)
     assert seen["no_replay_ckpt"] is True and seen["seed"] == 2 and seen["eval_every"] == 5
+
+
+def test_a_repeatable_flag_on_the_command_line_replaces_the_files_list(tmp_path):
+    from irr_jax.cli.run_record import parse_args
+
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[report]\nrun = ["a=1", "b=2"]\n')
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--run", action="append", required=True)
+    assert parse_args(ap, ["--config", str(cfg)], "report").run == ["a=1", "b=2"]
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--run", action="append", required=True)
+    assert parse_args(ap, ["--config", str(cfg), "--run", "c=3"], "report").run == ["c=3"]

@@ -182,10 +182,10 @@ def _one(action: argparse.Action, value, flag: str, where: str):
     return value
 
 
-def apply_config(ap: argparse.ArgumentParser, values: dict, where: str, replay: bool = False) -> None:
+def apply_config(ap: argparse.ArgumentParser, values: dict, where: str, replay: bool = False) -> dict:
     """Make `values` (dest -> value) the parser's defaults, so the command line still wins; ConfigError on a key
     that is no flag of the parser, a positional argument (skipped when `replay`ing a run record: those are given
-    on the command line again), or a value of the wrong type or outside the choices."""
+    on the command line again), or a value of the wrong type or outside the choices. Returns the defaults set."""
     actions = {a.dest: a for a in ap._actions if a.option_strings and a.dest not in ("help", "config")}
     positional = {a.dest for a in ap._actions if not a.option_strings}
     defaults = {}
@@ -201,6 +201,7 @@ def apply_config(ap: argparse.ArgumentParser, values: dict, where: str, replay: 
         defaults[key] = _checked(actions[key], value, where)
         actions[key].required = False
     ap.set_defaults(**defaults)
+    return defaults
 
 
 def _config_arg(argv: list[str]) -> str | None:
@@ -224,11 +225,16 @@ def parse_args(ap: argparse.ArgumentParser, argv: list[str] | None, command: str
             from irr_jax.cli.main import COMMANDS
 
             values, replay = load_config(path, command, set(COMMANDS))
-            apply_config(ap, values, f"--config {path} [{command}]", replay)
+            from_file = apply_config(ap, values, f"--config {path} [{command}]", replay)
         except ConfigError as e:
             print(f"error: {e}", file=sys.stderr)
             raise SystemExit(2) from None
     args = ap.parse_args(argv)
+    if path is not None:  # a repeatable flag given on the command line replaces the file's list, not extends it
+        for a in ap._actions:
+            given = any(t == o or t.startswith(o + "=") for t in argv for o in a.option_strings)
+            if isinstance(a, argparse._AppendAction) and a.dest in from_file and given:
+                setattr(args, a.dest, getattr(args, a.dest)[len(from_file[a.dest]):])
     if _CHECK_ONLY:
         raise _Parsed
     if _ACTIVE and _ACTIVE[-1].config is None:

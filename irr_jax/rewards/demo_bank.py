@@ -214,8 +214,8 @@ def main(argv: list[str] | None = None) -> int:
     from irr_jax.cli_support import int_list, name_list, run_json
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--data", required=True, help="demo dataset directory (the project's LeRobot layout) or a "
-                    "window export (irr-jax windows)")
+    ap.add_argument("--data", required=True, action="append", help="demo dataset directory (the project's LeRobot "
+                    "layout) or a window export (irr-jax windows); repeat to pool sources (e.g. two tasks' demos)")
     ap.add_argument("--policy", required=True, help="a visual policy directory: its frozen encoder is phi")
     ap.add_argument("--out", required=True, help="bank path (writes OUT.safetensors, OUT.json, OUT.report.json)")
     ap.add_argument("--k", type=int, default=DemoBankConfig.k)
@@ -244,8 +244,12 @@ def main(argv: list[str] | None = None) -> int:
                              eta_leave_out=args.eta_leave_out, proprio_margin=args.proprio_margin,
                              proprio_gate=name_list(args.proprio_gate),
                              holdout_sessions=int_list(args.holdout_sessions, "--holdout-sessions", nonempty=True))
-        bank, report = build_demo_bank(load_demos(args.data), VisualPolicy.load(args.policy), cfg)
-        report["policy"], report["data"] = str(args.policy), str(args.data)
+        from irr_jax.data.concat import ConcatDemos
+
+        sources = [load_demos(d) for d in args.data]
+        demos = sources[0] if len(sources) == 1 else ConcatDemos(sources)
+        bank, report = build_demo_bank(demos, VisualPolicy.load(args.policy), cfg)
+        report["policy"], report["data"] = str(args.policy), args.data[0] if len(args.data) == 1 else args.data
         save_demo_bank(bank, report, args.out)
         return report
 
