@@ -169,3 +169,13 @@ def test_teleop_is_slower_and_human_like():
     assert float(jnp.abs(a[:6]).max()) == 0.0 and int(state.pause_left) >= 1
     with pytest.raises(ValueError, match="speed"):
         TeleopConfig(speed_m_per_step=(0.01, 0.001)).validate()
+
+
+def test_collect_config_takes_every_env_task_with_an_instruction():
+    from irr_jax.data.collect import INSTRUCTIONS, CollectConfig, instruction
+
+    for task in INSTRUCTIONS:  # task 2 (two containers) too: it was refused by a check against the task-id table
+        assert CollectConfig(task=task).validate().task == task
+    assert instruction("cube_to_target_container", 1) == "put the green cube into the orange container"
+    with pytest.raises(ValueError, match="task must be one of"):
+        CollectConfig(task="cube_to_target_container/container").validate()

@@ -116,6 +116,27 @@ def test_irr_scores_every_category_with_each_bank(windows):
     assert held["sensitivity"] is None and out["toy_auc"] is None  # no verified success among these windows
 
 
+def test_irr_decisions_use_each_windows_own_task_eta(windows):
+    """A bank of two tasks with different eta (task 0's, and task 2's of the two-container cell): each window is
+    decided against its own task's eta (the reward has no single eta for such a bank)."""
+    import jax.numpy as jnp
+
+    from irr_jax.benchmarks.nearmiss import score_irr
+    from irr_jax.rewards import ReferenceBank
+
+    phi = _StubPhi()
+    ends = windows["held_above"]["images"][:, -1]
+    z = np.asarray(phi.embed(jnp.asarray(ends), "mean"))
+    z2 = np.concatenate([z, z + 0.01])  # task 2's endpoints a little off: its r_T just below 1
+    bank = ReferenceBank.from_endpoints(z2, np.array([0, 0, 0, 2, 2, 2]), list("abcdef"), ["0"] * 6,
+                                        phi.embedding_spec("mean"), 3)
+    two = {"task0": windows["held_above"], "task2": {**windows["held_above"], "task_id": np.full(3, 2)}}
+    r = score_irr(two, phi, {"b": bank.with_tau([0.05, 0.05, 0.05]).with_eta([0.0, 0.3, 1.0])}, k=1)
+    assert r["categories"]["task0"]["b"]["accepted"] == 3 and r["categories"]["task0"]["b"]["eta"] == 0.0
+    assert r["categories"]["task2"]["b"]["accepted"] == 0 and r["categories"]["task2"]["b"]["eta"] == 1.0
+    assert r["categories"]["task2"]["b"]["r_T_median"] > 0.3  # task 1's eta would have accepted them
+
+
 def test_ablation_inputs_pair_each_pooling_with_its_bank_of_successful_endpoints(windows):
     """ablation_inputs: windows of task 0 only, successes labelled -1, failures by category, the bank the
     successful endpoints outside the held-out sessions (embedded as the windows are); refused without any."""

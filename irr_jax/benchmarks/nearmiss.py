@@ -242,11 +242,17 @@ def score_irr(windows: dict[str, dict], phi, banks: dict, k: int = 5) -> dict:
         y = w["success"].astype(bool)
         all_y.append(y)
         fails = int((~y).sum())
-        for b, reward in rewards.items():
+        for b in rewards:
             r = np.asarray(windows_fn[b](records[keys[b]], jnp.ones((n, m), bool), jnp.asarray(w["cause"])))
             all_r[b].append(r)
-            acc = r >= reward.eta if reward.eta is not None else np.zeros(n, bool)
-            row[b] = {"r_T_median": float(np.median(r)), "eta": reward.eta, "accepted": int(acc.sum()),
+            eta = None
+            if banks[b].eta is not None:  # each window against its own task's eta (inf: a task the bank lacks)
+                e, tid = np.asarray(banks[b].eta, np.float32), np.asarray(w["task_id"])
+                eta = np.where(tid < len(e), e[np.minimum(tid, len(e) - 1)], np.inf)
+            acc = r >= eta if eta is not None else np.zeros(n, bool)
+            shown = None if eta is None else sorted({float(v) for v in eta if np.isfinite(v)}) or None
+            row[b] = {"r_T_median": float(np.median(r)), "eta": shown[0] if shown and len(shown) == 1 else shown,
+                      "accepted": int(acc.sum()),
                       "fpr": float(acc[~y].mean()) if fails else None,
                       "fpr_wilson95": list(wilson_interval(int(acc[~y].sum()), fails)) if fails else None,
                       "sensitivity": float(acc[y].mean()) if y.any() else None}

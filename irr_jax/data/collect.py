@@ -29,7 +29,7 @@ import numpy as np
 from irr_jax.cli_support import run_json
 from irr_jax.data.lerobot_format import DatasetWriter, EpisodeRecord
 from irr_jax.data.teleop import TeleopConfig, TeleopState, sample_style, teleop_step
-from irr_jax.envs import TASK_IDS, TerminationCause, make
+from irr_jax.envs import TerminationCause, make
 from irr_jax.envs.layouts import layout_task_id, sample_layout
 from irr_jax.envs.randomize import sample_params
 from irr_jax.envs.randomize_config import RandomizationConfig
@@ -63,7 +63,7 @@ class CollectConfig:
         object_color_std=0.03, table_color_std=0.03)
 
     def validate(self) -> CollectConfig:
-        if self.task not in TASK_IDS or self.task not in INSTRUCTIONS:
+        if self.task not in INSTRUCTIONS:  # the env's task names (TASK_IDS names task 2's targets separately)
             raise ValueError(f"task must be one of {sorted(INSTRUCTIONS)}, got {self.task!r}")
         if self.sessions < 1 or self.per_session < 1:
             raise ValueError(f"sessions ({self.sessions}) and per_session ({self.per_session}) must be >= 1")
