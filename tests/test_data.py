@@ -179,3 +179,19 @@ def test_collect_config_takes_every_env_task_with_an_instruction():
     assert instruction("cube_to_target_container", 1) == "put the green cube into the orange container"
     with pytest.raises(ValueError, match="task must be one of"):
         CollectConfig(task="cube_to_target_container/container").validate()
+
+
+def test_demos_shift_flag_sets_each_sessions_conditions(monkeypatch, tmp_path, capsys):
+    """`irr-jax demos --shift camera`: the sessions' conditions from RQ4's camera shift; an unknown shift refused."""
+    import irr_jax.data.collect as collect_mod
+    from irr_jax.cli import main
+    from irr_jax.envs.randomize_config import SHIFTS
+
+    seen = []
+    monkeypatch.setattr(collect_mod, "collect", lambda cfg, out, overwrite=False: seen.append(cfg) or {"episodes": 0})
+    assert main(["demos", "--out", str(tmp_path / "d"), "--shift", "camera"]) == 0
+    assert seen[0].session_randomization == SHIFTS["camera"] != collect_mod.CollectConfig().session_randomization
+    assert main(["demos", "--out", str(tmp_path / "d")]) == 0
+    assert seen[1].session_randomization == collect_mod.CollectConfig().session_randomization
+    assert main(["demos", "--out", str(tmp_path / "d"), "--shift", "fog"]) == 2
+    assert "invalid choice: 'fog'" in capsys.readouterr().err

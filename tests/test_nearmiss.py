@@ -49,6 +49,19 @@ def test_beside_and_held_above_miss_as_intended(windows):
     assert s["beside"]["windows"] == 3 and s["held_above"]["causes"] == {"timeout": 3}
 
 
+def test_a_shift_changes_what_the_camera_sees_not_what_happened(windows):
+    """RQ4: the same executions under a camera shift: causes, labels and cube offsets identical, the frames not."""
+    import dataclasses
+
+    shifted = generate(dataclasses.replace(CFG, categories=("beside",), shift="camera"))["beside"]
+    for key in ("success", "cause"):
+        np.testing.assert_array_equal(shifted[key], windows["beside"][key])
+    np.testing.assert_allclose(shifted["cube_offset_m"], windows["beside"]["cube_offset_m"], atol=1e-6)
+    assert np.abs(shifted["images"].astype(int) - windows["beside"]["images"]).mean() > 3.0
+    with pytest.raises(ValueError, match="unknown shift 'fog'; choose from none, light, camera, colour"):
+        NearMissConfig(shift="fog").validate()
+
+
 def test_windows_write_to_the_demo_format_with_their_categories(windows, tmp_path):
     from irr_jax.data import DemoDataset
 

@@ -48,6 +48,7 @@ from irr_jax.envs import TerminationCause, make
 from irr_jax.envs.config import TABLE_HEIGHT, LayoutConfig
 from irr_jax.envs.kinematics import yaw_quat
 from irr_jax.envs.layouts import sample_layout
+from irr_jax.envs.randomize_config import SHIFTS, shift_randomization
 from irr_jax.envs.termination import CUBE_HALF
 from irr_jax.policies.scripted import ScriptConfig, holding_cube, scripted_expert
 
@@ -74,12 +75,14 @@ class NearMissConfig:
     #                                                           most the transport height: released on arrival)
     occluded_offset_m: tuple[float, float] = (0.0, 0.075)  # release point from the container centre (L-inf)
     held_episode_time_s: float = 12.0  # deadline of the never-released attempts
+    shift: str = "none"  # RQ4's appearance shift of every window (`irr_jax.envs.randomize_config.SHIFTS`)
     batch: int = 32  # window frames per render call
 
     def validate(self) -> NearMissConfig:
         unknown = sorted(set(self.categories) - set(CATEGORIES))
         if unknown or not self.categories:
             raise ValueError(f"categories must be a non-empty subset of {CATEGORIES}, got {self.categories}")
+        shift_randomization(self.shift)
         if self.per_category < 1 or self.image_size < 8:
             raise ValueError(f"per_category ({self.per_category}) must be >= 1 and image_size ({self.image_size}) "
                              ">= 8 px")
@@ -167,7 +170,7 @@ def _env(category: str, cfg: NearMissConfig):
     task = "cube_to_target_container" if category in TASK2 else "cube_to_container"
     kw = {"held_above": {"episode_time": cfg.held_episode_time_s}, "wrong_object": {"distractor": True},
           "occluded": {"retreat_steps": 0}}.get(category, {})
-    return make(task, camera=True, render_size=cfg.image_size, **kw)
+    return make(task, camera=True, render_size=cfg.image_size, randomization=shift_randomization(cfg.shift), **kw)
 
 
 def generate_category(category: str, cfg: NearMissConfig) -> dict:
@@ -337,6 +340,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--categories", default=",".join(CATEGORIES))
     ap.add_argument("--image-size", type=int, default=NearMissConfig.image_size, help="px, square")
     ap.add_argument("--seed", type=int, default=NearMissConfig.seed)
+    ap.add_argument("--shift", default="none", choices=list(SHIFTS), help="RQ4: every window under this appearance "
+                    "shift (light, camera pose, colours; per window), the physics and labels unchanged")
     ap.add_argument("--overwrite", action="store_true")
     ap.add_argument("--policy", help="score with IRR: the visual policy whose frozen encoder is phi")
     ap.add_argument("--bank", action="append", default=[], help="NAME=PATH of a bank with tau and eta (repeat)")
@@ -350,7 +355,7 @@ def main(argv: list[str] | None = None) -> int:
 
     def run() -> dict:
         cfg = NearMissConfig(per_category=args.per_category, categories=tuple(args.categories.split(",")),
-                             image_size=args.image_size, seed=args.seed).validate()
+                             image_size=args.image_size, seed=args.seed, shift=args.shift).validate()
         if args.ablation_inputs and not (args.demos and args.policy):
             raise ValueError("--ablation-inputs needs --policy (phi) and --demos (the banks' demonstrations)")
         t0 = time.perf_counter()

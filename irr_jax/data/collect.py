@@ -32,7 +32,7 @@ from irr_jax.data.teleop import TeleopConfig, TeleopState, sample_style, teleop_
 from irr_jax.envs import TerminationCause, make
 from irr_jax.envs.layouts import layout_task_id, sample_layout
 from irr_jax.envs.randomize import sample_params
-from irr_jax.envs.randomize_config import RandomizationConfig
+from irr_jax.envs.randomize_config import SHIFTS, RandomizationConfig, shift_randomization
 from irr_jax.progress import progress_bar
 
 INSTRUCTIONS = {"cube_to_container": "put the green cube into the container",
@@ -242,9 +242,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--episode-time", type=float, default=CollectConfig.episode_time_s,
                     help="s, each attempt's deadline (a demo still running then is kept, labelled timeout)")
     ap.add_argument("--overwrite", action="store_true", help="replace an existing dataset at --out")
+    ap.add_argument("--shift", default="none", choices=list(SHIFTS), help="RQ4: draw each session's conditions from "
+                    "this appearance shift (light, camera pose, colours) instead of the default session spread")
     args = parse_args(ap, argv, "demos")
+    extra = {} if args.shift == "none" else {"session_randomization": shift_randomization(args.shift)}
     cfg = CollectConfig(task=args.task, sessions=args.sessions, per_session=args.per_session,
-                        image_size=args.image_size, seed=args.seed, episode_time_s=args.episode_time)
+                        image_size=args.image_size, seed=args.seed, episode_time_s=args.episode_time, **extra)
     return run_json(lambda: collect(cfg, args.out, overwrite=args.overwrite))
 
 
