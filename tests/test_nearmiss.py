@@ -219,3 +219,30 @@ def test_the_distractor_env_places_a_red_twin_at_the_layouts_third_slot():
     assert priv[16] == 0.0  # still one container
     with pytest.raises(ValueError, match="distractor=True needs task 'cube_to_container'"):
         make("cube_to_target_container", distractor=True)
+
+
+def test_reward_head_detector_learns_on_one_half_and_is_judged_on_the_other():
+    """Windows whose success shows as a patch in one corner, failures in the other: the head separates the held-out
+    half; labels used = the training half; a task with failures only gets no head and is named."""
+    from irr_jax.benchmarks.head_detector import reward_head_detector, split_windows
+
+    rng = np.random.default_rng(0)
+
+    def cat(success: bool, n: int, task: int = 0):
+        imgs = rng.integers(0, 60, (n, 3, 16, 16, 3)).astype(np.uint8)
+        if success:
+            imgs[:, :, :8, :8] = 220
+        else:
+            imgs[:, :, 8:, 8:] = 220
+        return {"images": imgs, "success": np.full(n, success), "task_id": np.full(n, task)}
+
+    windows = {"placed": cat(True, 12), "missed": cat(False, 12), "other_task": cat(False, 6, task=2)}
+    out = reward_head_detector(windows, _StubPhi(), pooling="mean", n_folds=3, steps=300)
+    assert out["labels_used"] == 12 and out["tasks_without_head"] == [2]  # half of the 24 task-0 windows
+    assert out["categories"]["placed"] == {"test_windows": 6, "successes": 6, "accepted": 6, "fpr": None,
+                                           "fpr_wilson95": None, "sensitivity": 1.0}
+    assert out["categories"]["missed"]["fpr"] == 0.0 and out["auc"] == 1.0
+    assert out["categories"]["other_task"]["test_windows"] == 0  # no head: left out
+    a, b = split_windows(12, 0, 1), split_windows(12, 0, 1)
+    np.testing.assert_array_equal(a, b)  # seeded: the same split again
+    assert a.sum() == 6 and not np.array_equal(a, split_windows(12, 0, 2))  # half, and each category its own

@@ -351,6 +351,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--demos", help="--ablation-inputs: the demos whose successful endpoints form each bank")
     ap.add_argument("--poolings", default="mean,grid2x2,grid4x4,grid2x2+4x4",
                     help="--ablation-inputs: comma-separated poolings of phi (one feature variant each)")
+    ap.add_argument("--reward-head", metavar="POOLING", help="also fit and judge a logistic RewardHead on phi's "
+                    "embeddings (this pooling) on half of the windows, labelled: irr_jax.benchmarks.head_detector")
     args = parse_args(ap, argv, "nearmiss")
 
     def run() -> dict:
@@ -385,6 +387,10 @@ def main(argv: list[str] | None = None) -> int:
             summary["irr"] = score_irr(windows, phi, banks, args.k)
             summary["irr"]["policy"], summary["irr"]["banks"] = args.policy, args.bank
             summary["score_s"] = time.perf_counter() - t1
+            if args.reward_head:
+                from irr_jax.benchmarks.head_detector import reward_head_detector
+
+                summary["reward_head"] = reward_head_detector(windows, phi, args.reward_head, seed=args.seed)
             if args.ablation_inputs:
                 from irr_jax.benchmarks.ablation_inputs import ablation_inputs, write_ablation_inputs
                 from irr_jax.data.window_export import load_demos
