@@ -2,7 +2,7 @@
 # RQ2: positive-only IRR, eq. 5's graded score as r_T (the seed's condition 3), 3 seeds, the rq2m recipe
 cd "$(dirname "$0")/../.."
 . .venv/bin/activate
-export PYTHONPATH=/work/rq2e_wt  # a frozen copy of the code: edits in the checkout do not reach the queued runs
+export PYTHONPATH=$PWD/../rq2e_wt  # a frozen copy of the code: edits in the checkout do not reach the queued runs
 COMMON="--envs 64 --batch 256 --hidden 128,128 --utd 8 --warmup 2000 --init-alpha 0.01 --eval-every 5 --no-replay-ckpt --epochs 50 --final-seeds 0,1"
 for s in 0 1 2; do
   d=runs/rq2e/irr-graded_s$s
