@@ -246,3 +246,23 @@ def test_reward_head_detector_learns_on_one_half_and_is_judged_on_the_other():
     a, b = split_windows(12, 0, 1), split_windows(12, 0, 1)
     np.testing.assert_array_equal(a, b)  # seeded: the same split again
     assert a.sum() == 6 and not np.array_equal(a, split_windows(12, 0, 2))  # half, and each category its own
+
+
+def test_layout_shift_draws_layouts_outside_the_training_region():
+    import jax
+
+    from irr_jax.benchmarks.windows import sample_layouts
+    from irr_jax.envs import EnvConfig
+    from irr_jax.envs.layouts import sample_layout
+
+    cfg, key = EnvConfig(), jax.random.PRNGKey(3)
+    same = sample_layouts(cfg, key, 8)  # no shift: the training sampler, unchanged
+    np.testing.assert_array_equal(same, jax.vmap(lambda k: sample_layout(k, cfg))(jax.random.split(key, 8)))
+    lay = np.asarray(sample_layouts(cfg, key, 16, outside_margin_m=0.06))
+    lo, hi = np.asarray(cfg.layout.region_low), np.asarray(cfg.layout.region_high)
+    out = lambda xy: np.any((xy < lo) | (xy > hi), axis=1)  # noqa: E731
+    assert lay.shape == (16, 10) and np.all(out(lay[:, 0:2]) | out(lay[:, 3:5]))
+    assert np.all((lay[:, [0, 1, 3, 4]] >= np.tile(lo - 0.06, 2)) & (lay[:, [0, 1, 3, 4]] <= np.tile(hi + 0.06, 2)))
+    np.testing.assert_array_equal(lay, sample_layouts(cfg, key, 16, outside_margin_m=0.06))  # seeded
+    with pytest.raises(ValueError, match="layout_shift_m must be in"):
+        NearMissConfig(layout_shift_m=0.5).validate()

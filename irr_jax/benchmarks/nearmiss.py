@@ -43,11 +43,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from irr_jax.benchmarks.windows import render_windows, rollout_windows
+from irr_jax.benchmarks.windows import render_windows, rollout_windows, sample_layouts
 from irr_jax.envs import TerminationCause, make
 from irr_jax.envs.config import TABLE_HEIGHT, LayoutConfig
 from irr_jax.envs.kinematics import yaw_quat
-from irr_jax.envs.layouts import sample_layout
 from irr_jax.envs.randomize_config import SHIFTS, shift_randomization
 from irr_jax.envs.termination import CUBE_HALF
 from irr_jax.policies.scripted import ScriptConfig, holding_cube, scripted_expert
@@ -76,6 +75,7 @@ class NearMissConfig:
     occluded_offset_m: tuple[float, float] = (0.0, 0.075)  # release point from the container centre (L-inf)
     held_episode_time_s: float = 12.0  # deadline of the never-released attempts
     shift: str = "none"  # RQ4's appearance shift of every window (`irr_jax.envs.randomize_config.SHIFTS`)
+    layout_shift_m: float = 0.0  # RQ4's layout shift: > 0 draws layouts outside the training region, within this
     batch: int = 32  # window frames per render call
 
     def validate(self) -> NearMissConfig:
@@ -83,6 +83,8 @@ class NearMissConfig:
         if unknown or not self.categories:
             raise ValueError(f"categories must be a non-empty subset of {CATEGORIES}, got {self.categories}")
         shift_randomization(self.shift)
+        if not 0.0 <= self.layout_shift_m <= 0.15:
+            raise ValueError(f"layout_shift_m must be in [0, 0.15] m, got {self.layout_shift_m}")
         if self.per_category < 1 or self.image_size < 8:
             raise ValueError(f"per_category ({self.per_category}) must be >= 1 and image_size ({self.image_size}) "
                              ">= 8 px")
@@ -179,7 +181,7 @@ def generate_category(category: str, cfg: NearMissConfig) -> dict:
     env = _env(category, cfg)
     key = jax.random.fold_in(jax.random.PRNGKey(cfg.seed), CATEGORIES.index(category))
     k_layout, k_roll = jax.random.split(key)
-    layouts = jax.vmap(lambda k: sample_layout(k, env.config))(jax.random.split(k_layout, cfg.per_category))
+    layouts = sample_layouts(env.config, k_layout, cfg.per_category, cfg.layout_shift_m)
     res = rollout_windows(env, category_policy(category, cfg), layouts, k_roll)
     images = render_windows(env, res, batch=cfg.batch)
     final = jax.vmap(env.policy_obs)(res.final_state)
@@ -353,11 +355,14 @@ def main(argv: list[str] | None = None) -> int:
                     help="--ablation-inputs: comma-separated poolings of phi (one feature variant each)")
     ap.add_argument("--reward-head", metavar="POOLING", help="also fit and judge a logistic RewardHead on phi's "
                     "embeddings (this pooling) on half of the windows, labelled: irr_jax.benchmarks.head_detector")
+    ap.add_argument("--layout-shift", type=float, default=0.0, help="RQ4: m; > 0 places the cube or the container "
+                    "outside the training layout region, within this margin of it")
     args = parse_args(ap, argv, "nearmiss")
 
     def run() -> dict:
         cfg = NearMissConfig(per_category=args.per_category, categories=tuple(args.categories.split(",")),
-                             image_size=args.image_size, seed=args.seed, shift=args.shift).validate()
+                             image_size=args.image_size, seed=args.seed, shift=args.shift,
+                             layout_shift_m=args.layout_shift).validate()
         if args.ablation_inputs and not (args.demos and args.policy):
             raise ValueError("--ablation-inputs needs --policy (phi) and --demos (the banks' demonstrations)")
         t0 = time.perf_counter()

@@ -55,3 +55,29 @@ def render_windows(env, result: EpisodeResult, batch: int = 32) -> np.ndarray:
 
 def _take(tree, rows: jax.Array):
     return jax.tree.map(lambda v: v[rows], tree)
+
+
+def sample_layouts(config, rng: jax.Array, n: int, outside_margin_m: float = 0.0) -> jax.Array:
+    """n training layouts [n, LAYOUT_SIZE] of `config` (an EnvConfig), or with `outside_margin_m` > 0 (RQ4's layout
+    shift) n layouts from the training region grown by that margin on every side whose cube or container lies
+    outside the training region (drawn in batches, the first n that qualify: a pure function of the key)."""
+    import dataclasses
+
+    from irr_jax.envs.layouts import sample_layout
+
+    if outside_margin_m <= 0:
+        return jax.vmap(lambda k: sample_layout(k, config))(jax.random.split(rng, n))
+    lc = config.layout
+    lo, hi = np.asarray(lc.region_low), np.asarray(lc.region_high)
+    wide = dataclasses.replace(config, layout=dataclasses.replace(
+        lc, region_low=tuple(lo - outside_margin_m), region_high=tuple(hi + outside_margin_m)))
+    picked, round_ = [], 0
+    while sum(len(p) for p in picked) < n:
+        if round_ >= 20:
+            raise ValueError(f"no {n} layouts outside the training region within {outside_margin_m} m of it")
+        cand = np.asarray(jax.vmap(lambda k: sample_layout(k, wide))(
+            jax.random.split(jax.random.fold_in(rng, round_), 4 * n)))
+        outside = lambda xy: np.any((xy < lo) | (xy > hi), axis=1)  # noqa: E731
+        picked.append(cand[outside(cand[:, 0:2]) | outside(cand[:, 3:5])])
+        round_ += 1
+    return jnp.asarray(np.concatenate(picked)[:n])
