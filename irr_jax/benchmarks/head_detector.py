@@ -37,7 +37,7 @@ def split_windows(n: int, seed: int, category_index: int) -> np.ndarray:
 def _fit(z: np.ndarray, y: np.ndarray, seed: int, steps: int, l2: float):
     """A RewardHead on windows' frames z [n, m, d] (each labelled with its window's y), on features standardised by
     these frames' mean and std; returns windows -> the lowest frame probability [n]."""
-    n, m, d = z.shape
+    _, m, d = z.shape
     flat = z.reshape(-1, d)
     mu, sd = flat.mean(0), flat.std(0) + 1e-6
     head = RewardHead.fit((flat - mu) / sd, np.repeat(y, m), jax.random.PRNGKey(seed), steps=steps, l2=l2)

@@ -126,5 +126,6 @@ def _write_record(cmd: Command, record, command: list[str], started: str, status
            "config": record.config, "config_file": record.config_file, "summary": record.summary}
     path.write_text(json.dumps(doc, indent=2, default=str) + "\n")
 
+
 if __name__ == "__main__":
     sys.exit(main())

@@ -119,7 +119,7 @@ class StageFailed(RuntimeError):
 def _stage_argv(name: str, argv: list[str], config: str | None) -> list[str]:
     """The stage's flags: with the job's --config file, its [NAME] table wins over the job's choices for that stage
     (e.g. [train] envs = 128), except the flags that wire the stages together (WIRED: the job's own flags)."""
-    from irr_jax.cli.run_record import load_config
+    from irr_jax.cli.run_record import flag_name, load_config
 
     if not config:
         return argv
@@ -128,31 +128,33 @@ def _stage_argv(name: str, argv: list[str], config: str | None) -> list[str]:
     if wired:
         raise ValueError(f"--config {config}: [{name}] {wired[0]} is set by `irr-jax run` itself (it joins the "
                          "stages); give the job's own flag instead")
-    return _without(argv, {"--" + k.replace("_", "-") for k in table}) + ["--config", config]
+    return _without(argv, {flag_name(k) for k in table}) + ["--config", config]
 
 
-def _stage(name: str, argv: list[str], config: str | None) -> None:
-    """Run `irr-jax NAME ARGV` with its stdout (its own summary) discarded: the job prints one; the stage leaves its
-    run record in its own output. StageFailed on a non-zero exit (KeyboardInterrupt on 130: Ctrl-C)."""
+def _stage(name: str, argv: list[str]) -> None:
+    """Run `irr-jax NAME ARGV` (ARGV from `_stage_argv`) with its stdout (its own summary) discarded: the job prints
+    one; the stage leaves its run record in its own output. StageFailed on a non-zero exit (KeyboardInterrupt on
+    130: Ctrl-C)."""
     from irr_jax.cli.main import main as dispatch
 
-    status = _quiet(dispatch, [name, *_stage_argv(name, argv, config)])
+    status = _quiet(dispatch, [name, *argv])
     if status == 130:
         raise KeyboardInterrupt
     if status != 0:
         raise StageFailed(name, status)
 
 
-def _check_stages(stages: dict[str, list[str]], config: str) -> None:
-    """Parse every stage's flags with the --config file before the first stage runs (a bad key in [train] is
-    refused before the bank is built): StageFailed with the stage's exit status (its one-line error printed)."""
+def _check_stages(stages: dict[str, list[str]]) -> None:
+    """Parse every stage's flags (ARGV from `_stage_argv`, with the --config file) before the first stage runs (a
+    bad key in [train] is refused before the bank is built): StageFailed with the stage's exit status (its one-line
+    error printed)."""
     import importlib
 
     from irr_jax.cli.main import COMMANDS
     from irr_jax.cli.run_record import check_args
 
     for name, argv in stages.items():
-        status = check_args(importlib.import_module(COMMANDS[name].module).main, _stage_argv(name, argv, config))
+        status = check_args(importlib.import_module(COMMANDS[name].module).main, argv)
         if status != 0:
             raise StageFailed(name, status)
 
@@ -217,21 +219,22 @@ def run(args) -> dict:
                   *(["--resume"] if args.resume else [])],
         "report": ["--run", f"irr={out / 'train'}", "--out", str(out / "report")],
     }
+    stages = {name: _stage_argv(name, argv, args.config) for name, argv in stages.items()}
     if args.config:
-        _check_stages(stages, args.config)
+        _check_stages(stages)
     walls, t0 = {}, time.perf_counter()
     if not (args.resume and pathlib.Path(str(bank_path) + ".json").exists()):
         print(f"[1/3] bank: {_shown(args.demos)} embedded by phi ({_shown(args.policy)})", file=sys.stderr)
-        _stage("bank", stages["bank"], args.config)
+        _stage("bank", stages["bank"])
     bank_report = json.loads(pathlib.Path(str(bank_path) + ".report.json").read_text())
     walls["bank"] = time.perf_counter() - t0
     t1 = time.perf_counter()
     print(f"[2/3] train: residual SAC, r_T = {args.reward}, {budget:.0f} s ({args.scale} scale)", file=sys.stderr)
-    _stage("train", stages["train"], args.config)
+    _stage("train", stages["train"])
     walls["train"] = time.perf_counter() - t1
     t2 = time.perf_counter()
     print("[3/3] report", file=sys.stderr)
-    _stage("report", stages["report"], args.config)
+    _stage("report", stages["report"])
     walls["report"] = time.perf_counter() - t2
     walls["total"] = time.perf_counter() - t0
     summ = json.loads((out / "train" / "summary.json").read_text())

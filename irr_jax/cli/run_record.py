@@ -91,13 +91,15 @@ class ConfigError(ValueError):
     """A --config file that cannot configure this command (the message names the file, the key and the fix)."""
 
 
-def _flag(dest: str) -> str:
+def flag_name(dest: str) -> str:
+    """The option a flag's dest is spelled as on the command line ('eval_every' -> '--eval-every')."""
     return "--" + dest.replace("_", "-")
 
 
-def _table_for(data: dict, command: str, path: str, known: set[str] | None) -> dict:
-    """The keys `command` reads from a config file's tables ('bench reward' reads [bench.reward])."""
-    if "command" in data and "config" in data:  # a run record: replay its resolved flags
+def _table_for(data: dict, command: str, path: str, known: set[str] | None, replay: bool) -> dict:
+    """The keys `command` reads from a config file's tables ('bench reward' reads [bench.reward]), or from a run
+    record's resolved flags (`replay`)."""
+    if replay:
         made_by = " ".join(data["command"][1:1 + len(command.split())]) if isinstance(data["command"], list) else ""
         if made_by != command:
             raise ConfigError(f"--config {path} is the run record of `irr-jax {made_by}`, not of `irr-jax {command}`")
@@ -138,8 +140,9 @@ def load_config(path: str, command: str, known: set[str] | None = None) -> tuple
         raise ConfigError(f"--config {path}: not valid {p.suffix[1:].upper()}: {e}") from None
     if not isinstance(data, dict):
         raise ConfigError(f"--config {path}: expected tables of flags, got {type(data).__name__}")
-    values = {k.replace("-", "_"): v for k, v in _table_for(data, command, path, known).items()}
-    return values, "command" in data and "config" in data
+    replay = "command" in data and "config" in data  # a run record
+    values = {k.replace("-", "_"): v for k, v in _table_for(data, command, path, known, replay).items()}
+    return values, replay
 
 
 def _checked(action: argparse.Action, value, where: str):
