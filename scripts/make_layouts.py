@@ -2,9 +2,10 @@
 
     python scripts/make_layouts.py --split validation     # assets/racer3/validation_layouts.json
 
-Each set is written once and is then part of the protocol: the script refuses to overwrite an existing file (a
-changed sampler would silently change the set). Seeds: irr_jax.envs.layouts.SPLITS (evaluation 20260331,
-validation 20261215); tune and select on validation, report once on evaluation.
+Each task's set is written once and is then part of the protocol: the script never rewrites a task already in the
+file (a changed sampler would silently change the set); run on an existing file it adds the tasks the file lacks
+(cube_to_fixture's were added that way) and refuses when there are none. Seeds: irr_jax.envs.layouts.SPLITS
+(evaluation 20260331, validation 20261215); tune and select on validation, report once on evaluation.
 """
 
 from __future__ import annotations
@@ -20,6 +21,8 @@ from irr_jax.envs.assets import ASSET_DIR
 from irr_jax.envs.config import EnvConfig
 from irr_jax.envs.layouts import N_EVAL_LAYOUTS, SPLITS, sample_layout
 
+TASKS = ("cube_to_container", "cube_to_target_container", "cube_to_fixture")  # append only: the index seeds a task
+
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -27,12 +30,14 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     name, seed = SPLITS[args.split]
     path = ASSET_DIR / name
-    if path.exists():
-        print(f"{path} exists: a fixed layout set is never regenerated (delete it by hand if you mean to)",
-              file=sys.stderr)
+    table = json.loads(path.read_text()) if path.exists() else {}
+    missing = [task for task in TASKS if task not in table]
+    if not missing:
+        print(f"{path} has every task's layouts: a fixed layout set is never regenerated (delete it by hand if you "
+              "mean to)", file=sys.stderr)
         return 2
-    table = {}
-    for i, task in enumerate(("cube_to_container", "cube_to_target_container")):
+    for task in missing:
+        i = TASKS.index(task)  # the task's place in TASKS, never reordered, seeds its draws
         config = EnvConfig(task=task)
         keys = jax.random.split(jax.random.fold_in(jax.random.PRNGKey(seed), i), N_EVAL_LAYOUTS)
         layouts = np.asarray(jax.vmap(lambda k, c=config: sample_layout(k, c))(keys))
@@ -50,7 +55,7 @@ def main(argv: list[str] | None = None) -> int:
         for row in rows:
             text = text.replace(json.dumps(row, indent=1).replace("\n", "\n   "), json.dumps(row), 1)
     path.write_text(text + "\n")
-    print(f"wrote {path}")
+    print(f"wrote {path} (added {', '.join(missing)})")
     return 0
 
 

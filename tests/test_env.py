@@ -116,8 +116,6 @@ def test_bad_inputs_raise_clear_errors(env, eval_layouts):
         make("cube_to_container", ctrl_dt=0.2, sim_dt=0.003)
     with pytest.raises(ValueError, match="unknown EnvConfig field"):
         make("cube_to_container", ctrl_hz=5)
-    with pytest.raises(NotImplementedError, match="cube_to_fixture"):
-        make("cube_to_fixture")
     with pytest.raises(ValueError, match="backend"):
         make("cube_to_container", backend="bullet")
     s = jax.eval_shape(env.reset_to_layout, eval_layouts[0])  # the checks run at trace time
@@ -125,7 +123,7 @@ def test_bad_inputs_raise_clear_errors(env, eval_layouts):
         jax.eval_shape(env.step, s, jnp.zeros(6))
     with pytest.raises(ValueError, match="layout must have shape"):
         jax.eval_shape(env.reset_to_layout, jnp.zeros(3))
-    assert set(registered()) >= {"cube_to_container", "cube_to_target_container"}
+    assert set(registered()) >= {"cube_to_container", "cube_to_target_container", "cube_to_fixture"}
 
 
 def test_layouts_respect_protocol():
@@ -160,7 +158,7 @@ def test_autoreset_draws_fresh_layout(env):
     assert not np.allclose(np.asarray(s.pipeline_state.layout), first)
 
 
-@pytest.mark.parametrize("task", ["cube_to_container", "cube_to_target_container"])
+@pytest.mark.parametrize("task", ["cube_to_container", "cube_to_target_container", "cube_to_fixture"])
 def test_validation_and_evaluation_layouts_are_disjoint(task):
     """Tuning and selection use the validation set; the evaluation set reports once: 50 each, none shared."""
     from irr_jax.envs.assets import load_layouts

@@ -5,29 +5,11 @@
         --bank positive=runs/banks/pi0_g4 --bank calibrated=runs/banks/pi0_g4_cal                # + IRR's FPR
     windows = generate(NearMissConfig(per_category=8))                                  # in memory
 
-Each category is the exact-perception expert (`scripted_expert`) made to miss in one controlled way, on freshly
-sampled training layouts (never the validation or evaluation sets); its parameters are drawn per episode from the
-seed and the layout, within the ranges of `NearMissConfig`:
-
-- `correct`: the expert unchanged (the successes);
-- `beside`: released beside the container, the cube's face 1–10 cm from its outer wall on any side;
-- `rim`: released over a wall, the cube centre within ±1 cm of it (on the rim, tilted against a wall, or in);
-- `held_above`: carried over the container and never released, the cube's bottom 1–10 cm above the rim (the
-  attempt ends at the deadline `held_episode_time_s`);
-- `dropped`: released from transport height 8–20 cm short of the container, toward the workspace centre;
-- `transient`: released 7–12 cm above the table (at most the transport height) just inside a wall, so the cube
-  may enter and bounce out;
-- `wrong_container`: task 2 (`cube_to_target_container`), placed into the other container;
-- `wrong_object`: a red twin of the cube on the table (`EnvConfig.distractor`), picked and placed into the
-  container instead of the green cube (which stays where it was);
-- `occluded`: released 0–7.5 cm from the container centre (in it, on the rim or just beside), and the arm never
-  retreats (`retreat_steps` 0): the open gripper hangs over the container in every window frame;
-- `correct_target`: task 2 unchanged, placed into the target container (the successes that `wrong_container`'s
-  false positives are weighed against, for a bank with task 2's endpoints).
-
-Labels come from the simulator's verdict on every window frame (`success`, `cause`), never from the intent; the
-category records the intent, and what happened is recorded beside it (the cube's final offset from the container
-centre and its height). Windows are rendered afterwards from the recorded window qpos (`render_windows`).
+The categories (`irr_jax.benchmarks.categories`: the expert made to miss in one controlled way each) run on freshly
+sampled training layouts (never the validation or evaluation sets). Labels come from the simulator's verdict on every
+window frame (`success`, `cause`), never from the intent; the category records the intent, and what happened is
+recorded beside it (the cube's final offset from the container centre and its height). Windows are rendered
+afterwards from the recorded window qpos (`render_windows`).
 """
 
 from __future__ import annotations
@@ -43,142 +25,28 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from irr_jax.benchmarks.categories import (  # noqa: F401  (re-exported: the benchmark's public names)
+    CATEGORIES,
+    TASK2,
+    TASK3,
+    WALL_OUTER,
+    WALL_TOP,
+    NearMissConfig,
+    category_env,
+    category_params,
+    category_policy,
+)
 from irr_jax.benchmarks.windows import render_windows, rollout_windows, sample_layouts
-from irr_jax.envs import TerminationCause, make
-from irr_jax.envs.config import TABLE_HEIGHT, LayoutConfig
-from irr_jax.envs.kinematics import yaw_quat
-from irr_jax.envs.randomize_config import SHIFTS, shift_randomization
+from irr_jax.envs import TerminationCause
+from irr_jax.envs.config import TABLE_HEIGHT
+from irr_jax.envs.randomize_config import SHIFTS
 from irr_jax.envs.termination import CUBE_HALF
-from irr_jax.policies.scripted import ScriptConfig, holding_cube, scripted_expert
-
-CATEGORIES = ("correct", "beside", "rim", "held_above", "dropped", "transient", "wrong_container", "wrong_object",
-              "occluded", "correct_target")
-TASK2 = ("wrong_container", "correct_target")  # categories on cube_to_target_container (task ids 1 and 2)
-WALL_CENTRE = 0.054  # m, container wall centre from the container centre (assets/racer3/scene.xml)
-WALL_OUTER = 0.058  # m, outer face of the wall
-WALL_TOP = 0.04  # m, rim height above the table
-INNER = 0.050  # m, inner face
-
-
-@dataclasses.dataclass(frozen=True)
-class NearMissConfig:
-    per_category: int = 100  # windows per category
-    categories: tuple[str, ...] = CATEGORIES
-    seed: int = 0
-    image_size: int = 96  # px, the camera's (phi's) resolution
-    beside_gap_m: tuple[float, float] = (0.01, 0.10)  # cube face to the container's outer wall
-    rim_offset_m: tuple[float, float] = (-0.01, 0.01)  # cube centre to the wall centre (outward +)
-    held_height_m: tuple[float, float] = (0.01, 0.10)  # cube bottom above the rim
-    drop_short_m: tuple[float, float] = (0.08, 0.20)  # release point short of the container centre
-    transient_height_m: tuple[float, float] = (0.07, 0.12)  # fingertips' release height above the table (at
-    #                                                           most the transport height: released on arrival)
-    occluded_offset_m: tuple[float, float] = (0.0, 0.075)  # release point from the container centre (L-inf)
-    held_episode_time_s: float = 12.0  # deadline of the never-released attempts
-    shift: str = "none"  # RQ4's appearance shift of every window (`irr_jax.envs.randomize_config.SHIFTS`)
-    layout_shift_m: float = 0.0  # RQ4's layout shift: > 0 draws layouts outside the training region, within this
-    batch: int = 32  # window frames per render call
-
-    def validate(self) -> NearMissConfig:
-        unknown = sorted(set(self.categories) - set(CATEGORIES))
-        if unknown or not self.categories:
-            raise ValueError(f"categories must be a non-empty subset of {CATEGORIES}, got {self.categories}")
-        shift_randomization(self.shift)
-        if not 0.0 <= self.layout_shift_m <= 0.15:
-            raise ValueError(f"layout_shift_m must be in [0, 0.15] m, got {self.layout_shift_m}")
-        if self.per_category < 1 or self.image_size < 8:
-            raise ValueError(f"per_category ({self.per_category}) must be >= 1 and image_size ({self.image_size}) "
-                             ">= 8 px")
-        for name in ("beside_gap_m", "rim_offset_m", "held_height_m", "drop_short_m", "transient_height_m",
-                     "occluded_offset_m"):
-            lo, hi = getattr(self, name)
-            if not lo <= hi:
-                raise ValueError(f"{name} must be (low, high) with low <= high, got {(lo, hi)}")
-        return self
-
-
-def _uniforms(priv: jax.Array, seed: int, n: int) -> jax.Array:
-    """n uniforms in [0, 1) fixed by the seed and the episode's container pose (constant over an episode)."""
-    bits = jax.lax.bitcast_convert_type(priv[10:12].astype(jnp.float32), jnp.uint32)
-    key = jax.random.fold_in(jax.random.fold_in(jax.random.PRNGKey(seed), bits[0]), bits[1])
-    return jax.random.uniform(key, (n,))
-
-
-def _square_dir(angle: jax.Array) -> jax.Array:
-    """A direction [2] scaled to the unit square's boundary: r * u is r from the centre in the L-inf sense."""
-    u = jnp.stack([jnp.cos(angle), jnp.sin(angle)])
-    return u / jnp.max(jnp.abs(u))
-
-
-def category_params(category: str, priv: jax.Array, cfg: NearMissConfig) -> dict:
-    """The episode's deviation: the perceived release point's offset [2] (m, from the container centre), the
-    fingertip release height (m above the table; 0: the expert's own) and the hold height (m, held_above)."""
-    u = _uniforms(priv, cfg.seed + CATEGORIES.index(category), 3)
-    lerp = lambda rng, x: rng[0] + (rng[1] - rng[0]) * x
-    box = priv[10:12]
-    angle = 2 * jnp.pi * u[0]
-    zero = jnp.zeros(())
-    offset, release_z, hold = jnp.zeros(2), zero, zero
-    if category == "beside":
-        offset = _square_dir(angle) * (WALL_OUTER + CUBE_HALF + lerp(cfg.beside_gap_m, u[1]))
-    elif category == "rim":
-        offset = _square_dir(angle) * (WALL_CENTRE + lerp(cfg.rim_offset_m, u[1]))
-    elif category == "held_above":
-        hold = lerp(cfg.held_height_m, u[1])
-    elif category == "dropped":
-        centre = (jnp.asarray(LayoutConfig.region_low) + jnp.asarray(LayoutConfig.region_high)) / 2
-        to_centre = centre - box
-        offset = to_centre / (jnp.linalg.norm(to_centre) + 1e-9) * lerp(cfg.drop_short_m, u[1])
-        release_z = jnp.asarray(ScriptConfig.transport_height)
-    elif category == "occluded":
-        offset = _square_dir(angle) * lerp(cfg.occluded_offset_m, u[1])
-    elif category == "transient":
-        offset = _square_dir(angle) * (INNER - CUBE_HALF - 0.004)
-        release_z = lerp(cfg.transient_height_m, u[1])
-    return {"offset": offset, "release_height": release_z, "hold_height": hold}
-
-
-def category_policy(category: str, cfg: NearMissConfig):
-    """(obs, rng) -> chunk: the expert deviating as the category says (see the module docstring)."""
-    def policy(obs, rng):
-        priv, prop = obs["privileged"], obs["proprio"]
-        if category in ("correct", "correct_target"):
-            return scripted_expert(obs, rng)
-        if category == "wrong_container":  # the other container taken for the target
-            return scripted_expert({**obs, "privileged": priv.at[10:13].set(priv[13:16]).at[13:16].set(
-                priv[10:13])}, rng)
-        if category == "wrong_object":  # the distractor (its pose in the other-container slot) taken for the cube
-            twin = priv.at[0:2].set(priv[13:15]).at[3:7].set(yaw_quat(priv[15]))
-            return scripted_expert({**obs, "privileged": twin}, rng)
-        par = category_params(category, priv, cfg)
-        priv = priv.at[10:12].add(par["offset"])
-        holding = holding_cube(prop[19])
-        if category == "held_above":  # never releases; while holding, believes the TCP is higher than it is
-            want = TABLE_HEIGHT + WALL_TOP + ScriptConfig.grasp_height + par["hold_height"]
-            shift = TABLE_HEIGHT + ScriptConfig.transport_height - want
-            over = jnp.linalg.norm(prop[12:14] - priv[10:12]) < 0.02  # carried at transport height, then lowered
-            prop = prop.at[14].add(jnp.where(holding & over, shift, 0.0))
-            return scripted_expert({**obs, "privileged": priv, "proprio": prop}, rng,
-                                   ScriptConfig(release_tolerance=-1.0))
-        if category in ("dropped", "transient"):  # release higher: believe the TCP lower by the difference
-            shift = par["release_height"] - ScriptConfig.release_height
-            above = jnp.linalg.norm(prop[12:14] - priv[10:12]) < ScriptConfig.release_tolerance
-            prop = prop.at[14].add(-jnp.where(holding & above, shift, 0.0))  # releases at once, that high
-        return scripted_expert({**obs, "privileged": priv, "proprio": prop}, rng)
-
-    return policy
-
-
-def _env(category: str, cfg: NearMissConfig):
-    task = "cube_to_target_container" if category in TASK2 else "cube_to_container"
-    kw = {"held_above": {"episode_time": cfg.held_episode_time_s}, "wrong_object": {"distractor": True},
-          "occluded": {"retreat_steps": 0}}.get(category, {})
-    return make(task, camera=True, render_size=cfg.image_size, randomization=shift_randomization(cfg.shift), **kw)
 
 
 def generate_category(category: str, cfg: NearMissConfig) -> dict:
     """One category's windows: images uint8 [n, m, H, W, 3], p_t [n, m, 20] and per-window labels, causes,
     parameters, outcome."""
-    env = _env(category, cfg)
+    env = category_env(category, cfg)
     key = jax.random.fold_in(jax.random.PRNGKey(cfg.seed), CATEGORIES.index(category))
     k_layout, k_roll = jax.random.split(key)
     layouts = sample_layouts(env.config, k_layout, cfg.per_category, cfg.layout_shift_m)
@@ -200,9 +68,9 @@ def generate_category(category: str, cfg: NearMissConfig) -> dict:
             "cube_offset_m": np.abs(rel).max(axis=1), "cube_height_m": priv[:, 2] - TABLE_HEIGHT - CUBE_HALF}
 
 
-def generate(cfg: NearMissConfig = NearMissConfig()) -> dict[str, dict]:
-    """Every category of `cfg`: {category: generate_category(...)}."""
-    cfg = cfg.validate()
+def generate(cfg: NearMissConfig | None = None) -> dict[str, dict]:
+    """Every category of `cfg` (the defaults without one): {category: generate_category(...)}."""
+    cfg = (cfg or NearMissConfig()).validate()
     return {c: generate_category(c, cfg) for c in cfg.categories}
 
 
@@ -299,7 +167,7 @@ def write_dataset(windows: dict[str, dict], cfg: NearMissConfig, out, overwrite:
     frames all window frames, the category as the episode's session (and by name in its extra fields)."""
     from irr_jax.data.lerobot_format import DatasetWriter, EpisodeRecord
 
-    env = _env("correct", cfg)
+    env = category_env("correct", cfg)
     writer = DatasetWriter(out, fps=round(1.0 / env.config.ctrl_dt), image_size=cfg.image_size,
                            robot_type="comau_racer3_hande", overwrite=overwrite,
                            extra_info={"irr_jax": {"nearmiss_config": json.loads(json.dumps(
@@ -308,7 +176,7 @@ def write_dataset(windows: dict[str, dict], cfg: NearMissConfig, out, overwrite:
     from irr_jax.data.collect import instruction
 
     task_text = {0: instruction("cube_to_container"), 1: instruction("cube_to_target_container", 0),
-                 2: instruction("cube_to_target_container", 1)}
+                 2: instruction("cube_to_target_container", 1), 3: instruction("cube_to_fixture")}
     for c, w in windows.items():
         for i in range(len(w["success"])):
             m = w["images"].shape[1]

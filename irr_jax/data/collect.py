@@ -37,7 +37,8 @@ from irr_jax.progress import progress_bar
 
 INSTRUCTIONS = {"cube_to_container": "put the green cube into the container",
                 "cube_to_target_container": ("put the green cube into the blue container",
-                                             "put the green cube into the orange container")}
+                                             "put the green cube into the orange container"),
+                "cube_to_fixture": "put the green cube into the yellow fixture"}
 
 
 def instruction(task: str, target: int = 0) -> str:

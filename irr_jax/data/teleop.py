@@ -4,14 +4,15 @@
     state = TeleopState.initial()
     state, action = teleop_step(state, obs, style, key)   # one 7-D command per 0.2 s control step
 
-Where the scripted expert moves at 25 mm per step straight to the exact cube pose (about 7 s per attempt), a
-person is slower and less direct. Per demonstration (`TeleopStyle`): a speed (`speed_m_per_step`, 4-10 mm per
-step), an approach error that they correct as they close in (`approach_offset_m`, shrinking to zero within 8 cm
-of the cube), a grasp offset that stays inside the Hand-E's tolerance (`grasp_offset_m`), a placement offset inside
-the container (`place_offset_m`), pauses (`pause_rate` per step, 1-6 steps each) and, on some demonstrations, a
-first grasp closed 40 mm short of the cube, on nothing, after which the expert's law opens, rises and grasps again
-(`misgrasp`). With the defaults, attempts last about 15-40 s at 5 Hz, as VR teleoperation does. The operator sees
-the scene (privileged poses: they stand in for human perception); the learned policy never does.
+Where the scripted expert moves at 25 mm per step straight to the exact cube pose (about 7 s per attempt), a person
+is slower and less direct. Per demonstration (`TeleopStyle`): a speed (`speed_m_per_step`, 4-10 mm per step), an
+approach error that they correct as they close in (`approach_offset_m`, shrinking to zero within 8 cm of the cube),
+a grasp offset that stays inside the Hand-E's tolerance (`grasp_offset_m`), a placement offset inside the container
+(`place_offset_m`; none in the fixture, whose nest has 2 mm to spare), pauses (`pause_rate` per step, 1-6 steps
+each) and, on some demonstrations, a first grasp closed 40 mm short of the cube, on nothing, after which the
+expert's law opens, rises and grasps again (`misgrasp`). With the defaults, attempts last about 15-40 s at 5 Hz, as
+VR teleoperation does. The operator sees the scene (privileged poses: they stand in for human perception); the
+learned policy never does.
 All functions are pure and vmappable; the same key gives the same demonstration.
 """
 
@@ -24,7 +25,15 @@ import jax.numpy as jnp
 from flax import struct
 
 from irr_jax.envs.termination import CUBE_HALF
-from irr_jax.policies.scripted import ScriptConfig, _grasp_yaw, _law, _unpack
+from irr_jax.policies.scripted import (
+    ScriptConfig,
+    _grasp_yaw,
+    _law,
+    _unpack,
+    fixture_yaw_error,
+    holding_cube,
+    is_fixture_task,
+)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -99,10 +108,13 @@ def teleop_step(state: TeleopState, obs: dict, style: TeleopStyle, rng: jax.Arra
     miss = style.misgrasp & ~state.missed_once
     short = jnp.where(miss, jnp.array([-0.04, 0.0]), 0.0)  # the deliberate miss: 40 mm short, toward the robot
     aim = cube.at[:2].add(style.grasp_offset + fade * style.approach_offset + short)
-    goal_box = box.at[:2].add(style.place_offset)
+    aim = jnp.where(holding_cube(width), cube, aim)  # once grasped, the aim is spent (the fixture places the cube)
+    fixture = is_fixture_task(obs)  # the nest leaves no room for a placement offset: aim at its centre
+    goal_box = box.at[:2].add(jnp.where(fixture, 0.0, style.place_offset))
     jitter = 1.0 + c.speed_jitter * jax.random.uniform(k_jit, (), minval=-1.0, maxval=1.0)
     script = ScriptConfig(max_step=1.0, max_rot_step=1.0)  # speeds applied below (traced per style)
-    action, _ = _law(tcp, mat, width, aim, _grasp_yaw(cube_quat), goal_box, script)
+    action, _ = _law(tcp, mat, width, aim, _grasp_yaw(cube_quat), goal_box, script, fixture,
+                     fixture_yaw_error(cube_quat, box))
     dp, dr = action[:3], action[3:6]
     dp = dp * jnp.minimum(1.0, style.speed * jitter / (jnp.linalg.norm(dp) + 1e-9))
     dr = dr * jnp.minimum(1.0, style.rot_speed / (jnp.linalg.norm(dr) + 1e-9))

@@ -15,7 +15,7 @@ from irr_jax.envs.termination import Phase, TerminationCause
 _REGISTRY = {
     "cube_to_container": "cube_to_container",
     "cube_to_target_container": "cube_to_target_container",
-    "cube_to_fixture": "cube_to_fixture",  # reserved slot: make() raises NotImplementedError
+    "cube_to_fixture": "cube_to_fixture",
 }
 
 

@@ -23,7 +23,8 @@ ASSET_DIR = pathlib.Path(__file__).resolve().parents[2] / "assets" / "racer3"
 if not ASSET_DIR.exists():  # installed as a wheel: assets shipped inside the package
     ASSET_DIR = pathlib.Path(__file__).resolve().parent / "assets" / "racer3"
 
-SCENES = {"cube_to_container": "scene.xml", "cube_to_target_container": "scene_two_containers.xml"}
+SCENES = {"cube_to_container": "scene.xml", "cube_to_target_container": "scene_two_containers.xml",
+          "cube_to_fixture": "scene_fixture.xml"}
 ARM_JOINTS = tuple(f"joint{i}" for i in range(1, 7))
 FINGER_JOINTS = ("left_finger", "right_finger")
 # Collision bits (README.md): container walls have conaffinity 4 (they touch the cube's contype 5 only); the finger
@@ -105,7 +106,7 @@ class ModelIds:
     pad_sites: tuple[int, int]
     arm_check_sites: tuple[int, ...]
     tcp_body: int
-    containers: tuple[int, ...]  # mocap ids, in task-target order
+    containers: tuple[int, ...]  # mocap ids, in layout-slot order (cube_to_fixture: the fixture, then the container)
     container_bodies: tuple[int, ...]
     force_sensor_adr: int
     arm_geoms: tuple[int, ...]  # arm collision capsules + gripper housing: the table-clearance check
@@ -126,7 +127,8 @@ def model_ids(model: mujoco.MjModel, check_sites: tuple[str, ...] = ("elbow", "w
         return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
 
     containers, bodies = [], []
-    for name in ("container", "container_b"):
+    fixture = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "fixture") >= 0
+    for name in ("fixture", "container") if fixture else ("container", "container_b"):
         b = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
         if b >= 0:
             containers.append(int(model.body_mocapid[b]))

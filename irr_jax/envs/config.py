@@ -20,7 +20,7 @@ TASK_IDS: dict[str, int] = {
     "cube_to_container": 0,
     "cube_to_target_container/container": 1,
     "cube_to_target_container/container_b": 2,
-    "cube_to_fixture": 3,  # reserved: placement into a fixture with a yaw tolerance (not implemented yet)
+    "cube_to_fixture": 3,  # placement into a square nest whose yaw the cube must match (`FixtureConfig`)
 }
 NUM_TASK_IDS = len(TASK_IDS)
 
@@ -85,6 +85,21 @@ class SuccessConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class FixtureConfig:
+    """Success in the fixture (task cube_to_fixture, `assets/racer3/scene_fixture.xml`): the cube sits down in the
+    nest, upright, centred and turned to the nest's yaw (modulo the cube's quarter turn), at rest, on every window
+    frame. The nest's 17 mm inner half size against the cube's 15 mm lets a seated cube turn at most about 7.5
+    degrees from the nest's yaw; `yaw_tolerance` states the specification just above that, so what seats in the
+    nest passes and a cube perched on its walls (misaligned) does not."""
+
+    max_centre_offset: float = 0.003  # m: cube centre from the nest centre, per nest axis (2 mm clearance + 1 mm)
+    yaw_tolerance: float = math.radians(9.0)  # rad: |cube yaw - nest yaw| folded into [-45, 45] degrees
+    max_tilt: float = math.radians(8.0)  # rad: the cube's most vertical axis from the world z axis
+    max_seat_height: float = 0.004  # m: cube centre above its resting height on the table (seated, not perched)
+    max_cube_speed: float = 0.05  # m/s: at rest
+
+
+@dataclasses.dataclass(frozen=True)
 class LayoutConfig:
     """Placement protocol for training episodes (evaluation uses the fixed list in assets)."""
 
@@ -92,6 +107,7 @@ class LayoutConfig:
     region_high: tuple[float, float] = (0.54, 0.26)  # m
     cube_yaw_range: float = math.pi / 4  # rad, cube yaw uniform in [-r, r]
     container_yaw_range: float = 0.0  # rad
+    fixture_yaw_range: float = math.pi / 4  # rad, the fixture's yaw uniform in [-r, r] (cube_to_fixture)
     min_cube_container_distance: float = 0.15  # m between centres
     min_container_distance: float = 0.17  # m between the two containers' centres
 
@@ -133,6 +149,7 @@ class EnvConfig:
     controller: ControllerConfig = ControllerConfig()
     safety: SafetyConfig = SafetyConfig()
     success: SuccessConfig = SuccessConfig()
+    fixture: FixtureConfig = FixtureConfig()
     layout: LayoutConfig = LayoutConfig()
 
     @property
@@ -152,12 +169,8 @@ class EnvConfig:
     def validate(self) -> EnvConfig:
         """Raise ValueError naming the bad field; returns self for chaining."""
         if self.task not in ("cube_to_container", "cube_to_target_container", "cube_to_fixture"):
-            raise ValueError(
-                f"unknown task {self.task!r}; expected one of cube_to_container, cube_to_target_container")
-        if self.task == "cube_to_fixture":
-            raise NotImplementedError(
-                "task 'cube_to_fixture' (placement into a fixture with a yaw tolerance) has a reserved task id "
-                f"({TASK_IDS['cube_to_fixture']}) but is not implemented yet")
+            raise ValueError(f"unknown task {self.task!r}; expected one of cube_to_container, "
+                             "cube_to_target_container, cube_to_fixture")
         if self.distractor and self.task != "cube_to_container":
             raise ValueError(f"distractor=True needs task 'cube_to_container' (its layout's container-1 slot holds "
                              f"the distractor), got task {self.task!r}")

@@ -4,7 +4,8 @@ A layout is a float32 vector [LAYOUT_SIZE]:
   [cube_x, cube_y, cube_yaw, c0_x, c0_y, c0_yaw, c1_x, c1_y, c1_yaw, target]
 positions in m on the table (z = 0 plane, base frame), yaws in rad, `target` the index (0 or 1) of the
 correct container (always 0 for cube_to_container, where container 1 is unused and zero, or holds the distractor
-cube's x, y, yaw with `EnvConfig.distractor`).
+cube's x, y, yaw with `EnvConfig.distractor`). For cube_to_fixture, slot 0 is the fixture (yaw uniform in
++-fixture_yaw_range) and slot 1 the blue container (the wrong place); the target is always 0.
 
 Training layouts: `sample_layout(rng, config)`: cube and container centres uniform in the region
 `LayoutConfig.region_low..region_high`, cube yaw uniform in +-cube_yaw_range, container yaw uniform in
@@ -40,7 +41,8 @@ def sample_layout(rng: jax.Array, config: EnvConfig) -> jax.Array:
     lo, hi = jnp.asarray(lc.region_low), jnp.asarray(lc.region_high)
     xy = jax.random.uniform(k_xy, (_CANDIDATES, 3, 2), minval=lo, maxval=hi)
     two = config.task == "cube_to_target_container"
-    third = two or config.distractor  # container 1's slot holds the distractor cube when there is one
+    fixture = config.task == "cube_to_fixture"
+    third = two or fixture or config.distractor  # container 1's slot: the second container, or the distractor cube
     d_cube0 = jnp.linalg.norm(xy[:, 0] - xy[:, 1], axis=-1)
     d_cube1 = jnp.linalg.norm(xy[:, 0] - xy[:, 2], axis=-1)
     d_01 = jnp.linalg.norm(xy[:, 1] - xy[:, 2], axis=-1)
@@ -50,7 +52,8 @@ def sample_layout(rng: jax.Array, config: EnvConfig) -> jax.Array:
     pick = xy[jnp.argmax(ok)]  # first valid candidate (the region makes a valid one near-certain)
     yaw = jax.random.uniform(k_yaw, (3,), minval=-1.0, maxval=1.0)
     third_yaw = lc.cube_yaw_range if config.distractor else lc.container_yaw_range  # the distractor is a cube
-    yaw = yaw * jnp.array([lc.cube_yaw_range, lc.container_yaw_range, third_yaw])
+    first_yaw = lc.fixture_yaw_range if fixture else lc.container_yaw_range
+    yaw = yaw * jnp.array([lc.cube_yaw_range, first_yaw, third_yaw])
     target = jax.random.bernoulli(k_target).astype(jnp.float32) if two else jnp.float32(0.0)
     c1 = jnp.concatenate([pick[2], yaw[2:3]]) if third else jnp.zeros(3)
 

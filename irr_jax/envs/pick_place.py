@@ -13,7 +13,8 @@ An attempt ends, from what the robot itself knows, at the first of: a release (g
 closed to open while the fingers held something at least `release_min_width` wide) followed by
 `retreat_steps` of automatic retreat; the deadline; a safety abort. The arm is then held still for
 `window_steps` control steps (the frames of eq. 5, flagged by `state.info["window_frame"]`), and success is
-judged on them. `state.done` becomes 1 at the end of the window; NaN states end at once as INVALID.
+judged on them (`inside_container`; for cube_to_fixture `inside_fixture`: the nest's seat, centre and yaw).
+`state.done` becomes 1 at the end of the window; NaN states end at once as INVALID.
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ from irr_jax.envs.mjx_import import require_warp
 from irr_jax.envs.physics import make_physics
 from irr_jax.envs.randomize import geom_slots, sample_params
 from irr_jax.envs.render import SceneParams, make_renderer
-from irr_jax.envs.termination import CUBE_HALF, Phase, TerminationCause, inside_container, is_released
+from irr_jax.envs.termination import CUBE_HALF, Phase, TerminationCause, inside_container, inside_fixture, is_released
 
 PROPRIO_SIZE = 20
 PRIVILEGED_SIZE = 17
@@ -229,8 +230,12 @@ class Racer3PickPlace(Env):
         released = is_released(width, tcp_pos, cube_pos)
         target = cs.layout[9].astype(jnp.int32)
         containers = [cs.layout[3:6], cs.layout[6:9]]
-        in_target = inside_container(cube_pos, cube_vel, jnp.where(target == 0, containers[0], containers[1]),
-                                     released, c)
+        if c.task == "cube_to_fixture":  # slot 0 is the fixture (the target), slot 1 the container
+            cube_quat = d.qpos[ids.cube_qpos + 3:ids.cube_qpos + 7]
+            in_target = inside_fixture(cube_pos, cube_quat, cube_vel, containers[0], released, c)
+        else:
+            in_target = inside_container(cube_pos, cube_vel, jnp.where(target == 0, containers[0], containers[1]),
+                                         released, c)
         in_other = self._two & inside_container(
             cube_pos, cube_vel, jnp.where(target == 0, containers[1], containers[0]), released, c)
 

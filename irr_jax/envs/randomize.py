@@ -33,7 +33,7 @@ def geom_slots(renderer: Renderer, m: mujoco.MjModel) -> dict[str, np.ndarray]:
 
     table = np.asarray([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in ("table", "table_body")])
     return {"object": slots(_geoms_of_bodies(m, ("cube",))),
-            "containers": slots(_geoms_of_bodies(m, ("container",))),
+            "containers": slots(_geoms_of_bodies(m, ("container", "fixture"))),
             "table": slots(table[table >= 0])}
 
 

@@ -8,6 +8,7 @@ import jax
 import jax.numpy as jnp
 
 from irr_jax.envs.config import TABLE_HEIGHT, EnvConfig
+from irr_jax.envs.kinematics import quat_to_mat
 
 
 class Phase(enum.IntEnum):
@@ -49,6 +50,40 @@ def inside_container(cube_pos: jax.Array, cube_vel: jax.Array, container_xyyaw: 
     inside = jnp.all(jnp.abs(local) <= s.inner_half_extent - s.margin)
     resting = (cube_pos[2] <= TABLE_HEIGHT + s.max_cube_height) & (jnp.linalg.norm(cube_vel) <= s.max_cube_speed)
     return inside & resting & released
+
+
+def fold_quarter_turn(angle: jax.Array) -> jax.Array:
+    """An angle folded into [-pi/4, pi/4): the cube and the fixture look the same after a quarter turn."""
+    return jnp.mod(angle + jnp.pi / 4, jnp.pi / 2) - jnp.pi / 4
+
+
+def cube_yaw_tilt(cube_quat: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """The cube's yaw (rad, of its most horizontal axis, unfolded) and tilt (rad, its most vertical axis from the
+    world z axis), whichever face is up."""
+    r = quat_to_mat(cube_quat)
+    up = jnp.max(jnp.abs(r[2]))
+    flat = jnp.argmin(jnp.abs(r[2]))
+    yaw = jnp.arctan2(r[1, flat], r[0, flat])
+    return yaw, jnp.arccos(jnp.clip(up, -1.0, 1.0))
+
+
+def inside_fixture(cube_pos: jax.Array, cube_quat: jax.Array, cube_vel: jax.Array, fixture_xyyaw: jax.Array,
+                   released: jax.Array, config: EnvConfig) -> jax.Array:
+    """Whether the cube sits in the fixture as `FixtureConfig` specifies (bool): centred, seated on the table
+    inside the nest, upright, turned to the nest's yaw within the tolerance, at rest, released.
+
+    cube_pos [3] m, cube_quat [4] wxyz, cube_vel [3] m/s, fixture_xyyaw [3] (m, m, rad), released bool.
+    """
+    f = config.fixture
+    c, sn = jnp.cos(fixture_xyyaw[2]), jnp.sin(fixture_xyyaw[2])
+    dx, dy = cube_pos[0] - fixture_xyyaw[0], cube_pos[1] - fixture_xyyaw[1]
+    local = jnp.stack([c * dx + sn * dy, -sn * dx + c * dy])
+    centred = jnp.all(jnp.abs(local) <= f.max_centre_offset)
+    seated = cube_pos[2] <= TABLE_HEIGHT + CUBE_HALF + f.max_seat_height
+    yaw, tilt = cube_yaw_tilt(cube_quat)
+    turned = jnp.abs(fold_quarter_turn(yaw - fixture_xyyaw[2])) <= f.yaw_tolerance
+    still = jnp.linalg.norm(cube_vel) <= f.max_cube_speed
+    return centred & seated & (tilt <= f.max_tilt) & turned & still & released
 
 
 def is_released(width: jax.Array, tcp_pos: jax.Array, cube_pos: jax.Array) -> jax.Array:

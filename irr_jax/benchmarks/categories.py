@@ -1,0 +1,179 @@
+"""RQ1's near-miss categories: the expert made to miss in one controlled way each, and the env it runs in.
+
+Each category is the exact-perception expert (`scripted_expert`) with one deviation, whose parameters are drawn per
+episode from the seed and the layout within the ranges of `NearMissConfig` (`irr_jax.benchmarks.nearmiss` generates,
+renders, writes and scores the windows):
+
+- `correct`: the expert unchanged (the successes);
+- `beside`: released beside the container, the cube's face 1–10 cm from its outer wall on any side;
+- `rim`: released over a wall, the cube centre within ±1 cm of it (on the rim, tilted against a wall, or in);
+- `held_above`: carried over the container and never released, the cube's bottom 1–10 cm above the rim (the
+  attempt ends at the deadline `held_episode_time_s`);
+- `dropped`: released from transport height 8–20 cm short of the container, toward the workspace centre;
+- `transient`: released 7–12 cm above the table (at most the transport height) just inside a wall, so the cube
+  may enter and bounce out;
+- `wrong_container`: task 2 (`cube_to_target_container`), placed into the other container;
+- `wrong_object`: a red twin of the cube on the table (`EnvConfig.distractor`), picked and placed into the
+  container instead of the green cube (which stays where it was);
+- `occluded`: released 0–7.5 cm from the container centre (in it, on the rim or just beside), and the arm never
+  retreats (`retreat_steps` 0): the open gripper hangs over the container in every window frame;
+- `correct_target`: task 2 unchanged, placed into the target container (the successes that `wrong_container`'s
+  false positives are weighed against, for a bank with task 2's endpoints);
+- task 3 (`cube_to_fixture`, the yellow nest that takes the cube only turned to its yaw): `correct_fixture` (the
+  expert unchanged); `misaligned` (the expert believes the nest turned 32–45° further, either way, and sets the cube
+  down at that yaw: it perches on the walls, or slips in where the walls turn it); `fixture_offset` (set down with
+  its centre 6–20 mm off the nest's, on a wall); `container_not_fixture` (placed into the blue container that shares
+  the cell: a task-0 success, a task-3 failure — task identity in one image).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+
+from irr_jax.envs import make
+from irr_jax.envs.config import TABLE_HEIGHT, LayoutConfig
+from irr_jax.envs.kinematics import yaw_quat
+from irr_jax.envs.randomize_config import shift_randomization
+from irr_jax.envs.termination import CUBE_HALF
+from irr_jax.policies.scripted import ScriptConfig, holding_cube, scripted_expert
+
+CATEGORIES = ("correct", "beside", "rim", "held_above", "dropped", "transient", "wrong_container", "wrong_object",
+              "occluded", "correct_target", "correct_fixture", "misaligned", "fixture_offset", "container_not_fixture")
+TASK2 = ("wrong_container", "correct_target")  # categories on cube_to_target_container (task ids 1 and 2)
+TASK3 = ("correct_fixture", "misaligned", "fixture_offset", "container_not_fixture")  # on cube_to_fixture (id 3)
+WALL_CENTRE = 0.054  # m, container wall centre from the container centre (assets/racer3/scene.xml)
+WALL_OUTER = 0.058  # m, outer face of the wall
+WALL_TOP = 0.04  # m, rim height above the table
+INNER = 0.050  # m, inner face
+
+
+@dataclasses.dataclass(frozen=True)
+class NearMissConfig:
+    per_category: int = 100  # windows per category
+    categories: tuple[str, ...] = CATEGORIES
+    seed: int = 0
+    image_size: int = 96  # px, the camera's (phi's) resolution
+    beside_gap_m: tuple[float, float] = (0.01, 0.10)  # cube face to the container's outer wall
+    rim_offset_m: tuple[float, float] = (-0.01, 0.01)  # cube centre to the wall centre (outward +)
+    held_height_m: tuple[float, float] = (0.01, 0.10)  # cube bottom above the rim
+    drop_short_m: tuple[float, float] = (0.08, 0.20)  # release point short of the container centre
+    transient_height_m: tuple[float, float] = (0.07, 0.12)  # fingertips' release height above the table (at
+    #                                                           most the transport height: released on arrival)
+    occluded_offset_m: tuple[float, float] = (0.0, 0.075)  # release point from the container centre (L-inf)
+    misaligned_yaw_rad: tuple[float, float] = (math.radians(32.0), math.radians(45.0))  # believed nest yaw error
+    fixture_offset_m: tuple[float, float] = (0.006, 0.020)  # cube centre set down this far off the nest's (L-inf)
+    held_episode_time_s: float = 12.0  # deadline of the never-released attempts
+    shift: str = "none"  # RQ4's appearance shift of every window (`irr_jax.envs.randomize_config.SHIFTS`)
+    layout_shift_m: float = 0.0  # RQ4's layout shift: > 0 draws layouts outside the training region, within this
+    batch: int = 32  # window frames per render call
+
+    def validate(self) -> NearMissConfig:
+        unknown = sorted(set(self.categories) - set(CATEGORIES))
+        if unknown or not self.categories:
+            raise ValueError(f"categories must be a non-empty subset of {CATEGORIES}, got {self.categories}")
+        shift_randomization(self.shift)
+        if not 0.0 <= self.layout_shift_m <= 0.15:
+            raise ValueError(f"layout_shift_m must be in [0, 0.15] m, got {self.layout_shift_m}")
+        if self.per_category < 1 or self.image_size < 8:
+            raise ValueError(f"per_category ({self.per_category}) must be >= 1 and image_size ({self.image_size}) "
+                             ">= 8 px")
+        for name in ("beside_gap_m", "rim_offset_m", "held_height_m", "drop_short_m", "transient_height_m",
+                     "occluded_offset_m", "misaligned_yaw_rad", "fixture_offset_m"):
+            lo, hi = getattr(self, name)
+            if not lo <= hi:
+                raise ValueError(f"{name} must be (low, high) with low <= high, got {(lo, hi)}")
+        return self
+
+
+def _uniforms(priv: jax.Array, seed: int, n: int) -> jax.Array:
+    """n uniforms in [0, 1) fixed by the seed and the episode's container pose (constant over an episode)."""
+    bits = jax.lax.bitcast_convert_type(priv[10:12].astype(jnp.float32), jnp.uint32)
+    key = jax.random.fold_in(jax.random.fold_in(jax.random.PRNGKey(seed), bits[0]), bits[1])
+    return jax.random.uniform(key, (n,))
+
+
+def _square_dir(angle: jax.Array) -> jax.Array:
+    """A direction [2] scaled to the unit square's boundary: r * u is r from the centre in the L-inf sense."""
+    u = jnp.stack([jnp.cos(angle), jnp.sin(angle)])
+    return u / jnp.max(jnp.abs(u))
+
+
+def category_params(category: str, priv: jax.Array, cfg: NearMissConfig) -> dict:
+    """The episode's deviation: the perceived release point's offset [2] (m, from the container or nest centre),
+    the fingertip release height (m above the table; 0: the expert's own), the hold height (m, held_above) and the
+    believed nest yaw error (rad, misaligned)."""
+    u = _uniforms(priv, cfg.seed + CATEGORIES.index(category), 3)
+    lerp = lambda rng, x: rng[0] + (rng[1] - rng[0]) * x
+    box = priv[10:12]
+    angle = 2 * jnp.pi * u[0]
+    zero = jnp.zeros(())
+    offset, release_z, hold, yaw = jnp.zeros(2), zero, zero, zero
+    if category == "beside":
+        offset = _square_dir(angle) * (WALL_OUTER + CUBE_HALF + lerp(cfg.beside_gap_m, u[1]))
+    elif category == "rim":
+        offset = _square_dir(angle) * (WALL_CENTRE + lerp(cfg.rim_offset_m, u[1]))
+    elif category == "held_above":
+        hold = lerp(cfg.held_height_m, u[1])
+    elif category == "dropped":
+        centre = (jnp.asarray(LayoutConfig.region_low) + jnp.asarray(LayoutConfig.region_high)) / 2
+        to_centre = centre - box
+        offset = to_centre / (jnp.linalg.norm(to_centre) + 1e-9) * lerp(cfg.drop_short_m, u[1])
+        release_z = jnp.asarray(ScriptConfig.transport_height)
+    elif category == "occluded":
+        offset = _square_dir(angle) * lerp(cfg.occluded_offset_m, u[1])
+    elif category == "transient":
+        offset = _square_dir(angle) * (INNER - CUBE_HALF - 0.004)
+        release_z = lerp(cfg.transient_height_m, u[1])
+    elif category == "misaligned":
+        yaw = jnp.where(u[0] < 0.5, -1.0, 1.0) * lerp(cfg.misaligned_yaw_rad, u[1])
+    elif category == "fixture_offset":
+        offset = _square_dir(angle) * lerp(cfg.fixture_offset_m, u[1])
+    return {"offset": offset, "release_height": release_z, "hold_height": hold, "yaw_error": yaw}
+
+
+def category_policy(category: str, cfg: NearMissConfig):
+    """(obs, rng) -> chunk: the expert deviating as the category says (see the module docstring)."""
+    def policy(obs, rng):
+        priv, prop = obs["privileged"], obs["proprio"]
+        if category in ("correct", "correct_target", "correct_fixture"):
+            return scripted_expert(obs, rng)
+        if category == "container_not_fixture":  # the container taken for the target, placed as a container
+            swapped = priv.at[10:13].set(priv[13:16]).at[13:16].set(priv[10:13])
+            return scripted_expert({**obs, "privileged": swapped, "task": jnp.zeros_like(obs["task"])}, rng)
+        if category == "wrong_container":  # the other container taken for the target
+            return scripted_expert({**obs, "privileged": priv.at[10:13].set(priv[13:16]).at[13:16].set(
+                priv[10:13])}, rng)
+        if category == "wrong_object":  # the distractor (its pose in the other-container slot) taken for the cube
+            twin = priv.at[0:2].set(priv[13:15]).at[3:7].set(yaw_quat(priv[15]))
+            return scripted_expert({**obs, "privileged": twin}, rng)
+        par = category_params(category, priv, cfg)
+        priv = priv.at[10:12].add(par["offset"]).at[12].add(par["yaw_error"])
+        holding = holding_cube(prop[19])
+        if category == "held_above":  # never releases; while holding, believes the TCP is higher than it is
+            want = TABLE_HEIGHT + WALL_TOP + ScriptConfig.grasp_height + par["hold_height"]
+            shift = TABLE_HEIGHT + ScriptConfig.transport_height - want
+            over = jnp.linalg.norm(prop[12:14] - priv[10:12]) < 0.02  # carried at transport height, then lowered
+            prop = prop.at[14].add(jnp.where(holding & over, shift, 0.0))
+            return scripted_expert({**obs, "privileged": priv, "proprio": prop}, rng,
+                                   ScriptConfig(release_tolerance=-1.0))
+        if category in ("dropped", "transient"):  # release higher: believe the TCP lower by the difference
+            shift = par["release_height"] - ScriptConfig.release_height
+            above = jnp.linalg.norm(prop[12:14] - priv[10:12]) < ScriptConfig.release_tolerance
+            prop = prop.at[14].add(-jnp.where(holding & above, shift, 0.0))  # releases at once, that high
+        return scripted_expert({**obs, "privileged": priv, "proprio": prop}, rng)
+
+    return policy
+
+
+def category_env(category: str, cfg: NearMissConfig):
+    """The env a category runs in: its task's cell, rendering on demand, the appearance shift, its deviations'
+    settings (a short deadline, the distractor, no retreat)."""
+    task = ("cube_to_target_container" if category in TASK2 else "cube_to_fixture" if category in TASK3
+            else "cube_to_container")
+    kw = {"held_above": {"episode_time": cfg.held_episode_time_s}, "wrong_object": {"distractor": True},
+          "occluded": {"retreat_steps": 0}}.get(category, {})
+    return make(task, camera=True, render_size=cfg.image_size, randomization=shift_randomization(cfg.shift), **kw)
