@@ -228,3 +228,23 @@ def test_two_demo_sources_make_one_bank_with_each_tasks_endpoints():
     assert bank.size(0) == sum(r.success and r.session != 2 for r in a) == 12
     assert bank.size(1) == sum(r.success and r.session != 2 for r in b) == 6
     assert set(report["tasks"]) == {"0", "1"} and all(report["tasks"][t]["eta"] is not None for t in ("0", "1"))
+
+
+def test_a_few_new_demos_select_across_sessions_and_keep_the_held_out_one():
+    """SelectDemos (a new task's bank from N demos): N counted outside the held-out sessions, taken in turn from
+    each session when interleaved, the held-out session kept besides; nothing else can be read through it."""
+    from irr_jax.data.concat import SelectDemos
+
+    recs = _records(np.random.default_rng(12), sessions=3, per_session=4)
+    src = InMemoryDemos(recs, fps=5)
+    few = SelectDemos(src, first=3, also_sessions=(2,), interleave=True)
+    counted = [r for r in few.episodes if r["session"] != 2]
+    assert [r["session"] for r in counted] == [0, 1, 0]  # in turn: session 0's first, session 1's first, ...
+    assert sum(r["session"] == 2 for r in few.episodes) == 4  # the held-out session whole, not counted
+    first = SelectDemos(src, first=3)
+    assert [r["episode_index"] for r in first.episodes] == [0, 1, 2]
+    np.testing.assert_array_equal(first.window_frames(1), recs[1].frames[-M:])
+    with pytest.raises(KeyError, match="not among the selected"):
+        first.window_frames(5)
+    with pytest.raises(ValueError, match="first 9 episodes outside sessions"):
+        SelectDemos(src, first=9, also_sessions=(2,))

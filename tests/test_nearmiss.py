@@ -266,3 +266,23 @@ def test_layout_shift_draws_layouts_outside_the_training_region():
     np.testing.assert_array_equal(lay, sample_layouts(cfg, key, 16, outside_margin_m=0.06))  # seeded
     with pytest.raises(ValueError, match="layout_shift_m must be in"):
         NearMissConfig(layout_shift_m=0.5).validate()
+
+
+def test_task3_categories_run_in_the_fixture_cell_with_their_deviations():
+    """misaligned: a believed nest yaw error in the configured range, either way; fixture_offset: the set-down point
+    6-20 mm off the nest centre (L-inf); the four task-3 categories run in the fixture's cell."""
+    import jax
+
+    from irr_jax.benchmarks.categories import TASK3, category_env, category_params
+
+    cfg = NearMissConfig()
+    priv = jax.random.uniform(jax.random.PRNGKey(0), (64, 17), minval=-0.3, maxval=0.5)
+    mis = jax.vmap(lambda p: category_params("misaligned", p, cfg))(priv)
+    yaw = np.asarray(mis["yaw_error"])
+    lo, hi = cfg.misaligned_yaw_rad
+    assert np.all((np.abs(yaw) >= lo - 1e-6) & (np.abs(yaw) <= hi + 1e-6)) and (yaw > 0).any() and (yaw < 0).any()
+    assert np.all(np.asarray(mis["offset"]) == 0.0)
+    off = np.abs(np.asarray(jax.vmap(lambda p: category_params("fixture_offset", p, cfg))(priv)["offset"])).max(1)
+    assert np.all((off >= cfg.fixture_offset_m[0] - 1e-6) & (off <= cfg.fixture_offset_m[1] + 1e-6))
+    assert np.all(np.asarray(jax.vmap(lambda p: category_params("beside", p, cfg))(priv)["yaw_error"]) == 0.0)
+    assert {category_env(c, NearMissConfig(image_size=16)).config.task for c in TASK3} == {"cube_to_fixture"}

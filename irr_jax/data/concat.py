@@ -2,6 +2,7 @@
 bank holds every task's endpoints.
 
     demos = ConcatDemos([load_demos("data/demos"), load_demos("data/demos_t2")])
+    few = SelectDemos(load_demos("data/demos_t3"), first=10)     # a source's first 10 episodes alone
 
 Episodes are renumbered in order (source i's episode e becomes offset_i + e, offset_i the episode count of the
 sources before it), each row keeps its source's `episode_index` as `source_episode_index` and the source's path as
@@ -44,3 +45,44 @@ class ConcatDemos:
     def window_states(self, episode_index: int) -> np.ndarray:
         part, e = self._part(episode_index)
         return part.window_states(e)
+
+
+class SelectDemos:
+    """A demo source's first `first` episodes (in episode order) as a source of its own: a bank from a few new
+    demonstrations (RQ4's "how many does a new task take"). The episodes of `also_sessions` (a bank's held-out
+    sessions, which only report) are kept besides and not counted. `interleave` takes the sessions in turn (each
+    session's first episode, then each one's second, ...): a few demos spread over sittings, as tau's
+    leave-one-session-out needs."""
+
+    def __init__(self, part, first: int, also_sessions: tuple[int, ...] = (), interleave: bool = False):
+        if first < 1:
+            raise ValueError(f"first must be >= 1 episode, got {first}")
+        rows = sorted(part.episodes, key=lambda r: int(r["episode_index"]))
+        also = [r for r in rows if int(r.get("session", 0)) in also_sessions]
+        counted = [r for r in rows if int(r.get("session", 0)) not in also_sessions]
+        if interleave:
+            rank: dict[int, int] = {}
+            order = []
+            for r in counted:
+                s = int(r.get("session", 0))
+                order.append((rank.get(s, 0), s, int(r["episode_index"]), r))
+                rank[s] = rank.get(s, 0) + 1
+            counted = [r for *_, r in sorted(order, key=lambda t: t[:3])]
+        if first > len(counted):
+            raise ValueError(f"{part.root}: asked for the first {first} episodes outside sessions "
+                             f"{list(also_sessions)}, it has {len(counted)}")
+        self.part, self.first = part, first
+        self.root = f"{part.root}[:{first}]"
+        self.episodes = counted[:first] + also
+        self._keep = {int(r["episode_index"]) for r in self.episodes}
+
+    def _check(self, episode_index: int) -> int:
+        if int(episode_index) not in self._keep:
+            raise KeyError(f"{self.root}: episode {episode_index} is not among the selected episodes")
+        return int(episode_index)
+
+    def window_frames(self, episode_index: int) -> np.ndarray:
+        return self.part.window_frames(self._check(episode_index))
+
+    def window_states(self, episode_index: int) -> np.ndarray:
+        return self.part.window_states(self._check(episode_index))
