@@ -9,8 +9,8 @@ The near-miss windows of the new task (`irr-jax nearmiss --categories correct_fi
 - zero-shot: each window taken as the old task's (task id 0) and scored against the old bank, whose endpoints are
   the container's — what the reward gives a new task before anyone demonstrates it;
 - a new bank: the old demonstrations plus N of the new task's, taken from its bank sessions in turn
-  (`irr_jax.data.concat.SelectDemos`, interleaved: tau leaves each session out; `build_demo_bank` with the bank defaults but eta from the bank's own
-  successes, each without its own endpoint, as the old bank's), for each N.
+  (`irr_jax.data.concat.SelectDemos`, interleaved: tau leaves each session out; `build_demo_bank` with the bank
+  defaults but eta from the bank's own successes, each without its own endpoint, as the old bank's), for each N.
 Prints one JSON object (also --out): per variant, per category, accepted windows, FPR and sensitivity.
 """
 
