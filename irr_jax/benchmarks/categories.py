@@ -35,7 +35,7 @@ import jax
 import jax.numpy as jnp
 
 from irr_jax.envs import make
-from irr_jax.envs.config import TABLE_HEIGHT, LayoutConfig
+from irr_jax.envs.config import CAMERAS, TABLE_HEIGHT, LayoutConfig
 from irr_jax.envs.kinematics import yaw_quat
 from irr_jax.envs.randomize_config import shift_randomization
 from irr_jax.envs.termination import CUBE_HALF
@@ -67,6 +67,7 @@ class NearMissConfig:
     misaligned_yaw_rad: tuple[float, float] = (math.radians(32.0), math.radians(45.0))  # believed nest yaw error
     fixture_offset_m: tuple[float, float] = (0.006, 0.020)  # cube centre set down this far off the nest's (L-inf)
     held_episode_time_s: float = 12.0  # deadline of the never-released attempts
+    camera: str = "third_person"  # the camera the windows are seen by (`CAMERAS`; "wrist": the second view)
     shift: str = "none"  # RQ4's appearance shift of every window (`irr_jax.envs.randomize_config.SHIFTS`)
     layout_shift_m: float = 0.0  # RQ4's layout shift: > 0 draws layouts outside the training region, within this
     batch: int = 32  # window frames per render call
@@ -76,6 +77,8 @@ class NearMissConfig:
         if unknown or not self.categories:
             raise ValueError(f"categories must be a non-empty subset of {CATEGORIES}, got {self.categories}")
         shift_randomization(self.shift)
+        if self.camera not in CAMERAS:
+            raise ValueError(f"camera must be one of {CAMERAS}, got {self.camera!r}")
         if not 0.0 <= self.layout_shift_m <= 0.15:
             raise ValueError(f"layout_shift_m must be in [0, 0.15] m, got {self.layout_shift_m}")
         if self.per_category < 1 or self.image_size < 8:
@@ -176,4 +179,5 @@ def category_env(category: str, cfg: NearMissConfig):
             else "cube_to_container")
     kw = {"held_above": {"episode_time": cfg.held_episode_time_s}, "wrong_object": {"distractor": True},
           "occluded": {"retreat_steps": 0}}.get(category, {})
-    return make(task, camera=True, render_size=cfg.image_size, randomization=shift_randomization(cfg.shift), **kw)
+    return make(task, camera=True, render_size=cfg.image_size, render_camera=cfg.camera,
+                randomization=shift_randomization(cfg.shift), **kw)

@@ -38,7 +38,7 @@ from irr_jax.benchmarks.categories import (  # noqa: F401  (re-exported: the ben
 )
 from irr_jax.benchmarks.windows import render_windows, rollout_windows, sample_layouts
 from irr_jax.envs import TerminationCause
-from irr_jax.envs.config import TABLE_HEIGHT
+from irr_jax.envs.config import CAMERAS, TABLE_HEIGHT
 from irr_jax.envs.randomize_config import SHIFTS
 from irr_jax.envs.termination import CUBE_HALF
 
@@ -165,11 +165,11 @@ def read_dataset(path, categories=None) -> dict[str, dict]:
 def write_dataset(windows: dict[str, dict], cfg: NearMissConfig, out, overwrite: bool = False) -> pathlib.Path:
     """The windows as a dataset in the project's demo format (LeRobot layout): one episode per window, its m
     frames all window frames, the category as the episode's session (and by name in its extra fields)."""
-    from irr_jax.data.lerobot_format import DatasetWriter, EpisodeRecord
+    from irr_jax.data.lerobot_format import DatasetWriter, EpisodeRecord, camera_key
 
     env = category_env("correct", cfg)
     writer = DatasetWriter(out, fps=round(1.0 / env.config.ctrl_dt), image_size=cfg.image_size,
-                           robot_type="comau_racer3_hande", overwrite=overwrite,
+                           robot_type="comau_racer3_hande", overwrite=overwrite, camera=camera_key(cfg.camera),
                            extra_info={"irr_jax": {"nearmiss_config": json.loads(json.dumps(
                                dataclasses.asdict(cfg))), "categories": list(CATEGORIES),
                                "window_steps": env.config.window_steps}})
@@ -212,6 +212,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=NearMissConfig.seed)
     ap.add_argument("--shift", default="none", choices=list(SHIFTS), help="RQ4: every window under this appearance "
                     "shift (light, camera pose, colours; per window), the physics and labels unchanged")
+    ap.add_argument("--camera", default="third_person", choices=CAMERAS, help="the camera that sees the windows: "
+                    "the policy's third-person view or the wrist camera (a second view; score it with a bank of "
+                    "wrist-camera demos)")
     ap.add_argument("--overwrite", action="store_true")
     ap.add_argument("--policy", help="score with IRR: the visual policy whose frozen encoder is phi")
     ap.add_argument("--bank", action="append", default=[], help="NAME=PATH of a bank with tau and eta (repeat)")
@@ -229,7 +232,7 @@ def main(argv: list[str] | None = None) -> int:
 
     def run() -> dict:
         cfg = NearMissConfig(per_category=args.per_category, categories=tuple(args.categories.split(",")),
-                             image_size=args.image_size, seed=args.seed, shift=args.shift,
+                             image_size=args.image_size, seed=args.seed, shift=args.shift, camera=args.camera,
                              layout_shift_m=args.layout_shift).validate()
         if args.ablation_inputs and not (args.demos and args.policy):
             raise ValueError("--ablation-inputs needs --policy (phi) and --demos (the banks' demonstrations)")

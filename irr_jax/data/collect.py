@@ -27,9 +27,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from irr_jax.cli_support import run_json
-from irr_jax.data.lerobot_format import DatasetWriter, EpisodeRecord
+from irr_jax.data.lerobot_format import DatasetWriter, EpisodeRecord, camera_key
 from irr_jax.data.teleop import TeleopConfig, TeleopState, sample_style, teleop_step
 from irr_jax.envs import TerminationCause, make
+from irr_jax.envs.config import CAMERAS
 from irr_jax.envs.layouts import layout_task_id, sample_layout
 from irr_jax.envs.randomize import sample_params
 from irr_jax.envs.randomize_config import SHIFTS, RandomizationConfig, shift_randomization
@@ -54,7 +55,8 @@ class CollectConfig:
     task: str = "cube_to_container"
     sessions: int = 5
     per_session: int = 49  # demonstrations per session (collected in parallel)
-    image_size: int = 96  # px, square third-person camera images
+    image_size: int = 96  # px, square camera images
+    camera: str = "third_person"  # the camera recorded (`CAMERAS`; "wrist": the Hand-E's, for a second-view bank)
     seed: int = 0
     episode_time_s: float = 60.0  # s, an attempt's deadline (a demo still running then is kept as a timeout)
     teleop: TeleopConfig = TeleopConfig()
@@ -72,12 +74,15 @@ class CollectConfig:
             raise ValueError(f"episode_time_s must be > 0 s, got {self.episode_time_s}")
         if self.image_size < 8:
             raise ValueError(f"image_size must be >= 8 px, got {self.image_size}")
+        if self.camera not in CAMERAS:
+            raise ValueError(f"camera must be one of {CAMERAS}, got {self.camera!r}")
         self.teleop.validate()
         return self
 
 
 def make_env(config: CollectConfig):
-    return make(config.task, render=True, render_size=config.image_size, episode_time=config.episode_time_s)
+    return make(config.task, render=True, render_size=config.image_size, episode_time=config.episode_time_s,
+                render_camera=config.camera)
 
 
 def _session_fn(env, config: CollectConfig):
@@ -176,7 +181,7 @@ def dataset_writer(config: CollectConfig, out, overwrite: bool = False) -> Datas
     """The LeRobot-layout writer for demos of `config` (its fps, image size, and the collection's own metadata)."""
     env = _env(config.validate())
     return DatasetWriter(out, fps=round(1.0 / env.config.ctrl_dt), image_size=config.image_size,
-                         robot_type="comau_racer3_hande", overwrite=overwrite,
+                         robot_type="comau_racer3_hande", overwrite=overwrite, camera=camera_key(config.camera),
                          extra_info={"irr_jax": {"collect_config": _jsonable(config), "env_task": config.task,
                                                  "window_steps": env.config.window_steps}})
 
@@ -239,6 +244,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sessions", type=int, default=5)
     ap.add_argument("--per-session", type=int, default=49)
     ap.add_argument("--image-size", type=int, default=96, help="px, square")
+    ap.add_argument("--camera", default="third_person", choices=CAMERAS, help="the camera recorded: the policy's "
+                    "third-person view, or the wrist camera (a second view for a bank; the same demos, seed for seed)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--episode-time", type=float, default=CollectConfig.episode_time_s,
                     help="s, each attempt's deadline (a demo still running then is kept, labelled timeout)")
@@ -248,7 +255,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(ap, argv, "demos")
     extra = {} if args.shift == "none" else {"session_randomization": shift_randomization(args.shift)}
     cfg = CollectConfig(task=args.task, sessions=args.sessions, per_session=args.per_session,
-                        image_size=args.image_size, seed=args.seed, episode_time_s=args.episode_time, **extra)
+                        image_size=args.image_size, seed=args.seed, episode_time_s=args.episode_time,
+                        camera=args.camera, **extra)
     return run_json(lambda: collect(cfg, args.out, overwrite=args.overwrite))
 
 

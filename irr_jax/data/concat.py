@@ -22,6 +22,11 @@ class ConcatDemos:
             raise ValueError("ConcatDemos needs at least one demo source")
         self.parts = list(parts)
         self.root = " + ".join(str(p.root) for p in self.parts)
+        cameras = {getattr(p, "camera", None) for p in self.parts} - {None}  # None: a source that does not say
+        if len(cameras) > 1:  # one bank, one view: endpoints of two cameras are not neighbours of each other
+            raise ValueError(f"{self.root}: the sources were recorded by different cameras {sorted(cameras)}; "
+                             "a bank takes one camera's frames")
+        self.camera = cameras.pop() if cameras else None
         self._where: dict[int, tuple[int, int]] = {}
         rows, offset = [], 0
         for i, part in enumerate(self.parts):
@@ -73,6 +78,7 @@ class SelectDemos:
                              f"{list(also_sessions)}, it has {len(counted)}")
         self.part, self.first = part, first
         self.root = f"{part.root}[:{first}]"
+        self.camera = getattr(part, "camera", None)
         self.episodes = counted[:first] + also
         self._keep = {int(r["episode_index"]) for r in self.episodes}
 

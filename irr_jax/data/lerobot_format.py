@@ -23,6 +23,11 @@ import numpy as np
 
 CODEBASE_VERSION = "v3.0"
 CAMERA = "observation.images.third_person"
+
+
+def camera_key(camera: str) -> str:
+    """The LeRobot video feature of one of the cell's cameras (`irr_jax.envs.config.CAMERAS`)."""
+    return f"observation.images.{camera}"
 DATA_PATH = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
 VIDEO_PATH = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4"
 EPISODES_PATH = "meta/episodes/chunk-000/file-000.parquet"

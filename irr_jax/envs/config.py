@@ -24,6 +24,10 @@ TASK_IDS: dict[str, int] = {
 }
 NUM_TASK_IDS = len(TASK_IDS)
 
+# The cell's cameras (assets/racer3): the fixed third-person view the policy sees, and the wrist camera on the
+# Hand-E (a second view: RQ1's near misses seen from above the gripper).
+CAMERAS = ("third_person", "wrist")
+
 # Height of the work table's top above the robot's mounting plane (scene.xml), m. Heights named
 # "above the table" in configs are measured from it.
 TABLE_HEIGHT = 0.15
@@ -141,7 +145,7 @@ class EnvConfig:
     render: bool = False  # put the camera image in the observation (obs becomes {"state", "image"})
     camera: bool = False  # build the camera (per-episode appearance, `env.render(state)`) without rendering every
     #                       observation: for consumers that need only some frames (e.g. a reward's window)
-    render_camera: str = "third_person"
+    render_camera: str = "third_person"  # one of CAMERAS
     render_size: int = 224  # px, square images
     render_shadows: bool = True
     randomization: RandomizationConfig = RandomizationConfig()  # per-episode appearance randomization
@@ -185,6 +189,8 @@ class EnvConfig:
                 f"(ratio {ratio:.6g})")
         if self.window_steps < 1:
             raise ValueError(f"window_steps must be >= 1, got {self.window_steps}")
+        if self.render_camera not in CAMERAS:
+            raise ValueError(f"render_camera must be one of {CAMERAS}, got {self.render_camera!r}")
         if self.render_size < 8:
             raise ValueError(f"render_size must be >= 8 px, got {self.render_size}")
         if len(self.home_qpos) != 6:

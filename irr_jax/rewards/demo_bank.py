@@ -194,8 +194,8 @@ def build_demo_bank(demos, phi, config: DemoBankConfig = DemoBankConfig()) -> tu
         if own is not None:
             per_task[str(g)]["bank_success_reward_median"] = float(np.median(own[tasks == g]))
     bank = bank.with_eta(etas)
-    report = {"data": str(demos.root), "spec": dataclasses.asdict(spec), "config": dataclasses.asdict(cfg),
-              "window_frames": held_wins.shape[1], "tasks": per_task}
+    report = {"data": str(demos.root), "camera": getattr(demos, "camera", None), "spec": dataclasses.asdict(spec),
+              "config": dataclasses.asdict(cfg), "window_frames": held_wins.shape[1], "tasks": per_task}
     if bank.proprio_gate is not None:
         report["proprio_gate"] = bank.proprio_gate.to_json()
     return bank, report

@@ -1,0 +1,65 @@
+"""The wrist camera (a second view): it rides on the Hand-E, sees the cube in the gripper, and every consumer that
+records images can pick it; one bank takes one camera's frames."""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from irr_jax.envs import make
+from irr_jax.envs.assets import load_eval_layouts
+from irr_jax.envs.render import make_renderer
+
+
+def test_wrist_camera_moves_with_the_gripper_and_looks_down_the_fingers(env):
+    """Its pose follows the TCP (a fixed camera's does not), it points down at the table, and the cube held between
+    the fingers fills the image's lower middle in cube green."""
+    wrist = make_renderer(env.mj_model, "wrist", 32, 32, shadows=False)
+    fixed = make_renderer(env.mj_model, "third_person", 32, 32, shadows=False)
+    s = env.reset_to_layout(jnp.asarray(load_eval_layouts("cube_to_container")[0]))
+    d0 = s.pipeline_state.data
+    q = d0.qpos.at[0].add(0.3)  # joint 1 turned: the gripper elsewhere
+    fr0 = env.frames(d0)
+    fr1 = env.frames(d0.replace(qpos=q))
+    p = wrist.default_params()
+    (o0, r0), (o1, _) = wrist.camera_pose(fr0, p), wrist.camera_pose(fr1, p)
+    assert float(jnp.linalg.norm(o1 - o0)) > 0.05
+    np.testing.assert_allclose(fixed.camera_pose(fr0, p)[0], fixed.camera_pose(fr1, p)[0], atol=1e-6)
+    view = -np.asarray(r0)[:, 2]  # MuJoCo cameras look along their -z
+    assert view[2] < -0.9  # down at the table, the gripper pointing down at home
+    # the cube put between the fingertips: lower middle of the wrist image turns green
+    tcp = fr0.site_xpos[env.ids.tcp_site]
+    cube = d0.qpos.at[env.ids.cube_qpos:env.ids.cube_qpos + 3].set(tcp)
+    img = np.asarray(wrist(d0.replace(qpos=cube), p)["rgb"]).astype(int)
+    patch = img[20:32, 10:22]
+    green = (patch[..., 1] > patch[..., 0] + 40) & (patch[..., 1] > patch[..., 2] + 40)
+    assert green.mean() > 0.2, green.mean()
+
+
+def test_the_camera_is_chosen_and_checked_where_images_are_recorded():
+    from irr_jax.benchmarks.nearmiss import NearMissConfig
+    from irr_jax.data.collect import CollectConfig
+
+    with pytest.raises(ValueError, match="render_camera must be one of"):
+        make("cube_to_container", render_camera="top")
+    with pytest.raises(ValueError, match="camera must be one of"):
+        CollectConfig(camera="top").validate()
+    with pytest.raises(ValueError, match="camera must be one of"):
+        NearMissConfig(camera="top").validate()
+    assert make("cube_to_container", camera=True, render_size=16, render_camera="wrist").renderer is not None
+
+
+def test_one_bank_takes_one_cameras_frames():
+    from irr_jax.data.concat import ConcatDemos, SelectDemos
+
+    class Source:
+        def __init__(self, root, camera):
+            self.root, self.camera = root, camera
+            self.episodes = [{"episode_index": 0, "session": 0}]
+
+    with pytest.raises(ValueError, match="different cameras"):
+        ConcatDemos([Source("a", "observation.images.third_person"), Source("b", "observation.images.wrist")])
+    both = ConcatDemos([Source("a", "observation.images.wrist"), Source("b", "observation.images.wrist")])
+    assert both.camera == "observation.images.wrist"
+    assert SelectDemos(Source("c", "observation.images.wrist"), first=1).camera == "observation.images.wrist"
