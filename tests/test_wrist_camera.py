@@ -63,3 +63,20 @@ def test_one_bank_takes_one_cameras_frames():
     both = ConcatDemos([Source("a", "observation.images.wrist"), Source("b", "observation.images.wrist")])
     assert both.camera == "observation.images.wrist"
     assert SelectDemos(Source("c", "observation.images.wrist"), first=1).camera == "observation.images.wrist"
+
+
+def test_the_learner_renders_the_reward_from_the_banks_camera(tmp_path):
+    """irr-jax train --reward irr reads the bank report's camera (no report, or none named: third-person)."""
+    import json
+
+    from irr_jax.cli.train import bank_camera
+
+    bank = tmp_path / "bank"
+    assert bank_camera(str(bank)) == "third_person"
+    (tmp_path / "bank.report.json").write_text(json.dumps({"camera": "observation.images.wrist"}))
+    assert bank_camera(str(bank)) == "wrist"
+    (tmp_path / "bank.report.json").write_text(json.dumps({"camera": None}))
+    assert bank_camera(str(bank)) == "third_person"
+    (tmp_path / "bank.report.json").write_text(json.dumps({"camera": "observation.images.top"}))
+    with pytest.raises(ValueError, match="names camera"):
+        bank_camera(str(bank))

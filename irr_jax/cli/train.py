@@ -50,6 +50,7 @@ from irr_jax.agents.rewards import geometric_reward
 from irr_jax.agents.sac import ResidualSAC, SACConfig
 from irr_jax.cli_support import BAD_INPUT, emit_summary, int_list
 from irr_jax.envs import make
+from irr_jax.envs.config import CAMERAS
 from irr_jax.evaluation import evaluate, evaluate_seeds
 from irr_jax.experiments import RunSchedule, TrainingInterrupted, final_report, train_with_selection
 from irr_jax.experiments.tensorboard_log import TensorBoardLog
@@ -134,6 +135,18 @@ def _bank_eta_rule(bank: str) -> dict | None:
     return {g: {k: t.get(k) for k in keys} for g, t in rep.get("tasks", {}).items()}
 
 
+def bank_camera(bank: str) -> str:
+    """The camera whose frames the bank's endpoints are (its report's "camera", e.g. observation.images.wrist), as
+    an `EnvConfig.render_camera`: the reward's window frames must come from the same view. Banks whose report does
+    not say were built from third-person demos (every bank before the wrist camera existed)."""
+    path = pathlib.Path(str(bank) + ".report.json")
+    key = json.loads(path.read_text()).get("camera") if path.exists() else None
+    camera = str(key).rsplit(".", 1)[-1] if key else "third_person"
+    if camera not in CAMERAS:
+        raise ValueError(f"bank {bank}: its report names camera {key!r}, not one of the cell's {CAMERAS}")
+    return camera
+
+
 def _train(args) -> int:
     out = pathlib.Path(args.out)
     hidden = int_list(args.hidden, "--hidden", minimum=1, nonempty=True)
@@ -159,7 +172,8 @@ def _train(args) -> int:
         reward = irr_bank_reward(phi, bank, k=args.k, decision=args.reward != "irr")
         bank_eta = _bank_eta_rule(args.bank)
         encoder = dataclasses.asdict(phi.embedding_spec(bank.spec.pooling))
-        env_kw = {"camera": True, "render_size": phi.config.image_size}  # renders the window frames alone
+        # renders the window frames alone, from the camera the bank's endpoints were seen by
+        env_kw = {"camera": True, "render_size": phi.config.image_size, "render_camera": bank_camera(args.bank)}
     elif args.reward == "geometric":
         reward = geometric_reward()
     elif args.reward == "vip":
@@ -177,6 +191,10 @@ def _train(args) -> int:
         spec = phi.embedding_spec(pooling)  # refuses an unknown pooling
         embed = lambda img: phi.embed(img[None], pooling)[0]  # noqa: E731
         encoder = dataclasses.asdict(spec)  # the spec the exported residual checks z_t against
+        if env_kw.get("render_camera", "third_person") != "third_person":  # one image per step serves both
+            raise ValueError(f"--features image embeds the third-person image the policy sees; the bank {args.bank} "
+                             f"holds {env_kw['render_camera']}-camera endpoints: use a third-person bank, or "
+                             "--features privileged")
         env_kw = {"render": True, "render_size": phi.config.image_size}
     env = make("cube_to_container", backend=args.backend, **env_kw)
     cfg = SACConfig(num_envs=args.envs, epochs=1, iterations_per_epoch=args.iterations,
