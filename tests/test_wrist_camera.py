@@ -48,6 +48,11 @@ def test_the_camera_is_chosen_and_checked_where_images_are_recorded():
     with pytest.raises(ValueError, match="camera must be one of"):
         NearMissConfig(camera="top").validate()
     assert make("cube_to_container", camera=True, render_size=16, render_camera="wrist").renderer is not None
+    # a sitting moves the third-person camera, not the one bolted to the gripper; light and colours change for both
+    tp, wr = CollectConfig().scene_randomization, CollectConfig(camera="wrist").scene_randomization
+    assert tp.camera_pos_std > 0 and tp.camera_rot_std > 0
+    assert wr.camera_pos_std == 0 and wr.camera_rot_std == 0
+    assert (wr.light_dir_std, wr.object_color_std) == (tp.light_dir_std, tp.object_color_std) != (0, 0)
 
 
 def test_one_bank_takes_one_cameras_frames():

@@ -65,6 +65,14 @@ class CollectConfig:
         light_dir_std=0.08, light_intensity_range=(0.85, 1.15), camera_pos_std=0.01, camera_rot_std=0.01,
         object_color_std=0.03, table_color_std=0.03)
 
+    @property
+    def scene_randomization(self) -> RandomizationConfig:
+        """The sessions' draw as the recorded camera sees it: the wrist camera is bolted to the gripper, so the
+        third-person camera's pose jitter between sittings does not move it (light and colours still change)."""
+        if self.camera == "wrist":
+            return dataclasses.replace(self.session_randomization, camera_pos_std=0.0, camera_rot_std=0.0)
+        return self.session_randomization
+
     def validate(self) -> CollectConfig:
         if self.task not in INSTRUCTIONS:  # the env's task names (TASK_IDS names task 2's targets separately)
             raise ValueError(f"task must be one of {sorted(INSTRUCTIONS)}, got {self.task!r}")
@@ -92,7 +100,7 @@ def _session_fn(env, config: CollectConfig):
 
     def run(key):
         k_scene, k_layout, k_style, k_noise, k_run = jax.random.split(key, 5)
-        scene = sample_params(k_scene, env.renderer.default_params(), config.session_randomization, env._slots)
+        scene = sample_params(k_scene, env.renderer.default_params(), config.scene_randomization, env._slots)
         layouts = jax.vmap(lambda k: sample_layout(k, env.config))(jax.random.split(k_layout, n))
         styles = jax.vmap(lambda k: sample_style(k, config.teleop))(jax.random.split(k_style, n))
         state = jax.vmap(env.reset_to_layout)(layouts, jax.random.split(k_noise, n))
@@ -253,6 +261,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--shift", default="none", choices=list(SHIFTS), help="RQ4: draw each session's conditions from "
                     "this appearance shift (light, camera pose, colours) instead of the default session spread")
     args = parse_args(ap, argv, "demos")
+    if args.shift == "camera" and args.camera == "wrist":
+        ap.error("--shift camera moves the third-person camera between sittings; the wrist camera is bolted to the "
+                 "gripper: use --shift light or colour with --camera wrist")
     extra = {} if args.shift == "none" else {"session_randomization": shift_randomization(args.shift)}
     cfg = CollectConfig(task=args.task, sessions=args.sessions, per_session=args.per_session,
                         image_size=args.image_size, seed=args.seed, episode_time_s=args.episode_time,
