@@ -24,9 +24,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from irr_jax.cli_support import BAD_INPUT, emit_summary
-from irr_jax.envs import TerminationCause, make
+from irr_jax.envs import TerminationCause, make, registered
 from irr_jax.envs.assets import load_eval_layouts
-from irr_jax.envs.config import NUM_TASK_IDS, TASK_IDS
+from irr_jax.envs.config import CAMERAS, NUM_TASK_IDS, TASK_IDS
 from irr_jax.envs.rollout import rollout_episodes
 from irr_jax.envs.video import annotate_frames, image_grid, write_mp4, write_png
 from irr_jax.policies import POLICIES
@@ -40,7 +40,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--size", type=int, default=224, help="image side, px")
     ap.add_argument("--layout", type=int, default=0, help="index into the 50 evaluation layouts")
     ap.add_argument("--policy", default="expert", choices=sorted(POLICIES), help="scripted base policy")
-    ap.add_argument("--task", default="cube_to_container", choices=["cube_to_container", "cube_to_target_container"])
+    ap.add_argument("--task", default="cube_to_container", choices=list(registered()))
+    ap.add_argument("--camera", default="third_person", choices=CAMERAS, help="the camera that films the episode")
     ap.add_argument("--bank", help="draw IRR's score against this reference bank (needs --phi)")
     ap.add_argument("--phi", help="the visual policy directory whose frozen encoder made the bank")
     ap.add_argument("--k", type=int, default=5, help="neighbours of eq. 3")
@@ -61,7 +62,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"error: {e}", file=sys.stderr)
             return 2
         args.size = scorer["size"]
-    env = make(args.task, render=True, render_size=args.size)
+    env = make(args.task, render=True, render_size=args.size, render_camera=args.camera)
     layouts = jnp.asarray(load_eval_layouts(args.task)[args.layout: args.layout + 1])
     r = rollout_episodes(env, POLICIES[args.policy], layouts, jax.random.PRNGKey(0), record=True)
     steps = int(r.steps[0])
