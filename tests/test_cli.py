@@ -59,6 +59,8 @@ def test_dispatcher_lists_commands_and_refuses_unknown_ones(capsys):
     (["export", "{tmp}/nockpt", "{tmp}/run"], "export failed: no complete checkpoint in {tmp}/nockpt"),
     (["video", "--layout", "50", "--out", "{tmp}/run"], "error: --layout must be in 0..49 (got 50)"),
     (["demos", "--out", "{tmp}/run", "--sessions", "0"], "error: sessions (0) and per_session (49) must be >= 1"),
+    (["demos", "--out", "{tmp}/run", "--camera", "wrist", "--shift", "camera"],
+     "error: --shift camera moves the third-person camera"),
     (["eval-base", "--task", "bogus"], "error: unknown env 'bogus'"),
     (["eval-base", "--policy", "visual", "--checkpoint", "{tmp}/nopolicy"], "error: {tmp}/nopolicy/policy.json"),
     (["nearmiss", "--from", "{tmp}/nm", "--out", "{tmp}/run"],

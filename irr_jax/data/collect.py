@@ -261,14 +261,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--shift", default="none", choices=list(SHIFTS), help="RQ4: draw each session's conditions from "
                     "this appearance shift (light, camera pose, colours) instead of the default session spread")
     args = parse_args(ap, argv, "demos")
-    if args.shift == "camera" and args.camera == "wrist":
-        ap.error("--shift camera moves the third-person camera between sittings; the wrist camera is bolted to the "
-                 "gripper: use --shift light or colour with --camera wrist")
     extra = {} if args.shift == "none" else {"session_randomization": shift_randomization(args.shift)}
     cfg = CollectConfig(task=args.task, sessions=args.sessions, per_session=args.per_session,
                         image_size=args.image_size, seed=args.seed, episode_time_s=args.episode_time,
                         camera=args.camera, **extra)
-    return run_json(lambda: collect(cfg, args.out, overwrite=args.overwrite))
+    def run() -> dict:
+        if args.shift == "camera" and args.camera == "wrist":
+            raise ValueError("--shift camera moves the third-person camera between sittings; the wrist camera is "
+                             "bolted to the gripper: use --shift light or colour with --camera wrist")
+        return collect(cfg, args.out, overwrite=args.overwrite)
+
+    return run_json(run)
 
 
 if __name__ == "__main__":
