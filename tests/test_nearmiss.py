@@ -286,3 +286,31 @@ def test_task3_categories_run_in_the_fixture_cell_with_their_deviations():
     assert np.all((off >= cfg.fixture_offset_m[0] - 1e-6) & (off <= cfg.fixture_offset_m[1] + 1e-6))
     assert np.all(np.asarray(jax.vmap(lambda p: category_params("beside", p, cfg))(priv)["yaw_error"]) == 0.0)
     assert {category_env(c, NearMissConfig(image_size=16)).config.task for c in TASK3} == {"cube_to_fixture"}
+
+
+def test_report_writes_markdown_and_figures_from_the_scores(windows, tmp_path):
+    """score_irr's per-window scores feed write_report: the table counts what score_irr counted, and the three
+    figures exist; without scores it refuses."""
+    import jax.numpy as jnp
+
+    from irr_jax.benchmarks.nearmiss import score_irr
+    from irr_jax.benchmarks.report import write_report
+    from irr_jax.rewards import ReferenceBank
+
+    phi = _StubPhi()
+    z = np.asarray(phi.embed(jnp.asarray(windows["held_above"]["images"][:, -1]), "mean"))
+    bank = ReferenceBank.from_endpoints(z, np.zeros(3, int), ["a", "b", "c"], ["0"] * 3, phi.embedding_spec("mean"), 1)
+    bank = bank.with_tau([0.05]).with_eta([0.5])
+    scores: dict = {}
+    irr = score_irr(windows, phi, {"toy": bank}, k=1, scores_out=scores)
+    r, eta = scores["toy"]["held_above"]
+    assert r.shape == (3,) and np.all(eta == 0.5)
+    assert int((r >= eta).sum()) == irr["categories"]["held_above"]["toy"]["accepted"]
+    path = write_report(windows, irr, scores, tmp_path / "rep", command="irr-jax nearmiss --test")
+    text = path.read_text()
+    held = irr["categories"]["held_above"]["toy"]["accepted"]
+    assert f"| held above | 3 | 0 | {held}/3 (" in text and "irr-jax nearmiss --test" in text
+    for png in ("fpr_bars.png", "roc.png", "grid.png"):
+        assert (tmp_path / "rep" / png).stat().st_size > 1000
+    with pytest.raises(ValueError, match="per-window scores"):
+        write_report(windows, irr, {}, tmp_path / "rep2")

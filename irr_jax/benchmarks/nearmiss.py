@@ -87,13 +87,13 @@ def summarize(windows: dict[str, dict]) -> dict:
     return out
 
 
-def score_irr(windows: dict[str, dict], phi, banks: dict, k: int = 5) -> dict:
+def score_irr(windows: dict[str, dict], phi, banks: dict, k: int = 5, scores_out: dict | None = None) -> dict:
     """IRR on every window (the learner's reward: eq. 5 against each bank with its tau; 0 for an abort) and eq.
     6's decisions with each bank's eta: per category the windows, verified successes, median r_T, and per bank
     the accepted windows, FPR (accepted failures / failures) and sensitivity; AUC of r_T over all windows.
 
     banks: {name: ReferenceBank} (e.g. positive-only and calibrated eta; one embedding pass serves all that
-    share phi's pooling)."""
+    share phi's pooling). scores_out, when given, receives {bank: {category: (r_T [n], eta [n])}} (the report's)."""
     from irr_jax.agents.rewards import irr_bank_reward
     from irr_jax.envs.config import NUM_TASK_IDS
     from irr_jax.rewards.metrics import auc
@@ -123,6 +123,8 @@ def score_irr(windows: dict[str, dict], phi, banks: dict, k: int = 5) -> dict:
                 e, tid = np.asarray(banks[b].eta, np.float32), np.asarray(w["task_id"])
                 eta = np.where(tid < len(e), e[np.minimum(tid, len(e) - 1)], np.inf)
             acc = r >= eta if eta is not None else np.zeros(n, bool)
+            if scores_out is not None:
+                scores_out.setdefault(b, {})[c] = (r, eta if eta is not None else np.full(n, np.inf))
             shown = None if eta is None else sorted({float(v) for v in eta if np.isfinite(v)}) or None
             row[b] = {"r_T_median": float(np.median(r)), "eta": shown[0] if shown and len(shown) == 1 else shown,
                       "accepted": int(acc.sum()),
@@ -226,6 +228,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="--ablation-inputs: comma-separated poolings of phi (one feature variant each)")
     ap.add_argument("--reward-head", metavar="POOLING", help="also fit and judge a logistic RewardHead on phi's "
                     "embeddings (this pooling) on half of the windows, labelled: irr_jax.benchmarks.head_detector")
+    ap.add_argument("--report", metavar="DIR", help="also write the report there (report.md, fpr_bars.png, roc.png, "
+                    "grid.png: irr_jax.benchmarks.report); needs --policy and --bank")
     ap.add_argument("--layout-shift", type=float, default=0.0, help="RQ4: m; > 0 places the cube or the container "
                     "outside the training layout region, within this margin of it")
     args = parse_args(ap, argv, "nearmiss")
@@ -234,6 +238,8 @@ def main(argv: list[str] | None = None) -> int:
         cfg = NearMissConfig(per_category=args.per_category, categories=tuple(args.categories.split(",")),
                              image_size=args.image_size, seed=args.seed, shift=args.shift, camera=args.camera,
                              layout_shift_m=args.layout_shift).validate()
+        if args.report and not (args.policy and args.bank):
+            raise ValueError("--report needs --policy and --bank (it reports IRR's scores)")
         if args.ablation_inputs and not (args.demos and args.policy):
             raise ValueError("--ablation-inputs needs --policy (phi) and --demos (the banks' demonstrations)")
         t0 = time.perf_counter()
@@ -260,7 +266,8 @@ def main(argv: list[str] | None = None) -> int:
             if not banks:
                 raise ValueError("--policy needs at least one --bank NAME=PATH")
             phi = VisualPolicy.load(args.policy)  # one object: its jitted embeddings compile once
-            summary["irr"] = score_irr(windows, phi, banks, args.k)
+            scores: dict = {}
+            summary["irr"] = score_irr(windows, phi, banks, args.k, scores_out=scores)
             summary["irr"]["policy"], summary["irr"]["banks"] = args.policy, args.bank
             summary["score_s"] = time.perf_counter() - t1
             if args.reward_head:
@@ -274,6 +281,11 @@ def main(argv: list[str] | None = None) -> int:
                 arrays = ablation_inputs(windows, phi, load_demos(args.demos),
                                          tuple(p for p in args.poolings.split(",") if p))
                 summary["ablation_inputs"] = str(write_ablation_inputs(arrays, args.ablation_inputs))
+        if args.report:
+            from irr_jax.benchmarks.report import write_report
+
+            command = "irr-jax nearmiss " + " ".join(sys.argv[1:] if argv is None else argv)
+            summary["report"] = str(write_report(windows, summary["irr"], scores, args.report, command=command))
         summary["total_s"] = time.perf_counter() - t0
         (pathlib.Path(args.out) / "summary.json").write_text(json.dumps(summary, indent=2))
         return summary
