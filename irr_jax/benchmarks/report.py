@@ -76,8 +76,8 @@ def write_report(windows: dict, irr: dict, scores: dict, out, command: str = "",
                 v = k / n if n else np.nan
                 lo, hi = wilson_interval(k, n) if n else (np.nan, np.nan)
                 vals.append(v)
-                errs[0].append(v - lo if n else 0.0)
-                errs[1].append(hi - v if n else 0.0)
+                errs[0].append(max(v - lo, 0.0) if n else 0.0)  # >= 0: Wilson's bounds can round past v
+                errs[1].append(max(hi - v, 0.0) if n else 0.0)
             ax.bar(x, vals, width, yerr=errs, capsize=2, label=b)
             ax.set_ylabel(f"{key} (Wilson 95 %)")
             ax.set_ylim(0, 1.05)
@@ -127,7 +127,7 @@ def write_report(windows: dict, irr: dict, scores: dict, out, command: str = "",
                         transform=axes[i, 0].transAxes)
     fig.suptitle("last window frame per category (labels from the simulator)", fontsize=8)
     fig.tight_layout()
-    fig.savefig(out / "grid.png", dpi=80)
+    fig.savefig(out / "grid.png", dpi=55)
     plt.close(fig)
 
     lines = ["# Near-miss benchmark: positive-only IRR per category", ""]
