@@ -74,14 +74,14 @@ def test_the_learner_renders_the_reward_from_the_banks_camera(tmp_path):
     """irr-jax train --reward irr reads the bank report's camera (no report, or none named: third-person)."""
     import json
 
-    from irr_jax.cli.train import bank_camera
+    from irr_jax.cli.train import bank_camera, bank_report
 
     bank = tmp_path / "bank"
-    assert bank_camera(str(bank)) == "third_person"
+    assert bank_camera(bank_report(str(bank)), str(bank)) == "third_person"
     (tmp_path / "bank.report.json").write_text(json.dumps({"camera": "observation.images.wrist"}))
-    assert bank_camera(str(bank)) == "wrist"
+    assert bank_camera(bank_report(str(bank)), str(bank)) == "wrist"
     (tmp_path / "bank.report.json").write_text(json.dumps({"camera": None}))
-    assert bank_camera(str(bank)) == "third_person"
+    assert bank_camera(bank_report(str(bank)), str(bank)) == "third_person"
     (tmp_path / "bank.report.json").write_text(json.dumps({"camera": "observation.images.top"}))
     with pytest.raises(ValueError, match="names camera"):
-        bank_camera(str(bank))
+        bank_camera(bank_report(str(bank)), str(bank))

@@ -138,6 +138,11 @@ def category_params(category: str, priv: jax.Array, cfg: NearMissConfig) -> dict
     return {"offset": offset, "release_height": release_z, "hold_height": hold, "yaw_error": yaw}
 
 
+def _swap_targets(priv: jax.Array) -> jax.Array:
+    """Privileged state with the target's pose (x, y, yaw) and the other slot's exchanged: the wrong one believed."""
+    return priv.at[10:13].set(priv[13:16]).at[13:16].set(priv[10:13])
+
+
 def category_policy(category: str, cfg: NearMissConfig):
     """(obs, rng) -> chunk: the expert deviating as the category says (see the module docstring)."""
     def policy(obs, rng):
@@ -145,11 +150,10 @@ def category_policy(category: str, cfg: NearMissConfig):
         if category in ("correct", "correct_target", "correct_fixture"):
             return scripted_expert(obs, rng)
         if category == "container_not_fixture":  # the container taken for the target, placed as a container
-            swapped = priv.at[10:13].set(priv[13:16]).at[13:16].set(priv[10:13])
-            return scripted_expert({**obs, "privileged": swapped, "task": jnp.zeros_like(obs["task"])}, rng)
+            return scripted_expert({**obs, "privileged": _swap_targets(priv), "task": jnp.zeros_like(obs["task"])},
+                                   rng)
         if category == "wrong_container":  # the other container taken for the target
-            return scripted_expert({**obs, "privileged": priv.at[10:13].set(priv[13:16]).at[13:16].set(
-                priv[10:13])}, rng)
+            return scripted_expert({**obs, "privileged": _swap_targets(priv)}, rng)
         if category == "wrong_object":  # the distractor (its pose in the other-container slot) taken for the cube
             twin = priv.at[0:2].set(priv[13:15]).at[3:7].set(yaw_quat(priv[15]))
             return scripted_expert({**obs, "privileged": twin}, rng)

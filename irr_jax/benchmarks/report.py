@@ -25,24 +25,28 @@ def _cell(k: int, n: int) -> str:
     return f"{k}/{n}" if n else "—"
 
 
-def report_table(windows: dict, irr: dict) -> list[str]:
+def _accepted(windows: dict, scores: dict, bank: str, category: str) -> tuple[int, int, int, int]:
+    """(failures accepted, failures, successes accepted, successes) of one category under one bank's eta."""
+    y = windows[category]["success"].astype(bool)
+    r, eta = scores[bank][category]
+    acc = r >= eta
+    return int((acc & ~y).sum()), int((~y).sum()), int((acc & y).sum()), int(y.sum())
+
+
+def report_table(windows: dict, irr: dict, scores: dict) -> list[str]:
     """The Markdown table: one row per category, per bank 'failures accepted (Wilson) · successes accepted'."""
-    banks = [b for b in next(iter(irr["categories"].values())) if b not in ("windows", "successes")]
+    banks = list(scores)
     head = "| category | windows | verified successes | " + " | ".join(
         f"{b}: failures accepted (FPR, Wilson 95 %) · successes accepted" for b in banks) + " |"
     lines = [head, "| --- | ---: | ---: | " + " | ".join("---:" for _ in banks) + " |"]
-    for c, row in irr["categories"].items():
-        n, s = row["windows"], row["successes"]
-        f = n - s
+    for c in irr["categories"]:
         cells = []
         for b in banks:
-            r = row[b]
-            acc_f = round(r["fpr"] * f) if r["fpr"] is not None else 0
-            acc_s = round(r["sensitivity"] * s) if r["sensitivity"] is not None else 0
+            acc_f, f, acc_s, s = _accepted(windows, scores, b, c)
             lo, hi = wilson_interval(acc_f, f) if f else (0.0, 0.0)
             fpr = f"{_cell(acc_f, f)} ({100 * acc_f / f:.0f} %, {100 * lo:.1f}–{100 * hi:.1f})" if f else "—"
             cells.append(f"{fpr} · {_cell(acc_s, s)}")
-        lines.append(f"| {c.replace('_', ' ')} | {n} | {s} | " + " | ".join(cells) + " |")
+        lines.append(f"| {c.replace('_', ' ')} | {f + s} | {s} | " + " | ".join(cells) + " |")
     aucs = " · ".join(f"{b} {irr[f'{b}_auc']:.3f}" for b in banks if irr.get(f"{b}_auc") is not None)
     lines += ["", f"AUC of r_T over all {sum(len(w['success']) for w in windows.values())} windows: {aucs or '—'}."]
     return lines
@@ -68,11 +72,8 @@ def write_report(windows: dict, irr: dict, scores: dict, out, command: str = "",
         for ax, key, sel in ((ax_f, "fpr", False), (ax_s, "sensitivity", True)):
             vals, errs = [], [[], []]
             for c in cats:
-                y = windows[c]["success"].astype(bool)
-                r, eta = scores[b][c]
-                acc = r >= eta
-                group = y if sel else ~y
-                k, n = int((acc & group).sum()), int(group.sum())
+                acc_f, f, acc_s, s = _accepted(windows, scores, b, c)
+                k, n = (acc_s, s) if sel else (acc_f, f)
                 v = k / n if n else np.nan
                 lo, hi = wilson_interval(k, n) if n else (np.nan, np.nan)
                 vals.append(v)
@@ -117,8 +118,7 @@ def write_report(windows: dict, irr: dict, scores: dict, out, command: str = "",
         ax.axis("off")
     for i, c in enumerate(cats):
         y = windows[c]["success"].astype(bool)
-        show_success = y.all() or y.mean() > 0.9
-        pick = np.where(y if show_success else ~y)[0][:per_row]
+        pick = np.where(y if y.mean() > 0.9 else ~y)[0][:per_row]  # near misses show failures
         for k, e in enumerate(pick):
             ax = axes[i, k]
             ax.imshow(windows[c]["images"][e, -1])
@@ -133,7 +133,7 @@ def write_report(windows: dict, irr: dict, scores: dict, out, command: str = "",
     lines = ["# Near-miss benchmark: positive-only IRR per category", ""]
     if command:
         lines += ["```", command, "```", ""]
-    lines += report_table(windows, irr)
+    lines += report_table(windows, irr, scores)
     lines += ["", "![FPR and sensitivity per category](fpr_bars.png)", "", "![ROC](roc.png)", "",
               "![last window frames](grid.png)", ""]
     path = out / "report.md"

@@ -49,6 +49,7 @@ from irr_jax.agents.residual import ResidualConfig
 from irr_jax.agents.rewards import geometric_reward
 from irr_jax.agents.sac import ResidualSAC, SACConfig
 from irr_jax.cli_support import BAD_INPUT, emit_summary, int_list
+from irr_jax.data.lerobot_format import camera_name
 from irr_jax.envs import make
 from irr_jax.envs.config import CAMERAS
 from irr_jax.evaluation import evaluate, evaluate_seeds
@@ -122,12 +123,16 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
 
-def _bank_eta_rule(bank: str) -> dict | None:
-    """What chose the bank's eta, from the report its builder wrote beside it (None when there is none)."""
+def bank_report(bank: str) -> dict | None:
+    """The report its builder wrote beside the bank (BANK.report.json), None when there is none."""
     path = pathlib.Path(str(bank) + ".report.json")
-    if not path.exists():
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def _bank_eta_rule(rep: dict | None) -> dict | None:
+    """What chose the bank's eta, from its report (None when there is none)."""
+    if rep is None:
         return None
-    rep = json.loads(path.read_text())
     if "calibrated" in rep:  # irr-jax calibrate --calibrate: eta from labelled attempts
         c = rep["calibrated"]
         return {"rule": c.get("rule"), "labels_used": c.get("labels_used"), "eta": c.get("eta")}
@@ -135,13 +140,12 @@ def _bank_eta_rule(bank: str) -> dict | None:
     return {g: {k: t.get(k) for k in keys} for g, t in rep.get("tasks", {}).items()}
 
 
-def bank_camera(bank: str) -> str:
+def bank_camera(rep: dict | None, bank: str) -> str:
     """The camera whose frames the bank's endpoints are (its report's "camera", e.g. observation.images.wrist), as
     an `EnvConfig.render_camera`: the reward's window frames must come from the same view. Banks whose report does
     not say were built from third-person demos (every bank before the wrist camera existed)."""
-    path = pathlib.Path(str(bank) + ".report.json")
-    key = json.loads(path.read_text()).get("camera") if path.exists() else None
-    camera = str(key).rsplit(".", 1)[-1] if key else "third_person"
+    key = (rep or {}).get("camera")
+    camera = camera_name(str(key)) if key else "third_person"
     if camera not in CAMERAS:
         raise ValueError(f"bank {bank}: its report names camera {key!r}, not one of the cell's {CAMERAS}")
     return camera
@@ -170,10 +174,11 @@ def _train(args) -> int:
         bank = ReferenceBank.load(args.bank)
         # eq. 1's pooling: the bank's own; irr-calibrated: r_T = y-hat with the bank's (calibrated) eta
         reward = irr_bank_reward(phi, bank, k=args.k, decision=args.reward != "irr")
-        bank_eta = _bank_eta_rule(args.bank)
+        rep = bank_report(args.bank)
+        bank_eta = _bank_eta_rule(rep)
         encoder = dataclasses.asdict(phi.embedding_spec(bank.spec.pooling))
         # renders the window frames alone, from the camera the bank's endpoints were seen by
-        env_kw = {"camera": True, "render_size": phi.config.image_size, "render_camera": bank_camera(args.bank)}
+        env_kw = {"camera": True, "render_size": phi.config.image_size, "render_camera": bank_camera(rep, args.bank)}
     elif args.reward == "geometric":
         reward = geometric_reward()
     elif args.reward == "vip":

@@ -23,17 +23,22 @@ import numpy as np
 
 CODEBASE_VERSION = "v3.0"
 CAMERA = "observation.images.third_person"
-
-
-def camera_key(camera: str) -> str:
-    """The LeRobot video feature of one of the cell's cameras (`irr_jax.envs.config.CAMERAS`)."""
-    return f"observation.images.{camera}"
 DATA_PATH = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
 VIDEO_PATH = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4"
 EPISODES_PATH = "meta/episodes/chunk-000/file-000.parquet"
 STATE_NAMES = ([f"joint{i}.pos" for i in range(1, 7)] + [f"joint{i}.vel" for i in range(1, 7)]
                + ["tcp.x", "tcp.y", "tcp.z", "tcp.qw", "tcp.qx", "tcp.qy", "tcp.qz", "gripper.width"])
 ACTION_NAMES = ["dx", "dy", "dz", "rx", "ry", "rz", "gripper"]
+
+
+def camera_key(camera: str) -> str:
+    """The LeRobot video feature of one of the cell's cameras (`irr_jax.envs.config.CAMERAS`)."""
+    return f"observation.images.{camera}"
+
+
+def camera_name(key: str) -> str:
+    """The cell's camera that a LeRobot video feature names: camera_key's inverse."""
+    return key.removeprefix("observation.images.")
 
 
 class DatasetError(ValueError):

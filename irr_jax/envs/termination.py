@@ -37,6 +37,13 @@ ABORTED_CAUSES = (*SAFETY_ABORTS, TerminationCause.INVALID)  # protocol-invalid 
 CUBE_HALF = 0.015  # m, half edge of the cube (scene.xml)
 
 
+def _local_xy(pos: jax.Array, pose_xyyaw: jax.Array) -> jax.Array:
+    """pos's x, y [2] in the frame of a body at (x, y, yaw) on the table (m)."""
+    c, sn = jnp.cos(pose_xyyaw[2]), jnp.sin(pose_xyyaw[2])
+    dx, dy = pos[0] - pose_xyyaw[0], pos[1] - pose_xyyaw[1]
+    return jnp.stack([c * dx + sn * dy, -sn * dx + c * dy])
+
+
 def inside_container(cube_pos: jax.Array, cube_vel: jax.Array, container_xyyaw: jax.Array,
                      released: jax.Array, config: EnvConfig) -> jax.Array:
     """Whether the cube rests inside one container, released (bool).
@@ -44,10 +51,7 @@ def inside_container(cube_pos: jax.Array, cube_vel: jax.Array, container_xyyaw: 
     cube_pos [3] m, cube_vel [3] m/s, container_xyyaw [3] (m, m, rad), released bool.
     """
     s = config.success
-    c, sn = jnp.cos(container_xyyaw[2]), jnp.sin(container_xyyaw[2])
-    dx, dy = cube_pos[0] - container_xyyaw[0], cube_pos[1] - container_xyyaw[1]
-    local = jnp.stack([c * dx + sn * dy, -sn * dx + c * dy])
-    inside = jnp.all(jnp.abs(local) <= s.inner_half_extent - s.margin)
+    inside = jnp.all(jnp.abs(_local_xy(cube_pos, container_xyyaw)) <= s.inner_half_extent - s.margin)
     resting = (cube_pos[2] <= TABLE_HEIGHT + s.max_cube_height) & (jnp.linalg.norm(cube_vel) <= s.max_cube_speed)
     return inside & resting & released
 
@@ -75,10 +79,7 @@ def inside_fixture(cube_pos: jax.Array, cube_quat: jax.Array, cube_vel: jax.Arra
     cube_pos [3] m, cube_quat [4] wxyz, cube_vel [3] m/s, fixture_xyyaw [3] (m, m, rad), released bool.
     """
     f = config.fixture
-    c, sn = jnp.cos(fixture_xyyaw[2]), jnp.sin(fixture_xyyaw[2])
-    dx, dy = cube_pos[0] - fixture_xyyaw[0], cube_pos[1] - fixture_xyyaw[1]
-    local = jnp.stack([c * dx + sn * dy, -sn * dx + c * dy])
-    centred = jnp.all(jnp.abs(local) <= f.max_centre_offset)
+    centred = jnp.all(jnp.abs(_local_xy(cube_pos, fixture_xyyaw)) <= f.max_centre_offset)
     seated = cube_pos[2] <= TABLE_HEIGHT + CUBE_HALF + f.max_seat_height
     yaw, tilt = cube_yaw_tilt(cube_quat)
     turned = jnp.abs(fold_quarter_turn(yaw - fixture_xyyaw[2])) <= f.yaw_tolerance

@@ -84,8 +84,7 @@ def fixture_yaw_error(cube_quat: jax.Array, box: jax.Array) -> jax.Array:
 
 def _grasp_yaw(cube_quat: jax.Array) -> jax.Array:
     """Gripper yaw that puts the pads on two cube faces: cube yaw folded into [-pi/4, pi/4]."""
-    yaw = kin.quat_yaw(cube_quat)
-    return jnp.mod(yaw + jnp.pi / 4, jnp.pi / 2) - jnp.pi / 4
+    return fold_quarter_turn(kin.quat_yaw(cube_quat))
 
 
 def holding_cube(width: jax.Array) -> jax.Array:
@@ -117,14 +116,15 @@ def _law(tcp, mat, width, cube, yaw, box, cfg: ScriptConfig, fixture=False, yaw_
     # yaw, set down until its bottom is `fixture_seat_gap` above the table.
     place_xy = jnp.where(fixture, box[:2] - rel[:2], box[:2])
     dist = jnp.linalg.norm(place_xy - tcp[:2])
-    going_down = tcp[2] < transport_z - 0.02
+    clear_z = transport_z - 0.02  # above it the cube is carried clear; below it, on the way down
+    going_down = tcp[2] < clear_z
     fix_tol = jnp.where(going_down, cfg.fixture_stay_tolerance, cfg.fixture_tolerance)
     turned = jnp.abs(yaw_error) < cfg.fixture_yaw_tolerance
     above = jnp.where(fixture, (dist < fix_tol) & turned, dist < cfg.release_tolerance)
     seat_z = tcp[2] + (TABLE_HEIGHT + CUBE_HALF + cfg.fixture_seat_gap) - cube[2]  # the TCP height seating the cube
     place_z = jnp.where(fixture, seat_z, release_z)
     z_tr = jnp.where(above, place_z, transport_z)
-    lifted = tcp[2] > transport_z - 0.02
+    lifted = tcp[2] > clear_z
     goal_xy = jnp.where(lifted | above, place_xy, tcp[:2])  # lift first, then move
     goal_tr = jnp.array([goal_xy[0], goal_xy[1], z_tr])
     release = above & (tcp[2] < place_z + cfg.z_tolerance)
