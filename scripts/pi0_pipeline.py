@@ -4,14 +4,18 @@
     python scripts/pi0_pipeline.py --out $OUT --image-size 128 --encoder vit_cell128_p8 --token-dim 8 \\
         --batch 256 --lr 1e-3 --epochs 100 --time-budget 220 --final-eval                 # one GPU
     python scripts/pi0_pipeline.py ... --counts 25,50,100 --time-budget 60                # data efficiency
+    python scripts/pi0_pipeline.py --out runs/pi0_curve --data data/demos --wrist-data data/demos_wrist \
+        --counts 25,50,100,195 --steps 3272                                               # recorded demos, two views
 
 The demonstrations are collected into memory (`irr_jax.data.collect.collect_in_memory`: the same seeded sessions as
 `python -m irr_jax.data.collect`, without the dataset files, so it runs where pyarrow and PyAV are not installed;
-`--write-dataset DIR` also writes them in the LeRobot layout), then `irr_jax.policies.train` trains on the
-training sessions and selects by the held-out session's validation loss. Each count in `--counts` trains on the
-first N training episodes (the full set when absent) and is evaluated on the 50 validation layouts; the full set
-also once on the 50 evaluation layouts with `--final-eval`. Prints the timings the visual policy's targets name
-(collect, train, 50-layout evaluation) and the results as one JSON object (also OUT/pipeline.json).
+`--write-dataset DIR` also writes them in the LeRobot layout), then `irr_jax.policies.train` trains on the training
+sessions and selects by the held-out session's validation loss. Each count in `--counts` trains on the first N
+training episodes (the full set when absent) and is evaluated on the 50 validation layouts; the full set also once
+on the 50 evaluation layouts with `--final-eval`. `--data DIR` trains on a recorded dataset instead of collecting
+(`--wrist-data DIR`: the same episodes seen by the wrist camera, for a two-view policy). Prints the timings the
+visual policy's targets name (collect, train, 50-layout evaluation) and the results as one JSON object (also
+OUT/pipeline.json).
 """
 
 from __future__ import annotations
@@ -35,7 +39,7 @@ def pipeline(args) -> dict:
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     pcfg = VisualPolicyConfig(encoder=args.encoder, token_dim=args.token_dim, keypoints=args.keypoints,
-                              stem_keypoints=args.stem_keypoints)
+                              stem_keypoints=args.stem_keypoints, wrist=args.wrist_data is not None)
     if pcfg.image_size != args.image_size:
         raise ValueError(f"--image-size {args.image_size} but encoder {args.encoder} takes {pcfg.image_size} px")
     ccfg = CollectConfig(sessions=args.sessions, per_session=args.per_session, image_size=args.image_size,
@@ -44,8 +48,18 @@ def pipeline(args) -> dict:
               "collect_config": {"sessions": ccfg.sessions, "per_session": ccfg.per_session,
                                  "image_size": ccfg.image_size, "seed": ccfg.seed},
               "policy_config": dataclasses.asdict(pcfg)}
-    demos, report["collect"] = collect_in_memory(ccfg, progress=args.progress)
-    if args.write_dataset:
+    if args.data:
+        from irr_jax.data import DemoDataset
+
+        demos = DemoDataset(args.data)
+        report["collect"] = {"dataset": args.data, "wrist_dataset": args.wrist_data,
+                             "episodes": demos.num_episodes}
+        report.pop("collect_config")
+    elif args.wrist_data:
+        raise ValueError("--wrist-data pairs a recorded dataset (--data); in-memory collection has one camera")
+    else:
+        demos, report["collect"] = collect_in_memory(ccfg, progress=args.progress)
+    if args.write_dataset and not args.data:
         t0 = time.perf_counter()
         with dataset_writer(ccfg, args.write_dataset) as writer:  # the same files and metadata as collect's
             for rec in demos.records:
@@ -60,15 +74,14 @@ def pipeline(args) -> dict:
     for n in counts:
         cfg = dataclasses.replace(tcfg, max_episodes=None if n == n_train else n)
         if args.steps:  # the same number of gradient steps at every count (a fair data-efficiency curve)
-            frames = sum(demos.episodes[e]["length"] for e in split(demos, cfg)[0])
-            epochs = max(1, round(args.steps * args.batch / frames))
-            cfg = dataclasses.replace(cfg, epochs=epochs, time_budget_s=0.0, val_every=max(1, epochs // 10))
+            cfg = dataclasses.replace(cfg, steps=args.steps)
         t0 = time.perf_counter()
-        summary = train(demos, out / f"n{n}", cfg, pcfg, progress=args.progress, evaluate_layouts=())
+        summary = train(demos, out / f"n{n}", cfg, pcfg, progress=args.progress, evaluate_layouts=(),
+                        wrist_data=args.wrist_data)
         train_s = time.perf_counter() - t0
         policy = VisualPolicy.load(out / f"n{n}" / "policy")
         point = {"train_episodes": summary["train_episodes"], "train_frames": summary["train_frames"],
-                 "epochs": summary["epochs"], "steps": summary["epochs"] * (summary["train_frames"] // cfg.batch_size),
+                 "epochs": summary["epochs"], "steps": summary["steps"],
                  "best_val_l1": summary["best_val_l1"], "train_s": train_s}
         layouts = ("validation", "evaluation") if (args.final_eval and n == n_train) else ("validation",)
         for split_name in layouts:
@@ -106,6 +119,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--counts", default="", help="comma-separated training-episode counts (default: all)")
     ap.add_argument("--final-eval", action="store_true", help="the full set also on the 50 evaluation layouts")
     ap.add_argument("--write-dataset", help="also write the demos as a LeRobot dataset here")
+    ap.add_argument("--data", help="train on this recorded dataset instead of collecting (LeRobot v3.0 layout)")
+    ap.add_argument("--wrist-data", help="with --data: the same episodes seen by the wrist camera (two views)")
     ap.add_argument("--no-progress", dest="progress", action="store_false")
     return run_json(lambda: pipeline(ap.parse_args(argv)))
 

@@ -185,6 +185,67 @@ def test_imitation_training_fits_and_selects_by_held_out_session(tmp_path):
               evaluate_layouts=())
 
 
+def test_a_second_view_the_wrist_camera_is_read_trained_and_required(tmp_path):
+    """VisualPolicyConfig.wrist: the wrist image changes the actions and is required; training pairs a second
+    recording of the same episodes by the wrist camera and refuses one whose actions differ or a missing view."""
+    cfg = dataclasses.replace(TINY, wrist=True)
+    policy = VisualPolicy(cfg, VisualPolicy.init_params(cfg, jax.random.PRNGKey(0)), _policy().norm)
+    rng = np.random.default_rng(4)
+    obs = {**_obs(rng), "wrist_image": jnp.asarray(rng.integers(0, 255, (56, 56, 3)), jnp.uint8)}
+    act = jax.jit(policy.__call__)
+    a = np.asarray(act(obs, jax.random.PRNGKey(0)))
+    assert not np.array_equal(np.asarray(act({**obs, "wrist_image": obs["wrist_image"][::-1]},
+                                             jax.random.PRNGKey(0))), a)
+    with pytest.raises(ValueError, match="wrist_image"):
+        policy({k: v for k, v in obs.items() if k != "wrist_image"}, jax.random.PRNGKey(0))
+    assert policy.env_overrides == {"render": True, "render_size": 56, "wrist_image": True}
+
+    def write(root, camera, flip=1.0):
+        with DatasetWriter(root, fps=5, image_size=56, camera=camera) as w:
+            for e in range(4):
+                t = 10
+                level = np.linspace(0.2, 0.8, t) if camera.endswith("wrist") else np.full(t, 0.5)
+                frames = (np.ones((t, 56, 56, 3)) * level[:, None, None, None] * 255).astype(np.uint8)
+                action = np.zeros((t, 7), np.float32)
+                action[:, 0] = flip * 0.01 * (np.linspace(0.2, 0.8, t) - 0.5)  # told by the wrist view alone
+                w.add_episode(EpisodeRecord(frames=frames, state=np.zeros((t, 20), np.float32), action=action,
+                                            task="put the green cube into the container", session=e % 2,
+                                            phase=np.zeros(t, np.int64), success=True, cause="success"))
+        return root
+
+    tp = write(tmp_path / "tp", "observation.images.third_person")
+    wr = write(tmp_path / "wr", "observation.images.wrist")
+    tcfg = TrainConfig(epochs=2, time_budget_s=0, batch_size=8, learning_rate=3e-3, warmup_steps=2,
+                       val_sessions=(1,), shift_px=0)
+    with pytest.raises(ValueError, match="no 'observation.images.wrist' video feature"):
+        train(tp, tmp_path / "none", tcfg, cfg, progress=False, evaluate_layouts=())
+    with pytest.raises(ValueError, match="disagree on its actions"):
+        train(tp, tmp_path / "bad", tcfg, cfg, progress=False, evaluate_layouts=(),
+              wrist_data=write(tmp_path / "other", "observation.images.wrist", flip=-1.0))
+    with pytest.raises(ValueError, match="VisualPolicyConfig.wrist is False"):
+        train(tp, tmp_path / "off", tcfg, TINY, progress=False, evaluate_layouts=(), wrist_data=wr)
+    # --steps: the gradient-step budget sets the epochs (2 training episodes x 10 rows / batch 8 = 2 steps each)
+    summary = train(tp, tmp_path / "run", dataclasses.replace(tcfg, steps=6), cfg, progress=False,
+                    evaluate_layouts=(), wrist_data=wr)
+    assert (summary["epochs"], summary["steps"]) == (3, 6) and np.isfinite(summary["best_val_l1"])
+    with pytest.raises(ValueError, match="steps must be >= 0"):
+        TrainConfig(steps=-1).validate()
+    assert VisualPolicy.load(tmp_path / "run/policy").config.wrist
+
+
+def test_without_velocity_input_the_joint_velocities_do_not_reach_the_actions():
+    """velocity_input=False: changing p_t's qdot (6:12) changes nothing; changing q does."""
+    cfg = dataclasses.replace(TINY, velocity_input=False)
+    policy = VisualPolicy(cfg, VisualPolicy.init_params(cfg, jax.random.PRNGKey(1)), _policy().norm)
+    obs = _obs(np.random.default_rng(5))
+    act = jax.jit(policy.__call__)
+    a = np.asarray(act(obs, jax.random.PRNGKey(0)))
+    moving = {**obs, "proprio": obs["proprio"].at[6:12].add(3.0)}
+    np.testing.assert_array_equal(np.asarray(act(moving, jax.random.PRNGKey(0))), a)
+    assert not np.array_equal(np.asarray(act({**obs, "proprio": obs["proprio"].at[0:6].add(3.0)},
+                                             jax.random.PRNGKey(0))), a)
+
+
 def test_the_shipped_pi0_loads_with_its_recorded_hash_and_spec():
     """The embedded default (assets/policies/visual_pi0): the weights' SHA-256 is the one its README records (and
     policy.json, which `load` checks), phi's spec is recorded, it is small, and it acts on a camera image."""

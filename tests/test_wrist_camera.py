@@ -85,3 +85,25 @@ def test_the_learner_renders_the_reward_from_the_banks_camera(tmp_path):
     (tmp_path / "bank.report.json").write_text(json.dumps({"camera": "observation.images.top"}))
     with pytest.raises(ValueError, match="names camera"):
         bank_camera(bank_report(str(bank)), str(bank))
+
+
+def test_the_env_serves_both_views_and_the_wrist_ignores_the_sittings_camera_jitter():
+    """wrist_image=True: obs carries the third-person image and the wrist camera's (policy_obs passes both on); a
+    scene whose third-person camera is moved changes that view only; the flag without rendering is refused."""
+    with pytest.raises(ValueError, match="wrist_image=True needs render=True"):
+        make("cube_to_container", wrist_image=True)
+    with pytest.raises(ValueError, match="wrist_image=True needs render=True"):
+        make("cube_to_container", render=True, render_camera="wrist", wrist_image=True)
+    env = make("cube_to_container", render=True, render_size=16, render_shadows=False, wrist_image=True)
+    assert env.observation_size["wrist_image"] == (16, 16, 3)
+    s = env.reset_to_layout(jnp.asarray(load_eval_layouts("cube_to_container")[0]))
+    obs = env.policy_obs(s)
+    assert obs["image"].shape == obs["wrist_image"].shape == (16, 16, 3)
+    assert not np.array_equal(np.asarray(obs["image"]), np.asarray(obs["wrist_image"]))
+    wrist = make_renderer(env.mj_model, "wrist", 16, 16, shadows=False)
+    cs = s.pipeline_state
+    np.testing.assert_array_equal(np.asarray(obs["wrist_image"]), np.asarray(wrist(cs.data, cs.scene)["rgb"]))
+    moved = cs.replace(scene=cs.scene.replace(cam_offset=jnp.array([0.05, -0.05, 0.05])))
+    again = env._obs(moved)
+    np.testing.assert_array_equal(np.asarray(again["wrist_image"]), np.asarray(obs["wrist_image"]))
+    assert not np.array_equal(np.asarray(again["image"]), np.asarray(obs["image"]))

@@ -146,6 +146,8 @@ class EnvConfig:
     camera: bool = False  # build the camera (per-episode appearance, `env.render(state)`) without rendering every
     #                       observation: for consumers that need only some frames (e.g. a reward's window)
     render_camera: str = "third_person"  # one of CAMERAS
+    wrist_image: bool = False  # with render: also the wrist camera's image, obs["wrist_image"] (same size; a second
+    #                            view for a policy, bolted to the gripper: the scene's camera jitter does not move it)
     render_size: int = 224  # px, square images
     render_shadows: bool = True
     randomization: RandomizationConfig = RandomizationConfig()  # per-episode appearance randomization
@@ -191,6 +193,9 @@ class EnvConfig:
             raise ValueError(f"window_steps must be >= 1, got {self.window_steps}")
         if self.render_camera not in CAMERAS:
             raise ValueError(f"render_camera must be one of {CAMERAS}, got {self.render_camera!r}")
+        if self.wrist_image and (not self.render or self.render_camera == "wrist"):
+            raise ValueError(f"wrist_image=True needs render=True and render_camera other than 'wrist' (got "
+                             f"render={self.render}, render_camera={self.render_camera!r})")
         if self.render_size < 8:
             raise ValueError(f"render_size must be >= 8 px, got {self.render_size}")
         if len(self.home_qpos) != 6:

@@ -90,6 +90,10 @@ class Racer3PickPlace(Env):
             self.renderer = make_renderer(self.mj_model, config.render_camera, config.render_size,
                                           config.render_size, shadows=config.render_shadows)
             self._slots = geom_slots(self.renderer, self.mj_model)
+        self.wrist_renderer = None
+        if config.wrist_image:  # the same geoms in the same order: the scene's colours apply unchanged
+            self.wrist_renderer = make_renderer(self.mj_model, "wrist", config.render_size, config.render_size,
+                                                shadows=config.render_shadows)
 
     # --- brax Env contract -------------------------------------------------------------------------
     @property
@@ -98,7 +102,8 @@ class Racer3PickPlace(Env):
         if not self.config.render:
             return n
         s = self.config.render_size
-        return {"state": (n,), "image": (s, s, 3)}
+        sizes = {"state": (n,), "image": (s, s, 3)}
+        return {**sizes, "wrist_image": (s, s, 3)} if self.config.wrist_image else sizes
 
     @property
     def action_size(self) -> int:
@@ -304,7 +309,12 @@ class Racer3PickPlace(Env):
         vec = jnp.concatenate([self.proprio(cs, frames), jax.nn.one_hot(cs.task_id, NUM_TASK_IDS)])
         if not self.config.render:
             return vec
-        return {"state": vec, "image": self.renderer(cs.data, cs.scene)["rgb"]}
+        obs = {"state": vec, "image": self.renderer(cs.data, cs.scene)["rgb"]}
+        if self.wrist_renderer is not None:  # bolted to the gripper: no camera-pose jitter
+            rigid = cs.scene.replace(cam_offset=jnp.zeros_like(cs.scene.cam_offset),
+                                     cam_rotvec=jnp.zeros_like(cs.scene.cam_rotvec))
+            obs["wrist_image"] = self.wrist_renderer(cs.data, rigid)["rgb"]
+        return obs
 
     def render(self, state: State) -> dict[str, jax.Array]:
         """Camera frame of `state` (e.g. the post-attempt window): rgb uint8 [H, W, 3], depth, segmentation."""
@@ -336,12 +346,12 @@ class Racer3PickPlace(Env):
         """What a controller sees: proprio [20], task one-hot [4], privileged [17] (sim stand-in for
         perception), time [1] = control steps since reset * ctrl_dt / episode_time (the attempt clock as a
         fraction of the deadline; a real controller knows it too), and image [H, W, 3] uint8 when the env renders
-        (the state's camera frame, rendered once per step): every consumer (base policy, residual, reward)
-        sees the same observation in training and in evaluation."""
+        (the state's camera frame, rendered once per step; also wrist_image with `EnvConfig.wrist_image`): every
+        consumer (base policy, residual, reward) sees the same observation in training and in evaluation."""
         cs = state.pipeline_state
         clock = cs.step.astype(jnp.float32) * (self.config.ctrl_dt / self.config.episode_time)
         obs = {"proprio": self.proprio(cs), "task": jax.nn.one_hot(cs.task_id, NUM_TASK_IDS),
                "privileged": self._privileged(cs), "time": clock[None]}
-        if isinstance(state.obs, dict) and "image" in state.obs:
-            obs["image"] = state.obs["image"]
+        if isinstance(state.obs, dict):
+            obs.update({k: state.obs[k] for k in ("image", "wrist_image") if k in state.obs})
         return obs

@@ -52,6 +52,8 @@ class TrainConfig:
     val_sessions: tuple[int, ...] = (4,)
     max_episodes: int | None = None  # use only the first N training episodes (data-efficiency curve)
     val_every: int = 1  # epochs between validation passes (and checkpoints); the last epoch always validates
+    steps: int = 0  # > 0: this many gradient steps whatever the data size (epochs set from it, about 8 validation
+    #                 passes, no time budget): the same budget at every point of a data-efficiency curve
     successful_only: bool = True
     seed: int = 0
 
@@ -59,6 +61,8 @@ class TrainConfig:
         if self.batch_size < 1 or self.epochs < 1 or self.val_every < 1:
             raise ValueError(f"batch_size ({self.batch_size}), epochs ({self.epochs}) and val_every "
                              f"({self.val_every}) must be >= 1")
+        if self.steps < 0:
+            raise ValueError(f"steps must be >= 0 (0: epochs and the time budget decide), got {self.steps}")
         if self.max_episodes is not None and self.max_episodes < 1:
             raise ValueError(f"max_episodes must be >= 1, got {self.max_episodes}")
         return self
@@ -95,14 +99,56 @@ def goal_offset_targets(state: np.ndarray, action: np.ndarray) -> np.ndarray:
     return (np.concatenate([tcp[grasp] - tcp, tcp[release] - tcp, dyaw], 1) / GOAL_OFFSET_SCALE).astype(np.float32)
 
 
-def load_rows(ds: DemoDataset, episodes: list[int], horizon: int, task_dim: int) -> dict:
-    """Training rows of the given episodes: frames, proprio, task one-hot, chunk targets (acting frames only)."""
+WRIST_FIELD = "wrist_frames"  # the second view's column (VisualPolicyConfig.wrist)
+
+
+def wrist_source(ds, wrist_data=None):
+    """Where the wrist camera's frames come from: the dataset itself when it records a wrist video feature, else
+    `wrist_data`, a second recording of the very same episodes by the wrist camera (e.g. `irr-jax demos --camera
+    wrist` with the same seed and sessions); `load_rows` checks every episode's actions and states agree."""
+    from irr_jax.data.lerobot_format import camera_key
+
+    key = camera_key("wrist")
+    if wrist_data is None:
+        if key not in getattr(ds, "cameras", []):
+            raise ValueError(f"{ds.root}: no {key!r} video feature (cameras: {getattr(ds, 'cameras', [])}); give "
+                             "the same episodes recorded by the wrist camera (--wrist-data)")
+        return ds, key
+    wds = wrist_data if hasattr(wrist_data, "episode") else DemoDataset(wrist_data, camera=key)
+    if wds.num_episodes != ds.num_episodes:
+        raise ValueError(f"{wds.root}: {wds.num_episodes} episodes, {ds.root} has {ds.num_episodes}: not the same "
+                         "recording seen by two cameras")
+    return wds, key
+
+
+def _same_recording(a: dict, b: dict, atol: float = 1e-4) -> bool:
+    """Two recordings of one episode agree: actions and p_t within atol, the TCP quaternion up to its sign (q and
+    -q are one orientation; a re-run may land on either where w is near 0)."""
+    if a["action"].shape != b["action"].shape or a["observation.state"].shape != b["observation.state"].shape:
+        return False
+    sa, sb = np.asarray(a["observation.state"]), np.asarray(b["observation.state"])
+    quat = np.minimum(np.abs(sa[:, TCP_QUAT] - sb[:, TCP_QUAT]), np.abs(sa[:, TCP_QUAT] + sb[:, TCP_QUAT]))
+    rest = np.delete(np.abs(sa - sb), np.arange(TCP_QUAT.start, TCP_QUAT.stop), axis=1)
+    return bool(np.abs(a["action"] - b["action"]).max() <= atol and rest.max() <= atol and quat.max() <= atol)
+
+
+def load_rows(ds: DemoDataset, episodes: list[int], horizon: int, task_dim: int, wrist=None) -> dict:
+    """Training rows of the given episodes: frames, proprio, task one-hot, chunk targets (acting frames only);
+    with `wrist` = (dataset, video key) from `wrist_source`, also the wrist camera's frames (`WRIST_FIELD`)."""
     cols = {"frames": [], "state": [], "task": [], "target": [], "offsets": [], "episode": []}
+    if wrist is not None:
+        cols[WRIST_FIELD] = []
     for e in episodes:
         ep = ds.episode(e)
         keep = np.ones(len(ep["action"]), bool) if "phase" not in ep else ep["phase"] == 0
         task = np.zeros(task_dim, np.float32)
         task[int(ep["meta"].get("env_task_id", 0) or 0)] = 1.0
+        if wrist is not None:
+            wds, key = wrist
+            if wds is not ds and not _same_recording(wds.episode(e, images=False), ep):
+                raise ValueError(f"episode {e}: {wds.root} and {ds.root} disagree on its actions or states "
+                                 "(not the same recording seen by two cameras)")
+            cols[WRIST_FIELD].append(wds.frames(e, camera=key)[keep])
         cols["frames"].append(ep["frames"][keep])
         cols["state"].append(ep["observation.state"][keep].astype(np.float32))
         cols["target"].append(chunk_targets(ep["action"].astype(np.float32), horizon)[keep])
@@ -135,8 +181,10 @@ def _shift(images: jax.Array, key: jax.Array, pad: int) -> jax.Array:
 
 
 def train(data, out, cfg: TrainConfig | None = None, pcfg: VisualPolicyConfig | None = None,
-          resume: bool = False, progress: bool = True, evaluate_layouts: tuple[str, ...] = ("validation",)) -> dict:
-    """Train, select by validation loss, save OUT/policy, evaluate; returns the summary (also OUT/summary.json)."""
+          resume: bool = False, progress: bool = True, evaluate_layouts: tuple[str, ...] = ("validation",),
+          wrist_data=None) -> dict:
+    """Train, select by validation loss, save OUT/policy, evaluate; returns the summary (also OUT/summary.json).
+    With `pcfg.wrist`, the wrist frames come from `data` or `wrist_data` (see `wrist_source`)."""
     import orbax.checkpoint as ocp
 
     cfg = (cfg or TrainConfig()).validate()
@@ -146,8 +194,12 @@ def train(data, out, cfg: TrainConfig | None = None, pcfg: VisualPolicyConfig | 
     ds = data if hasattr(data, "episode") else DemoDataset(data)  # a dataset directory or InMemoryDemos
     t0 = time.perf_counter()
     train_eps, val_eps = split(ds, cfg)
-    tr = load_rows(ds, train_eps, pcfg.horizon, pcfg.task_dim)
-    va = load_rows(ds, val_eps, pcfg.horizon, pcfg.task_dim)
+    wrist = wrist_source(ds, wrist_data) if pcfg.wrist else None
+    if wrist_data is not None and not pcfg.wrist:
+        raise ValueError("wrist_data given but VisualPolicyConfig.wrist is False (--wrist)")
+    fields = FIELDS + ((WRIST_FIELD,) if pcfg.wrist else ())
+    tr = load_rows(ds, train_eps, pcfg.horizon, pcfg.task_dim, wrist)
+    va = load_rows(ds, val_eps, pcfg.horizon, pcfg.task_dim, wrist)
     if tr["frames"].shape[1] != pcfg.image_size:
         raise ValueError(f"{ds.root}: frames are {tr['frames'].shape[1]} px; encoder {pcfg.encoder} takes "
                          f"{pcfg.image_size} px (collect at that size)")
@@ -157,19 +209,22 @@ def train(data, out, cfg: TrainConfig | None = None, pcfg: VisualPolicyConfig | 
     if len(tr["frames"]) < cfg.batch_size:
         raise ValueError(f"{len(tr['frames'])} training rows is fewer than one batch ({cfg.batch_size})")
     steps_per_epoch = len(tr["frames"]) // cfg.batch_size
+    if cfg.steps:
+        epochs = max(1, round(cfg.steps / steps_per_epoch))
+        cfg = dataclasses.replace(cfg, epochs=epochs, time_budget_s=0.0, val_every=max(1, epochs // 8))
     schedule = optax.warmup_cosine_decay_schedule(0.0, cfg.learning_rate, cfg.warmup_steps,
                                                   max(cfg.warmup_steps + 1, cfg.epochs * steps_per_epoch))
     opt = optax.chain(optax.clip_by_global_norm(1.0), optax.adamw(schedule, weight_decay=cfg.weight_decay))
     target_n = lambda t: (t - norm.action_mean) / norm.action_std
 
-    def losses(params, images, state, task, target, offsets, noise_key=None):
+    def losses(params, images, state, task, target, offsets, wrist_images=None, noise_key=None):
         """(action L1 on normalized chunks, goal-offset L1 in 0.1 m or 0 without the offset head). With
         `control_noise_m` (training only: noise_key), control is taught on the hindsight labels plus Gaussian
         noise, not on perception's own training-set predictions, which it would learn to lean on."""
         given = None
         if noise_key is not None and pcfg.goal_offsets and pcfg.act_on_offsets:
             given = offsets + jax.random.normal(noise_key, offsets.shape) * (cfg.control_noise_m / GOAL_OFFSET_SCALE)
-        chunk, pred = policy.apply_with_offsets(params, images, state, task, given)
+        chunk, pred = policy.apply_with_offsets(params, images, state, task, given, wrist_images)
         off = jnp.zeros(()) if pred is None else jnp.abs(pred - offsets).mean()
         return jnp.abs(chunk - target_n(target)).mean(), off
 
@@ -177,17 +232,18 @@ def train(data, out, cfg: TrainConfig | None = None, pcfg: VisualPolicyConfig | 
         act, off = losses(params, *batch, noise_key=noise_key)
         return act + cfg.offset_weight * off
 
-    train_dev = {k: jnp.asarray(tr[k]) for k in FIELDS}  # on the accelerator once; batches are gathered there
-    val_dev = {k: jnp.asarray(va[k]) for k in FIELDS}
+    train_dev = {k: jnp.asarray(tr[k]) for k in fields}  # on the accelerator once; batches are gathered there
+    val_dev = {k: jnp.asarray(va[k]) for k in fields}
 
     @functools.partial(jax.jit, donate_argnums=(0, 1))
     def step(params, opt_state, data, rows, n):
         """One optimizer step on the rows `rows` of `data` (gathered on the device); n: the global step number
         (the augmentation's key). One call per step: XLA's CPU backend runs a scan over steps ~3x slower."""
         batch = {k: v[rows] for k, v in data.items()}
-        k_shift, k_noise = jax.random.split(jax.random.fold_in(key, n))
+        k_shift, k_noise, k_wrist = jax.random.split(jax.random.fold_in(key, n), 3)
         images = _shift(batch["frames"], k_shift, cfg.shift_px)
-        value, grads = jax.value_and_grad(loss)(params, images, *(batch[k] for k in FIELDS[1:]),
+        wrist_images = _shift(batch[WRIST_FIELD], k_wrist, cfg.shift_px) if pcfg.wrist else None
+        value, grads = jax.value_and_grad(loss)(params, images, *(batch[k] for k in FIELDS[1:]), wrist_images,
                                                 noise_key=k_noise if cfg.control_noise_m > 0 else None)
         updates, opt_state = opt.update(grads, opt_state, params)
         return optax.apply_updates(params, updates), opt_state, value
@@ -217,7 +273,7 @@ def train(data, out, cfg: TrainConfig | None = None, pcfg: VisualPolicyConfig | 
             over = 0 < cfg.time_budget_s < time.perf_counter() - t0
             if (epoch + 1) % cfg.val_every and epoch + 1 < cfg.epochs and not over:
                 continue
-            val, val_off = _mean_loss(eval_loss, state["params"], val_dev, cfg.batch_size)
+            val, val_off = _mean_loss(eval_loss, state["params"], val_dev, cfg.batch_size, fields)
             row = {"epoch": epoch + 1, "train_loss": float(jnp.stack(step_losses).mean()), "val_l1": val,
                    "val_offset_l1": val_off, "wall_s": time.perf_counter() - t0}
             if val < state["best"]:
@@ -234,7 +290,8 @@ def train(data, out, cfg: TrainConfig | None = None, pcfg: VisualPolicyConfig | 
                 break
     bar(None)
     summary = {"train_episodes": len(train_eps), "val_episodes": len(val_eps), "train_frames": len(tr["frames"]),
-               "epochs": int(state["epoch"]), "best_val_l1": state["best"], "train_wall_s": rows[-1]["wall_s"],
+               "epochs": int(state["epoch"]), "steps": int(state["epoch"]) * steps_per_epoch,
+               "best_val_l1": state["best"], "train_wall_s": rows[-1]["wall_s"],
                "policy": str(out / "policy"), "config": dataclasses.asdict(cfg)}
     best = VisualPolicy.load(out / "policy")
     for layouts in evaluate_layouts:
@@ -253,11 +310,11 @@ def evaluate_policy(policy: VisualPolicy, split: str = "validation", seed: int =
     return evaluate(policy, env=env, split=split, seed=seed)
 
 
-def _mean_loss(fn, params, rows, batch) -> tuple[float, float]:
+def _mean_loss(fn, params, rows, batch, fields=FIELDS) -> tuple[float, float]:
     """The validation (action L1, goal-offset L1) over whole batches (one compiled shape)."""
     vals, n = [], len(rows["frames"])
     for i in range(0, n - batch + 1, batch):
-        vals.append(jnp.stack(fn(params, *(rows[k][i:i + batch] for k in FIELDS))))
+        vals.append(jnp.stack(fn(params, *(rows[k][i:i + batch] for k in fields))))
     if not vals:
         raise ValueError(f"validation set of {n} rows is smaller than one batch ({batch})")
     act, off = np.asarray(jnp.stack(vals).mean(0))
@@ -281,6 +338,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--lr", type=float, default=TrainConfig.learning_rate)
     ap.add_argument("--val-sessions", default="4", help="comma-separated held-out sessions")
     ap.add_argument("--max-episodes", type=int, help="train on the first N training episodes only")
+    ap.add_argument("--steps", type=int, default=0, help="gradient steps whatever the data size (epochs from it, "
+                    "no time budget): the same budget at every point of a data-efficiency curve")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--final-eval", action="store_true", help="also evaluate once on the 50 evaluation layouts")
     ap.add_argument("--encoder", default=VisualPolicyConfig.encoder, help="an irr_jax.encoders preset")
@@ -294,6 +353,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-goal-offsets", action="store_true", help="no goal-offset head (actions alone)")
     ap.add_argument("--control-noise", type=float, default=TrainConfig.control_noise_m,
                     help="m: control learns from the hindsight offsets + this Gaussian noise (0: from predictions)")
+    ap.add_argument("--no-velocity", action="store_true", help="hide p_t's joint velocities from the policy "
+                    "(the copycat shortcut: continuing the current motion)")
+    ap.add_argument("--wrist", action="store_true", help="also the wrist camera's view (a second image input)")
+    ap.add_argument("--wrist-data", help="the same episodes recorded by the wrist camera (when --data has no "
+                    "wrist video): e.g. irr-jax demos --camera wrist with the same seed")
     ap.add_argument("--resume", action="store_true")
     args = parse_args(ap, argv, "train-base")
 
@@ -301,12 +365,15 @@ def main(argv: list[str] | None = None) -> int:
         val_sessions = int_list(args.val_sessions, "--val-sessions", nonempty=True)
         cfg = TrainConfig(epochs=args.epochs, time_budget_s=args.time_budget, batch_size=args.batch,
                           learning_rate=args.lr, val_sessions=val_sessions,
-                          max_episodes=args.max_episodes, seed=args.seed, shift_px=args.shift_px,
+                          max_episodes=args.max_episodes, steps=args.steps, seed=args.seed, shift_px=args.shift_px,
                           offset_weight=args.offset_weight, control_noise_m=args.control_noise)
         layouts = ("validation", "evaluation") if args.final_eval else ("validation",)
         pcfg = VisualPolicyConfig(encoder=args.encoder, token_dim=args.token_dim, keypoints=args.keypoints,
-                                  stem_keypoints=args.stem_keypoints, goal_offsets=not args.no_goal_offsets)
-        return train(args.data, args.out, cfg, pcfg, resume=args.resume, evaluate_layouts=layouts)
+                                  stem_keypoints=args.stem_keypoints, goal_offsets=not args.no_goal_offsets,
+                                  wrist=args.wrist or args.wrist_data is not None,
+                                  velocity_input=not args.no_velocity)
+        return train(args.data, args.out, cfg, pcfg, resume=args.resume, evaluate_layouts=layouts,
+                     wrist_data=args.wrist_data)
 
     return run_json(run)
 

@@ -15,7 +15,11 @@ carry in hindsight, `irr_jax.policies.train.goal_offset_targets`). Control: an M
 gradient back into perception), the TCP height and gripper width of p_t and the task predicts a chunk of
 `horizon` actions in parallel (normalized; L1 regression). The rollout executes 2 of the 5
 (`irr_jax.envs.rollout`). The policy is a pure function of what a robot has: it reads obs["image"],
-obs["proprio"] and obs["task"], never obs["privileged"].
+obs["proprio"] and obs["task"] (and obs["wrist_image"] with `VisualPolicyConfig.wrist`), never obs["privileged"].
+
+With `wrist=True` a second view, the wrist camera bolted to the gripper (OFT's usual second camera; the seed's cell
+has the third-person camera only), goes through the same encoder (shared weights, as OFT shares its backbone over
+views) and its own token reduction and keypoints; perception reads both views' features.
 """
 
 from __future__ import annotations
@@ -54,6 +58,10 @@ class VisualPolicyConfig:
     act_on_offsets: bool = True  # the chunk MLP reads the predicted offsets (not the image features), proprio and
     #                              task: perception (trained by the offsets' L1) and control (by the actions') apart
     relative_control: bool = False  # with act_on_offsets: of p_t, the control MLP reads only CONTROL_PROPRIO
+    wrist: bool = False  # also the wrist camera's image (obs["wrist_image"]), through the same encoder
+    velocity_input: bool = True  # False: p_t's joint velocities are held at their training mean (no input): an
+    #                              imitation policy that sees qdot learns to continue the motion it is in (the
+    #                              "copycat" shortcut) instead of acting on where the cube is
     proprio_embed: int = 64
     hidden: tuple[int, ...] = (512, 512)
     horizon: int = 5  # actions predicted per query (OFT: 5, of which the rollout executes 2)
@@ -91,6 +99,7 @@ def spatial_keypoints(logits: jax.Array) -> jax.Array:
 GOAL_OFFSET_DIM = 7  # grasp point - TCP (3), release point - TCP (3), in m / 0.1; grasp yaw - TCP yaw, in rad / 0.1
 GOAL_OFFSET_SCALE = 0.1  # m (rad for the yaw): the offsets' unit inside the network
 CONTROL_PROPRIO = (14, 19)  # p_t's TCP height and gripper width: what relative control reads besides the offsets
+JOINT_VELOCITY = slice(6, 12)  # p_t's qdot (rad/s), see irr_jax.envs.pick_place
 
 
 class ChunkHead(nn.Module):
@@ -99,19 +108,30 @@ class ChunkHead(nn.Module):
 
     config: VisualPolicyConfig
 
+    def _view(self, feats, suffix: str) -> list:
+        """One view's image features: reduced tokens flattened and spatial-softmax keypoints (layers per view)."""
+        c, parts = self.config, []
+        normed = nn.LayerNorm(name=f"token_norm{suffix}")(feats)
+        if c.token_dim:  # every patch's reduced token, flattened: position-specific weights downstream
+            tokens = nn.Dense(c.token_dim, name=f"token_reduce{suffix}")(normed)
+            parts.append(tokens.reshape(tokens.shape[0], -1))
+        if c.keypoints:
+            parts.append(spatial_keypoints(nn.Dense(c.keypoints, name=f"keypoint_logits{suffix}")(normed)))
+        return parts
+
     @nn.compact
-    def __call__(self, feats, proprio, task, stem=None, given_offsets=None):
+    def __call__(self, feats, proprio, task, stem=None, given_offsets=None, wrist_feats=None):
         c = self.config
-        normed = nn.LayerNorm(name="token_norm")(feats)
         parts = []
         if c.stem_keypoints:  # stem [B, h, w, C]: keypoints on the finer grid
             flat = nn.LayerNorm(name="stem_norm")(stem.reshape(stem.shape[0], -1, stem.shape[-1]))
             parts.append(spatial_keypoints(nn.Dense(c.stem_keypoints, name="stem_keypoint_logits")(flat)))
-        if c.token_dim:  # every patch's reduced token, flattened: position-specific weights downstream
-            tokens = nn.Dense(c.token_dim, name="token_reduce")(normed)
-            parts.append(tokens.reshape(tokens.shape[0], -1))
-        if c.keypoints:
-            parts.append(spatial_keypoints(nn.Dense(c.keypoints, name="keypoint_logits")(normed)))
+        if c.wrist != (wrist_feats is not None):
+            raise ValueError(f"VisualPolicyConfig.wrist={c.wrist} but wrist features were "
+                             f"{'not ' if wrist_feats is None else ''}given")
+        parts += self._view(feats, "")
+        if c.wrist:
+            parts += self._view(wrist_feats, "_wrist")
         x = jnp.concatenate(parts + [nn.relu(nn.Dense(c.proprio_embed, name="proprio")(proprio)), task], -1)
         offsets = None
         if c.goal_offsets:
@@ -170,35 +190,49 @@ class VisualPolicy:
                                                                            enc.channels)))
                 if config.stem_keypoints else None)
         head = ChunkHead(config).init(k_head, jnp.zeros(feats.shape), jnp.zeros((1, config.proprio_dim)),
-                                      jnp.zeros((1, config.task_dim)), None if stem is None else jnp.zeros(stem.shape))
+                                      jnp.zeros((1, config.task_dim)), None if stem is None else jnp.zeros(stem.shape),
+                                      None, jnp.zeros(feats.shape) if config.wrist else None)
         return {"encoder": enc_params, "head": head["params"]}
 
-    def apply_with_offsets(self, params: dict, images, proprio, task, given_offsets=None
+    def apply_with_offsets(self, params: dict, images, proprio, task, given_offsets=None, wrist_images=None
                            ) -> tuple[jax.Array, jax.Array | None]:
         """The network: (normalized chunk [B, H, A], goal offsets [B, 7] in 0.1 m / 0.1 rad or None) from uint8
-        images, raw proprio [B, P] and task [B, G]. given_offsets [B, 7]: control acts on these instead of the
-        predicted ones (training's teacher forcing; diagnostics); the predicted offsets are returned either way."""
+        images, raw proprio [B, P] and task [B, G] (and wrist_images [B, H, W, 3] with `config.wrist`: one encoder
+        pass over both views). given_offsets [B, 7]: control acts on these instead of the predicted ones
+        (training's teacher forcing; diagnostics); the predicted offsets are returned either way."""
+        if self.config.wrist and wrist_images is None:
+            raise ValueError("this policy sees the wrist camera too (VisualPolicyConfig.wrist=True): pass "
+                             "wrist_images (obs['wrist_image']: build the env with wrist_image=True)")
         p = (proprio - self.norm.state_mean) / self.norm.state_std
-        pixels = self.encoder.preprocess(images)
-        stem = self.encoder.stem_features(params["encoder"], pixels) if self.config.stem_keypoints else None
-        return self.head.apply({"params": params["head"]}, self.encoder.features(params["encoder"], pixels), p, task,
-                               stem, given_offsets)
+        if not self.config.velocity_input:
+            p = p.at[:, JOINT_VELOCITY].set(0.0)
+        both = images if wrist_images is None else jnp.concatenate([images, wrist_images], 0)
+        pixels = self.encoder.preprocess(both)
+        feats = self.encoder.features(params["encoder"], pixels)
+        wrist_feats = None
+        if wrist_images is not None:
+            feats, wrist_feats = feats[: len(images)], feats[len(images):]
+        stem = (self.encoder.stem_features(params["encoder"], pixels[: len(images)])
+                if self.config.stem_keypoints else None)
+        return self.head.apply({"params": params["head"]}, feats, p, task, stem, given_offsets,
+                               wrist_feats if self.config.wrist else None)
 
-    def apply_normalized(self, params: dict, images, proprio, task) -> jax.Array:
+    def apply_normalized(self, params: dict, images, proprio, task, wrist_images=None) -> jax.Array:
         """The normalized chunk [B, H, A] alone."""
-        return self.apply_with_offsets(params, images, proprio, task)[0]
+        return self.apply_with_offsets(params, images, proprio, task, wrist_images=wrist_images)[0]
 
-    def goal_offsets(self, images, proprio, task) -> tuple[jax.Array, jax.Array]:
+    def goal_offsets(self, images, proprio, task, wrist_images=None) -> tuple[jax.Array, jax.Array]:
         """Where this policy thinks the grasp and the release happen, relative to the TCP, [B, 2, 3] in m, and the
         grasp's yaw relative to the TCP's, [B] in rad."""
         if not self.config.goal_offsets:
             raise ValueError("this policy was trained without goal offsets (VisualPolicyConfig.goal_offsets=False)")
-        off = self.apply_with_offsets(self.params, images, proprio, task)[1] * GOAL_OFFSET_SCALE
+        off = self.apply_with_offsets(self.params, images, proprio, task, wrist_images=wrist_images)[1]
+        off = off * GOAL_OFFSET_SCALE
         return off[:, :6].reshape(-1, 2, 3), off[:, 6]
 
-    def actions(self, params: dict, images, proprio, task) -> jax.Array:
+    def actions(self, params: dict, images, proprio, task, wrist_images=None) -> jax.Array:
         """Chunks [B, H, A] in the env's action units."""
-        y = self.apply_normalized(params, images, proprio, task)
+        y = self.apply_normalized(params, images, proprio, task, wrist_images)
         return y * self.norm.action_std + self.norm.action_mean
 
     def __call__(self, obs: dict, rng: jax.Array) -> jax.Array:
@@ -207,13 +241,20 @@ class VisualPolicy:
         if "image" not in obs:
             raise ValueError("the visual policy needs obs['image']: build the env with render=True and "
                              f"render_size={self.config.image_size}")
-        chunk = self.actions(self.params, obs["image"][None], obs["proprio"][None], obs["task"][None])[0]
+        wrist = None
+        if self.config.wrist:
+            if "wrist_image" not in obs:
+                raise ValueError("this visual policy also needs obs['wrist_image']: build the env with "
+                                 f"render=True, wrist_image=True and render_size={self.config.image_size}")
+            wrist = obs["wrist_image"][None]
+        chunk = self.actions(self.params, obs["image"][None], obs["proprio"][None], obs["task"][None], wrist)[0]
         return chunk.at[:, 6].set(jnp.clip(chunk[:, 6], -1.0, 1.0))
 
     @property
     def env_overrides(self) -> dict:
-        """What an env needs to serve this policy: the camera image at the encoder's resolution."""
-        return {"render": True, "render_size": self.config.image_size}
+        """What an env needs to serve this policy: the camera image(s) at the encoder's resolution."""
+        over = {"render": True, "render_size": self.config.image_size}
+        return {**over, "wrist_image": True} if self.config.wrist else over
 
     # --- phi: the frozen encoder -------------------------------------------------------------------------
     def embed(self, images: jax.Array, pooling: str = "mean") -> jax.Array:
@@ -248,6 +289,8 @@ class VisualPolicy:
         c.setdefault("act_on_offsets", False)
         c.setdefault("stem_keypoints", 0)
         c.setdefault("relative_control", False)
+        c.setdefault("wrist", False)
+        c.setdefault("velocity_input", True)
         config = VisualPolicyConfig(**c)
         like = jax.eval_shape(lambda k: cls.init_params(config, k), jax.random.PRNGKey(0))
         params = load_native_like(d / "policy.safetensors", like)
