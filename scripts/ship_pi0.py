@@ -31,6 +31,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--run", required=True, help="a training run directory (OUT of irr_jax.policies.train)")
     ap.add_argument("--evaluation", help="JSON of the one evaluation-layout run (python -m irr_jax.evaluation)")
     ap.add_argument("--dest", default=str(default_checkpoint()))
+    ap.add_argument("--note", default="", help="a paragraph for the README: what this checkpoint is for")
     args = ap.parse_args(argv)
     run, dest = pathlib.Path(args.run), pathlib.Path(args.dest)
     policy = VisualPolicy.load(run / "policy")  # refuses a tampered or incomplete checkpoint
@@ -40,10 +41,13 @@ def main(argv: list[str] | None = None) -> int:
         shutil.copyfile(run / "policy" / name, dest / name)
     digest = hashlib.sha256((dest / "policy.safetensors").read_bytes()).hexdigest()
     m, spec = policy.meta, policy.embedding_spec()
+    default = dest.resolve() == default_checkpoint().resolve()
+    title = "embedded default" if default else "a second checkpoint, not the default"
+    dest_flag = "" if default else f" --dest {args.dest}"
     lines = [
-        "# π0: the imitation-trained visual base policy of the simulated cell (embedded default)", "",
+        f"# π0: the imitation-trained visual base policy of the simulated cell ({title})", "",
         f"- made by: `{m['command']}` (training seed {m['train_config']['seed']}), then "
-        f"`python scripts/ship_pi0.py --run {args.run}`",
+        f"`python scripts/ship_pi0.py --run {args.run}{dest_flag}`",
         f"- data: {summary['train_episodes']} training demonstrations ({summary['train_frames']} frames), "
         f"{summary['val_episodes']} held out (sessions {m['train_config']['val_sessions']}) for the validation loss",
         f"- selected: epoch {m['epoch']} of {summary['epochs']} by held-out L1 {m['val_l1']:.4f}; "
@@ -61,8 +65,14 @@ def main(argv: list[str] | None = None) -> int:
         lines.append(f"- 50 evaluation layouts (reported once): {_result(report)}")
     lines += ["", f"The demonstrations: `python -m irr_jax.data.collect --out {m['trained_on']}` with the seed its "
               "meta/info.json records (the default collection is seed 0).",
-              "", "Load it with `VisualPolicy.load(\"assets/policies/visual_pi0\")`; `python -m irr_jax.evaluation "
-              "--policy visual` evaluates it. `load` checks the SHA-256 above and phi's weights hash."]
+              "", f"Load it with `VisualPolicy.load(\"{args.dest}\")`; `python -m irr_jax.evaluation --policy visual"
+              f"{'' if default else ' --checkpoint ' + args.dest}` evaluates it. `load` checks the SHA-256 above "
+              "and phi's weights hash."]
+    if policy.config.wrist:
+        lines.insert(-2, "It sees the wrist camera too: the wrist frames were the same episodes recorded by the "
+                     "wrist camera (`irr-jax demos --camera wrist` with the same seed), paired by `--wrist-data`.")
+    if args.note:
+        lines += ["", args.note]
     (dest / "README.md").write_text("\n".join(lines) + "\n")
     print(json.dumps({"dest": str(dest), "weights_sha256": digest, "spec": spec.__dict__}, indent=2))
     return 0

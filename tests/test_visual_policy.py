@@ -246,16 +246,18 @@ def test_without_velocity_input_the_joint_velocities_do_not_reach_the_actions():
                                              jax.random.PRNGKey(0))), a)
 
 
-def test_the_shipped_pi0_loads_with_its_recorded_hash_and_spec():
-    """The embedded default (assets/policies/visual_pi0): the weights' SHA-256 is the one its README records (and
-    policy.json, which `load` checks), phi's spec is recorded, it is small, and it acts on a camera image."""
+@pytest.mark.parametrize("name", ["visual_pi0", "visual_pi0_wrist"])
+def test_the_shipped_pi0_loads_with_its_recorded_hash_and_spec(name):
+    """The embedded default (assets/policies/visual_pi0) and the two-view checkpoint beside it: the weights' SHA-256
+    is the one its README records (and policy.json, which `load` checks), phi's spec is recorded, it is small, and
+    it acts on a camera image (and the wrist camera's, where it has that view)."""
     import hashlib
     import re
 
     from irr_jax.encoders import EmbeddingSpec
     from irr_jax.policies.visual import default_checkpoint
 
-    d = default_checkpoint()
+    d = default_checkpoint().parent / name
     digest = hashlib.sha256((d / "policy.safetensors").read_bytes()).hexdigest()
     readme = (d / "README.md").read_text()
     assert re.search(r"sha256[^0-9a-f]*([0-9a-f]{64})", readme).group(1) == digest
@@ -266,4 +268,7 @@ def test_the_shipped_pi0_loads_with_its_recorded_hash_and_spec():
     assert policy.embedding_spec().encoder == policy.config.encoder and policy.config.image_size == 96
     obs = {"image": jnp.zeros((96, 96, 3), jnp.uint8) + 120, "proprio": jnp.zeros(20).at[14].set(0.35),
            "task": jnp.zeros(4).at[0].set(1.0)}
+    assert policy.config.wrist == (name == "visual_pi0_wrist")
+    if policy.config.wrist:
+        obs["wrist_image"] = jnp.zeros((96, 96, 3), jnp.uint8) + 90
     assert np.all(np.isfinite(np.asarray(jax.jit(policy.__call__)(obs, jax.random.PRNGKey(0)))))
