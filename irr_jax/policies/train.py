@@ -353,6 +353,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-goal-offsets", action="store_true", help="no goal-offset head (actions alone)")
     ap.add_argument("--control-noise", type=float, default=TrainConfig.control_noise_m,
                     help="m: control learns from the hindsight offsets + this Gaussian noise (0: from predictions)")
+    ap.add_argument("--relative-control", action="store_true", help="control reads the predicted offsets, the TCP "
+                    "height and the gripper width only (VisualPolicyConfig.relative_control)")
     ap.add_argument("--no-velocity", action="store_true", help="hide p_t's joint velocities from the policy "
                     "(the copycat shortcut: continuing the current motion)")
     ap.add_argument("--wrist", action="store_true", help="also the wrist camera's view (a second image input)")
@@ -371,7 +373,7 @@ def main(argv: list[str] | None = None) -> int:
         pcfg = VisualPolicyConfig(encoder=args.encoder, token_dim=args.token_dim, keypoints=args.keypoints,
                                   stem_keypoints=args.stem_keypoints, goal_offsets=not args.no_goal_offsets,
                                   wrist=args.wrist or args.wrist_data is not None,
-                                  velocity_input=not args.no_velocity)
+                                  velocity_input=not args.no_velocity, relative_control=args.relative_control)
         return train(args.data, args.out, cfg, pcfg, resume=args.resume, evaluate_layouts=layouts,
                      wrist_data=args.wrist_data)
 
