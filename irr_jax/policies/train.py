@@ -240,9 +240,12 @@ def train(data, out, cfg: TrainConfig | None = None, pcfg: VisualPolicyConfig | 
         """One optimizer step on the rows `rows` of `data` (gathered on the device); n: the global step number
         (the augmentation's key). One call per step: XLA's CPU backend runs a scan over steps ~3x slower."""
         batch = {k: v[rows] for k, v in data.items()}
-        k_shift, k_noise, k_wrist = jax.random.split(jax.random.fold_in(key, n), 3)
+        # a third key only with the second view: a one-view run draws the same shifts as before it existed (the
+        # shipped checkpoints' commands reproduce them)
+        keys = jax.random.split(jax.random.fold_in(key, n), 3 if pcfg.wrist else 2)
+        k_shift, k_noise = keys[0], keys[1]
         images = _shift(batch["frames"], k_shift, cfg.shift_px)
-        wrist_images = _shift(batch[WRIST_FIELD], k_wrist, cfg.shift_px) if pcfg.wrist else None
+        wrist_images = _shift(batch[WRIST_FIELD], keys[2], cfg.shift_px) if pcfg.wrist else None
         value, grads = jax.value_and_grad(loss)(params, images, *(batch[k] for k in FIELDS[1:]), wrist_images,
                                                 noise_key=k_noise if cfg.control_noise_m > 0 else None)
         updates, opt_state = opt.update(grads, opt_state, params)
