@@ -43,7 +43,9 @@ def main(argv: list[str] | None = None) -> int:
     m, spec = policy.meta, policy.embedding_spec()
     default = dest.resolve() == default_checkpoint().resolve()
     title = "embedded default" if default else "a second checkpoint, not the default"
-    dest_flag = "" if default else f" --dest {args.dest}"
+    root = default_checkpoint().parents[2]  # the project: the README names the checkpoint relative to it
+    shown = dest.resolve().relative_to(root) if dest.resolve().is_relative_to(root) else dest
+    dest_flag = "" if default else f" --dest {shown}"
     lines = [
         f"# π0: the imitation-trained visual base policy of the simulated cell ({title})", "",
         f"- made by: `{m['command']}` (training seed {m['train_config']['seed']}), then "
@@ -65,8 +67,8 @@ def main(argv: list[str] | None = None) -> int:
         lines.append(f"- 50 evaluation layouts (reported once): {_result(report)}")
     lines += ["", f"The demonstrations: `python -m irr_jax.data.collect --out {m['trained_on']}` with the seed its "
               "meta/info.json records (the default collection is seed 0).",
-              "", f"Load it with `VisualPolicy.load(\"{args.dest}\")`; `python -m irr_jax.evaluation --policy visual"
-              f"{'' if default else ' --checkpoint ' + args.dest}` evaluates it. `load` checks the SHA-256 above "
+              "", f"Load it with `VisualPolicy.load(\"{shown}\")`; `python -m irr_jax.evaluation --policy visual"
+              f"{dest_flag.replace('--dest', '--checkpoint')}` evaluates it. `load` checks the SHA-256 above "
               "and phi's weights hash."]
     if policy.config.wrist:
         lines.insert(-2, "It sees the wrist camera too: the wrist frames were the same episodes recorded by the "

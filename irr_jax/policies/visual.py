@@ -203,6 +203,8 @@ class VisualPolicy:
         if self.config.wrist and wrist_images is None:
             raise ValueError("this policy sees the wrist camera too (VisualPolicyConfig.wrist=True): pass "
                              "wrist_images (obs['wrist_image']: build the env with wrist_image=True)")
+        if not self.config.wrist:  # a one-view policy: the wrist view is not its input (and is not encoded)
+            wrist_images = None
         p = (proprio - self.norm.state_mean) / self.norm.state_std
         if not self.config.velocity_input:
             p = p.at[:, JOINT_VELOCITY].set(0.0)
@@ -214,8 +216,7 @@ class VisualPolicy:
             feats, wrist_feats = feats[: len(images)], feats[len(images):]
         stem = (self.encoder.stem_features(params["encoder"], pixels[: len(images)])
                 if self.config.stem_keypoints else None)
-        return self.head.apply({"params": params["head"]}, feats, p, task, stem, given_offsets,
-                               wrist_feats if self.config.wrist else None)
+        return self.head.apply({"params": params["head"]}, feats, p, task, stem, given_offsets, wrist_feats)
 
     def apply_normalized(self, params: dict, images, proprio, task, wrist_images=None) -> jax.Array:
         """The normalized chunk [B, H, A] alone."""
