@@ -148,6 +148,36 @@ def test_collect_sessions_on_the_cell(tmp_path):
         demos.episode(4)
 
 
+def test_dart_pushes_move_the_arm_and_leave_the_label_the_operators():
+    """With perturbation the arm executes the operator's command plus a push; the recorded action is the command."""
+    import dataclasses
+
+    from irr_jax.data.collect import CollectConfig, episode_records
+    from irr_jax.data.perturbation import PerturbationConfig
+
+    cfg = CollectConfig(sessions=1, per_session=2, image_size=32, seed=5, episode_time_s=30.0)  # shares a compile
+    clean = list(episode_records(cfg, progress=False))
+    pushed = list(episode_records(dataclasses.replace(cfg, perturbation=PerturbationConfig(rate=1.0)),
+                                  progress=False))
+    for a, b in zip(clean, pushed):
+        np.testing.assert_array_equal(a.action[0], b.action[0])  # the same operator, the same first command
+        shift = np.linalg.norm(b.executed_action[0, :3] - a.executed_action[0, :3])
+        assert 0.004 - 1e-4 <= shift <= 0.010 + 1e-4, shift  # ... executed with a 4-10 mm push
+        assert b.extra["perturbed_steps"] == len(b.frames) - 1 and "perturbed_steps" not in a.extra
+        assert not np.array_equal(a.state[5], b.state[5])  # and the arm went elsewhere
+
+
+def test_demos_perturb_rate_flag(monkeypatch, tmp_path):
+    import irr_jax.data.collect as collect_mod
+    from irr_jax.cli import main
+
+    seen = []
+    monkeypatch.setattr(collect_mod, "collect", lambda cfg, out, overwrite=False: seen.append(cfg) or {"episodes": 0})
+    assert main(["demos", "--out", str(tmp_path / "d"), "--perturb-rate", "0.04"]) == 0
+    assert seen[0].perturbation.rate == 0.04 and not collect_mod.CollectConfig().perturbation.enabled
+    assert main(["demos", "--out", str(tmp_path / "d"), "--perturb-rate", "2"]) != 0  # refused: not a probability
+
+
 def test_teleop_is_slower_and_human_like():
     """Styles vary per demonstration; the operator pauses and moves at 4-10 mm per step, not the expert's 25."""
     import jax

@@ -28,6 +28,7 @@ import numpy as np
 
 from irr_jax.cli_support import run_json
 from irr_jax.data.lerobot_format import DatasetWriter, EpisodeRecord, camera_key
+from irr_jax.data.perturbation import PerturbationConfig, PerturbationState, perturbation_step
 from irr_jax.data.teleop import TeleopConfig, TeleopState, sample_style, teleop_step
 from irr_jax.envs import TerminationCause, make
 from irr_jax.envs.config import CAMERAS
@@ -60,6 +61,7 @@ class CollectConfig:
     seed: int = 0
     episode_time_s: float = 60.0  # s, an attempt's deadline (a demo still running then is kept as a timeout)
     teleop: TeleopConfig = TeleopConfig()
+    perturbation: PerturbationConfig = PerturbationConfig()  # DART pushes on the executed command (off: rate 0)
     # a sitting's conditions: light, camera jitter, colours (drawn once per session)
     session_randomization: RandomizationConfig = RandomizationConfig(
         light_dir_std=0.08, light_intensity_range=(0.85, 1.15), camera_pos_std=0.01, camera_rot_std=0.01,
@@ -85,6 +87,7 @@ class CollectConfig:
         if self.camera not in CAMERAS:
             raise ValueError(f"camera must be one of {CAMERAS}, got {self.camera!r}")
         self.teleop.validate()
+        self.perturbation.validate()
         return self
 
 
@@ -109,22 +112,32 @@ def _session_fn(env, config: CollectConfig):
         state = state.replace(obs={**state.obs, "image": jax.vmap(env.render)(state)["rgb"]})
         first = jax.vmap(env.policy_obs)(state)
         ops = jax.vmap(lambda _: TeleopState.initial())(jnp.arange(n))
+        pushes = jax.vmap(lambda _: PerturbationState.initial())(jnp.arange(n))
+        perturb = config.perturbation
 
         def step(carry, k):
-            state, ops = carry
+            state, ops, pushes = carry
             ops2, action = jax.vmap(lambda s, o, st, kk: teleop_step(s, o, st, kk, config.teleop))(
                 ops, jax.vmap(env.policy_obs)(state), styles, jax.random.split(k, n))
-            new = jax.vmap(env.step)(state, action)
+            command = action  # the label: the operator's command
+            if perturb.enabled:  # DART: the arm executes the command plus a push (own keys: the rest is unchanged)
+                pushes2, push = jax.vmap(lambda s, kk: perturbation_step(s, kk, perturb))(
+                    pushes, jax.random.split(jax.random.fold_in(k, 1), n))
+                command = action.at[:, :3].add(push)
+            else:
+                pushes2, push = pushes, jnp.zeros((n, 3))
+            new = jax.vmap(env.step)(state, command)
             live = state.done == 0
             after = jax.vmap(env.policy_obs)(new)
             cs = new.pipeline_state
             rec = {"action": action, "executed_action": cs.a_exec, "clipped": cs.clipped, "live": live,
                    "image": after["image"], "state": after["proprio"], "window_frame": new.info["window_frame"] > 0,
-                   "phase": cs.phase, "cause": cs.cause}
+                   "phase": cs.phase, "cause": cs.cause, "pushed": jnp.any(push != 0, -1)}
             keep = lambda a, b: jnp.where(jnp.reshape(live, live.shape + (1,) * (a.ndim - 1)), a, b)
-            return (jax.tree.map(keep, new, state), jax.tree.map(keep, ops2, ops)), rec
+            return (jax.tree.map(keep, new, state), jax.tree.map(keep, ops2, ops),
+                    jax.tree.map(keep, pushes2, pushes)), rec
 
-        _, recs = jax.lax.scan(step, (state, ops), jax.random.split(k_run, steps))
+        _, recs = jax.lax.scan(step, (state, ops, pushes), jax.random.split(k_run, steps))
         return {"image": first["image"], "state": first["proprio"], "phase": state.pipeline_state.phase}, recs, \
             layouts, styles
 
@@ -147,7 +160,8 @@ def _episode(first: dict, recs: dict, i: int) -> dict:
             "action": np.concatenate([act, hold]),
             "executed_action": np.concatenate([recs["executed_action"][:steps, i], np.zeros_like(hold)]),
             "clipped": np.concatenate([recs["clipped"][:steps, i], [False]]),
-            "cause": TerminationCause(int(recs["cause"][steps - 1, i]))}
+            "cause": TerminationCause(int(recs["cause"][steps - 1, i])),
+            "pushed_steps": int(recs["pushed"][:steps, i].sum())}
 
 
 @functools.lru_cache(maxsize=2)
@@ -173,6 +187,7 @@ def episode_records(config: CollectConfig, progress: bool = True):
         for i in range(config.per_session):
             ep = _episode(first, recs, i)
             cause = ep.pop("cause")
+            pushed = ep.pop("pushed_steps")
             layout = layouts[i].astype(np.float32)
             target = int(round(float(layout[9])))
             yield EpisodeRecord(
@@ -180,7 +195,8 @@ def episode_records(config: CollectConfig, progress: bool = True):
                 env_task_id=int(layout_task_id(jnp.asarray(layout), env.config)), session=s, seed=config.seed,
                 layout=layout, cause=cause.name.lower(), success=cause == TerminationCause.SUCCESS,
                 extra={"teleop_speed_m_per_step": float(styles.speed[i]),
-                       "teleop_misgrasp": bool(styles.misgrasp[i])})
+                       "teleop_misgrasp": bool(styles.misgrasp[i]),
+                       **({"perturbed_steps": pushed} if config.perturbation.enabled else {})})
             bar(1)
     bar(None)
 
@@ -260,8 +276,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--overwrite", action="store_true", help="replace an existing dataset at --out")
     ap.add_argument("--shift", default="none", choices=list(SHIFTS), help="RQ4: draw each session's conditions from "
                     "this appearance shift (light, camera pose, colours) instead of the default session spread")
+    ap.add_argument("--perturb-rate", type=float, default=0.0, help="DART: chance per step that the arm is pushed "
+                    "off the operator's path for a few steps (the label stays the operator's command; 0: none)")
     args = parse_args(ap, argv, "demos")
     extra = {} if args.shift == "none" else {"session_randomization": shift_randomization(args.shift)}
+    if args.perturb_rate:
+        extra["perturbation"] = PerturbationConfig(rate=args.perturb_rate)
     cfg = CollectConfig(task=args.task, sessions=args.sessions, per_session=args.per_session,
                         image_size=args.image_size, seed=args.seed, episode_time_s=args.episode_time,
                         camera=args.camera, **extra)
@@ -269,7 +289,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.shift == "camera" and args.camera == "wrist":
             raise ValueError("--shift camera moves the third-person camera between sittings; the wrist camera is "
                              "bolted to the gripper: use --shift light or colour with --camera wrist")
-        return collect(cfg, args.out, overwrite=args.overwrite)
+        return collect(cfg.validate(), args.out, overwrite=args.overwrite)
 
     return run_json(run)
 

@@ -1,0 +1,102 @@
+"""Where a visual pi_0's closed loop goes wrong: perception on its own states, and where it first closes the gripper.
+
+    python scripts/pi0_closed_loop.py --policy runs/pi0_wrist/policy --layouts 8 --out runs/pi0_wrist/closed_loop.json
+
+Rolls the policy out on the first N *validation* layouts (mujoco backend, its recorded trajectory) and reports, per
+episode and pooled: the termination cause; the TCP's horizontal distance to the cube where the gripper is first
+commanded closed; whether the cube was lifted; and perception's grasp-offset error on the policy's own pre-grasp
+states (its predicted grasp point against the cube's position, a privileged diagnostic: the policy never reads it),
+binned by how far the TCP is from the cube and whether it has passed it. Prints JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from irr_jax.envs import make
+from irr_jax.envs.assets import load_layouts
+from irr_jax.envs.rollout import rollout_episodes
+from irr_jax.envs.termination import TerminationCause
+from irr_jax.policies.visual import VisualPolicy
+
+TCP = slice(12, 15)  # p_t's TCP position (m)
+BINS_M = (0.0, 0.03, 0.08, 1.0)  # horizontal TCP-cube distance bins for perception's error
+
+
+def closed_loop_report(policy: VisualPolicy, layouts: np.ndarray, task: str = "cube_to_container") -> dict:
+    env = make(task, backend="mujoco", **policy.env_overrides)
+    res = rollout_episodes(env, policy, jnp.asarray(layouts), jax.random.PRNGKey(0), record=True)
+    traj = jax.tree.map(np.asarray, res.trajectory)
+    done = traj["done"] > 0  # [T, N], after each step
+    live = np.concatenate([np.ones((1, done.shape[1]), bool), ~done[:-1]], 0)
+    proprio, cube = traj["obs"]["state"][..., :20], traj["privileged"][..., :3]  # obs["state"]: p_t and task
+    tcp = proprio[..., TCP]
+    closing = (traj["action"][..., 6] > 0) & live
+    rows, errs, dists = [], [], []
+    for i in range(layouts.shape[0]):
+        steps = int(live[:, i].sum())
+        first = int(np.argmax(closing[:, i])) if closing[:steps, i].any() else steps
+        gap = np.linalg.norm(tcp[:first, i, :2] - cube[:first, i, :2], axis=-1)
+        # perception on the pre-grasp states the policy itself visited (batched over the episode's frames)
+        err, believed = np.full(first, np.nan), None
+        if first and policy.config.goal_offsets:
+            # trajectory row t is the state after step t: rows < first are the states before the first close
+            obs = {"image": traj["obs"]["image"][:first, i], "proprio": proprio[:first, i],
+                   "task": traj["obs"]["state"][:first, i, 20:]}
+            wrist = traj["obs"]["wrist_image"][:first, i] if policy.config.wrist else None
+            pred = np.asarray(policy.goal_offsets(obs["image"], obs["proprio"], obs["task"], wrist)[0][:, 0])
+            truth = cube[:first, i] - tcp[:first, i]
+            err = np.linalg.norm(pred[:, :2] - truth[:, :2], axis=-1)
+            believed = float(np.linalg.norm(pred[-1, :2])) if first < steps else None  # where it closed from
+        errs.append(err)
+        dists.append(gap)
+        lift = float(cube[:steps, i, 2].max() - cube[0, i, 2])
+        rows.append({"layout": i, "cause": TerminationCause(int(res.cause[i])).name.lower(), "steps": steps,
+                     "first_close_step": first if first < steps else None,
+                     "first_close_gap_m": float(np.linalg.norm(tcp[first, i, :2] - cube[first, i, :2]))
+                     if first < steps else None,
+                     "predicted_gap_at_close_m": believed,
+                     "closest_gap_before_close_m": float(gap.min()) if first else None,
+                     "lifted": lift > 0.02, "median_offset_error_m": float(np.nanmedian(err)) if first else None,
+                     "final_tcp_m": [round(float(v), 3) for v in tcp[steps - 1, i]]})
+    err, gap = np.concatenate(errs), np.concatenate(dists)
+    bins = {}
+    for lo, hi in zip(BINS_M[:-1], BINS_M[1:]):
+        m = (gap >= lo) & (gap < hi) & np.isfinite(err)
+        bins[f"{lo * 100:.0f}-{hi * 100:.0f} cm"] = {"frames": int(m.sum()),
+                                                     "median_error_m": float(np.median(err[m])) if m.any() else None}
+    gaps = [r["first_close_gap_m"] for r in rows if r["first_close_gap_m"] is not None]
+    return {"episodes": rows, "pooled": {
+        "successes": sum(r["cause"] == "success" for r in rows), "lifted": sum(r["lifted"] for r in rows),
+        "median_first_close_gap_m": float(np.median(gaps)) if gaps else None,
+        "median_offset_error_m": float(np.nanmedian(err)) if np.isfinite(err).any() else None,
+        "offset_error_by_gap": bins}}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--policy", required=True, help="a visual policy directory (a run's OUT/policy or assets/...)")
+    ap.add_argument("--layouts", type=int, default=8, help="the first N validation layouts")
+    ap.add_argument("--out", help="also write the JSON here")
+    args = ap.parse_args(argv)
+    if args.layouts < 1:
+        raise SystemExit(f"--layouts must be >= 1, got {args.layouts}")
+    policy = VisualPolicy.load(args.policy)
+    report = {"policy": args.policy, "split": "validation",
+              **closed_loop_report(policy, load_layouts("cube_to_container", "validation")[: args.layouts])}
+    text = json.dumps(report, indent=2)
+    if args.out:
+        pathlib.Path(args.out).write_text(text)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
