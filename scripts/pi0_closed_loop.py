@@ -68,7 +68,7 @@ def closed_loop_report(policy: VisualPolicy, layouts: np.ndarray, task: str = "c
                      "final_tcp_m": [round(float(v), 3) for v in tcp[steps - 1, i]]})
     err, gap = np.concatenate(errs), np.concatenate(dists)
     bins = {}
-    for lo, hi in zip(BINS_M[:-1], BINS_M[1:]):
+    for lo, hi in zip(BINS_M[:-1], BINS_M[1:], strict=True):
         m = (gap >= lo) & (gap < hi) & np.isfinite(err)
         bins[f"{lo * 100:.0f}-{hi * 100:.0f} cm"] = {"frames": int(m.sum()),
                                                      "median_error_m": float(np.median(err[m])) if m.any() else None}

@@ -159,7 +159,7 @@ def test_dart_pushes_move_the_arm_and_leave_the_label_the_operators():
     clean = list(episode_records(cfg, progress=False))
     pushed = list(episode_records(dataclasses.replace(cfg, perturbation=PerturbationConfig(rate=1.0)),
                                   progress=False))
-    for a, b in zip(clean, pushed):
+    for a, b in zip(clean, pushed, strict=True):
         np.testing.assert_array_equal(a.action[0], b.action[0])  # the same operator, the same first command
         shift = np.linalg.norm(b.executed_action[0, :3] - a.executed_action[0, :3])
         assert 0.004 - 1e-4 <= shift <= 0.010 + 1e-4, shift  # ... executed with a 4-10 mm push
