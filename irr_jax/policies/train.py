@@ -358,6 +358,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="m: control learns from the hindsight offsets + this Gaussian noise (0: from predictions)")
     ap.add_argument("--relative-control", action="store_true", help="control reads the predicted offsets, the TCP "
                     "height and the gripper width only (VisualPolicyConfig.relative_control)")
+    ap.add_argument("--relative-perception", action="store_true", help="the goal-offset MLP reads the TCP height, "
+                    "orientation and gripper width of p_t only (VisualPolicyConfig.relative_perception)")
     ap.add_argument("--no-velocity", action="store_true", help="hide p_t's joint velocities from the policy "
                     "(the copycat shortcut: continuing the current motion)")
     ap.add_argument("--wrist", action="store_true", help="also the wrist camera's view (a second image input)")
@@ -376,7 +378,8 @@ def main(argv: list[str] | None = None) -> int:
         pcfg = VisualPolicyConfig(encoder=args.encoder, token_dim=args.token_dim, keypoints=args.keypoints,
                                   stem_keypoints=args.stem_keypoints, goal_offsets=not args.no_goal_offsets,
                                   wrist=args.wrist or args.wrist_data is not None,
-                                  velocity_input=not args.no_velocity, relative_control=args.relative_control)
+                                  velocity_input=not args.no_velocity, relative_control=args.relative_control,
+                                  relative_perception=args.relative_perception)
         return train(args.data, args.out, cfg, pcfg, resume=args.resume, evaluate_layouts=layouts,
                      wrist_data=args.wrist_data)
 

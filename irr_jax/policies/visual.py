@@ -11,7 +11,8 @@ reduced per token and flattened, and summarized by spatial-softmax keypoints (wh
 feature is: the robomimic / diffusion-policy way to make positions easy to read off; optionally also over a
 convolutional stem's finer map). Perception: an MLP on those features, p_t and the task predicts the goal offsets
 (where the demonstration's grasp and release happen relative to the TCP, and the grasp's yaw: labels the demos
-carry in hindsight, `irr_jax.policies.train.goal_offset_targets`). Control: an MLP on the predicted offsets (no
+carry in hindsight, `irr_jax.policies.train.goal_offset_targets`); with `relative_perception` it reads, of p_t,
+only what does not locate the arm in the workspace (TCP height, orientation, gripper width). Control: an MLP on the predicted offsets (no
 gradient back into perception), the TCP height and gripper width of p_t and the task predicts a chunk of
 `horizon` actions in parallel (normalized; L1 regression). The rollout executes 2 of the 5
 (`irr_jax.envs.rollout`). The policy is a pure function of what a robot has: it reads obs["image"],
@@ -58,6 +59,9 @@ class VisualPolicyConfig:
     act_on_offsets: bool = True  # the chunk MLP reads the predicted offsets (not the image features), proprio and
     #                              task: perception (trained by the offsets' L1) and control (by the actions') apart
     relative_control: bool = False  # with act_on_offsets: of p_t, the control MLP reads only CONTROL_PROPRIO
+    relative_perception: bool = False  # the goal-offset MLP reads, of p_t, only PERCEPTION_PROPRIO (TCP height,
+    #                                    orientation, gripper width): not where in the workspace the arm is, so it
+    #                                    must read the offsets off the image instead of recalling the demos' path
     wrist: bool = False  # also the wrist camera's image (obs["wrist_image"]), through the same encoder
     velocity_input: bool = True  # False: p_t's joint velocities are held at their training mean (no input): an
     #                              imitation policy that sees qdot learns to continue the motion it is in (the
@@ -99,6 +103,7 @@ def spatial_keypoints(logits: jax.Array) -> jax.Array:
 GOAL_OFFSET_DIM = 7  # grasp point - TCP (3), release point - TCP (3), in m / 0.1; grasp yaw - TCP yaw, in rad / 0.1
 GOAL_OFFSET_SCALE = 0.1  # m (rad for the yaw): the offsets' unit inside the network
 CONTROL_PROPRIO = (14, 19)  # p_t's TCP height and gripper width: what relative control reads besides the offsets
+PERCEPTION_PROPRIO = (14, 15, 16, 17, 18, 19)  # p_t's TCP height, quaternion (wxyz) and gripper width
 JOINT_VELOCITY = slice(6, 12)  # p_t's qdot (rad/s), see irr_jax.envs.pick_place
 
 
@@ -132,7 +137,8 @@ class ChunkHead(nn.Module):
         parts += self._view(feats, "")
         if c.wrist:
             parts += self._view(wrist_feats, "_wrist")
-        x = jnp.concatenate(parts + [nn.relu(nn.Dense(c.proprio_embed, name="proprio")(proprio)), task], -1)
+        seen = proprio[:, jnp.array(PERCEPTION_PROPRIO)] if c.relative_perception else proprio
+        x = jnp.concatenate(parts + [nn.relu(nn.Dense(c.proprio_embed, name="proprio")(seen)), task], -1)
         offsets = None
         if c.goal_offsets:
             h = nn.relu(nn.LayerNorm(name="offset_norm")(nn.Dense(c.hidden[0], name="offset_hidden")(x)))
@@ -290,6 +296,7 @@ class VisualPolicy:
         c.setdefault("act_on_offsets", False)
         c.setdefault("stem_keypoints", 0)
         c.setdefault("relative_control", False)
+        c.setdefault("relative_perception", False)
         c.setdefault("wrist", False)
         c.setdefault("velocity_input", True)
         config = VisualPolicyConfig(**c)
