@@ -39,13 +39,13 @@ def closed_loop_report(policy: VisualPolicy, layouts: np.ndarray, task: str = "c
     proprio, cube = traj["obs"]["state"][..., :20], traj["privileged"][..., :3]  # obs["state"]: p_t and task
     tcp = proprio[..., TCP]
     closing = (traj["action"][..., 6] > 0) & live
-    rows, errs, dists = [], [], []
+    rows, errs, gains, dists = [], [], [], []
     for i in range(layouts.shape[0]):
         steps = int(live[:, i].sum())
         first = int(np.argmax(closing[:, i])) if closing[:steps, i].any() else steps
         gap = np.linalg.norm(tcp[:first, i, :2] - cube[:first, i, :2], axis=-1)
         # perception on the pre-grasp states the policy itself visited (batched over the episode's frames)
-        err, believed = np.full(first, np.nan), None
+        err, gain, believed = np.full(first, np.nan), np.full(first, np.nan), None
         if first and policy.config.goal_offsets:
             # trajectory row t is the state after step t: rows < first are the states before the first close
             obs = {"image": traj["obs"]["image"][:first, i], "proprio": proprio[:first, i],
@@ -54,8 +54,12 @@ def closed_loop_report(policy: VisualPolicy, layouts: np.ndarray, task: str = "c
             pred = np.asarray(policy.goal_offsets(obs["image"], obs["proprio"], obs["task"], wrist)[0][:, 0])
             truth = cube[:first, i] - tcp[:first, i]
             err = np.linalg.norm(pred[:, :2] - truth[:, :2], axis=-1)
+            # the predicted offset's component along the true one, over the true one's length (1: unbiased,
+            # < 1: perception thinks the cube is nearer than it is)
+            gain = np.sum(pred[:, :2] * truth[:, :2], -1) / np.maximum(np.sum(truth[:, :2] ** 2, -1), 1e-8)
             believed = float(np.linalg.norm(pred[-1, :2])) if first < steps else None  # where it closed from
         errs.append(err)
+        gains.append(gain)
         dists.append(gap)
         lift = float(cube[:steps, i, 2].max() - cube[0, i, 2])
         rows.append({"layout": i, "cause": TerminationCause(int(res.cause[i])).name.lower(), "steps": steps,
@@ -66,12 +70,13 @@ def closed_loop_report(policy: VisualPolicy, layouts: np.ndarray, task: str = "c
                      "closest_gap_before_close_m": float(gap.min()) if first else None,
                      "lifted": lift > 0.02, "median_offset_error_m": float(np.nanmedian(err)) if first else None,
                      "final_tcp_m": [round(float(v), 3) for v in tcp[steps - 1, i]]})
-    err, gap = np.concatenate(errs), np.concatenate(dists)
+    err, gain, gap = np.concatenate(errs), np.concatenate(gains), np.concatenate(dists)
     bins = {}
     for lo, hi in zip(BINS_M[:-1], BINS_M[1:], strict=True):
         m = (gap >= lo) & (gap < hi) & np.isfinite(err)
         bins[f"{lo * 100:.0f}-{hi * 100:.0f} cm"] = {"frames": int(m.sum()),
-                                                     "median_error_m": float(np.median(err[m])) if m.any() else None}
+                                                     "median_error_m": float(np.median(err[m])) if m.any() else None,
+                                                     "median_gain": float(np.median(gain[m])) if m.any() else None}
     gaps = [r["first_close_gap_m"] for r in rows if r["first_close_gap_m"] is not None]
     return {"episodes": rows, "pooled": {
         "successes": sum(r["cause"] == "success" for r in rows), "lifted": sum(r["lifted"] for r in rows),

@@ -247,16 +247,16 @@ def test_without_velocity_input_the_joint_velocities_do_not_reach_the_actions():
 
 
 def test_relative_perception_reads_the_offsets_without_where_the_arm_is():
-    """relative_perception=True: the predicted goal offsets ignore p_t's joint angles, velocities and TCP x, y (what
-    locates the arm in the workspace) and still read its TCP height, orientation and gripper width."""
+    """relative_perception=True: the predicted goal offsets ignore p_t's joint angles, velocities and TCP position
+    (what locates the arm) and still read its TCP orientation and gripper width."""
     cfg = dataclasses.replace(TINY, relative_perception=True)
     policy = VisualPolicy(cfg, VisualPolicy.init_params(cfg, jax.random.PRNGKey(2)), _policy().norm)
     obs = _obs(np.random.default_rng(6))
     args = lambda p: (obs["image"][None], p[None], obs["task"][None])
     base = np.asarray(policy.goal_offsets(*args(obs["proprio"]))[0])
-    moved = obs["proprio"].at[0:14].add(2.0)  # q, qdot and the TCP's x, y
+    moved = obs["proprio"].at[0:15].add(2.0)  # q, qdot and the TCP's position
     np.testing.assert_array_equal(np.asarray(policy.goal_offsets(*args(moved))[0]), base)
-    for i in (14, 16, 19):  # TCP height, a quaternion component, gripper width
+    for i in (16, 19):  # a quaternion component, the gripper width
         assert not np.array_equal(np.asarray(policy.goal_offsets(*args(obs["proprio"].at[i].add(2.0)))[0]), base)
 
 

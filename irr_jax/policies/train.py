@@ -358,8 +358,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="m: control learns from the hindsight offsets + this Gaussian noise (0: from predictions)")
     ap.add_argument("--relative-control", action="store_true", help="control reads the predicted offsets, the TCP "
                     "height and the gripper width only (VisualPolicyConfig.relative_control)")
-    ap.add_argument("--relative-perception", action="store_true", help="the goal-offset MLP reads the TCP height, "
-                    "orientation and gripper width of p_t only (VisualPolicyConfig.relative_perception)")
+    ap.add_argument("--relative-perception", action="store_true", help="the goal-offset MLP reads the TCP orientation "
+                    "and gripper width of p_t only (VisualPolicyConfig.relative_perception)")
     ap.add_argument("--no-velocity", action="store_true", help="hide p_t's joint velocities from the policy "
                     "(the copycat shortcut: continuing the current motion)")
     ap.add_argument("--wrist", action="store_true", help="also the wrist camera's view (a second image input)")

@@ -12,7 +12,7 @@ feature is: the robomimic / diffusion-policy way to make positions easy to read 
 convolutional stem's finer map). Perception: an MLP on those features, p_t and the task predicts the goal offsets
 (where the demonstration's grasp and release happen relative to the TCP, and the grasp's yaw: labels the demos
 carry in hindsight, `irr_jax.policies.train.goal_offset_targets`); with `relative_perception` it reads, of p_t,
-only what does not locate the arm in the workspace (TCP height, orientation, gripper width). Control: an MLP on the predicted offsets (no
+only what does not locate the arm (the TCP's orientation, the gripper width). Control: an MLP on the predicted offsets (no
 gradient back into perception), the TCP height and gripper width of p_t and the task predicts a chunk of
 `horizon` actions in parallel (normalized; L1 regression). The rollout executes 2 of the 5
 (`irr_jax.envs.rollout`). The policy is a pure function of what a robot has: it reads obs["image"],
@@ -59,9 +59,10 @@ class VisualPolicyConfig:
     act_on_offsets: bool = True  # the chunk MLP reads the predicted offsets (not the image features), proprio and
     #                              task: perception (trained by the offsets' L1) and control (by the actions') apart
     relative_control: bool = False  # with act_on_offsets: of p_t, the control MLP reads only CONTROL_PROPRIO
-    relative_perception: bool = False  # the goal-offset MLP reads, of p_t, only PERCEPTION_PROPRIO (TCP height,
-    #                                    orientation, gripper width): not where in the workspace the arm is, so it
-    #                                    must read the offsets off the image instead of recalling the demos' path
+    relative_perception: bool = False  # the goal-offset MLP reads, of p_t, only PERCEPTION_PROPRIO (the TCP's
+    #                                    orientation, the gripper width): not where the arm is (nor how high: in the
+    #                                    demos a low TCP means "at the cube"), so it must read the offsets off the
+    #                                    images instead of recalling the demos' path
     wrist: bool = False  # also the wrist camera's image (obs["wrist_image"]), through the same encoder
     velocity_input: bool = True  # False: p_t's joint velocities are held at their training mean (no input): an
     #                              imitation policy that sees qdot learns to continue the motion it is in (the
@@ -103,7 +104,7 @@ def spatial_keypoints(logits: jax.Array) -> jax.Array:
 GOAL_OFFSET_DIM = 7  # grasp point - TCP (3), release point - TCP (3), in m / 0.1; grasp yaw - TCP yaw, in rad / 0.1
 GOAL_OFFSET_SCALE = 0.1  # m (rad for the yaw): the offsets' unit inside the network
 CONTROL_PROPRIO = (14, 19)  # p_t's TCP height and gripper width: what relative control reads besides the offsets
-PERCEPTION_PROPRIO = (14, 15, 16, 17, 18, 19)  # p_t's TCP height, quaternion (wxyz) and gripper width
+PERCEPTION_PROPRIO = (15, 16, 17, 18, 19)  # p_t's TCP quaternion (wxyz) and gripper width
 JOINT_VELOCITY = slice(6, 12)  # p_t's qdot (rad/s), see irr_jax.envs.pick_place
 
 
