@@ -14,7 +14,13 @@ import pytest
 from irr_jax.data import DatasetWriter, EpisodeRecord
 from irr_jax.data.memory import InMemoryDemos
 from irr_jax.policies.train import TrainConfig, chunk_targets, goal_offset_targets, train
-from irr_jax.policies.visual import Normalization, VisualPolicy, VisualPolicyConfig, spatial_keypoints
+from irr_jax.policies.visual import (
+    Normalization,
+    VisualPolicy,
+    VisualPolicyConfig,
+    spatial_keypoints,
+    tcp_reference,
+)
 
 TINY = VisualPolicyConfig(encoder="tiny_dinov2", token_dim=4, keypoints=4, proprio_embed=8, hidden=(32,))
 
@@ -258,6 +264,28 @@ def test_relative_perception_reads_the_offsets_without_where_the_arm_is():
     np.testing.assert_array_equal(np.asarray(policy.goal_offsets(*args(moved))[0]), base)
     for i in (16, 19):  # a quaternion component, the gripper width
         assert not np.array_equal(np.asarray(policy.goal_offsets(*args(obs["proprio"].at[i].add(2.0)))[0]), base)
+
+
+def test_world_goals_move_the_offsets_exactly_with_the_tcp():
+    """world_goals=True (with relative perception): moving the TCP by d moves the predicted grasp and release offsets
+    by exactly -d (the yaw offset stays); the reference the offsets are taken against is the TCP's pose."""
+    cfg = dataclasses.replace(TINY, relative_perception=True, world_goals=True)
+    policy = VisualPolicy(cfg, VisualPolicy.init_params(cfg, jax.random.PRNGKey(4)), _policy().norm)
+    obs = _obs(np.random.default_rng(7))
+    p0 = obs["proprio"].at[15:19].set(jnp.array([1.0, 0.0, 0.0, 0.0]))  # TCP yaw 0
+    args = lambda p: (obs["image"][None], p[None], obs["task"][None])
+    off0, yaw0 = (np.asarray(v) for v in policy.goal_offsets(*args(p0)))
+    d = np.array([0.03, -0.02, 0.05], np.float32)
+    off1, yaw1 = (np.asarray(v) for v in policy.goal_offsets(*args(p0.at[12:15].add(d))))
+    np.testing.assert_allclose(off1 - off0, -np.stack([d, d])[None], atol=1e-5)
+    np.testing.assert_allclose(yaw1, yaw0, atol=1e-6)
+    turn = 0.3  # about z: quaternion (cos t/2, 0, 0, sin t/2); the yaw the offsets are taken against
+    turned = p0.at[15:19].set(jnp.array([np.cos(turn / 2), 0.0, 0.0, np.sin(turn / 2)]))
+    ref = np.asarray(tcp_reference(jnp.stack([p0, turned])))
+    np.testing.assert_allclose(ref[:, 6] * 0.1, [0.0, turn], atol=1e-6)
+    np.testing.assert_allclose(ref[:, :3] * 0.1, np.stack([p0[12:15]] * 2), atol=1e-6)
+    with pytest.raises(ValueError, match="world_goals"):
+        VisualPolicyConfig(goal_offsets=False, world_goals=True)
 
 
 @pytest.mark.parametrize("name", ["visual_pi0", "visual_pi0_wrist"])

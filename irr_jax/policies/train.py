@@ -360,6 +360,8 @@ def main(argv: list[str] | None = None) -> int:
                     "height and the gripper width only (VisualPolicyConfig.relative_control)")
     ap.add_argument("--relative-perception", action="store_true", help="the goal-offset MLP reads the TCP orientation "
                     "and gripper width of p_t only (VisualPolicyConfig.relative_perception)")
+    ap.add_argument("--world-goals", action="store_true", help="perception predicts the grasp and release points in "
+                    "the robot's frame; the offsets follow from the TCP pose (VisualPolicyConfig.world_goals)")
     ap.add_argument("--no-velocity", action="store_true", help="hide p_t's joint velocities from the policy "
                     "(the copycat shortcut: continuing the current motion)")
     ap.add_argument("--wrist", action="store_true", help="also the wrist camera's view (a second image input)")
@@ -379,7 +381,7 @@ def main(argv: list[str] | None = None) -> int:
                                   stem_keypoints=args.stem_keypoints, goal_offsets=not args.no_goal_offsets,
                                   wrist=args.wrist or args.wrist_data is not None,
                                   velocity_input=not args.no_velocity, relative_control=args.relative_control,
-                                  relative_perception=args.relative_perception)
+                                  relative_perception=args.relative_perception, world_goals=args.world_goals)
         return train(args.data, args.out, cfg, pcfg, resume=args.resume, evaluate_layouts=layouts,
                      wrist_data=args.wrist_data)
 

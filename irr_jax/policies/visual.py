@@ -12,9 +12,10 @@ feature is: the robomimic / diffusion-policy way to make positions easy to read 
 convolutional stem's finer map). Perception: an MLP on those features, p_t and the task predicts the goal offsets
 (where the demonstration's grasp and release happen relative to the TCP, and the grasp's yaw: labels the demos
 carry in hindsight, `irr_jax.policies.train.goal_offset_targets`); with `relative_perception` it reads, of p_t,
-only what does not locate the arm (the TCP's orientation, the gripper width). Control: an MLP on the predicted offsets (no
-gradient back into perception), the TCP height and gripper width of p_t and the task predicts a chunk of
-`horizon` actions in parallel (normalized; L1 regression). The rollout executes 2 of the 5
+only what does not locate the arm (the TCP's orientation, the gripper width); with `world_goals` it predicts the
+grasp and release points in the robot's frame and the offsets follow from p_t's TCP pose. Control: an MLP on the
+predicted offsets (no gradient back into perception), p_t (with `relative_control` only its TCP height and gripper
+width) and the task predicts a chunk of `horizon` actions in parallel (normalized; L1 regression). The rollout executes 2 of the 5
 (`irr_jax.envs.rollout`). The policy is a pure function of what a robot has: it reads obs["image"],
 obs["proprio"] and obs["task"] (and obs["wrist_image"] with `VisualPolicyConfig.wrist`), never obs["privileged"].
 
@@ -63,6 +64,9 @@ class VisualPolicyConfig:
     #                                    orientation, the gripper width): not where the arm is (nor how high: in the
     #                                    demos a low TCP means "at the cube"), so it must read the offsets off the
     #                                    images instead of recalling the demos' path
+    world_goals: bool = False  # perception predicts where the grasp and the release happen in the robot's frame
+    #                            (static before the grasp) and the offsets follow exactly from p_t's TCP pose: its
+    #                            errors cannot shrink with the gap (the demos' path makes "near the cube" a prior)
     wrist: bool = False  # also the wrist camera's image (obs["wrist_image"]), through the same encoder
     velocity_input: bool = True  # False: p_t's joint velocities are held at their training mean (no input): an
     #                              imitation policy that sees qdot learns to continue the motion it is in (the
@@ -75,6 +79,8 @@ class VisualPolicyConfig:
     task_dim: int = 4
 
     def __post_init__(self):
+        if self.world_goals and not self.goal_offsets:
+            raise ValueError("world_goals=True needs goal_offsets=True (the world goals are the offsets' source)")
         if self.stem_keypoints and not create(self.encoder).branches[0][1].conv_stem:
             raise ValueError(f"stem_keypoints={self.stem_keypoints} needs an encoder with a convolutional stem; "
                              f"{self.encoder} has none")
@@ -103,9 +109,20 @@ def spatial_keypoints(logits: jax.Array) -> jax.Array:
 
 GOAL_OFFSET_DIM = 7  # grasp point - TCP (3), release point - TCP (3), in m / 0.1; grasp yaw - TCP yaw, in rad / 0.1
 GOAL_OFFSET_SCALE = 0.1  # m (rad for the yaw): the offsets' unit inside the network
+WORLD_GOAL_ORIGIN = (0.42, 0.0, 0.16, 0.43, 0.0, 0.21, 0.0)  # m (rad): about the demos' mean grasp / release point
+#   (and yaw 0); with world_goals the head predicts the points relative to this, so its outputs start near 0
 CONTROL_PROPRIO = (14, 19)  # p_t's TCP height and gripper width: what relative control reads besides the offsets
 PERCEPTION_PROPRIO = (15, 16, 17, 18, 19)  # p_t's TCP quaternion (wxyz) and gripper width
 JOINT_VELOCITY = slice(6, 12)  # p_t's qdot (rad/s), see irr_jax.envs.pick_place
+
+
+def tcp_reference(proprio: jax.Array) -> jax.Array:
+    """[B, 7]: p_t's TCP position twice and its yaw (the x axis in the table plane), in 0.1 m / 0.1 rad: what a world
+    goal is turned into an offset against (`VisualPolicyConfig.world_goals`)."""
+    pos = proprio[:, 12:15]
+    w, x, y, z = (proprio[:, 15 + i] for i in range(4))
+    yaw = jnp.arctan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))
+    return jnp.concatenate([pos, pos, yaw[:, None]], -1) / GOAL_OFFSET_SCALE
 
 
 class ChunkHead(nn.Module):
@@ -126,7 +143,8 @@ class ChunkHead(nn.Module):
         return parts
 
     @nn.compact
-    def __call__(self, feats, proprio, task, stem=None, given_offsets=None, wrist_feats=None):
+    def __call__(self, feats, proprio, task, stem=None, given_offsets=None, wrist_feats=None, tcp_ref=None):
+        """tcp_ref [B, 7]: the TCP's position twice and its yaw, in 0.1 m / 0.1 rad (needed with world_goals)."""
         c = self.config
         parts = []
         if c.stem_keypoints:  # stem [B, h, w, C]: keypoints on the finer grid
@@ -144,6 +162,11 @@ class ChunkHead(nn.Module):
         if c.goal_offsets:
             h = nn.relu(nn.LayerNorm(name="offset_norm")(nn.Dense(c.hidden[0], name="offset_hidden")(x)))
             offsets = nn.Dense(GOAL_OFFSET_DIM, name="offset_out")(h)
+            if c.world_goals:  # the points in the robot's frame; the offsets from the TCP's exact pose
+                world = offsets + jnp.asarray(WORLD_GOAL_ORIGIN) / GOAL_OFFSET_SCALE
+                offsets = world - tcp_ref
+                d_yaw = offsets[:, 6] * GOAL_OFFSET_SCALE
+                offsets = offsets.at[:, 6].set(jnp.arctan2(jnp.sin(d_yaw), jnp.cos(d_yaw)) / GOAL_OFFSET_SCALE)
             control = offsets if given_offsets is None else given_offsets  # teacher forcing / diagnostics
             if c.act_on_offsets:  # control from perception's output alone (no gradient back into perception)
                 # and, of p_t, the TCP height and the gripper width only: nothing that tells where in the
@@ -198,7 +221,8 @@ class VisualPolicy:
                 if config.stem_keypoints else None)
         head = ChunkHead(config).init(k_head, jnp.zeros(feats.shape), jnp.zeros((1, config.proprio_dim)),
                                       jnp.zeros((1, config.task_dim)), None if stem is None else jnp.zeros(stem.shape),
-                                      None, jnp.zeros(feats.shape) if config.wrist else None)
+                                      None, jnp.zeros(feats.shape) if config.wrist else None,
+                                      jnp.zeros((1, GOAL_OFFSET_DIM)))
         return {"encoder": enc_params, "head": head["params"]}
 
     def apply_with_offsets(self, params: dict, images, proprio, task, given_offsets=None, wrist_images=None
@@ -223,7 +247,8 @@ class VisualPolicy:
             feats, wrist_feats = feats[: len(images)], feats[len(images):]
         stem = (self.encoder.stem_features(params["encoder"], pixels[: len(images)])
                 if self.config.stem_keypoints else None)
-        return self.head.apply({"params": params["head"]}, feats, p, task, stem, given_offsets, wrist_feats)
+        return self.head.apply({"params": params["head"]}, feats, p, task, stem, given_offsets, wrist_feats,
+                               tcp_reference(proprio))
 
     def apply_normalized(self, params: dict, images, proprio, task, wrist_images=None) -> jax.Array:
         """The normalized chunk [B, H, A] alone."""
@@ -298,6 +323,7 @@ class VisualPolicy:
         c.setdefault("stem_keypoints", 0)
         c.setdefault("relative_control", False)
         c.setdefault("relative_perception", False)
+        c.setdefault("world_goals", False)
         c.setdefault("wrist", False)
         c.setdefault("velocity_input", True)
         config = VisualPolicyConfig(**c)
