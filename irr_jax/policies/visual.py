@@ -15,8 +15,8 @@ carry in hindsight, `irr_jax.policies.train.goal_offset_targets`); with `relativ
 only what does not locate the arm (the TCP's orientation, the gripper width); with `world_goals` it predicts the
 grasp and release points in the robot's frame and the offsets follow from p_t's TCP pose. Control: an MLP on the
 predicted offsets (no gradient back into perception), p_t (with `relative_control` only its TCP height and gripper
-width) and the task predicts a chunk of `horizon` actions in parallel (normalized; L1 regression). The rollout executes 2 of the 5
-(`irr_jax.envs.rollout`). The policy is a pure function of what a robot has: it reads obs["image"],
+width) and the task predicts a chunk of `horizon` actions in parallel (normalized; L1 regression). The rollout
+executes 2 of the 5 (`irr_jax.envs.rollout`). The policy is a pure function of what a robot has: it reads obs["image"],
 obs["proprio"] and obs["task"] (and obs["wrist_image"] with `VisualPolicyConfig.wrist`), never obs["privileged"].
 
 With `wrist=True` a second view, the wrist camera bolted to the gripper (OFT's usual second camera; the seed's cell
