@@ -4,7 +4,8 @@
 
 Rolls the policy out on the first N *validation* layouts (mujoco backend, its recorded trajectory) and reports, per
 episode and pooled: the termination cause; the TCP's horizontal distance to the cube where the gripper is first
-commanded closed; whether the cube was lifted; and perception's grasp-offset error on the policy's own pre-grasp
+commanded closed; whether the cube was lifted (and, while it is carried, perception's release point against the
+container and how far from it the carry ends); and perception's grasp-offset error on the policy's own pre-grasp
 states (its predicted grasp point against the cube's position, a privileged diagnostic: the policy never reads it),
 binned by how far the TCP is from the cube and whether it has passed it. Prints JSON.
 """
@@ -62,6 +63,16 @@ def closed_loop_report(policy: VisualPolicy, layouts: np.ndarray, task: str = "c
         gains.append(gain)
         dists.append(gap)
         lift = float(cube[:steps, i, 2].max() - cube[0, i, 2])
+        carried = np.flatnonzero(cube[:steps, i, 2] > cube[0, i, 2] + 0.02)  # the cube in the air
+        release_err, container_gap = None, None
+        if len(carried) and policy.config.goal_offsets:  # where it thinks the release is, against the container
+            rows_c = carried
+            pred = np.asarray(policy.goal_offsets(
+                traj["obs"]["image"][rows_c, i], proprio[rows_c, i], traj["obs"]["state"][rows_c, i, 20:],
+                traj["obs"]["wrist_image"][rows_c, i] if policy.config.wrist else None)[0][:, 1])
+            box = traj["privileged"][rows_c, i, 10:12]
+            release_err = float(np.median(np.linalg.norm(pred[:, :2] + tcp[rows_c, i, :2] - box, axis=-1)))
+            container_gap = float(np.linalg.norm(tcp[rows_c[-1], i, :2] - box[-1]))
         rows.append({"layout": i, "cause": TerminationCause(int(res.cause[i])).name.lower(), "steps": steps,
                      "first_close_step": first if first < steps else None,
                      "first_close_gap_m": float(np.linalg.norm(tcp[first, i, :2] - cube[first, i, :2]))
@@ -69,6 +80,8 @@ def closed_loop_report(policy: VisualPolicy, layouts: np.ndarray, task: str = "c
                      "predicted_gap_at_close_m": believed,
                      "closest_gap_before_close_m": float(gap.min()) if first else None,
                      "lifted": lift > 0.02, "median_offset_error_m": float(np.nanmedian(err)) if first else None,
+                     "carried_steps": int(len(carried)), "median_release_point_error_m": release_err,
+                     "container_gap_when_last_carried_m": container_gap,
                      "final_tcp_m": [round(float(v), 3) for v in tcp[steps - 1, i]]})
     err, gain, gap = np.concatenate(errs), np.concatenate(gains), np.concatenate(dists)
     bins = {}
