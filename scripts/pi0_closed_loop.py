@@ -7,7 +7,7 @@ episode and pooled: the termination cause; the TCP's horizontal distance to the 
 commanded closed; whether the cube was lifted (and, while it is carried, perception's release point against the
 container and how far from it the carry ends); and perception's grasp-offset error on the policy's own pre-grasp
 states (its predicted grasp point against the cube's position, a privileged diagnostic: the policy never reads it),
-binned by how far the TCP is from the cube and whether it has passed it. Prints JSON.
+binned by how far the TCP is from the cube. Prints JSON.
 """
 
 from __future__ import annotations
@@ -25,9 +25,8 @@ from irr_jax.envs import make
 from irr_jax.envs.assets import load_layouts
 from irr_jax.envs.rollout import rollout_episodes
 from irr_jax.envs.termination import TerminationCause
-from irr_jax.policies.visual import VisualPolicy
+from irr_jax.policies.visual import TCP_POS, VisualPolicy
 
-TCP = slice(12, 15)  # p_t's TCP position (m)
 BINS_M = (0.0, 0.03, 0.08, 1.0)  # horizontal TCP-cube distance bins for perception's error
 
 
@@ -38,8 +37,15 @@ def closed_loop_report(policy: VisualPolicy, layouts: np.ndarray, task: str = "c
     done = traj["done"] > 0  # [T, N], after each step
     live = np.concatenate([np.ones((1, done.shape[1]), bool), ~done[:-1]], 0)
     proprio, cube = traj["obs"]["state"][..., :20], traj["privileged"][..., :3]  # obs["state"]: p_t and task
-    tcp = proprio[..., TCP]
+    tcp = proprio[..., TCP_POS]
     closing = (traj["action"][..., 6] > 0) & live
+
+    def predicted_points(rows, i: int) -> np.ndarray:
+        """Perception's goal offsets [R, 2, 3] (m: grasp, release) on trajectory rows `rows` of episode i."""
+        wrist = traj["obs"]["wrist_image"][rows, i] if policy.config.wrist else None
+        return np.asarray(policy.goal_offsets(traj["obs"]["image"][rows, i], proprio[rows, i],
+                                              traj["obs"]["state"][rows, i, 20:], wrist)[0])
+
     rows, errs, gains, dists = [], [], [], []
     for i in range(layouts.shape[0]):
         steps = int(live[:, i].sum())
@@ -49,10 +55,7 @@ def closed_loop_report(policy: VisualPolicy, layouts: np.ndarray, task: str = "c
         err, gain, believed = np.full(first, np.nan), np.full(first, np.nan), None
         if first and policy.config.goal_offsets:
             # trajectory row t is the state after step t: rows < first are the states before the first close
-            obs = {"image": traj["obs"]["image"][:first, i], "proprio": proprio[:first, i],
-                   "task": traj["obs"]["state"][:first, i, 20:]}
-            wrist = traj["obs"]["wrist_image"][:first, i] if policy.config.wrist else None
-            pred = np.asarray(policy.goal_offsets(obs["image"], obs["proprio"], obs["task"], wrist)[0][:, 0])
+            pred = predicted_points(slice(0, first), i)[:, 0]
             truth = cube[:first, i] - tcp[:first, i]
             err = np.linalg.norm(pred[:, :2] - truth[:, :2], axis=-1)
             # the predicted offset's component along the true one, over the true one's length (1: unbiased,
@@ -66,13 +69,10 @@ def closed_loop_report(policy: VisualPolicy, layouts: np.ndarray, task: str = "c
         carried = np.flatnonzero(cube[:steps, i, 2] > cube[0, i, 2] + 0.02)  # the cube in the air
         release_err, container_gap = None, None
         if len(carried) and policy.config.goal_offsets:  # where it thinks the release is, against the container
-            rows_c = carried
-            pred = np.asarray(policy.goal_offsets(
-                traj["obs"]["image"][rows_c, i], proprio[rows_c, i], traj["obs"]["state"][rows_c, i, 20:],
-                traj["obs"]["wrist_image"][rows_c, i] if policy.config.wrist else None)[0][:, 1])
-            box = traj["privileged"][rows_c, i, 10:12]
-            release_err = float(np.median(np.linalg.norm(pred[:, :2] + tcp[rows_c, i, :2] - box, axis=-1)))
-            container_gap = float(np.linalg.norm(tcp[rows_c[-1], i, :2] - box[-1]))
+            pred = predicted_points(carried, i)[:, 1]
+            box = traj["privileged"][carried, i, 10:12]
+            release_err = float(np.median(np.linalg.norm(pred[:, :2] + tcp[carried, i, :2] - box, axis=-1)))
+            container_gap = float(np.linalg.norm(tcp[carried[-1], i, :2] - box[-1]))
         rows.append({"layout": i, "cause": TerminationCause(int(res.cause[i])).name.lower(), "steps": steps,
                      "first_close_step": first if first < steps else None,
                      "first_close_gap_m": float(np.linalg.norm(tcp[first, i, :2] - cube[first, i, :2]))

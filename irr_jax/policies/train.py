@@ -29,12 +29,17 @@ import optax
 
 from irr_jax.cli_support import int_list, run_json
 from irr_jax.data import DemoDataset
-from irr_jax.policies.visual import GOAL_OFFSET_SCALE, Normalization, VisualPolicy, VisualPolicyConfig
+from irr_jax.policies.visual import (
+    GOAL_OFFSET_SCALE,
+    TCP_POS,
+    TCP_QUAT,
+    Normalization,
+    VisualPolicy,
+    VisualPolicyConfig,
+)
 from irr_jax.progress import progress_bar
 
 FIELDS = ("frames", "state", "task", "target", "offsets")  # the training rows' columns, the loss's argument order
-TCP_POS = slice(12, 15)  # p_t's TCP position (m), see irr_jax.envs.pick_place
-TCP_QUAT = slice(15, 19)  # p_t's TCP orientation (wxyz)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -38,6 +38,7 @@ import numpy as np
 
 from irr_jax.encoders import EmbeddingSpec, create, params_hash
 from irr_jax.encoders.loading import load_native_like, read_weights_meta, save_native
+from irr_jax.envs import kinematics as kin
 
 FORMAT = "irr_jax.visual_policy/1"
 
@@ -114,14 +115,15 @@ WORLD_GOAL_ORIGIN = (0.42, 0.0, 0.16, 0.43, 0.0, 0.21, 0.0)  # m (rad): about th
 CONTROL_PROPRIO = (14, 19)  # p_t's TCP height and gripper width: what relative control reads besides the offsets
 PERCEPTION_PROPRIO = (15, 16, 17, 18, 19)  # p_t's TCP quaternion (wxyz) and gripper width
 JOINT_VELOCITY = slice(6, 12)  # p_t's qdot (rad/s), see irr_jax.envs.pick_place
+TCP_POS = slice(12, 15)  # p_t's TCP position (m)
+TCP_QUAT = slice(15, 19)  # p_t's TCP orientation (wxyz)
 
 
 def tcp_reference(proprio: jax.Array) -> jax.Array:
     """[B, 7]: p_t's TCP position twice and its yaw (the x axis in the table plane), in 0.1 m / 0.1 rad: what a world
     goal is turned into an offset against (`VisualPolicyConfig.world_goals`)."""
-    pos = proprio[:, 12:15]
-    w, x, y, z = (proprio[:, 15 + i] for i in range(4))
-    yaw = jnp.arctan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))
+    pos = proprio[:, TCP_POS]
+    yaw = jax.vmap(kin.quat_yaw)(proprio[:, TCP_QUAT])
     return jnp.concatenate([pos, pos, yaw[:, None]], -1) / GOAL_OFFSET_SCALE
 
 
@@ -248,7 +250,7 @@ class VisualPolicy:
         stem = (self.encoder.stem_features(params["encoder"], pixels[: len(images)])
                 if self.config.stem_keypoints else None)
         return self.head.apply({"params": params["head"]}, feats, p, task, stem, given_offsets, wrist_feats,
-                               tcp_reference(proprio))
+                               tcp_reference(proprio) if self.config.world_goals else None)
 
     def apply_normalized(self, params: dict, images, proprio, task, wrist_images=None) -> jax.Array:
         """The normalized chunk [B, H, A] alone."""
