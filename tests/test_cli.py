@@ -58,6 +58,8 @@ def test_dispatcher_lists_commands_and_refuses_unknown_ones(capsys):
     (["eval", "{tmp}/nockpt"], "error: cannot load {tmp}/nockpt: no complete checkpoint"),
     (["export", "{tmp}/nockpt", "{tmp}/run"], "export failed: no complete checkpoint in {tmp}/nockpt"),
     (["video", "--layout", "50", "--out", "{tmp}/run"], "error: --layout must be in 0..49 (got 50)"),
+    (["relabel", "--policy", "{tmp}/nopolicy", "--out", "{tmp}/run/r.npz", "--expert-fraction", "1.5"],
+     "error: expert_fraction must be a probability in [0, 1], got 1.5"),
     (["demos", "--out", "{tmp}/run", "--sessions", "0"], "error: sessions (0) and per_session (49) must be >= 1"),
     (["demos", "--out", "{tmp}/run", "--camera", "wrist", "--shift", "camera"],
      "error: --shift camera moves the third-person camera"),

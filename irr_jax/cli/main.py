@@ -4,6 +4,7 @@
     irr-jax demos --out data/demos                                   # collect the teleoperation stand-in demos
     irr-jax windows --data data/demos --out assets/demos/pi0_windows # the demos' windows alone (for banks)
     irr-jax train-base --data data/demos --out runs/pi0              # imitation-train the visual base policy
+    irr-jax relabel --policy runs/pi0/policy --out runs/pi0_d1.npz   # DAgger rows: its own states, expert labels
     irr-jax train-vip --data data/demos --out runs/vip                # an external reward's encoder (VIP)
     irr-jax bank --data data/demos --policy assets/policies/visual_pi0 --pooling grid4x4 --out runs/banks/pi0_g4
     irr-jax calibrate --policy assets/policies/visual_pi0 --bank runs/banks/pi0_g4 --sampled 200 --seed 1 \\
@@ -53,6 +54,8 @@ COMMANDS: dict[str, Command] = {
     "demos": Command("irr_jax.data.collect", "collect demonstrations into the LeRobot layout"),
     "windows": Command("irr_jax.data.window_export", "export the demos' observation windows: all a bank needs",
                        PREFIX),
+    "relabel": Command("irr_jax.data.relabel", "DAgger: a visual pi_0's own states, labelled by the operator's law",
+                       FILE),
     "train-base": Command("irr_jax.policies.train", "imitation-train the visual base policy pi_0 on demos"),
     "train-vip": Command("irr_jax.external.train_vip", "train the VIP encoder: an external reward (RQ2 condition 4)"),
     "bank": Command("irr_jax.rewards.demo_bank", "reference bank of demo endpoints embedded by phi (eq. 2)",

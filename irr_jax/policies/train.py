@@ -29,17 +29,18 @@ import optax
 
 from irr_jax.cli_support import int_list, run_json
 from irr_jax.data import DemoDataset
-from irr_jax.policies.visual import (
-    GOAL_OFFSET_SCALE,
-    TCP_POS,
-    TCP_QUAT,
-    Normalization,
-    VisualPolicy,
-    VisualPolicyConfig,
+from irr_jax.policies.training_rows import (  # noqa: F401  (chunk_targets, goal_offset_targets, tcp_yaw: re-exported)
+    FIELDS,
+    WRIST_FIELD,
+    chunk_targets,
+    goal_offset_targets,
+    load_rows,
+    split,
+    tcp_yaw,
+    wrist_source,
 )
+from irr_jax.policies.visual import GOAL_OFFSET_SCALE, Normalization, VisualPolicy, VisualPolicyConfig
 from irr_jax.progress import progress_bar
-
-FIELDS = ("frames", "state", "task", "target", "offsets")  # the training rows' columns, the loss's argument order
 
 
 @dataclasses.dataclass(frozen=True)
@@ -73,108 +74,6 @@ class TrainConfig:
         return self
 
 
-def chunk_targets(actions: np.ndarray, horizon: int) -> np.ndarray:
-    """[T, A] -> [T, horizon, A]: the actions from each row on, the episode's last action repeated past its end."""
-    t = len(actions)
-    idx = np.minimum(np.arange(t)[:, None] + np.arange(horizon)[None], t - 1)
-    return actions[idx]
-
-
-def tcp_yaw(quat_wxyz: np.ndarray) -> np.ndarray:
-    """Yaw (rad) of the TCP frame's x axis in the table plane, from p_t's quaternion [..., 4] (wxyz)."""
-    w, x, y, z = np.moveaxis(np.asarray(quat_wxyz, np.float64), -1, 0)
-    return np.arctan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))
-
-
-def goal_offset_targets(state: np.ndarray, action: np.ndarray) -> np.ndarray:
-    """Hindsight labels from the demo itself (what a real robot's recording has too, no privileged state):
-    [T, 7] = (TCP at the last grasp onset - TCP_t, TCP at the release after it - TCP_t) in m / 0.1, and the TCP yaw
-    at that grasp onset - yaw_t (wrapped to [-pi, pi]) in rad / 0.1.
-
-    The grasp onset is the last step whose gripper command turns closed (> 0) (after a regrasp: the grasp that
-    held); the release is the first open command after it (the episode's last step if none)."""
-    closed = action[:, 6] > 0
-    onsets = np.flatnonzero(closed & ~np.concatenate([[False], closed[:-1]]))
-    tcp = state[:, TCP_POS]
-    grasp = int(onsets[-1]) if len(onsets) else len(tcp) - 1
-    opened = np.flatnonzero(~closed[grasp:])
-    release = grasp + int(opened[0]) if len(opened) else len(tcp) - 1
-    yaw = tcp_yaw(state[:, TCP_QUAT])
-    dyaw = np.angle(np.exp(1j * (yaw[grasp] - yaw)))[:, None]
-    return (np.concatenate([tcp[grasp] - tcp, tcp[release] - tcp, dyaw], 1) / GOAL_OFFSET_SCALE).astype(np.float32)
-
-
-WRIST_FIELD = "wrist_frames"  # the second view's column (VisualPolicyConfig.wrist)
-
-
-def wrist_source(ds, wrist_data=None):
-    """Where the wrist camera's frames come from: the dataset itself when it records a wrist video feature, else
-    `wrist_data`, a second recording of the very same episodes by the wrist camera (e.g. `irr-jax demos --camera
-    wrist` with the same seed and sessions); `load_rows` checks every episode's actions and states agree."""
-    from irr_jax.data.lerobot_format import camera_key
-
-    key = camera_key("wrist")
-    if wrist_data is None:
-        if key not in getattr(ds, "cameras", []):
-            raise ValueError(f"{ds.root}: no {key!r} video feature (cameras: {getattr(ds, 'cameras', [])}); give "
-                             "the same episodes recorded by the wrist camera (--wrist-data)")
-        return ds, key
-    wds = wrist_data if hasattr(wrist_data, "episode") else DemoDataset(wrist_data, camera=key)
-    if wds.num_episodes != ds.num_episodes:
-        raise ValueError(f"{wds.root}: {wds.num_episodes} episodes, {ds.root} has {ds.num_episodes}: not the same "
-                         "recording seen by two cameras")
-    return wds, key
-
-
-def _same_recording(a: dict, b: dict, atol: float = 1e-4) -> bool:
-    """Two recordings of one episode agree: actions and p_t within atol, the TCP quaternion up to its sign (q and
-    -q are one orientation; a re-run may land on either where w is near 0)."""
-    if a["action"].shape != b["action"].shape or a["observation.state"].shape != b["observation.state"].shape:
-        return False
-    sa, sb = np.asarray(a["observation.state"]), np.asarray(b["observation.state"])
-    quat = np.minimum(np.abs(sa[:, TCP_QUAT] - sb[:, TCP_QUAT]), np.abs(sa[:, TCP_QUAT] + sb[:, TCP_QUAT]))
-    rest = np.delete(np.abs(sa - sb), np.arange(TCP_QUAT.start, TCP_QUAT.stop), axis=1)
-    return bool(np.abs(a["action"] - b["action"]).max() <= atol and rest.max() <= atol and quat.max() <= atol)
-
-
-def load_rows(ds: DemoDataset, episodes: list[int], horizon: int, task_dim: int, wrist=None) -> dict:
-    """Training rows of the given episodes: frames, proprio, task one-hot, chunk targets (acting frames only);
-    with `wrist` = (dataset, video key) from `wrist_source`, also the wrist camera's frames (`WRIST_FIELD`)."""
-    cols = {"frames": [], "state": [], "task": [], "target": [], "offsets": [], "episode": []}
-    if wrist is not None:
-        cols[WRIST_FIELD] = []
-    for e in episodes:
-        ep = ds.episode(e)
-        keep = np.ones(len(ep["action"]), bool) if "phase" not in ep else ep["phase"] == 0
-        task = np.zeros(task_dim, np.float32)
-        task[int(ep["meta"].get("env_task_id", 0) or 0)] = 1.0
-        if wrist is not None:
-            wds, key = wrist
-            if wds is not ds and not _same_recording(wds.episode(e, images=False), ep):
-                raise ValueError(f"episode {e}: {wds.root} and {ds.root} disagree on its actions or states "
-                                 "(not the same recording seen by two cameras)")
-            cols[WRIST_FIELD].append(wds.frames(e, camera=key)[keep])
-        cols["frames"].append(ep["frames"][keep])
-        cols["state"].append(ep["observation.state"][keep].astype(np.float32))
-        cols["target"].append(chunk_targets(ep["action"].astype(np.float32), horizon)[keep])
-        cols["offsets"].append(goal_offset_targets(ep["observation.state"], ep["action"])[keep])
-        cols["task"].append(np.tile(task, (int(keep.sum()), 1)))
-        cols["episode"].append(np.full(int(keep.sum()), e))
-    return {k: np.concatenate(v) for k, v in cols.items()}
-
-
-def split(ds: DemoDataset, cfg: TrainConfig) -> tuple[list[int], list[int]]:
-    ok = [r for r in ds.episodes if r.get("success", True) or not cfg.successful_only]
-    val = [r["episode_index"] for r in ok if r.get("session", 0) in cfg.val_sessions]
-    train = [r["episode_index"] for r in ok if r.get("session", 0) not in cfg.val_sessions]
-    if cfg.max_episodes is not None:
-        train = train[: cfg.max_episodes]
-    if not train or not val:
-        raise ValueError(f"{ds.root}: {len(train)} training and {len(val)} validation episodes (val sessions "
-                         f"{cfg.val_sessions}); both must be non-empty")
-    return train, val
-
-
 def _shift(images: jax.Array, key: jax.Array, pad: int) -> jax.Array:
     """Random translation by up to `pad` px per image (edge padding, then a crop)."""
     if pad == 0:
@@ -187,9 +86,12 @@ def _shift(images: jax.Array, key: jax.Array, pad: int) -> jax.Array:
 
 def train(data, out, cfg: TrainConfig | None = None, pcfg: VisualPolicyConfig | None = None,
           resume: bool = False, progress: bool = True, evaluate_layouts: tuple[str, ...] = ("validation",),
-          wrist_data=None) -> dict:
+          wrist_data=None, relabelled=(), init=None) -> dict:
     """Train, select by validation loss, save OUT/policy, evaluate; returns the summary (also OUT/summary.json).
-    With `pcfg.wrist`, the wrist frames come from `data` or `wrist_data` (see `wrist_source`)."""
+    With `pcfg.wrist`, the wrist frames come from `data` or `wrist_data` (see `wrist_source`). `relabelled`: .npz
+    files of DAgger rows (`irr_jax.data.relabel`) trained on beside the demos' training rows (the normalization and
+    the validation loss stay the demos'). `init`: a `VisualPolicy` (or its directory) of the same config to start
+    from, its normalization kept (a DAgger round fine-tuning the previous round's policy)."""
     import orbax.checkpoint as ocp
 
     cfg = (cfg or TrainConfig()).validate()
@@ -210,6 +112,26 @@ def train(data, out, cfg: TrainConfig | None = None, pcfg: VisualPolicyConfig | 
                          f"{pcfg.image_size} px (collect at that size)")
     acts = tr["target"][:, 0]
     norm = Normalization(tr["state"].mean(0), tr["state"].std(0) + 1e-3, acts.mean(0), acts.std(0) + 1e-3)
+    start = None
+    if init is not None:
+        start = init if isinstance(init, VisualPolicy) else VisualPolicy.load(init)
+        if start.config != pcfg:
+            diff = {f.name: (getattr(start.config, f.name), getattr(pcfg, f.name))
+                    for f in dataclasses.fields(pcfg) if getattr(start.config, f.name) != getattr(pcfg, f.name)}
+            raise ValueError(f"init policy's config differs from this run's (field: (init, run)): {diff}")
+        norm = start.norm
+    demo_rows = len(tr["frames"])
+    provenance = {"relabelled": [str(p) for p in relabelled],
+                  "init": None if init is None else str(init) if not isinstance(init, VisualPolicy) else "given"}
+    if relabelled:
+        from irr_jax.data.relabel import load_relabelled
+
+        extra = [load_relabelled(path, pcfg.wrist, pcfg.task_dim) for path in relabelled]
+        for r, path in zip(extra, relabelled, strict=True):
+            if r["frames"].shape[1:] != tr["frames"].shape[1:] or r["target"].shape[1:] != tr["target"].shape[1:]:
+                raise ValueError(f"{path}: frames {r['frames'].shape[1:]} and targets {r['target'].shape[1:]}; the "
+                                 f"demos' are {tr['frames'].shape[1:]} and {tr['target'].shape[1:]}")
+        tr = {k: np.concatenate([tr[k]] + [r[k] for r in extra]) for k in fields}
     policy = VisualPolicy(pcfg, {}, norm)
     if len(tr["frames"]) < cfg.batch_size:
         raise ValueError(f"{len(tr['frames'])} training rows is fewer than one batch ({cfg.batch_size})")
@@ -258,7 +180,8 @@ def train(data, out, cfg: TrainConfig | None = None, pcfg: VisualPolicyConfig | 
 
     eval_loss = jax.jit(losses)
     key = jax.random.PRNGKey(cfg.seed)
-    params = VisualPolicy.init_params(pcfg, jax.random.fold_in(key, 1))
+    params = (VisualPolicy.init_params(pcfg, jax.random.fold_in(key, 1)) if start is None
+              else jax.tree.map(jnp.array, start.params))  # a copy: the step donates its parameters
     state = {"params": params, "opt": opt.init(params), "epoch": 0, "best": float("inf")}
     mgr = ocp.CheckpointManager(out / "ckpt", options=ocp.CheckpointManagerOptions(max_to_keep=2, create=True))
     rows = []
@@ -286,7 +209,8 @@ def train(data, out, cfg: TrainConfig | None = None, pcfg: VisualPolicyConfig | 
                    "val_offset_l1": val_off, "wall_s": time.perf_counter() - t0}
             if val < state["best"]:
                 state["best"] = val
-                VisualPolicy(pcfg, state["params"], norm).save(out / "policy", _made(ds.root, cfg, epoch + 1, val))
+                VisualPolicy(pcfg, state["params"], norm).save(out / "policy", {**_made(ds.root, cfg, epoch + 1, val),
+                                                                    **provenance})
                 row["best"] = True
             state["epoch"] = epoch + 1
             mgr.save(epoch + 1, args=ocp.args.StandardSave(state))
@@ -297,7 +221,9 @@ def train(data, out, cfg: TrainConfig | None = None, pcfg: VisualPolicyConfig | 
             if 0 < cfg.time_budget_s < row["wall_s"]:
                 break
     bar(None)
-    summary = {"train_episodes": len(train_eps), "val_episodes": len(val_eps), "train_frames": len(tr["frames"]),
+    summary = {"train_episodes": len(train_eps), "val_episodes": len(val_eps), "train_frames": demo_rows,
+               "relabelled_rows": len(tr["frames"]) - demo_rows,
+               **provenance,
                "epochs": int(state["epoch"]), "steps": int(state["epoch"]) * steps_per_epoch,
                "best_val_l1": state["best"], "train_wall_s": rows[-1]["wall_s"],
                "policy": str(out / "policy"), "config": dataclasses.asdict(cfg)}
@@ -372,6 +298,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--wrist", action="store_true", help="also the wrist camera's view (a second image input)")
     ap.add_argument("--wrist-data", help="the same episodes recorded by the wrist camera (when --data has no "
                     "wrist video): e.g. irr-jax demos --camera wrist with the same seed")
+    ap.add_argument("--relabelled", nargs="+", default=[], help="DAgger rows (.npz of python -m "
+                    "irr_jax.data.relabel) to train on beside the demos")
+    ap.add_argument("--init", help="start from this policy directory (same architecture flags; its normalization "
+                    "is kept): a DAgger round fine-tuning the last")
     ap.add_argument("--resume", action="store_true")
     args = parse_args(ap, argv, "train-base")
 
@@ -388,7 +318,8 @@ def main(argv: list[str] | None = None) -> int:
                                   velocity_input=not args.no_velocity, relative_control=args.relative_control,
                                   relative_perception=args.relative_perception, world_goals=args.world_goals)
         return train(args.data, args.out, cfg, pcfg, resume=args.resume, evaluate_layouts=layouts,
-                     wrist_data=args.wrist_data)
+                     wrist_data=args.wrist_data, relabelled=tuple(args.relabelled),
+                     init=args.init)
 
     return run_json(run)
 
