@@ -84,6 +84,7 @@ def test_rollout_rows_carry_the_experts_labels_and_are_seeded(rollouts, tmp_path
     assert summary["episodes"] == 3 and n == len(rows["frames"]) > 0
     assert rows["frames"].shape == (n, 56, 56, 3) and rows["frames"].dtype == np.uint8
     assert rows["target"].shape == (n, 5, 7) and rows["offsets"].shape == (n, 7)
+    assert rows["privileged"].shape == (n, 17)  # what the labeller saw, kept beside the labels
     assert sorted(set(rows["episode"].tolist())) == [0, 1, 2]
     assert 0 < rows["expert"].mean() < 1  # beta 0.5: both executors ran
     for k in rows:  # the same seed: the same rows
@@ -123,6 +124,8 @@ def test_relabel_config_refuses_bad_values():
         RelabelConfig(expert_fraction=1.5).validate()
     with pytest.raises(ValueError, match="episodes"):
         RelabelConfig(episodes=0).validate()
+    with pytest.raises(ValueError, match="release_tolerance_m"):
+        RelabelConfig(release_tolerance_m=0.08).validate()
     with pytest.raises(ValueError, match="label speeds"):
         RelabelConfig(label_speed_m_per_step=0.0).validate()
     with pytest.raises(ValueError, match="cube_to_container"):

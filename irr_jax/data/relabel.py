@@ -51,6 +51,8 @@ class RelabelConfig:
     expert_fraction: float = 0.3  # beta: chance a query executes the expert's chunk instead of the policy's
     label_speed_m_per_step: float = 0.007  # the labelling operator's TCP speed (the demos': 4-10 mm per step)
     label_rot_speed_rad_per_step: float = 0.06  # (the demos': 0.04-0.08 rad per step)
+    release_tolerance_m: float = 0.02  # the labeller opens within this of the container's centre: the demos release
+    #                                    anywhere within ~2.3 cm of it (a placement offset up to 1.5 cm, then 8 mm)
     episode_time_s: float = 60.0  # s, each attempt's deadline
     execute: int = 2  # actions executed per query (the rollout contract)
     seed: int = 0
@@ -63,13 +65,16 @@ class RelabelConfig:
         if not (self.label_speed_m_per_step > 0 and self.label_rot_speed_rad_per_step > 0):
             raise ValueError(f"label speeds must be > 0, got {self.label_speed_m_per_step} m and "
                              f"{self.label_rot_speed_rad_per_step} rad per step")
+        if not 0 < self.release_tolerance_m <= 0.04:  # the cube's centre must land within 4.5 cm of the centre
+            raise ValueError(f"release_tolerance_m must be in (0, 0.04] m, got {self.release_tolerance_m}")
         if not self.episode_time_s > 0 or self.execute < 1:
             raise ValueError(f"episode_time_s ({self.episode_time_s} s) must be > 0 and execute ({self.execute}) >= 1")
         return self
 
     @property
     def script(self) -> ScriptConfig:
-        return ScriptConfig(max_step=self.label_speed_m_per_step, max_rot_step=self.label_rot_speed_rad_per_step)
+        return ScriptConfig(max_step=self.label_speed_m_per_step, max_rot_step=self.label_rot_speed_rad_per_step,
+                            release_tolerance=self.release_tolerance_m)
 
 
 def expert_chunk(obs: dict, config: RelabelConfig) -> jax.Array:
@@ -168,7 +173,7 @@ def relabelled_rollouts(policy, config: RelabelConfig = RelabelConfig(), task: s
     """(rows, summary): every acting state of `config.episodes` rollouts of `policy` (a `VisualPolicy`), with the
     expert's labels. rows: frames [R, H, W, 3] uint8 (and wrist_frames with a two-view policy), state [R, 20],
     task [R, K], target [R, H, 7] (the expert's chunk), offsets [R, 7], episode [R], expert [R] (the row's query
-    executed the expert's chunk)."""
+    executed the expert's chunk), privileged [R, 17] (what the labeller saw)."""
     from irr_jax.progress import progress_bar
 
     config = config.validate()
@@ -190,7 +195,8 @@ def relabelled_rollouts(policy, config: RelabelConfig = RelabelConfig(), task: s
                    "target": recs["target"][keep, i],
                    "offsets": offset_labels(p[:, 12:15], tcp_yaw(p[:, 15:19]), p[:, 19], v[:, 0:3], v[:, 3:7],
                                             v[:, 10:13], config.script),
-                   "episode": np.full(int(keep.sum()), len(causes)), "expert": recs["expert"][keep, i]}
+                   "episode": np.full(int(keep.sum()), len(causes)), "expert": recs["expert"][keep, i],
+                   "privileged": v}  # the labeller's view (not trained on): the labels can be recomputed
             if wrist:
                 row["wrist_frames"] = recs["wrist_image"][keep, i]
             parts.append(row)
@@ -250,6 +256,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--batch", type=int, default=RelabelConfig.batch, help="envs per compiled rollout")
     ap.add_argument("--expert-fraction", type=float, default=RelabelConfig.expert_fraction,
                     help="beta: chance a query executes the expert's chunk instead of the policy's")
+    ap.add_argument("--release-tolerance", type=float, default=RelabelConfig.release_tolerance_m,
+                    help="m: the labeller opens the gripper within this of the container's centre")
     ap.add_argument("--episode-time", type=float, default=RelabelConfig.episode_time_s, help="s, the deadline")
     ap.add_argument("--seed", type=int, default=0, help="layouts, scenes and the mixing (use a new one per round)")
     ap.add_argument("--overwrite", action="store_true")
@@ -261,6 +269,7 @@ def main(argv: list[str] | None = None) -> int:
             raise FileExistsError(f"{out} exists (pass --overwrite to replace it)")
         cfg = RelabelConfig(episodes=args.episodes, batch=min(args.batch, args.episodes),
                             expert_fraction=args.expert_fraction, episode_time_s=args.episode_time,
+                            release_tolerance_m=args.release_tolerance,
                             seed=args.seed).validate()
         rows, summary = relabelled_rollouts(VisualPolicy.load(args.policy), cfg)
         save_relabelled(out, rows, {**summary, "policy": args.policy})
