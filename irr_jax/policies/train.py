@@ -131,7 +131,8 @@ def train(data, out, cfg: TrainConfig | None = None, pcfg: VisualPolicyConfig | 
             if r["frames"].shape[1:] != tr["frames"].shape[1:] or r["target"].shape[1:] != tr["target"].shape[1:]:
                 raise ValueError(f"{path}: frames {r['frames'].shape[1:]} and targets {r['target'].shape[1:]}; the "
                                  f"demos' are {tr['frames'].shape[1:]} and {tr['target'].shape[1:]}")
-        tr = {k: np.concatenate([tr[k]] + [r[k] for r in extra]) for k in fields}
+        tr = {k: np.concatenate([tr[k]] + [r.pop(k) for r in extra]) for k in fields}
+        del extra
     policy = VisualPolicy(pcfg, {}, norm)
     if len(tr["frames"]) < cfg.batch_size:
         raise ValueError(f"{len(tr['frames'])} training rows is fewer than one batch ({cfg.batch_size})")
@@ -159,7 +160,9 @@ def train(data, out, cfg: TrainConfig | None = None, pcfg: VisualPolicyConfig | 
         act, off = losses(params, *batch, noise_key=noise_key)
         return act + cfg.offset_weight * off
 
-    train_dev = {k: jnp.asarray(tr[k]) for k in fields}  # on the accelerator once; batches are gathered there
+    n_train = len(tr["frames"])
+    train_dev = {k: jnp.asarray(tr.pop(k)) for k in fields}  # on the accelerator once; batches are gathered there
+    del tr  # (the host's copy: the DAgger rounds' rows are gigabytes)
     val_dev = {k: jnp.asarray(va[k]) for k in fields}
 
     @functools.partial(jax.jit, donate_argnums=(0, 1))
@@ -193,7 +196,7 @@ def train(data, out, cfg: TrainConfig | None = None, pcfg: VisualPolicyConfig | 
     bar = progress_bar(cfg.epochs * steps_per_epoch, "step", progress, int(state["epoch"]) * steps_per_epoch)
     with open(out / "progress.jsonl", "a" if resume else "w") as log:
         for epoch in range(int(state["epoch"]), cfg.epochs):
-            order = rng.permutation(len(tr["frames"]))[: steps_per_epoch * cfg.batch_size]
+            order = rng.permutation(n_train)[: steps_per_epoch * cfg.batch_size]
             order = jnp.asarray(np.sort(order.reshape(steps_per_epoch, cfg.batch_size), axis=1))
             step_losses = []
             for i in range(steps_per_epoch):  # no host sync inside the epoch: the losses stay on the device
@@ -222,7 +225,7 @@ def train(data, out, cfg: TrainConfig | None = None, pcfg: VisualPolicyConfig | 
                 break
     bar(None)
     summary = {"train_episodes": len(train_eps), "val_episodes": len(val_eps), "train_frames": demo_rows,
-               "relabelled_rows": len(tr["frames"]) - demo_rows,
+               "relabelled_rows": n_train - demo_rows,
                **provenance,
                "epochs": int(state["epoch"]), "steps": int(state["epoch"]) * steps_per_epoch,
                "best_val_l1": state["best"], "train_wall_s": rows[-1]["wall_s"],
