@@ -144,7 +144,8 @@ def test_training_takes_the_relabelled_rows_and_starts_from_a_policy(rollouts, t
                                         "container", session=e % 2, phase=np.zeros(t, np.int64), success=True,
                                         cause="success"))
     path = save_relabelled(tmp_path / "r.npz", rows, summary)
-    cfg = TrainConfig(epochs=1, time_budget_s=0, batch_size=8, warmup_steps=1, val_sessions=(1,), shift_px=0)
+    cfg = TrainConfig(epochs=1, time_budget_s=0, batch_size=8, warmup_steps=1, val_sessions=(1,), shift_px=0,
+                      gripper_weight=3.0)
     out = train(tmp_path / "ds", tmp_path / "run", cfg, TINY, progress=False, evaluate_layouts=(),
                 relabelled=(path,), init=policy)
     assert out["train_frames"] == 20 and out["relabelled_rows"] == summary["rows"]
@@ -152,6 +153,8 @@ def test_training_takes_the_relabelled_rows_and_starts_from_a_policy(rollouts, t
     trained = VisualPolicy.load(tmp_path / "run/policy")
     assert trained.meta["relabelled"] == [str(path)]
     np.testing.assert_array_equal(trained.norm.action_std, policy.norm.action_std)  # the init's normalization
+    with pytest.raises(ValueError, match="gripper_weight"):
+        TrainConfig(gripper_weight=0.0).validate()
     with pytest.raises(ValueError, match="config differs"):
         train(tmp_path / "ds", tmp_path / "bad", cfg, dataclasses.replace(TINY, keypoints=2), progress=False,
               evaluate_layouts=(), init=policy)

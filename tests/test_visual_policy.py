@@ -288,11 +288,11 @@ def test_world_goals_move_the_offsets_exactly_with_the_tcp():
         VisualPolicyConfig(goal_offsets=False, world_goals=True)
 
 
-@pytest.mark.parametrize("name", ["visual_pi0", "visual_pi0_wrist"])
+@pytest.mark.parametrize("name", ["visual_pi0", "visual_pi0_wrist", "visual_pi0_dagger"])
 def test_the_shipped_pi0_loads_with_its_recorded_hash_and_spec(name):
-    """The embedded default (assets/policies/visual_pi0) and the two-view checkpoint beside it: the weights' SHA-256
-    is the one its README records (and policy.json, which `load` checks), phi's spec is recorded, it is small, and
-    it acts on a camera image (and the wrist camera's, where it has that view)."""
+    """The embedded default (assets/policies/visual_pi0) and the checkpoints beside it (two views; two views after
+    DAgger): the weights' SHA-256 is the one its README records (and policy.json, which `load` checks), phi's spec
+    is recorded, it is small, and it acts on a camera image (and the wrist camera's, where it has that view)."""
     import hashlib
     import re
 
@@ -310,7 +310,7 @@ def test_the_shipped_pi0_loads_with_its_recorded_hash_and_spec(name):
     assert policy.embedding_spec().encoder == policy.config.encoder and policy.config.image_size == 96
     obs = {"image": jnp.zeros((96, 96, 3), jnp.uint8) + 120, "proprio": jnp.zeros(20).at[14].set(0.35),
            "task": jnp.zeros(4).at[0].set(1.0)}
-    assert policy.config.wrist == (name == "visual_pi0_wrist")
+    assert policy.config.wrist == (name != "visual_pi0")
     if policy.config.wrist:
         obs["wrist_image"] = jnp.zeros((96, 96, 3), jnp.uint8) + 90
     assert np.all(np.isfinite(np.asarray(jax.jit(policy.__call__)(obs, jax.random.PRNGKey(0)))))

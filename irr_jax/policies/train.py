@@ -31,6 +31,7 @@ from irr_jax.cli_support import int_list, run_json
 from irr_jax.data import DemoDataset
 from irr_jax.policies.training_rows import (  # noqa: F401  (chunk_targets, goal_offset_targets, tcp_yaw: re-exported)
     FIELDS,
+    GRIPPER,
     WRIST_FIELD,
     chunk_targets,
     goal_offset_targets,
@@ -53,6 +54,8 @@ class TrainConfig:
     warmup_steps: int = 200
     shift_px: int = 4  # random-shift augmentation
     offset_weight: float = 1.0  # weight of the goal-offset L1 (units of 0.1 m) beside the action L1
+    gripper_weight: float = 1.0  # the gripper channel's L1 weight in the training loss (its open/close events are
+    #                              rare rows: a release is a step or two per demo)
     control_noise_m: float = 0.0  # act_on_offsets: control learns from the labels + N(0, this) (m; rad for yaw);
     #                                 0: from perception's predictions on the training images
     val_sessions: tuple[int, ...] = (4,)
@@ -67,6 +70,8 @@ class TrainConfig:
         if self.batch_size < 1 or self.epochs < 1 or self.val_every < 1:
             raise ValueError(f"batch_size ({self.batch_size}), epochs ({self.epochs}) and val_every "
                              f"({self.val_every}) must be >= 1")
+        if not self.gripper_weight > 0:
+            raise ValueError(f"gripper_weight must be > 0, got {self.gripper_weight}")
         if self.steps < 0:
             raise ValueError(f"steps must be >= 0 (0: epochs and the time budget decide), got {self.steps}")
         if self.max_episodes is not None and self.max_episodes < 1:
@@ -145,19 +150,24 @@ def train(data, out, cfg: TrainConfig | None = None, pcfg: VisualPolicyConfig | 
     opt = optax.chain(optax.clip_by_global_norm(1.0), optax.adamw(schedule, weight_decay=cfg.weight_decay))
     target_n = lambda t: (t - norm.action_mean) / norm.action_std
 
-    def losses(params, images, state, task, target, offsets, wrist_images=None, noise_key=None):
+    def losses(params, images, state, task, target, offsets, wrist_images=None, noise_key=None, weighted=False):
         """(action L1 on normalized chunks, goal-offset L1 in 0.1 m or 0 without the offset head). With
         `control_noise_m` (training only: noise_key), control is taught on the hindsight labels plus Gaussian
-        noise, not on perception's own training-set predictions, which it would learn to lean on."""
+        noise, not on perception's own training-set predictions, which it would learn to lean on. `weighted`
+        (the training loss): the gripper channel's L1 counts `gripper_weight` times (validation stays plain)."""
         given = None
         if noise_key is not None and pcfg.goal_offsets and pcfg.act_on_offsets:
             given = offsets + jax.random.normal(noise_key, offsets.shape) * (cfg.control_noise_m / GOAL_OFFSET_SCALE)
         chunk, pred = policy.apply_with_offsets(params, images, state, task, given, wrist_images)
         off = jnp.zeros(()) if pred is None else jnp.abs(pred - offsets).mean()
-        return jnp.abs(chunk - target_n(target)).mean(), off
+        err = jnp.abs(chunk - target_n(target))
+        act = err.mean()
+        if weighted and cfg.gripper_weight != 1.0:
+            act = act + (cfg.gripper_weight - 1.0) * err[..., GRIPPER].mean() / err.shape[-1]
+        return act, off
 
     def loss(params, *batch, noise_key=None):
-        act, off = losses(params, *batch, noise_key=noise_key)
+        act, off = losses(params, *batch, noise_key=noise_key, weighted=True)
         return act + cfg.offset_weight * off
 
     n_train = len(tr["frames"])
@@ -288,6 +298,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--offset-weight", type=float, default=TrainConfig.offset_weight,
                     help="weight of the goal-offset loss")
     ap.add_argument("--no-goal-offsets", action="store_true", help="no goal-offset head (actions alone)")
+    ap.add_argument("--gripper-weight", type=float, default=TrainConfig.gripper_weight,
+                    help="weight of the gripper channel's L1 in the training loss")
     ap.add_argument("--control-noise", type=float, default=TrainConfig.control_noise_m,
                     help="m: control learns from the hindsight offsets + this Gaussian noise (0: from predictions)")
     ap.add_argument("--relative-control", action="store_true", help="control reads the predicted offsets, the TCP "
@@ -313,7 +325,8 @@ def main(argv: list[str] | None = None) -> int:
         cfg = TrainConfig(epochs=args.epochs, time_budget_s=args.time_budget, batch_size=args.batch,
                           learning_rate=args.lr, val_sessions=val_sessions,
                           max_episodes=args.max_episodes, steps=args.steps, seed=args.seed, shift_px=args.shift_px,
-                          offset_weight=args.offset_weight, control_noise_m=args.control_noise)
+                          offset_weight=args.offset_weight, control_noise_m=args.control_noise,
+                          gripper_weight=args.gripper_weight)
         layouts = ("validation", "evaluation") if args.final_eval else ("validation",)
         pcfg = VisualPolicyConfig(encoder=args.encoder, token_dim=args.token_dim, keypoints=args.keypoints,
                                   stem_keypoints=args.stem_keypoints, goal_offsets=not args.no_goal_offsets,

@@ -17,6 +17,7 @@ from irr_jax.policies.visual import GOAL_OFFSET_SCALE, TCP_POS, TCP_QUAT
 if TYPE_CHECKING:
     from irr_jax.policies.train import TrainConfig
 
+GRIPPER = 6  # the action's gripper channel (> 0 close, <= 0 open)
 FIELDS = ("frames", "state", "task", "target", "offsets")  # the training rows' columns, the loss's argument order
 
 
