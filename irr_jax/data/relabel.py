@@ -40,6 +40,7 @@ from irr_jax.envs.wrappers import where_done
 from irr_jax.policies.scripted import ScriptConfig, _chunk, _grasp_yaw, _unpack, holding_cube
 from irr_jax.policies.training_rows import FIELDS as ROW_FIELDS
 from irr_jax.policies.training_rows import tcp_yaw
+from irr_jax.policies.visual import GOAL_OFFSET_SCALE, TCP_POS, TCP_QUAT
 
 FORMAT = "irr_jax.relabelled/1"  # the .npz's "format" entry
 
@@ -87,13 +88,9 @@ def expert_chunk(obs: dict, config: RelabelConfig) -> jax.Array:
 def tcp_yaw_of_grasp(cube_quat: np.ndarray) -> np.ndarray:
     """The TCP yaw (rad, of its x axis, as `training_rows.tcp_yaw` reads p_t) at the expert's grasp of a cube [..., 4]:
     tool down (x along world -x at yaw 0), turned by the cube's folded yaw."""
-    g = np.asarray(_grasp_yaw_np(cube_quat))
+    flat = jnp.asarray(cube_quat, jnp.float32).reshape(-1, 4)
+    g = np.asarray(jax.vmap(_grasp_yaw)(flat)).reshape(np.shape(cube_quat)[:-1])
     return np.angle(np.exp(1j * (g + np.pi)))
-
-
-def _grasp_yaw_np(cube_quat: np.ndarray) -> np.ndarray:
-    return np.asarray(jax.vmap(_grasp_yaw)(jnp.asarray(cube_quat, jnp.float32).reshape(-1, 4))).reshape(
-        np.shape(cube_quat)[:-1])
 
 
 def offset_labels(tcp: np.ndarray, yaw: np.ndarray, width: np.ndarray, cube: np.ndarray, cube_quat: np.ndarray,
@@ -104,8 +101,6 @@ def offset_labels(tcp: np.ndarray, yaw: np.ndarray, width: np.ndarray, cube: np.
     yaw the expert's grasp yaw. While the gripper holds the cube: the TCP pose where this holding began (as a demo's
     hindsight label points back to its grasp onset). The release point: over the target container at the release
     height. tcp [T, 3], yaw [T] (rad), width [T] (m), cube [T, 3], cube_quat [T, 4], box [T, 3] (x, y, yaw)."""
-    from irr_jax.policies.visual import GOAL_OFFSET_SCALE
-
     script = script or ScriptConfig()
     t = len(tcp)
     grasp = np.concatenate([cube[:, :2], np.full((t, 1), TABLE_HEIGHT + script.grasp_height)], 1)
@@ -183,8 +178,9 @@ def relabelled_rollouts(policy, config: RelabelConfig = RelabelConfig(), task: s
     run = _rollout_fn(env, policy, config)
     wrist = bool(getattr(policy.config, "wrist", False))
     parts, causes, t0 = [], [], time.perf_counter()
-    bar = progress_bar(-(-config.episodes // config.batch), "batch", progress)
-    for b in range(-(-config.episodes // config.batch)):
+    batches = -(-config.episodes // config.batch)
+    bar = progress_bar(batches, "batch", progress)
+    for b in range(batches):
         recs, cause = jax.tree.map(np.asarray, run(jax.random.fold_in(jax.random.PRNGKey(config.seed), b)))
         for i in range(min(config.batch, config.episodes - b * config.batch)):
             keep = recs["acting"][:, i]
@@ -193,8 +189,8 @@ def relabelled_rollouts(policy, config: RelabelConfig = RelabelConfig(), task: s
             p, v = recs["proprio"][keep, i], recs["privileged"][keep, i]
             row = {"frames": recs["image"][keep, i], "state": p, "task": recs["task"][keep, i],
                    "target": recs["target"][keep, i],
-                   "offsets": offset_labels(p[:, 12:15], tcp_yaw(p[:, 15:19]), p[:, 19], v[:, 0:3], v[:, 3:7],
-                                            v[:, 10:13], config.script),
+                   "offsets": offset_labels(p[:, TCP_POS], tcp_yaw(p[:, TCP_QUAT]), p[:, 19], v[:, 0:3],
+                                            v[:, 3:7], v[:, 10:13], config.script),
                    "episode": np.full(int(keep.sum()), len(causes)), "expert": recs["expert"][keep, i],
                    "privileged": v}  # the labeller's view (not trained on): the labels can be recomputed
             if wrist:
