@@ -4,6 +4,7 @@
 #   bash scripts/gpu_session.sh learn    # learner speed, a training run, brax SAC side by side
 #   bash scripts/gpu_session.sh mini     # a short budget: reward, render and env headline numbers only
 #   bash scripts/gpu_session.sh speed    # learner speed, brax SAC, env speed (no training run)
+#   bash scripts/gpu_session.sh pi0      # the visual pi_0's targets: collect 245 demos, train, 50-layout evaluations
 #   TRAIN_ENVS=1024 TRAIN_UTD=4 TRAIN_BUDGET=420 bash scripts/gpu_session.sh train   # the residual training run alone
 # Expects the wheels from ../shared/device/prepare-wheels.sh in .whl and the GL loaders in .gl (carried).
 # Every result lands in $OUT as JSON plus the log of each step; a step past its time limit is cut, not fatal.
@@ -51,6 +52,12 @@ case "${1:-bench}" in
     step brax 150 python3 scripts/brax_sac_baseline.py --backend mjx --envs 2048 --steps 400000 --batch 4096 \
       --out "$OUT/brax_sac.json"
     step env 150 python3 scripts/bench_env.py --envs 1024,4096 --mujoco-envs 1024 --out "$OUT/env.json"
+    ;;
+  pi0)  # issue 14's one-GPU targets (collect <= 1 min, train <= 5 min, a 50-layout evaluation <= 1 min)
+    step pi0 420 python3 scripts/pi0_pipeline.py --out "$OUT/pi0" --time-budget 200 --final-eval --no-progress
+    step dagger_eval 150 python3 -m irr_jax.evaluation --policy visual --checkpoint assets/policies/visual_pi0_dagger \
+      --split validation --backend mjx --out "$OUT/dagger_val.json"
+    rm -rf "$OUT"/pi0/n*/ckpt
     ;;
   train)  # replay ratio utd * batch / envs (16 on the CPU run: 2 * 512 / 64); checkpoints without the replay
     step train $((${TRAIN_BUDGET:-420} + 150)) python3 scripts/train_residual.py --backend mjx \
