@@ -34,6 +34,12 @@ def test_residual_bounds_and_gripper():
     np.testing.assert_allclose(out, [0.03, -0.01, 0.0, 0.025, 0.05, 0.0, 1.0], atol=1e-7)  # |delta| clipped to 1
     with pytest.raises(ValueError):
         residual_action(a0, jnp.zeros(7), cfg)
+    # a translation-only residual (B_rot = 0) leaves a0's rotation as it is; a negative or NaN bound is refused
+    out = residual_action(a0, jnp.array([1.0, 0.0, 0.0, 1.0, -1.0, 1.0]), ResidualConfig(0.01, 0.0))
+    np.testing.assert_allclose(out, [0.03, 0.0, -0.01, 0.0, 0.1, 0.0, 1.0], atol=1e-7)
+    for bad in (-0.1, float("nan")):
+        with pytest.raises(ValueError, match="ResidualConfig.rotation"):
+            ResidualConfig(0.01, bad)
 
 
 def test_replay_keeps_sampled_delta_when_S_clips(env):

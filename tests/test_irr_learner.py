@@ -19,6 +19,7 @@ from irr_jax.envs import TerminationCause, make
 from irr_jax.envs.assets import load_eval_layouts
 from irr_jax.evaluation import evaluate
 from irr_jax.policies import imperfect_policy
+from irr_jax.policies.visual import Normalization, VisualPolicy, VisualPolicyConfig
 from irr_jax.rewards import terminal_reward
 from irr_jax.runtime import ResidualController
 
@@ -38,19 +39,36 @@ def _np_irr(window_z: np.ndarray, bank: np.ndarray, k: int, tau: float) -> float
     return float(np.exp(-np.sort(d, axis=-1)[:, :k].mean(-1) / tau).min())
 
 
-def test_irr_reward_and_image_features_through_learner_and_export(tmp_path):
+def _tiny_visual_base() -> VisualPolicy:
+    """A visual pi_0 of the shipped architecture at test size (random weights: what it does is irrelevant here)."""
+    cfg = VisualPolicyConfig(encoder="tiny_dinov2", token_dim=4, keypoints=4, proprio_embed=8, hidden=(32,))
+    norm = Normalization(np.zeros(20, np.float32), np.ones(20, np.float32), np.zeros(7, np.float32),
+                         np.full(7, 0.003, np.float32))
+    return VisualPolicy(cfg, VisualPolicy.init_params(cfg, jax.random.PRNGKey(5)), norm)
+
+
+def test_irr_reward_and_image_features_over_a_visual_base_through_learner_and_export(tmp_path):
+    """The learner over a visual pi_0 (`irr-jax train --base visual`): the base sees the rendered image each step,
+    the IRR reward's window frames are those same images, the image-featured residual exports."""
+    base = _tiny_visual_base()
     # 1 s attempts: the deadline ends each episode after 5 control steps, then the 3-frame window
-    env = make("cube_to_container", render=True, render_size=16, render_shadows=False, episode_time=1.0)
-    bank = jax.vmap(_embed)(jax.random.randint(jax.random.PRNGKey(0), (8, 16, 16, 3), 0, 255).astype(jnp.uint8))
+    env = make("cube_to_container", **base.env_overrides, render_shadows=False, episode_time=1.0)
+    size = env.config.render_size
+    bank = jax.vmap(_embed)(jax.random.randint(jax.random.PRNGKey(0), (8, size, size, 3), 0, 255).astype(jnp.uint8))
     k, tau = 2, 0.5
     cfg = SACConfig(num_envs=2, iterations_per_epoch=20, batch_size=2, buffer_capacity=2 * 24, hidden=(8,),
                     sim_only_features=False)
-    sac = ResidualSAC(env, imperfect_policy, cfg, reward=irr_reward(_embed, bank, k=k, tau=tau), embed=_embed)
+    sac = ResidualSAC(env, base, cfg, reward=irr_reward(_embed, bank, k=k, tau=tau), embed=_embed)
     init, epoch = sac.compiled()
     ts0 = init(jax.random.PRNGKey(0))
     ts, _ = epoch(ts0)
     assert ts.normalizer.mean.shape == (D + 20 + 4 + 7,)
     d = jax.tree.map(np.asarray, ts.replay.data)
+    # the first command of each env is the visual base's own first action on its first rendered observation
+    obs0 = {key: v for key, v in ts0.obs.items() if key != "z"}
+    want_a0 = np.stack([np.asarray(base(jax.tree.map(lambda v: v[i], obs0), None))[0] for i in range(2)])
+    np.testing.assert_allclose(d["a0"][0], want_a0, atol=1e-6)
+    assert np.abs(want_a0[:, :6]).max() > 1e-5  # a command that moves: the comparison can fail
     done = d["done"][:20] > 0  # [slot, env]
     assert done.sum() >= 2  # every env finished an episode
     assert np.all(d["reward"][:20][~done] == 0.0)
@@ -85,12 +103,12 @@ def test_irr_reward_and_image_features_through_learner_and_export(tmp_path):
     # the image-conditioned combined controller runs through the same evaluation call as a privileged one (its
     # residual reads obs["image"], which the protocol's observations carry when the env renders)
     layouts = jnp.asarray(load_eval_layouts("cube_to_container")[:2])
-    summary = evaluate(imperfect_policy, env=env, layouts=layouts, residual=sac.residual_apply,
+    summary = evaluate(base, env=env, layouts=layouts, residual=sac.residual_apply,
                        residual_params=sac.policy_params(ts))
     assert summary["episodes"] == 2 and summary["controller"].startswith("combined")
     assert sum(summary["causes"].values()) == 2
 
-    spec = EmbeddingSpec("stand_in", "0" * 8, "mean", "none", 16, 1e-6, D)
+    spec = EmbeddingSpec("stand_in", "0" * 8, "mean", "none", size, 1e-6, D)
     ctrl = ResidualController.load(export_residual(sac, ts, tmp_path / "exp", encoder_spec=spec, onnx=False))
     obs = jax.tree.map(lambda v: v[0], replay_obs)  # env 0's observation at the replay's last step
     a0 = jnp.array([0.004, -0.002, 0.001, 0.0, 0.01, 0.0, -1.0])
@@ -130,6 +148,15 @@ def test_window_frames_rendered_on_demand_match_every_step_rendering():
             np.testing.assert_allclose(got[frame], want[frame], atol=1e-6, err_msg=f"chunk {k}, frames {on}")
     with pytest.raises(ValueError, match="chunk must be in 1..16"):
         window_frame_records(reward.frame, env_cam, s_cam, obs_cam, jnp.asarray(frame), True, 17)
+    # a rendering env (a visual base's): the observation's own image, gathered; the encoder runs on those rows only
+    s_all, obs_all = jax.jit(lambda k: (s := jax.vmap(env_all.reset)(k), jax.vmap(env_all.policy_obs)(s)))(keys)
+    gathered = jax.jit(lambda s, o, fr: window_frame_records(reward.frame, env_all, s, o, fr, True, 3))
+    for on in ([], [2, 11], list(range(n))):
+        frame = np.isin(np.arange(n), on)
+        got = np.asarray(gathered(s_all, obs_all, jnp.asarray(frame)))
+        np.testing.assert_allclose(got[frame], want[frame], atol=1e-6, err_msg=f"rendered obs, frames {on}")
+        untouched = ~frame & (np.arange(n) != 0)  # env 0 pads a ragged chunk (its own record)
+        assert np.all(got[untouched] == 0.0), f"records computed for envs off a window frame ({on})"
     ts = jax.eval_shape(sac.init, jax.random.PRNGKey(0))  # shapes only: no compile of the learner's init
     assert ts.window.shape == (n, env_cam.config.window_steps, D)
     with pytest.raises(ValueError, match="camera=True"):

@@ -22,6 +22,13 @@ class ResidualConfig:
 
     translation: float = 0.01  # m per step on each of x, y, z (the imperfect base moves at most 6 mm per step)
     rotation: float = 0.1  # rad per step on each rotation-vector component (the base's drift reaches 0.08)
+    #                        (0: a translation-only residual, e.g. over a visual base that cannot absorb wrist jitter)
+
+    def __post_init__(self):
+        for name in ("translation", "rotation"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and 0.0 <= v < float("inf")):
+                raise ValueError(f"ResidualConfig.{name} (B) must be a finite value >= 0, got {v!r}")
 
     @property
     def scale(self) -> jax.Array:

@@ -1,4 +1,4 @@
-"""The reward's records of the envs on a window frame, rendering only those envs when the env does not render.
+"""The reward's records of the envs on a window frame, rendering (or embedding) only those envs.
 
 The learner calls `window_frame_records` at every env step; only the rows of envs whose new state is a window frame
 are kept. Where the observation carries no image (a camera-only env, `make(..., camera=True)`) the camera renders
@@ -6,7 +6,9 @@ just those envs, `chunk` rows at a time: their indices are gathered to the front
 ceil(frames / chunk) renders and records one chunk per iteration (nothing in a step with no window frame). The
 render and the reward's frame function (phi's encoder for IRR) are compiled once, for one chunk, whatever the
 number of envs. A few envs end their episode in any one step, so with the default chunk (N/32, at least 1) most
-steps with a frame run one iteration and the renders per window frame stay near one.
+steps with a frame run one iteration and the renders per window frame stay near one. Where the observation does
+carry the image (a rendering env: a visual base policy, image features), the same gather skips the render and runs
+only the reward's frame function (phi's encoder) on those rows, not on every env at every step.
 """
 
 from __future__ import annotations
@@ -29,15 +31,19 @@ def window_frame_records(frame_fn: Callable, env, stepped, obs: dict, frame: jax
     iteration (default `default_chunk(N)`). Returns the records [N, ...] (rows of envs not on a window frame are
     unspecified)."""
     f = jax.vmap(frame_fn)
-    if not needs_image or "image" in obs:
+    if not needs_image:
         return f(obs)
+    rendered = "image" in obs  # the observation carries the image: gather it instead of rendering
     n = frame.shape[0]
     k = default_chunk(n) if chunk is None else int(chunk)
     if not 1 <= k <= n:
         raise ValueError(f"chunk must be in 1..{n} (the number of envs), got {k}")
     render = jax.vmap(lambda st: env.render(st)["rgb"])
-    shape = jax.eval_shape(lambda: f({**jax.tree.map(lambda v: v[:k], obs), "image": render(
-        jax.tree.map(lambda v: v[:k], stepped))}))
+    image_of = (lambda sub_state, sub_obs: sub_obs["image"]) if rendered else (  # noqa: E731
+        lambda sub_state, sub_obs: render(sub_state))
+    first = lambda v: v[:k]  # noqa: E731
+    shape = jax.eval_shape(lambda: f({**jax.tree.map(first, obs), "image": image_of(
+        jax.tree.map(first, stepped), jax.tree.map(first, obs))}))
     slots = -(-n // k) * k
     # the frame envs first, then padding that repeats env 0 (its own record: a duplicate write of one value)
     order = jnp.nonzero(frame, size=slots, fill_value=0)[0]
@@ -46,7 +52,7 @@ def window_frame_records(frame_fn: Callable, env, stepped, obs: dict, frame: jax
     def body(i, out):
         idx = jax.lax.dynamic_slice(order, (i * k,), (k,))
         sub_state, sub_obs = jax.tree.map(lambda v: v[idx], (stepped, obs))
-        rec = f({**sub_obs, "image": render(sub_state)})
+        rec = f({**sub_obs, "image": image_of(sub_state, sub_obs)})
         return jax.tree.map(lambda o, r: o.at[idx].set(r), out, rec)
 
     empty = jax.tree.map(lambda s: jnp.zeros((n,) + s.shape[1:], s.dtype), shape)

@@ -9,7 +9,9 @@ The base policy is stochastic (per-query perception noise, hesitation), so each 
 protocol on the same layouts; the residual is the deterministic B * tanh(mean). Prints a table on a terminal, JSON
 when piped (or IRR_JAX_JSON=1; also in --out): per seed success
 and causes, the pooled success with its 95 % Wilson interval, and the base policy's pooled figure on the same
-seeds. The env is the default cell with the checkpoint's timing fields (a mismatch is an error).
+seeds. The env is the default cell with the checkpoint's timing fields (a mismatch is an error). The base is the
+one the residual trained over (the checkpoint's meta names it: the imperfect scripted base, or a visual pi_0 whose
+weights must hash as they did then).
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from irr_jax.agents.sac import Normalizer, ResidualSAC, config_from_dict
 from irr_jax.cli_support import emit_summary, int_list
 from irr_jax.envs import make
 from irr_jax.evaluation import evaluate_seeds
-from irr_jax.policies import imperfect_policy
+from irr_jax.policies.base_choice import base_from_record
 
 TIMING = ("ctrl_dt", "sim_dt", "episode_time", "window_steps", "retreat_steps")
 
@@ -65,20 +67,25 @@ def main(argv: list[str] | None = None) -> int:
     except (CheckpointError, ValueError, TypeError, FileNotFoundError) as e:
         print(f"error: cannot load {args.checkpoint}: {e}", file=sys.stderr)
         return 2
-    env = make("cube_to_container", backend=args.backend)
+    try:
+        base = base_from_record(meta.get("base_policy"))
+    except (ValueError, FileNotFoundError) as e:
+        print(f"error: {args.checkpoint}: its base policy: {e}", file=sys.stderr)
+        return 2
+    env = make("cube_to_container", backend=args.backend, **base.env_overrides)
     saved = meta.get("env_config") or {}
     bad = {k: (saved[k], getattr(env.config, k)) for k in TIMING if k in saved and saved[k] != getattr(env.config, k)}
     if bad:
         print(f"error: the checkpoint's env differs from the default cell (saved, default): {bad}", file=sys.stderr)
         return 2
-    sac = ResidualSAC(env, imperfect_policy, dataclasses.replace(cfg, devices=1))
+    sac = ResidualSAC(env, base.policy, dataclasses.replace(cfg, devices=1))
     params = {"actor": policy["actor"], "normalizer": Normalizer(**policy["normalizer"])}
-    res = evaluate_seeds(imperfect_policy, seeds, env=env, residual=sac.residual_apply, residual_params=params)
-    out = {"controller": "combined controller (imperfect base + residual)", "checkpoint": args.checkpoint,
+    res = evaluate_seeds(base.policy, seeds, env=env, residual=sac.residual_apply, residual_params=params)
+    out = {"controller": f"combined controller ({base.description} + residual)", "checkpoint": args.checkpoint,
            "which": "best" if args.best else (args.step or "newest"), "sim_only_features": cfg.sim_only_features,
            **res}
     if not args.no_base:
-        out["base"] = evaluate_seeds(imperfect_policy, seeds, env=env)
+        out["base"] = evaluate_seeds(base.policy, seeds, env=env)
     if args.out:
         pathlib.Path(args.out).write_text(json.dumps(out, indent=1) + "\n")
     emit_summary(out, table=_table)

@@ -1,10 +1,17 @@
-"""Train the residual SAC on the Racer 3 cell over the imperfect base policy; evaluate the combined controller.
+"""Train the residual SAC on the Racer 3 cell over a base policy; evaluate the combined controller.
 
     irr-jax train --backend mjx --envs 1024 --utd 8 --batch 4096 --out runs/residual                      # GPU
     irr-jax train --envs 64 --batch 512 --eval-every 10 --no-replay-ckpt --time-budget 1500 --out runs/cpu
                                                                                           # CPU: ~27 min, > 90 %
     irr-jax train --envs 16 --epochs 2 --iterations 20 --out runs/smoke                                  # smoke
     irr-jax train ... --resume                                                                           # continue
+    irr-jax train --base visual --base-checkpoint assets/policies/visual_pi0_dagger --reward irr --bank B \
+        --phi assets/policies/visual_pi0_dagger ...                      # the faithful setting: phi is pi_0's own
+
+Base: the imperfect scripted policy (privileged poses with injected errors, the paper's 56 % regime; the default)
+or, with --base visual, an imitation-trained visual pi_0 (`irr-jax train-base`; it acts from the camera image(s),
+so the env renders its view(s) at its encoder's resolution every step, and the IRR reward's window frames are those
+same images).
 
 Ctrl-C saves the state after the last logged epoch (exit 130); --resume continues from it.
 
@@ -55,7 +62,7 @@ from irr_jax.envs.config import CAMERAS
 from irr_jax.evaluation import evaluate, evaluate_seeds
 from irr_jax.experiments import RunSchedule, TrainingInterrupted, final_report, train_with_selection
 from irr_jax.experiments.tensorboard_log import TensorBoardLog
-from irr_jax.policies import imperfect_policy
+from irr_jax.policies.base_choice import BASE_KINDS, load_base, merge_env_overrides
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -63,6 +70,10 @@ def main(argv: list[str] | None = None) -> int:
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--backend", default="mujoco", choices=["mujoco", "mjx"])
+    ap.add_argument("--base", default="imperfect", choices=BASE_KINDS,
+                    help="base policy pi_0: the imperfect scripted one (privileged poses) or a visual pi_0")
+    ap.add_argument("--base-checkpoint", help="--base visual: its policy directory (default: "
+                    "assets/policies/visual_pi0)")
     ap.add_argument("--envs", type=int, default=64, help="parallel envs")
     ap.add_argument("--epochs", type=int, default=1000, help="upper bound; --time-budget usually stops the run")
     ap.add_argument("--iterations", type=int, default=100, help="iterations per compiled epoch")
@@ -156,6 +167,7 @@ def _train(args) -> int:
     hidden = int_list(args.hidden, "--hidden", minimum=1, nonempty=True)
     seeds = list(int_list(args.final_seeds, "--final-seeds", minimum=0))
     reward, encoder, embed = None, None, None  # None: the env's own oracle reward; no image features
+    base = load_base(args.base, args.base_checkpoint)
     env_kw = {}
     if args.features == "image" and not args.phi:
         raise ValueError("--features image needs --phi (its frozen encoder makes z_t)")
@@ -201,6 +213,7 @@ def _train(args) -> int:
                              f"holds {env_kw['render_camera']}-camera endpoints: use a third-person bank, or "
                              "--features privileged")
         env_kw = {"render": True, "render_size": phi.config.image_size}
+    env_kw = merge_env_overrides(base.env_overrides, env_kw, f"--reward {args.reward} / --features {args.features}")
     env = make("cube_to_container", backend=args.backend, **env_kw)
     cfg = SACConfig(num_envs=args.envs, epochs=1, iterations_per_epoch=args.iterations,
                     updates_per_iteration=args.utd, batch_size=args.batch,
@@ -212,7 +225,7 @@ def _train(args) -> int:
                     init_alpha=args.init_alpha,
                     residual_l2=args.residual_l2, time_feature=not args.no_time_feature,
                     sim_only_features=args.features == "privileged")
-    sac = ResidualSAC(env, imperfect_policy, cfg, reward=reward, embed=embed)  # refuses a bad config
+    sac = ResidualSAC(env, base.policy, cfg, reward=reward, embed=embed)  # refuses a bad config
     out.mkdir(parents=True, exist_ok=True)  # after the inputs loaded: a refused run leaves no directory
     (out / "config.json").write_text(json.dumps({"flags": vars(args), "learner": dataclasses.asdict(cfg),
                                                  "bank_eta": bank_eta},
@@ -221,16 +234,16 @@ def _train(args) -> int:
     init, epoch = sac.compiled()
     ts = init(jax.random.PRNGKey(cfg.seed))
     ckpt = Checkpoints(out / "ckpt", save_replay=not args.no_replay_ckpt)
-    meta = {"env_config": env.config, "env": "cube_to_container", "base_policy": "imperfect_policy",
+    meta = {"env_config": env.config, "env": "cube_to_container", "base_policy": base.record,
             "reward": args.reward, "encoder": encoder, "bank": args.bank, "selection_layouts": "validation"}
     # the base alone runs as the combined controller with the initial residual, exactly zero (its output layer starts
     # at zero weight and bias: a0 + B * tanh(0) = a0), so base and residual evaluations share one compiled rollout
     zero = sac.policy_params(ts)
     combined = lambda params: {"residual": sac.residual_apply, "residual_params": zero if params is None else params}
     named = lambda params, ev: {**ev, "controller": "base policy" if params is None else ev["controller"]}
-    validate = lambda params: named(params, evaluate(imperfect_policy, env=env, split="validation",
+    validate = lambda params: named(params, evaluate(base.policy, env=env, split="validation",
                                                      **combined(params)))
-    report = (lambda params: evaluate_seeds(imperfect_policy, seeds, env=env, **combined(params))["pooled"]) \
+    report = (lambda params: evaluate_seeds(base.policy, seeds, env=env, **combined(params))["pooled"]) \
         if seeds else None
     schedule = RunSchedule(args.epochs, args.eval_every, args.time_budget)
     tb = TensorBoardLog(out / "tb")  # tensorboard --logdir runs/ shows the run as it goes
@@ -241,7 +254,7 @@ def _train(args) -> int:
     tb.close()
     show(None)
     final = rows[-1]
-    summary = {"controller": "combined controller (imperfect base + residual)",
+    summary = {"controller": f"combined controller ({base.description} + residual)", "base_policy": base.record,
                "sim_only_features": cfg.sim_only_features, "features": args.features,
                "reward": args.reward, "n_step": args.n_step, "utd": args.utd, "time_feature": cfg.time_feature,
                "B": {"translation_m": cfg.residual.translation, "rotation_rad": cfg.residual.rotation},

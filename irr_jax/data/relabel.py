@@ -119,9 +119,23 @@ def offset_labels(tcp: np.ndarray, yaw: np.ndarray, width: np.ndarray, cube: np.
     return (np.concatenate([grasp - tcp, release - tcp, dyaw], 1) / GOAL_OFFSET_SCALE).astype(np.float32)
 
 
+_COMPILED: dict = {}  # (env config, policy, relabel config) -> its jitted rollout: a repeated call does not recompile
+
+
 def _rollout_fn(env, policy, config: RelabelConfig):
     """Compiled: `batch` episodes from a key: per-step records [T, N, ...] of the state each query saw and its
-    expert label, and the final termination causes."""
+    expert label, and the final termination causes. The jitted function is kept for the last two (env, policy,
+    config) triples: the same policy relabelled again (another seed, a determinism check) reuses the compile. The
+    entry holds the policy itself, so its id cannot be reused by another policy while the entry lives."""
+    key = (env.config, id(policy), dataclasses.replace(config, seed=0, episodes=config.batch))  # neither is traced
+    if key not in _COMPILED:
+        while len(_COMPILED) >= 2:
+            _COMPILED.pop(next(iter(_COMPILED)))
+        _COMPILED[key] = (policy, _build_rollout_fn(env, policy, config))
+    return _COMPILED[key][1]
+
+
+def _build_rollout_fn(env, policy, config: RelabelConfig):
     from irr_jax.data.collect import CollectConfig
 
     n, ex = config.batch, config.execute

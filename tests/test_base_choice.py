@@ -1,0 +1,76 @@
+"""Which base a residual run stands on (`irr_jax.policies.base_choice`): loading, the record a checkpoint keeps,
+and the env fields a visual base and a reward share. No compile here: the learner over a visual base runs in
+test_irr_learner.py."""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+import pytest
+
+from irr_jax.cli.train import main as train_main
+from irr_jax.policies import imperfect_policy
+from irr_jax.policies.base_choice import base_from_record, load_base, merge_env_overrides
+from irr_jax.policies.visual import Normalization, VisualPolicy, VisualPolicyConfig
+
+TINY = VisualPolicyConfig(encoder="tiny_dinov2", token_dim=4, keypoints=4, proprio_embed=8, hidden=(32,))
+
+
+@pytest.fixture(scope="module")
+def saved(tmp_path_factory):
+    """Two tiny visual policies saved to disk (different weights)."""
+    norm = Normalization(np.zeros(20, np.float32), np.ones(20, np.float32), np.zeros(7, np.float32),
+                         np.ones(7, np.float32))
+    root = tmp_path_factory.mktemp("bases")
+    paths = []
+    for seed in (0, 1):
+        pol = VisualPolicy(TINY, VisualPolicy.init_params(TINY, jax.random.PRNGKey(seed)), norm)
+        paths.append(pol.save(root / f"p{seed}"))
+    return paths
+
+
+def test_the_scripted_base_is_the_default_and_takes_no_checkpoint(tmp_path):
+    base = load_base()
+    assert base.policy is imperfect_policy and base.env_overrides == {} and base.record == {"kind": "imperfect"}
+    with pytest.raises(ValueError, match="takes no checkpoint"):
+        load_base("imperfect", tmp_path)
+    with pytest.raises(ValueError, match="must be one of"):
+        load_base("oracle")
+    # older checkpoints named the scripted base by its function's name
+    assert base_from_record("imperfect_policy").policy is imperfect_policy
+    assert base_from_record(None).policy is imperfect_policy
+    with pytest.raises(ValueError, match="unknown base-policy record"):
+        base_from_record({"kind": "vla"})
+
+
+def test_a_visual_base_renders_its_view_and_is_rebuilt_only_from_the_same_weights(saved, tmp_path):
+    base = load_base("visual", saved[0])
+    assert base.env_overrides == {"render": True, "render_size": 56}
+    assert base.record["kind"] == "visual" and len(base.record["weights_sha256"]) == 64
+    assert "visual pi_0" in base.description
+    again = base_from_record(base.record)
+    assert again.record == base.record
+    # the residual trained on p0's weights: p1 under the same path is refused
+    swapped = {**base.record, "weights_sha256": load_base("visual", saved[1]).record["weights_sha256"]}
+    with pytest.raises(ValueError, match="trained on"):
+        base_from_record(swapped)
+    with pytest.raises(FileNotFoundError):
+        load_base("visual", tmp_path / "missing")
+
+
+def test_env_overrides_of_a_rendering_base_and_a_reward_merge_or_are_refused():
+    base = {"render": True, "render_size": 96, "wrist_image": True}
+    irr = {"camera": True, "render_size": 96, "render_camera": "third_person"}
+    assert merge_env_overrides(base, irr, "irr") == base  # the observation's image serves the window frames
+    assert merge_env_overrides({}, irr, "irr") == irr  # the scripted base: the on-demand camera stays
+    assert merge_env_overrides(base, {}, "oracle") == base
+    with pytest.raises(ValueError, match="64 px images, but the visual base renders at 96"):
+        merge_env_overrides(base, {**irr, "render_size": 64}, "vip")
+    with pytest.raises(ValueError, match="wrist camera's frames"):
+        merge_env_overrides(base, {**irr, "render_camera": "wrist"}, "irr")
+
+
+def test_train_cli_refuses_a_checkpoint_for_the_scripted_base(tmp_path, capsys):
+    assert train_main(["--base-checkpoint", str(tmp_path), "--out", str(tmp_path / "run")]) == 2
+    assert "takes no checkpoint" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
