@@ -66,7 +66,7 @@ def test_irr_reward_and_image_features_over_a_visual_base_through_learner_and_ex
     d = jax.tree.map(np.asarray, ts.replay.data)
     # the first command of each env is the visual base's own first action on its first rendered observation
     obs0 = {key: v for key, v in ts0.obs.items() if key != "z"}
-    want_a0 = np.stack([np.asarray(base(jax.tree.map(lambda v: v[i], obs0), None))[0] for i in range(2)])
+    want_a0 = np.stack([np.asarray(base(jax.tree.map(lambda v, i=i: v[i], obs0), None))[0] for i in range(2)])
     np.testing.assert_allclose(d["a0"][0], want_a0, atol=1e-6)
     assert np.abs(want_a0[:, :6]).max() > 1e-5  # a command that moves: the comparison can fail
     done = d["done"][:20] > 0  # [slot, env]
