@@ -16,6 +16,7 @@ from collections.abc import Callable
 from irr_jax.policies.scripted import imperfect_policy
 
 BASE_KINDS = ("imperfect", "visual")
+SHIPPED = "assets/policies/visual_pi0"  # how a record names the default visual checkpoint (`default_checkpoint()`)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -48,22 +49,23 @@ def load_base(kind: str = "imperfect", checkpoint: str | pathlib.Path | None = N
 
     path = pathlib.Path(checkpoint) if checkpoint is not None else default_checkpoint()
     policy = VisualPolicy.load(path)
-    record = {"kind": "visual", "checkpoint": str(checkpoint) if checkpoint is not None else
-              "assets/policies/visual_pi0", "weights_sha256": policy.meta.get("weights_sha256")}
+    record = {"kind": "visual", "checkpoint": str(checkpoint) if checkpoint is not None else SHIPPED,
+              "weights_sha256": policy.meta.get("weights_sha256")}
     return BaseChoice("visual", policy, dict(policy.env_overrides), record)
 
 
-def base_from_record(record, checkpoint_root: str | pathlib.Path | None = None) -> BaseChoice:
+def base_from_record(record) -> BaseChoice:
     """Rebuild the base a checkpoint's meta names (older runs stored the string "imperfect_policy"). A visual base's
     weights must hash as they did when the residual trained on them: a different pi_0 under the same residual is
-    refused."""
+    refused. The shipped default is found where the package keeps it (a checkout's assets/ or an installed
+    wheel's), whatever the working directory."""
     if record in (None, "imperfect_policy") or (isinstance(record, dict) and record.get("kind") == "imperfect"):
         return load_base("imperfect")
     if not isinstance(record, dict) or record.get("kind") != "visual":
         raise ValueError(f"unknown base-policy record {record!r}")
     path = pathlib.Path(record["checkpoint"])
-    if not path.is_absolute() and checkpoint_root is not None and not path.exists():
-        path = pathlib.Path(checkpoint_root) / path
+    if record["checkpoint"] == SHIPPED and not path.exists():
+        path = None  # load_base's default: the shipped checkpoint
     base = load_base("visual", path)
     want, got = record.get("weights_sha256"), base.record.get("weights_sha256")
     if want and got != want:
