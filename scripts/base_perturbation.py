@@ -8,6 +8,8 @@ SAC's initial policy does: zero mean, pre-tanh std sigma = exp(--init-log-std)).
 Each (sigma, B_translation, B_rotation) triple runs the same layouts (drawn from the training distribution with
 --seed, never the validation or evaluation sets) through one compiled rollout; B = 0 on an axis leaves it alone.
 Use it to choose `irr-jax train`'s --bound-rotation and --init-log-std for a base before spending a run on it.
+`--blank-velocity` (a diagnostic, visual base only) feeds the base its training mean in place of p_t's joint
+velocities, to test whether those inputs are what the noise breaks.
 """
 
 from __future__ import annotations
@@ -40,6 +42,16 @@ def _floats(text: str, flag: str) -> list[float]:
 def perturbation_sweep(args) -> dict:
     base = load_base(args.base, args.base_checkpoint)
     env = make("cube_to_container", **base.env_overrides)
+    policy = base.policy
+    if args.blank_velocity:
+        if base.kind != "visual":
+            raise ValueError("--blank-velocity needs --base visual (the scripted base reads no velocity)")
+        from irr_jax.policies.visual import JOINT_VELOCITY
+
+        mean_qdot = jnp.asarray(base.policy.norm.state_mean)[JOINT_VELOCITY]
+
+        def policy(obs, rng):  # the same pi_0, shown its demos' mean joint velocity
+            return base.policy({**obs, "proprio": obs["proprio"].at[JOINT_VELOCITY].set(mean_qdot)}, rng)
     if args.layouts < 1:
         raise ValueError(f"--layouts must be >= 1, got {args.layouts}")
     keys = jax.random.split(jax.random.PRNGKey(args.seed), args.layouts)
@@ -56,12 +68,13 @@ def perturbation_sweep(args) -> dict:
             continue  # no noise: B does not matter, one run of the base alone
         params = (jnp.float32(sigma), jnp.array([bt] * 3 + [br] * 3, jnp.float32))
         t0 = time.perf_counter()
-        s = evaluate(base.policy, env=env, layouts=layouts, seed=args.seed, residual=noisy, residual_params=params)
+        s = evaluate(policy, env=env, layouts=layouts, seed=args.seed, residual=noisy, residual_params=params)
         rows.append({"sigma": sigma, "B_translation_m": bt, "B_rotation_rad": br, "success_rate": s["success_rate"],
                      "successes": s["successes"], "episodes": s["episodes"], "wilson95": s["wilson95"],
                      "causes": {k: v for k, v in s["causes"].items() if v}, "wall_s": time.perf_counter() - t0})
         print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
-    report = {"base": base.record, "layouts": f"{args.layouts} sampled training layouts (seed {args.seed})",
+    report = {"base": base.record, "blank_velocity": args.blank_velocity,
+              "layouts": f"{args.layouts} sampled training layouts (seed {args.seed})",
               "noise": "a0[:6] += B * tanh(sigma * N(0, 1)) at every executed step", "rows": rows}
     if args.out:
         pathlib.Path(args.out).parent.mkdir(parents=True, exist_ok=True)
@@ -78,6 +91,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rotation", default="0,0.02,0.1", help="B on the rotation vector, rad per step, comma-separated")
     ap.add_argument("--layouts", type=int, default=32, help="sampled training layouts")
     ap.add_argument("--seed", type=int, default=7, help="the layouts' and the noise's seed")
+    ap.add_argument("--blank-velocity", action="store_true",
+                    help="show the base its training-mean joint velocity (a diagnostic)")
     ap.add_argument("--out", help="also write the JSON here")
     return run_json(lambda: perturbation_sweep(ap.parse_args(argv)))
 
