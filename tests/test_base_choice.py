@@ -4,28 +4,21 @@ test_irr_learner.py."""
 
 from __future__ import annotations
 
-import jax
-import numpy as np
 import pytest
+from _tiny_visual import tiny_visual_policy
 
 from irr_jax.cli.train import main as train_main
 from irr_jax.policies import imperfect_policy
 from irr_jax.policies.base_choice import base_from_record, load_base, merge_env_overrides
-from irr_jax.policies.visual import Normalization, VisualPolicy, VisualPolicyConfig
-
-TINY = VisualPolicyConfig(encoder="tiny_dinov2", token_dim=4, keypoints=4, proprio_embed=8, hidden=(32,))
 
 
 @pytest.fixture(scope="module")
 def saved(tmp_path_factory):
     """Two tiny visual policies saved to disk (different weights)."""
-    norm = Normalization(np.zeros(20, np.float32), np.ones(20, np.float32), np.zeros(7, np.float32),
-                         np.ones(7, np.float32))
     root = tmp_path_factory.mktemp("bases")
     paths = []
     for seed in (0, 1):
-        pol = VisualPolicy(TINY, VisualPolicy.init_params(TINY, jax.random.PRNGKey(seed)), norm)
-        paths.append(pol.save(root / f"p{seed}"))
+        paths.append(tiny_visual_policy(seed).save(root / f"p{seed}"))
     return paths
 
 

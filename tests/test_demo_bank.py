@@ -10,23 +10,20 @@ import math
 import jax
 import numpy as np
 import pytest
+from _tiny_visual import tiny_visual_policy
 
 from irr_jax.data import DatasetError, EpisodeRecord
 from irr_jax.data.memory import InMemoryDemos
 from irr_jax.data.window_export import WindowDemos, export_windows, load_demos
-from irr_jax.policies.visual import Normalization, VisualPolicy, VisualPolicyConfig
 from irr_jax.rewards import ReferenceBank
 from irr_jax.rewards.demo_bank import DemoBankConfig, build_demo_bank, embed_images
 
-TINY = VisualPolicyConfig(encoder="tiny_dinov2", token_dim=4, keypoints=4, proprio_embed=8, hidden=(32,))
 M = 3
 
 
 @functools.lru_cache(maxsize=1)
 def _phi():  # one object: its jitted embedding compiles once per test session
-    norm = Normalization(np.zeros(20, np.float32), np.ones(20, np.float32), np.zeros(7, np.float32),
-                         np.ones(7, np.float32))
-    return VisualPolicy(TINY, VisualPolicy.init_params(TINY, jax.random.PRNGKey(0)), norm)
+    return tiny_visual_policy()
 
 
 def _records(rng, sessions=3, per_session=8):

@@ -8,6 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from _tiny_visual import tiny_visual_policy
 
 from irr_jax.agents.export import export_residual
 from irr_jax.agents.residual import residual_action
@@ -19,7 +20,6 @@ from irr_jax.envs import TerminationCause, make
 from irr_jax.envs.assets import load_eval_layouts
 from irr_jax.evaluation import evaluate
 from irr_jax.policies import imperfect_policy
-from irr_jax.policies.visual import Normalization, VisualPolicy, VisualPolicyConfig
 from irr_jax.rewards import terminal_reward
 from irr_jax.runtime import ResidualController
 
@@ -39,18 +39,10 @@ def _np_irr(window_z: np.ndarray, bank: np.ndarray, k: int, tau: float) -> float
     return float(np.exp(-np.sort(d, axis=-1)[:, :k].mean(-1) / tau).min())
 
 
-def _tiny_visual_base() -> VisualPolicy:
-    """A visual pi_0 of the shipped architecture at test size (random weights: what it does is irrelevant here)."""
-    cfg = VisualPolicyConfig(encoder="tiny_dinov2", token_dim=4, keypoints=4, proprio_embed=8, hidden=(32,))
-    norm = Normalization(np.zeros(20, np.float32), np.ones(20, np.float32), np.zeros(7, np.float32),
-                         np.full(7, 0.003, np.float32))
-    return VisualPolicy(cfg, VisualPolicy.init_params(cfg, jax.random.PRNGKey(5)), norm)
-
-
 def test_irr_reward_and_image_features_over_a_visual_base_through_learner_and_export(tmp_path):
     """The learner over a visual pi_0 (`irr-jax train --base visual`): the base sees the rendered image each step,
     the IRR reward's window frames are those same images, the image-featured residual exports."""
-    base = _tiny_visual_base()
+    base = tiny_visual_policy(5, action_std=0.003)  # random weights: what it does is irrelevant here
     # 1 s attempts: the deadline ends each episode after 5 control steps, then the 3-frame window
     env = make("cube_to_container", **base.env_overrides, render_shadows=False, episode_time=1.0)
     size = env.config.render_size

@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import dataclasses
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from _tiny_visual import TINY, tiny_visual_policy
 
 from irr_jax.data import DatasetWriter, EpisodeRecord
 from irr_jax.data.relabel import (
@@ -25,16 +25,13 @@ from irr_jax.envs.config import TABLE_HEIGHT
 from irr_jax.envs.termination import CUBE_HALF
 from irr_jax.policies.scripted import R_DOWN, ScriptConfig
 from irr_jax.policies.train import TrainConfig, tcp_yaw, train
-from irr_jax.policies.visual import GOAL_OFFSET_SCALE, Normalization, VisualPolicy, VisualPolicyConfig
+from irr_jax.policies.visual import GOAL_OFFSET_SCALE, VisualPolicy
 
-TINY = VisualPolicyConfig(encoder="tiny_dinov2", token_dim=4, keypoints=4, proprio_embed=8, hidden=(32,))
 CFG = RelabelConfig(episodes=3, batch=2, episode_time_s=1.6, expert_fraction=0.5, seed=4)
 
 
 def _policy(seed=0):
-    norm = Normalization(np.zeros(20, np.float32), np.ones(20, np.float32), np.zeros(7, np.float32),
-                         np.full(7, 0.01, np.float32))
-    return VisualPolicy(TINY, VisualPolicy.init_params(TINY, jax.random.PRNGKey(seed)), norm)
+    return tiny_visual_policy(seed, action_std=0.01)
 
 
 @pytest.fixture(scope="module")

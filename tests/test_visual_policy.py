@@ -10,26 +10,21 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from _tiny_visual import TINY, tiny_visual_policy
 
 from irr_jax.data import DatasetWriter, EpisodeRecord
 from irr_jax.data.memory import InMemoryDemos
 from irr_jax.policies.train import TrainConfig, chunk_targets, goal_offset_targets, train
 from irr_jax.policies.visual import (
-    Normalization,
     VisualPolicy,
     VisualPolicyConfig,
     spatial_keypoints,
     tcp_reference,
 )
 
-TINY = VisualPolicyConfig(encoder="tiny_dinov2", token_dim=4, keypoints=4, proprio_embed=8, hidden=(32,))
-
 
 def _policy(seed=0):
-    params = VisualPolicy.init_params(TINY, jax.random.PRNGKey(seed))
-    norm = Normalization(np.zeros(20, np.float32), np.ones(20, np.float32), np.zeros(7, np.float32),
-                         np.full(7, 0.01, np.float32))
-    return VisualPolicy(TINY, params, norm)
+    return tiny_visual_policy(seed, action_std=0.01)
 
 
 @pytest.fixture(scope="module")
