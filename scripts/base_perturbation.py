@@ -40,6 +40,10 @@ def _floats(text: str, flag: str) -> list[float]:
 
 
 def perturbation_sweep(args) -> dict:
+    if args.layouts < 1:
+        raise ValueError(f"--layouts must be >= 1, got {args.layouts}")
+    grid = list(itertools.product(_floats(args.sigma, "--sigma"), _floats(args.translation, "--translation"),
+                                  _floats(args.rotation, "--rotation")))  # refused before the base loads
     base = load_base(args.base, args.base_checkpoint)
     env = make("cube_to_container", **base.env_overrides)
     policy = base.policy
@@ -52,8 +56,6 @@ def perturbation_sweep(args) -> dict:
 
         def policy(obs, rng):  # the same pi_0, shown its demos' mean joint velocity
             return base.policy({**obs, "proprio": obs["proprio"].at[JOINT_VELOCITY].set(mean_qdot)}, rng)
-    if args.layouts < 1:
-        raise ValueError(f"--layouts must be >= 1, got {args.layouts}")
     keys = jax.random.split(jax.random.PRNGKey(args.seed), args.layouts)
     layouts = np.asarray(jax.vmap(lambda k: sample_layout(k, env.config))(keys))
 
@@ -62,8 +64,7 @@ def perturbation_sweep(args) -> dict:
         return a0.at[:6].add(scale * jnp.tanh(sigma * jax.random.normal(key, (6,))))
 
     rows = []
-    for sigma, bt, br in itertools.product(_floats(args.sigma, "--sigma"), _floats(args.translation, "--translation"),
-                                           _floats(args.rotation, "--rotation")):
+    for sigma, bt, br in grid:
         if sigma == 0 and any(r["sigma"] == 0 for r in rows):
             continue  # no noise: B does not matter, one run of the base alone
         params = (jnp.float32(sigma), jnp.array([bt] * 3 + [br] * 3, jnp.float32))

@@ -69,7 +69,8 @@ def base_from_record(record) -> BaseChoice:
     base = load_base("visual", path)
     want, got = record.get("weights_sha256"), base.record.get("weights_sha256")
     if want and got != want:
-        raise ValueError(f"the visual base at {path} has weights {got}, but the residual was trained on {want}")
+        raise ValueError(f"the visual base {record['checkpoint']} has weights {got}, but the residual was trained on "
+                         f"{want}")
     return base
 
 
