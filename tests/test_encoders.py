@@ -175,6 +175,11 @@ def test_preprocess_and_pooling():
         z = np.asarray(enc.embed(params, jnp.asarray(px), pooling))
         assert z.shape == (2, dim)
         np.testing.assert_allclose(np.linalg.norm(z, axis=-1), 1.0, atol=1e-5)
+        # eq. 1 from features a consumer already computed (the visual base's own pass): the same z
+        feats = enc.features(params, jnp.asarray(px))
+        np.testing.assert_allclose(np.asarray(enc.embed_features(feats, pooling)), z, atol=1e-6)
+    with pytest.raises(ValueError, match="pooling of computed patch features"):
+        enc.embed_features(feats, "cls")
     with pytest.raises(ValueError, match="CLS"):
         enc.embed(params, jnp.asarray(px), "cls")
     with pytest.raises(ValueError, match="pixels must be"):

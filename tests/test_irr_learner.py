@@ -174,3 +174,40 @@ def test_initial_residual_is_exactly_the_base():
     moved = sac.policy_params(ts.replace(actor=jax.tree.map(lambda v: v + 0.1, ts.actor)))
     assert np.abs(np.asarray(jax.vmap(sac.residual_apply, in_axes=(None, 0, 0, None))(moved, obs, a0, None))
                   - np.asarray(a0)).max() > 1e-4
+
+
+def test_z_t_and_a_visual_base_share_one_encoder_pass():
+    """`--features image` over a visual base whose encoder is phi: the base's query and z_t come from one encoder
+    pass (`VisualPolicy.chunk_and_embedding`), equal to the base's chunk and phi's own embedding computed apart;
+    the traced query holds one patch-embedding convolution instead of two. `irr-jax train` shares only where phi's
+    spec equals the base's (the same weights) and the pooling reads patch features."""
+    from _tiny_visual import tiny_visual_policy
+
+    from irr_jax.cli.train import shared_encoder_pass
+    from irr_jax.policies.base_choice import BaseChoice
+
+    policy = tiny_visual_policy(5, action_std=0.003)
+    env = make("cube_to_container", **policy.env_overrides, render_shadows=False, episode_time=1.0)
+    pooling = "grid2x2"
+    choice = BaseChoice("visual", policy, policy.env_overrides, {"kind": "visual"})
+    shared_fn = shared_encoder_pass(choice, policy, pooling)
+    assert shared_fn is not None
+    assert shared_encoder_pass(choice, tiny_visual_policy(6), pooling) is None  # another phi: its own pass
+    assert shared_encoder_pass(choice, policy, "cls") is None
+    embed = lambda img: policy.embed(img[None], pooling)[0]  # noqa: E731
+    cfg = SACConfig(num_envs=2, batch_size=2, buffer_capacity=8, hidden=(8,), sim_only_features=False)
+    shared = ResidualSAC(env, policy, cfg, embed=embed, base_with_embedding=shared_fn)
+    apart = ResidualSAC(env, policy, cfg, embed=embed)
+    with pytest.raises(ValueError, match="give embed too"):
+        ResidualSAC(env, policy, cfg, base_with_embedding=shared_fn)
+    states = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), 2))
+    key = jax.random.PRNGKey(1)
+    queries = {name: (lambda s, k, sac=sac: sac._query_observed(sac._observe(s), k))
+               for name, sac in (("shared", shared), ("apart", apart))}
+    (c1, o1), (c2, o2) = (jax.jit(q)(states, key) for q in queries.values())
+    assert o1["z"].shape == (2, policy.embedding_spec(pooling).dim)
+    np.testing.assert_allclose(np.asarray(o1["z"]), np.asarray(o2["z"]), atol=1e-5)
+    np.testing.assert_allclose(np.asarray(c1), np.asarray(c2), atol=1e-5)
+    assert np.abs(np.asarray(o1["z"][0] - o1["z"][1])).max() > 1e-4  # two layouts, two embeddings: not vacuous
+    convs = {name: str(jax.make_jaxpr(q)(states, key)).count("conv_general_dilated") for name, q in queries.items()}
+    assert convs == {"shared": 1, "apart": 2}

@@ -12,7 +12,9 @@ command was not executed), the env time stamp, the termination cause, the reward
 (time-limit truncations, info["truncation"], bootstrap). Python only loops over epochs.
 Rewards: the env's own (oracle) reward, or a pluggable `TerminalReward` of the terminal observation window
 (`irr_jax.agents.rewards`: oracle, geometric, IRR), kept per env while the window's frames arrive.
-With `embed` given and sim_only_features=False, z_t = embed(image) [d] leads the features (the env renders).
+With `embed` given and sim_only_features=False, z_t = embed(image) [d] leads the features (the env renders); with
+`base_with_embedding` as well (a visual base whose encoder is phi), the base's query and z_t share one encoder pass.
+Only the envs whose episode ended are reset (and rendered), a few rows at a time (`irr_jax.agents.row_gather`).
 Targets use n-step returns (`n_step`); `devices` > 1 shards envs and batches (`irr_jax.agents.sharding`).
 """
 
@@ -30,9 +32,11 @@ from jax.sharding import PartitionSpec as P
 
 from irr_jax.agents.losses import actor_loss, alpha_loss, critic_loss
 from irr_jax.agents.networks import Actor, DoubleCritic, deterministic, tanh_gaussian_sample
+from irr_jax.agents.observation_features import Normalizer, features
 from irr_jax.agents.replay import ReplayState, replay_init, replay_insert, replay_ready, replay_sample
 from irr_jax.agents.residual import ResidualConfig, residual_action
 from irr_jax.agents.rewards import TerminalReward
+from irr_jax.agents.row_gather import replace_rows
 from irr_jax.agents.sharding import constrain, data_mesh, state_shardings
 from irr_jax.agents.window_frames import window_frame_records
 from irr_jax.envs.termination import Phase
@@ -81,24 +85,6 @@ def config_from_dict(d: dict) -> SACConfig:
 
 
 @struct.dataclass
-class Normalizer:
-    mean: jax.Array
-    var: jax.Array
-    count: jax.Array
-
-    def __call__(self, x):
-        return (x - self.mean) / jnp.sqrt(self.var + 1e-6)
-
-    def update(self, batch):
-        n = batch.shape[0]
-        tot = self.count + n
-        delta = batch.mean(0) - self.mean
-        mean = self.mean + delta * n / tot
-        var = (self.var * self.count + batch.var(0) * n + delta**2 * self.count * n / tot) / tot
-        return Normalizer(mean, var, tot)
-
-
-@struct.dataclass
 class TrainState:
     actor: dict
     critic: dict
@@ -120,22 +106,16 @@ class TrainState:
     updates: jax.Array
 
 
-def features(obs: dict, a0: jax.Array, sim_only: bool, time: bool = False) -> jax.Array:
-    """[privileged (sim-only) | z (when obs has it) | proprio | task | time (with `time`) | a0] on the last axis."""
-    parts = [obs["privileged"]] if sim_only else ([obs["z"]] if "z" in obs else [])
-    parts += [obs["proprio"], obs["task"]]
-    if time:
-        if "time" not in obs:
-            raise ValueError(f"time_feature=True but the env's policy_obs has no 'time' (keys {sorted(obs)})")
-        parts.append(obs["time"])
-    return jnp.concatenate(parts + [a0], axis=-1)
-
-
 class ResidualSAC:
     """Holds the static pieces (env, base policy, networks, optimizers) of one training run."""
 
     def __init__(self, env, base_policy: Callable, config: SACConfig, reward: TerminalReward | None = None,
-                 embed: Callable[[jax.Array], jax.Array] | None = None):
+                 embed: Callable[[jax.Array], jax.Array] | None = None,
+                 base_with_embedding: Callable | None = None):
+        """embed: image [H, W, 3] -> z_t [d] (residual features from the camera: exportable). base_with_embedding:
+        (obs, rng) -> (chunk, z_t) for one env, the base policy and `embed` from one encoder pass (a visual base
+        whose encoder is phi: `VisualPolicy.chunk_and_embedding`); it must agree with base_policy and embed, which
+        still serve the terminal states and evaluation."""
         c = config
         if c.batch_size > c.buffer_capacity:
             raise ValueError(f"batch_size {c.batch_size} exceeds buffer_capacity {c.buffer_capacity}")
@@ -159,11 +139,15 @@ class ResidualSAC:
                              "camera=True (the window frames alone)")
         if embed is not None and c.sim_only_features:
             raise ValueError("embed is given but sim_only_features=True: z_t would be ignored")
+        if base_with_embedding is not None and embed is None:
+            raise ValueError("base_with_embedding shares the base's encoder pass with z_t: give embed too (the "
+                             "terminal states and evaluation embed on their own)")
         self.mesh = data_mesh(c.devices) if c.devices != 1 else None
         d = 1 if self.mesh is None else self.mesh.size
         if c.num_envs % d or c.batch_size % d:
             raise ValueError(f"num_envs {c.num_envs} and batch_size {c.batch_size} must divide by {d} devices")
         self.env, self.base, self.c, self.reward, self.embed = env, base_policy, config, reward, embed
+        self.base_with_embedding = base_with_embedding
         self.window_steps = int(getattr(getattr(env, "config", None), "window_steps", 1))
         self.actor = Actor(6, config.hidden, config.layer_norm, config.init_log_std)
         self.critic = DoubleCritic(config.hidden, config.layer_norm)
@@ -179,11 +163,21 @@ class ResidualSAC:
         return self.critic.apply(params, x, a)
 
     def _observe(self, env_state, embed: bool = True) -> dict:
-        """Per env: policy_obs (+ image when rendering, + z when embedding and `embed`)."""
+        """Per env: policy_obs (+ image when rendering, + z when embedding and `embed`, unless the base's query
+        computes z in its own encoder pass: `_query_observed`)."""
         obs = jax.vmap(self.env.policy_obs)(env_state)  # carries "image" when the env renders
-        if embed and self.embed is not None:
+        if embed and self.embed is not None and self.base_with_embedding is None:
             obs["z"] = jax.vmap(self.embed)(obs["image"])
         return obs
+
+    def _query_observed(self, obs: dict, rng) -> tuple[jax.Array, dict]:
+        """The base's chunks [N, H, 7] for the observations, and the observations with z: from the base's own
+        encoder pass with `base_with_embedding`, else as `_observe` made them."""
+        if self.base_with_embedding is None:
+            return self._query(obs, rng), obs
+        base_obs = {k: v for k, v in obs.items() if k != "z"}
+        chunk, z = jax.vmap(self.base_with_embedding)(base_obs, jax.random.split(rng, obs["proprio"].shape[0]))
+        return chunk, {**obs, "z": z}
 
     def _query(self, obs: dict, rng):
         """The base policy's chunks [N, H, 7] for the observations (z is not shown to it)."""
@@ -216,8 +210,7 @@ class ResidualSAC:
         c = self.c
         k_env, k_a, k_c, k_q, k_run = jax.random.split(rng, 5)
         env_state = jax.vmap(self.env.reset)(jax.random.split(k_env, c.num_envs))
-        obs = self._observe(env_state)
-        chunk = self._query(obs, k_q)
+        chunk, obs = self._query_observed(self._observe(env_state), k_q)
         x = features(obs, chunk[:, 0], c.sim_only_features, c.time_feature)
         actor = self.actor.init(k_a, x)
         critic = self.critic.init(k_c, x, jnp.zeros((c.num_envs, 6)))
@@ -252,17 +245,14 @@ class ResidualSAC:
         done = stepped.done > 0
         truncated = stepped.info.get("truncation", jnp.zeros_like(stepped.done))
 
-        def with_resets(_):  # the finished envs' fresh episodes (most steps have none: the resets are skipped)
-            fresh = jax.vmap(self.env.reset)(jax.random.split(k_reset, n))
-            return jax.tree.map(
-                lambda a, b: jnp.where(jnp.reshape(done, done.shape + (1,) * (a.ndim - 1)), a, b), fresh, stepped)
-
-        env_state = jax.lax.cond(done.any(), with_resets, lambda _: stepped, None)
+        # the finished envs' fresh episodes, reset (and, when the env renders, rendered) for those envs alone; env i
+        # gets split(k_reset, N)[i] whichever others finish with it
+        env_state = replace_rows(jax.vmap(self.env.reset), done, jax.random.split(k_reset, n), stepped)
         env_state = constrain(env_state, self.mesh, P("data"))
-        obs = self._observe(env_state)
+        fresh, obs = self._query_observed(self._observe(env_state), k_q)
         nxt = ts.chunk_index + 1
         requery = done | (nxt >= c.execute)  # a fresh chunk every `execute` steps and on a reset
-        chunk = jnp.where(requery[:, None, None], self._query(obs, k_q), ts.chunk)
+        chunk = jnp.where(requery[:, None, None], fresh, ts.chunk)
         index = jnp.where(requery, 0, nxt)
         x_live = features(obs, chunk[rows, index], c.sim_only_features, c.time_feature)
 

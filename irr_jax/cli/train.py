@@ -162,6 +162,16 @@ def bank_camera(rep: dict | None, bank: str) -> str:
     return camera
 
 
+def shared_encoder_pass(base, phi, pooling: str):
+    """The base's query and z_t from one encoder pass (`VisualPolicy.chunk_and_embedding`) where phi is the visual
+    base's own encoder: the same weights, preprocessing and image size (equal `EmbeddingSpec`s) and a pooling of
+    the patch features; None where they differ (phi from another policy, the scripted base, "cls")."""
+    policy = base.policy
+    if base.kind != "visual" or pooling == "cls" or policy.embedding_spec(pooling) != phi.embedding_spec(pooling):
+        return None
+    return lambda obs, rng: policy.chunk_and_embedding(obs, rng, pooling)
+
+
 def _train(args) -> int:
     out = pathlib.Path(args.out)
     hidden = int_list(args.hidden, "--hidden", minimum=1, nonempty=True)
@@ -225,7 +235,9 @@ def _train(args) -> int:
                     init_alpha=args.init_alpha,
                     residual_l2=args.residual_l2, time_feature=not args.no_time_feature,
                     sim_only_features=args.features == "privileged")
-    sac = ResidualSAC(env, base.policy, cfg, reward=reward, embed=embed)  # refuses a bad config
+    shared = shared_encoder_pass(base, phi, args.feature_pooling) if embed is not None else None
+    sac = ResidualSAC(env, base.policy, cfg, reward=reward, embed=embed,
+                      base_with_embedding=shared)  # refuses a bad config
     out.mkdir(parents=True, exist_ok=True)  # after the inputs loaded: a refused run leaves no directory
     (out / "config.json").write_text(json.dumps({"flags": vars(args), "learner": dataclasses.asdict(cfg),
                                                  "bank_eta": bank_eta},
@@ -256,6 +268,7 @@ def _train(args) -> int:
     final = rows[-1]
     summary = {"controller": f"combined controller ({base.description} + residual)", "base_policy": base.record,
                "sim_only_features": cfg.sim_only_features, "features": args.features,
+               "z_t_encoder_pass": None if embed is None else ("shared with the base" if shared else "its own"),
                "reward": args.reward, "n_step": args.n_step, "utd": args.utd, "time_feature": cfg.time_feature,
                "B": {"translation_m": cfg.residual.translation, "rotation_rad": cfg.residual.rotation},
                "envs": args.envs, "batch": args.batch, "device": str(jax.devices()[0].device_kind),

@@ -6,9 +6,9 @@
 """
 
 from irr_jax.encoders.embedding import EmbeddingSpec, normalize
-from irr_jax.encoders.encoder import POOLINGS, PRESETS, Encoder, create, params_hash, pool
+from irr_jax.encoders.encoder import POOLINGS, PRESETS, Encoder, create, params_hash, pool, pool_features
 from irr_jax.encoders.loading import CheckpointError, load_params
 from irr_jax.encoders.vit import ViT, ViTConfig
 
 __all__ = ["CheckpointError", "EmbeddingSpec", "Encoder", "POOLINGS", "PRESETS", "ViT", "ViTConfig", "create",
-           "load_params", "normalize", "params_hash", "pool"]
+           "load_params", "normalize", "params_hash", "pool", "pool_features"]

@@ -171,6 +171,11 @@ class Encoder:
         """Eq. 1: z = P(phi(o)) / (||P(phi(o))|| + eps) with pooling P (see `pool`)."""
         return normalize(pool(self, params, pixels, pooling), eps)
 
+    def embed_features(self, feats: jax.Array, pooling: str = "mean", eps: float = 1e-6) -> jax.Array:
+        """Eq. 1 on patch features [B, N, D] already computed by `features` (no second encoder pass): equal to
+        `embed` of the images they came from, for every pooling but "cls"."""
+        return normalize(pool_features(self, feats, pooling), eps)
+
     def spec(self, params: dict, pooling: str = "mean", eps: float = 1e-6) -> EmbeddingSpec:
         """The record to store with embeddings made by `embed(params, ..., pooling, eps)`."""
         if pooling not in POOLINGS:
@@ -203,7 +208,16 @@ def pool(enc: Encoder, params: dict, pixels: jax.Array, pooling: str) -> jax.Arr
         if any(cfg.num_cls == 0 for _, cfg, _, _ in enc.branches):
             raise ValueError(f"pooling 'cls' needs a CLS token in every branch; {enc.name} has a SigLIP branch")
         return jnp.concatenate([o[:, 0] for o in outs], -1)
-    f = enc.features(params, pixels)
+    return pool_features(enc, enc.features(params, pixels), pooling)
+
+
+def pool_features(enc: Encoder, f: jax.Array, pooling: str) -> jax.Array:
+    """P of eq. 1 on patch features f [B, N, D] that `enc.features` already computed (every pooling but "cls", which
+    reads the CLS token instead): a consumer that has run the encoder for its own use (the visual base policy) gets
+    z from the same pass."""
+    if pooling not in POOLINGS or pooling == "cls":
+        raise ValueError(f"pooling of computed patch features must be one of "
+                         f"{tuple(p for p in POOLINGS if p != 'cls')}, got {pooling!r}")
     if pooling == "mean":
         return f.mean(axis=1)
     g = enc.branches[0][1].grid

@@ -236,11 +236,14 @@ class VisualPolicy:
         if self.config.wrist and wrist_images is None:
             raise ValueError("this policy sees the wrist camera too (VisualPolicyConfig.wrist=True): pass "
                              "wrist_images (obs['wrist_image']: build the env with wrist_image=True)")
+        encoded = self._encode(params, images, wrist_images)
+        return self._head(params, encoded, proprio, task, given_offsets)
+
+    def _encode(self, params: dict, images, wrist_images=None) -> tuple:
+        """The encoder's one pass: (third-person patch features [B, N, D], wrist features or None, stem map or
+        None)."""
         if not self.config.wrist:  # a one-view policy: the wrist view is not its input (and is not encoded)
             wrist_images = None
-        p = (proprio - self.norm.state_mean) / self.norm.state_std
-        if not self.config.velocity_input:
-            p = p.at[:, JOINT_VELOCITY].set(0.0)
         both = images if wrist_images is None else jnp.concatenate([images, wrist_images], 0)
         pixels = self.encoder.preprocess(both)
         feats = self.encoder.features(params["encoder"], pixels)
@@ -249,6 +252,13 @@ class VisualPolicy:
             feats, wrist_feats = feats[: len(images)], feats[len(images):]
         stem = (self.encoder.stem_features(params["encoder"], pixels[: len(images)])
                 if self.config.stem_keypoints else None)
+        return feats, wrist_feats, stem
+
+    def _head(self, params: dict, encoded: tuple, proprio, task, given_offsets=None):
+        feats, wrist_feats, stem = encoded
+        p = (proprio - self.norm.state_mean) / self.norm.state_std
+        if not self.config.velocity_input:
+            p = p.at[:, JOINT_VELOCITY].set(0.0)
         return self.head.apply({"params": params["head"]}, feats, p, task, stem, given_offsets, wrist_feats,
                                tcp_reference(proprio) if self.config.world_goals else None)
 
@@ -273,6 +283,19 @@ class VisualPolicy:
     def __call__(self, obs: dict, rng: jax.Array) -> jax.Array:
         """The base-policy contract `(obs, rng) -> chunk [H, 7]` for one env (vmapped by the rollout)."""
         del rng  # deterministic, as OFT's L1 regression head
+        return self._chunk(self._encode(self.params, *self._views(obs)), obs)
+
+    def chunk_and_embedding(self, obs: dict, rng: jax.Array, pooling: str = "mean") -> tuple[jax.Array, jax.Array]:
+        """(chunk [H, 7], z [d]) for one env from one encoder pass: the chunk of `__call__` and eq. 1's z_t of the
+        third-person image with phi = this encoder (`embed`'s value), pooled from the features the head reads.
+        The seed lets reward features reuse the policy encoder's forward pass when images, preprocessing and
+        weights are identical; here they are the same arrays. Every pooling but "cls"."""
+        del rng
+        encoded = self._encode(self.params, *self._views(obs))
+        return self._chunk(encoded, obs), self.encoder.embed_features(encoded[0], pooling)[0]
+
+    def _views(self, obs: dict) -> tuple:
+        """One env's images [1, H, W, 3] (and the wrist view's, or None), checked against what the policy needs."""
         if "image" not in obs:
             raise ValueError("the visual policy needs obs['image']: build the env with render=True and "
                              f"render_size={self.config.image_size}")
@@ -282,7 +305,11 @@ class VisualPolicy:
                 raise ValueError("this visual policy also needs obs['wrist_image']: build the env with "
                                  f"render=True, wrist_image=True and render_size={self.config.image_size}")
             wrist = obs["wrist_image"][None]
-        chunk = self.actions(self.params, obs["image"][None], obs["proprio"][None], obs["task"][None], wrist)[0]
+        return obs["image"][None], wrist
+
+    def _chunk(self, encoded: tuple, obs: dict) -> jax.Array:
+        y = self._head(self.params, encoded, obs["proprio"][None], obs["task"][None])[0]
+        chunk = (y * self.norm.action_std + self.norm.action_mean)[0]
         return chunk.at[:, 6].set(jnp.clip(chunk[:, 6], -1.0, 1.0))
 
     @property
