@@ -53,6 +53,8 @@ def test_dispatcher_lists_commands_and_refuses_unknown_ones(capsys):
     (["train", "--reward", "irr-calibrated", "--bank", "{tmp}/nobank", "--phi", "{tmp}/nopolicy"],
      "error: {tmp}/nopolicy/policy.json missing"),
     (["calibrate", "--policy", "{tmp}/nopolicy", "--bank", "{tmp}/nobank"], "error: {tmp}/nopolicy/policy.json"),
+    (["calibrate", "--policy", "p", "--bank", "b", "--base-checkpoint", "{tmp}/pi0"],
+     "error: the imperfect scripted base takes no checkpoint (got {tmp}/pi0)"),
     (["bank", "--data", "{tmp}/nodata", "--policy", "{tmp}/nopolicy", "--out", "{tmp}/run/bank"],
      "error: {tmp}/nodata: no meta/info.json"),
     (["eval", "{tmp}/nockpt"], "error: cannot load {tmp}/nockpt: no complete checkpoint"),

@@ -3,11 +3,13 @@
     irr-jax calibrate --policy runs/pi0/policy --bank runs/banks/pi0 --split validation
     irr-jax calibrate ... --sampled 200 --seed 1     # 200 freshly sampled training layouts
     irr-jax calibrate ... --sampled 200 --seed 1 --calibrate runs/banks/pi0_g4_cal   # calibrated eta
+    irr-jax calibrate ... --base visual --base-checkpoint assets/policies/visual_pi0_dagger   # pi_0's own attempts
 
-Rolls the scripted imperfect base out on the layouts (one compiled loop), renders the m window frames of each
-attempt afterwards (`irr_jax.benchmarks.windows`), embeds them with phi (the visual policy's frozen encoder),
-and scores it with the learner's own IRR reward (`irr_bank_reward`: eq. 5 against the bank with its tau, 0 for an
-aborted attempt); y-hat = r_T >= the bank's eta. Prints AUC, sensitivity and FPR at
+Rolls the base out on the layouts (one compiled loop; the scripted imperfect base, or with --base visual an imitation-
+trained pi_0 acting from its rendered views: calibrate on the attempts of the base the residual will correct), renders
+the m window frames of each attempt afterwards (`irr_jax.benchmarks.windows`), embeds them with phi (the visual
+policy's frozen encoder), and scores it with the learner's own IRR reward (`irr_bank_reward`: eq. 5 against the bank
+with its tau, 0 for an aborted attempt); y-hat = r_T >= the bank's eta. Prints AUC, sensitivity and FPR at
 eta, the reward by termination cause, and the time. Tune on validation layouts, never on the evaluation ones.
 --calibrate OUT: the calibrated variant (paper section 4.3): eta chosen on these labelled attempts
 (`threshold_calibrated`: the highest eta that keeps --target-sensitivity), written as a copy of the bank with that
@@ -36,7 +38,7 @@ from irr_jax.envs import TerminationCause, make
 from irr_jax.envs.assets import load_layouts
 from irr_jax.envs.config import NUM_TASK_IDS
 from irr_jax.envs.layouts import sample_layout
-from irr_jax.policies import imperfect_policy
+from irr_jax.policies.base_choice import BASE_KINDS, load_base, merge_env_overrides
 from irr_jax.policies.visual import VisualPolicy
 from irr_jax.rewards import ReferenceBank
 from irr_jax.rewards.calibration import threshold_calibrated
@@ -50,6 +52,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--policy", required=True, help="visual policy directory (phi)")
     ap.add_argument("--bank", required=True, help="reference bank path (with tau and eta)")
+    ap.add_argument("--base", default="imperfect", choices=BASE_KINDS, help="whose attempts are labelled")
+    ap.add_argument("--base-checkpoint", help="--base visual: its policy directory (default: the shipped pi_0)")
     ap.add_argument("--split", default="validation", choices=["validation", "evaluation"])
     ap.add_argument("--sampled", type=int, default=0, help="instead: this many sampled training layouts")
     ap.add_argument("--k", type=int, default=5)
@@ -100,16 +104,18 @@ def _agreement(args) -> int:
     if args.gallery and args.gallery_max < 1:
         raise ValueError(f"--gallery-max must be >= 1, got {args.gallery_max}")
     t0 = time.perf_counter()
+    base = load_base(args.base, args.base_checkpoint)  # refuses a checkpoint for the scripted base
     phi = VisualPolicy.load(args.policy)
     bank = ReferenceBank.load(args.bank)
     reward = irr_bank_reward(phi, bank, k=args.k, pooling=args.pooling)  # the learner's
-    env = make("cube_to_container", camera=True, render_size=phi.config.image_size)
+    env = make("cube_to_container", **merge_env_overrides(
+        base.env_overrides, {"camera": True, "render_size": phi.config.image_size}, "phi's window frames"))
     key = jax.random.PRNGKey(args.seed)
     if args.sampled:
         layouts = jax.vmap(lambda k: sample_layout(k, env.config))(jax.random.split(key, args.sampled))
     else:
         layouts = jnp.asarray(load_layouts("cube_to_container", args.split))
-    res = rollout_windows(env, imperfect_policy, layouts, jax.random.fold_in(key, 1))
+    res = rollout_windows(env, base.policy, layouts, jax.random.fold_in(key, 1))
     images = render_windows(env, res)
     t_roll = time.perf_counter() - t0
     n, m = images.shape[:2]
@@ -123,7 +129,8 @@ def _agreement(args) -> int:
     r = np.asarray(jax.jit(jax.vmap(reward.window))(records, jnp.ones((n, m), bool), jnp.asarray(cause)))
     y = np.asarray(res.success)
     eta = reward.eta
-    out = {"layouts": f"{args.sampled} sampled (seed {args.seed})" if args.sampled else args.split, "episodes": n,
+    out = {"base_policy": base.record,
+           "layouts": f"{args.sampled} sampled (seed {args.seed})" if args.sampled else args.split, "episodes": n,
            "successes": int(y.sum()), "auc": float(auc(jnp.asarray(r), jnp.asarray(y))) if 0 < y.sum() < n else None,
            "eta": eta, "k": args.k, "pooling": bank.spec.pooling,
            "reward_median_success": float(np.median(r[y])) if y.any() else None,
@@ -152,7 +159,7 @@ def _agreement(args) -> int:
         bank.with_eta(etas).save(args.calibrate)
         out["calibrated"] = {"eta": th.eta, "rule": th.rule, "labels_used": th.labels_used,
                              "sensitivity": th.sensitivity, "fpr": th.false_positive_rate, "bank": args.calibrate,
-                             "from_bank": args.bank, "layouts": out["layouts"]}
+                             "from_bank": args.bank, "layouts": out["layouts"], "base_policy": base.record}
         with open(f"{args.calibrate}.report.json", "w") as f:
             json.dump(out, f, indent=2)
     if args.out:

@@ -3,6 +3,11 @@ whole compiled iteration (step every env + insert + updates). Prints JSON.
 
     python scripts/bench_learner.py --backend mjx --envs 2048 --batches 4096,8192      # GPU
     python scripts/bench_learner.py --quick                                           # CPU, same keys
+    python scripts/bench_learner.py --base visual --base-checkpoint assets/policies/visual_pi0_dagger \
+        --features image --envs 64 --batches 256 --utd 8 --iterations 10 --skip-updates   # a visual base, z_t
+
+With --base visual the env renders the base's views every step; --features image adds z_t, phi = the base's own
+encoder, from the base's encoder pass (--z-pass shared, what `irr-jax train` does) or from a second pass (own).
 
 Updates are timed on a replay buffer filled with random transitions of the real feature size (49: privileged
 17 + proprio 20 + task 4 + clock 1 + a0 7), so they measure the networks and the sampling, not the env. The
@@ -24,6 +29,7 @@ from irr_jax.agents.sac import ResidualSAC, SACConfig
 from irr_jax.envs import make
 from irr_jax.perf.timing import emit
 from irr_jax.policies import imperfect_policy
+from irr_jax.policies.base_choice import load_base
 
 
 def _time(f, ts, reps=3):
@@ -58,8 +64,8 @@ def update_speed(env, cfg: SACConfig, n_updates: int) -> dict:
             "approx_flops_per_update": flops, "achieved_flops_per_s": flops * n_updates / sec}
 
 
-def iteration_speed(env, cfg: SACConfig) -> dict:
-    sac = ResidualSAC(env, imperfect_policy, cfg)
+def iteration_speed(env, cfg: SACConfig, base=imperfect_policy, embed=None, base_with_embedding=None) -> dict:
+    sac = ResidualSAC(env, base, cfg, embed=embed, base_with_embedding=base_with_embedding)
     ts = jax.jit(sac.init)(jax.random.PRNGKey(0))
     sec, ts = _time(jax.jit(sac.epoch), ts, reps=2)
     n = cfg.num_envs * cfg.iterations_per_epoch
@@ -78,24 +84,43 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--updates", type=int, default=200)
     ap.add_argument("--iterations", type=int, default=20)
     ap.add_argument("--utd", type=int, default=2, help="gradient updates per iteration (all envs stepped once)")
+    ap.add_argument("--base", default="imperfect", choices=["imperfect", "visual"], help="the base policy")
+    ap.add_argument("--base-checkpoint", help="--base visual: its policy directory (default: the shipped pi_0)")
+    ap.add_argument("--features", default="privileged", choices=["privileged", "image"],
+                    help="the residual's inputs: sim poses, or z_t (phi = the visual base's encoder, mean pooling)")
+    ap.add_argument("--z-pass", default="shared", choices=["shared", "own"],
+                    help="--features image: z_t from the base's encoder pass, or from a second pass")
+    ap.add_argument("--hidden", default="256,256", help="hidden widths of the actor and critic MLPs")
+    ap.add_argument("--skip-updates", action="store_true", help="time the whole iteration only")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out")
     args = parse_args(ap, argv, "bench learner")
     batches = [int(b) for b in args.batches.split(",")]
     if args.quick:
         args.envs, batches, args.updates, args.iterations = 8, [64], 10, 4
-    env = make("cube_to_container", backend=args.backend)
+    if args.features == "image" and args.base != "visual":
+        raise ValueError("--features image here takes phi from the visual base: pass --base visual")
+    choice = load_base(args.base, args.base_checkpoint)
+    env = make("cube_to_container", backend=args.backend, **choice.env_overrides)
+    embed = shared = None
+    if args.features == "image":
+        policy = choice.policy
+        embed = lambda img: policy.embed(img[None], "mean")[0]  # noqa: E731
+        if args.z_pass == "shared":
+            shared = lambda obs, rng: policy.chunk_and_embedding(obs, rng, "mean")  # noqa: E731
     report = {"device": str(jax.devices()[0].device_kind), "platform": jax.default_backend(), "backend": args.backend,
-              "updates": [], "iteration": []}
-    base = SACConfig(num_envs=args.envs, hidden=(256, 256), layer_norm=True, n_step=5, time_feature=True,
+              "base_policy": choice.record, "features": args.features,
+              "z_pass": args.z_pass if args.features == "image" else None, "updates": [], "iteration": []}
+    hidden = tuple(int(h) for h in args.hidden.split(","))
+    base = SACConfig(num_envs=args.envs, hidden=hidden, layer_norm=True, n_step=5, time_feature=True,
                      updates_per_iteration=args.utd, buffer_capacity=max(args.envs * 64, max(batches)),
-                     actor_warmup_updates=0)
-    for b in batches:
+                     actor_warmup_updates=0, sim_only_features=args.features == "privileged")
+    for b in [] if args.skip_updates else batches:
         report["updates"].append(update_speed(env, dataclasses.replace(base, batch_size=b), args.updates))
         print(json.dumps(report["updates"][-1]), file=sys.stderr, flush=True)  # progress: one row per case
     for b in batches[:1]:
         cfg = dataclasses.replace(base, batch_size=b, iterations_per_epoch=args.iterations)
-        report["iteration"].append(iteration_speed(env, cfg))
+        report["iteration"].append(iteration_speed(env, cfg, choice.policy, embed, shared))
         print(json.dumps(report["iteration"][-1]), file=sys.stderr, flush=True)  # progress: one row per case
     emit(report, args.out)
     return 0
