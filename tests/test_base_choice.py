@@ -74,3 +74,29 @@ def test_the_shipped_default_is_rebuilt_from_any_working_directory(tmp_path, mon
     assert base.record["checkpoint"] == "assets/policies/visual_pi0"
     monkeypatch.chdir(tmp_path)  # where that relative path does not exist
     assert base_from_record(base.record).record == base.record
+
+
+def test_eval_rebuilds_z_t_from_the_phi_the_residual_trained_on(saved):
+    """`irr-jax eval` / export-parity on a z_t residual: phi from the checkpoint's meta (or --phi), the trained
+    pooling; a phi of other weights is refused, privileged features need none."""
+    import dataclasses
+
+    import jax.numpy as jnp
+    import numpy as np
+
+    from irr_jax.agents.sac import SACConfig
+    from irr_jax.cli.evaluate import z_t_embedding
+    from irr_jax.policies.visual import VisualPolicy
+
+    cfg = SACConfig(sim_only_features=False)
+    phi = VisualPolicy.load(saved[0])
+    spec = dataclasses.asdict(phi.embedding_spec("grid2x2"))
+    assert z_t_embedding(SACConfig(), {}, None) is None
+    embed = z_t_embedding(cfg, {"encoder": spec, "phi": str(saved[0])})
+    img = jnp.asarray(np.random.default_rng(0).integers(0, 255, (56, 56, 3)), jnp.uint8)
+    np.testing.assert_array_equal(np.asarray(embed(img)), np.asarray(phi.embed(img[None], "grid2x2")[0]))
+    assert embed(img).shape == (spec["dim"],)
+    with pytest.raises(ValueError, match="embeds with"):
+        z_t_embedding(cfg, {"encoder": spec, "phi": str(saved[0])}, saved[1])
+    with pytest.raises(ValueError, match="pass --phi"):
+        z_t_embedding(cfg, {"encoder": spec})

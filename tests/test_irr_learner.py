@@ -4,6 +4,8 @@ policy (no privileged features) exports and runs in the NumPy runtime with the s
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -19,6 +21,7 @@ from irr_jax.encoders import EmbeddingSpec
 from irr_jax.envs import TerminationCause, make
 from irr_jax.envs.assets import load_eval_layouts
 from irr_jax.evaluation import evaluate
+from irr_jax.experiments.export_parity import closed_loop_inputs, runtime_differences
 from irr_jax.policies import imperfect_policy
 from irr_jax.rewards import terminal_reward
 from irr_jax.runtime import ResidualController
@@ -111,6 +114,12 @@ def test_irr_reward_and_image_features_over_a_visual_base_through_learner_and_ex
                    encoder={k: getattr(spec, k) for k in keys})
     assert info["used_residual"] and np.abs(ref - np.asarray(a0)).max() > 1e-3
     np.testing.assert_allclose(info["a_cmd"], ref, atol=1e-5)
+    # `irr-jax export-parity`: the runtime against the JAX controller over a closed loop of both envs
+    rows = closed_loop_inputs(sac, sac.policy_params(ts), base, env, layouts, 3, jax.random.PRNGKey(5))
+    runtimes = [ResidualController.load(tmp_path / "exp") for _ in range(2)]
+    worst, refused, moved = runtime_differences(rows, runtimes, dataclasses.asdict(spec), env.config)
+    assert not refused and moved > 1e-3 and worst <= 1e-5
+    assert not np.array_equal(rows[0]["proprio"], rows[-1]["proprio"])  # the loop moved the arm
 
 
 def test_window_frames_rendered_on_demand_match_every_step_rendering():

@@ -390,7 +390,6 @@ class ResidualSAC:
 
         return policy
 
-
     def compiled(self) -> tuple[Callable, Callable]:
         """(init, epoch) jitted, with the data-parallel shardings when the run spans several devices."""
         if self.mesh is None:

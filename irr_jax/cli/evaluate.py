@@ -43,6 +43,26 @@ def _table(out: dict) -> str:
     return "\n".join(lines)
 
 
+def z_t_embedding(cfg, meta: dict, phi_dir=None):
+    """image -> z_t for a residual trained on z_t (None for privileged features): phi from `phi_dir` or the
+    checkpoint's meta["phi"], with the pooling of the spec it trained on (meta["encoder"]); a phi whose spec differs
+    (other weights, size or preprocessing) is refused."""
+    if cfg.sim_only_features:
+        return None
+    spec = meta.get("encoder")
+    phi_dir = phi_dir or meta.get("phi")
+    if not spec or not phi_dir:
+        raise ValueError("the residual reads z_t, but the checkpoint names no phi or no encoder spec: pass --phi")
+    from irr_jax.policies.visual import VisualPolicy
+
+    phi = VisualPolicy.load(phi_dir)
+    pooling = spec["pooling"]
+    got = dataclasses.asdict(phi.embedding_spec(pooling))
+    if got != spec:
+        raise ValueError(f"phi {phi_dir} embeds with {got}, but the residual trained on z_t from {spec}")
+    return lambda img: phi.embed(img[None], pooling)[0]
+
+
 def main(argv: list[str] | None = None) -> int:
     from irr_jax.cli.run_record import parse_args
 
@@ -54,6 +74,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", default="0,1,2", help="comma-separated base-policy seeds")
     ap.add_argument("--backend", default="mujoco", choices=["mujoco", "mjx"])
     ap.add_argument("--no-base", action="store_true", help="skip the base policy's evaluation")
+    ap.add_argument("--phi", help="a residual on z_t: the visual policy whose encoder made it (default: the one the "
+                    "checkpoint's meta names); its spec must equal the one the residual trained on")
     ap.add_argument("--out", help="also write the JSON here")
     args = parse_args(ap, argv, "eval")
     try:
@@ -78,7 +100,12 @@ def main(argv: list[str] | None = None) -> int:
     if bad:
         print(f"error: the checkpoint's env differs from the default cell (saved, default): {bad}", file=sys.stderr)
         return 2
-    sac = ResidualSAC(env, base.policy, dataclasses.replace(cfg, devices=1))
+    try:
+        embed = z_t_embedding(cfg, meta, args.phi)
+    except (ValueError, FileNotFoundError) as e:
+        print(f"error: {args.checkpoint}: {e}", file=sys.stderr)
+        return 2
+    sac = ResidualSAC(env, base.policy, dataclasses.replace(cfg, devices=1), embed=embed)
     params = {"actor": policy["actor"], "normalizer": Normalizer(**policy["normalizer"])}
     res = evaluate_seeds(base.policy, seeds, env=env, residual=sac.residual_apply, residual_params=params)
     out = {"controller": f"combined controller ({base.description} + residual)", "checkpoint": args.checkpoint,

@@ -70,6 +70,8 @@ COMMANDS: dict[str, Command] = {
     "nearmiss": Command("irr_jax.benchmarks.nearmiss", "RQ1's labelled near-miss windows, scored by IRR"),
     "report": Command("irr_jax.experiments.rq2_report", "RQ2 report: curves, agreement, gain vs the oracle"),
     "export": Command("irr_jax.export", "export a residual for the robot's NumPy runtime"),
+    "export-parity": Command("irr_jax.experiments.export_parity",
+                             "the exported runtime against the training code on closed-loop observations", FILE),
     "video": Command("irr_jax.cli.video", "render an episode to MP4 and PNG frame grids"),
     "bench": Command("irr_jax.perf.bench", "benchmarks: env | render | render-variants | reward | encoder | learner",
                      FILE),

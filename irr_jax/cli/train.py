@@ -247,7 +247,8 @@ def _train(args) -> int:
     ts = init(jax.random.PRNGKey(cfg.seed))
     ckpt = Checkpoints(out / "ckpt", save_replay=not args.no_replay_ckpt)
     meta = {"env_config": env.config, "env": "cube_to_container", "base_policy": base.record,
-            "reward": args.reward, "encoder": encoder, "bank": args.bank, "selection_layouts": "validation"}
+            "reward": args.reward, "encoder": encoder, "bank": args.bank, "phi": args.phi,
+            "selection_layouts": "validation"}
     # the base alone runs as the combined controller with the initial residual, exactly zero (its output layer starts
     # at zero weight and bias: a0 + B * tanh(0) = a0), so base and residual evaluations share one compiled rollout
     zero = sac.policy_params(ts)

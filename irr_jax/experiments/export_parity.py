@@ -1,0 +1,136 @@
+"""A trained residual's export against the training code, on the run's own closed-loop observations, as JSON.
+
+    python -m irr_jax.experiments.export_parity runs/rq2v_img_dec/ckpt --best --out runs/rq2v_img_dec/parity.json
+
+Rebuilds what `irr-jax eval` rebuilds from the checkpoint (the env, the base it trained over, phi for z_t), exports
+the policy (`irr_jax.export`), then drives the combined controller in JAX on the first --layouts validation layouts
+for --steps control steps, recording each step's z_t, p_t, task, clock, a0 and the command a0 + B * tanh(mean). The
+NumPy runtime (`irr_jax.runtime.ResidualController`, what the robot PC runs) then gets the same inputs, one fresh
+controller per env with increasing time stamps, and the JSON gives the largest |difference| of its command (before
+S, as the learner's) and how many steps it refused. The seed's bound for the runtime is 1e-5.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import pathlib
+import sys
+import tempfile
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from irr_jax.agents.checkpoint import CheckpointError, Checkpoints
+from irr_jax.agents.sac import Normalizer, ResidualSAC, config_from_dict
+from irr_jax.cli.evaluate import z_t_embedding
+from irr_jax.cli_support import BAD_INPUT, emit_summary
+from irr_jax.envs import make
+from irr_jax.envs.assets import load_layouts
+from irr_jax.policies.base_choice import base_from_record
+
+BOUND = 1e-5  # the seed's parity bound for the exported runtime
+
+
+def closed_loop_inputs(sac: ResidualSAC, params: dict, base, env, layouts, steps: int, rng, execute: int = 2):
+    """Per step t and env: the residual's inputs (z or None, proprio, task, time, a0) and the JAX command, from the
+    combined controller run closed-loop on `layouts` (a chunk of the base's every `execute` steps)."""
+    n = layouts.shape[0]
+    states = jax.jit(jax.vmap(env.reset_to_layout))(layouts, jax.random.split(rng, n))
+    observe = jax.jit(jax.vmap(env.policy_obs))
+    query = jax.jit(jax.vmap(base))
+    embed = jax.jit(jax.vmap(sac.embed)) if sac.embed is not None else None
+    command = jax.jit(jax.vmap(lambda o, a0: sac.residual_apply(params, o, a0, None)))
+    step = jax.jit(jax.vmap(env.step))
+    rows = []
+    chunk = None
+    for t in range(steps):  # a verification tool, not a hot path: a handful of steps, one env batch
+        obs = observe(states)
+        if t % execute == 0:
+            chunk = query(obs, jax.random.split(jax.random.fold_in(rng, t), n))
+        a0 = chunk[:, t % execute]
+        z = embed(obs["image"]) if embed is not None else None
+        cmd = command(obs if z is None else {**obs, "z": z}, a0)
+        rows.append({"z": None if z is None else np.asarray(z), "proprio": np.asarray(obs["proprio"]),
+                     "task": np.asarray(obs["task"]), "time": np.asarray(obs["time"]), "a0": np.asarray(a0),
+                     "cmd": np.asarray(cmd)})
+        states = step(states, cmd)
+    return rows
+
+
+def runtime_differences(rows: list[dict], runtimes: list, spec: dict | None, env_config) -> tuple:
+    """(largest |runtime command - JAX command|, the refused steps, the largest |JAX command - a0|) over `rows`
+    (`closed_loop_inputs`), runtimes[i] (a fresh `ResidualController` per env) fed env i's inputs in order."""
+    worst, refused, moved = 0.0, [], 0.0
+    for t, r in enumerate(rows):
+        for i, ctrl in enumerate(runtimes):
+            _, info = ctrl(None if r["z"] is None else r["z"][i], r["proprio"][i], r["task"][i], r["a0"][i],
+                           stamp=1.0 + t * env_config.ctrl_dt, encoder=spec,
+                           elapsed=float(r["time"][i, 0]) * env_config.episode_time)
+            if not info["used_residual"]:
+                refused.append({"step": t, "env": i, "reason": info["reason"]})
+                continue
+            worst = max(worst, float(np.abs(np.asarray(info["a_cmd"]) - r["cmd"][i]).max()))
+            moved = max(moved, float(np.abs(r["cmd"][i] - r["a0"][i]).max()))
+    return worst, refused, moved
+
+
+def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli.run_record import parse_args
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("checkpoint", help="the ckpt/ directory of a training run on z_t (exportable features)")
+    ap.add_argument("--best", action="store_true", help="the best-so-far checkpoint (default: newest)")
+    ap.add_argument("--layouts", type=int, default=4, help="validation layouts driven (the first N)")
+    ap.add_argument("--steps", type=int, default=40, help="control steps per layout")
+    ap.add_argument("--phi", help="as `irr-jax eval --phi`")
+    ap.add_argument("--export-dir", help="where the export goes (default: a temporary directory)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", help="also write the JSON here")
+    args = parse_args(ap, argv, "export-parity")
+    try:
+        return _parity(args)
+    except (*BAD_INPUT, CheckpointError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+
+
+def _parity(args) -> int:
+    import json
+
+    from irr_jax.export import export_checkpoint
+    from irr_jax.runtime import ResidualController
+
+    if not 1 <= args.layouts <= 50 or args.steps < 1:
+        raise ValueError(f"--layouts must be in 1..50 and --steps >= 1, got {args.layouts} and {args.steps}")
+    policy, config, meta = Checkpoints(args.checkpoint).restore_policy(best=args.best)
+    cfg = config_from_dict(config)
+    if cfg.sim_only_features:
+        raise ValueError(f"{args.checkpoint}: the residual reads privileged sim poses and cannot be exported")
+    base = base_from_record(meta.get("base_policy"))
+    env = make("cube_to_container", **base.env_overrides)
+    sac = ResidualSAC(env, base.policy, dataclasses.replace(cfg, devices=1), embed=z_t_embedding(cfg, meta, args.phi))
+    params = {"actor": policy["actor"], "normalizer": Normalizer(**policy["normalizer"])}
+    with tempfile.TemporaryDirectory() as tmp:
+        out_dir = pathlib.Path(args.export_dir or tmp)
+        export_checkpoint(args.checkpoint, out_dir, best=args.best, onnx=False)
+        runtimes = [ResidualController.load(out_dir) for _ in range(args.layouts)]
+    layouts = jnp.asarray(load_layouts("cube_to_container", "validation")[: args.layouts])
+    rows = closed_loop_inputs(sac, params, base.policy, env, layouts, args.steps, jax.random.PRNGKey(args.seed),
+                              cfg.execute)
+    spec = meta["encoder"]
+    worst, refused, moved = runtime_differences(rows, runtimes, spec, env.config)
+    out = {"checkpoint": args.checkpoint, "which": "best" if args.best else "newest",
+           "base_policy": base.record, "encoder": spec, "layouts": args.layouts, "steps": args.steps,
+           "compared": args.layouts * args.steps - len(refused), "refused": refused[:10],
+           "refused_count": len(refused), "max_abs_diff": worst, "bound": BOUND, "within_bound": worst <= BOUND,
+           "max_residual_correction": moved, "device": str(jax.devices()[0].device_kind)}
+    if args.out:
+        pathlib.Path(args.out).write_text(json.dumps(out, indent=2) + "\n")
+    emit_summary(out)
+    return 0 if out["within_bound"] and not refused else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
