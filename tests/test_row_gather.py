@@ -58,3 +58,11 @@ def test_the_learners_resets_equal_resetting_every_env(env):
         for g, f, r in zip(jax.tree.leaves(got), jax.tree.leaves(fresh), jax.tree.leaves(running), strict=True):
             want = np.where(done.reshape((n,) + (1,) * (np.ndim(f) - 1)), f, r)
             np.testing.assert_array_equal(np.asarray(g), want)
+
+
+def test_the_learner_refuses_a_reset_chunk_outside_its_envs(env):
+    from irr_jax.agents.sac import ResidualSAC, SACConfig
+    from irr_jax.policies import imperfect_policy
+
+    with pytest.raises(ValueError, match=r"reset_chunk must be in 0..num_envs \(2; 0 = N/32\), got 3"):
+        ResidualSAC(env, imperfect_policy, SACConfig(num_envs=2, batch_size=2, buffer_capacity=8, reset_chunk=3))

@@ -66,6 +66,8 @@ class SACConfig:
     residual: ResidualConfig = ResidualConfig()
     sim_only_features: bool = True  # privileged poses stand in for z_t: such a policy must not be exported
     time_feature: bool = False  # append obs["time"] (attempt clock / deadline): the critic can see the deadline
+    reset_chunk: int = 0  # envs reset per loop iteration when episodes end (0: N/32; N: one reset of all N, the
+    #                       cost of resetting every env whenever any finishes)
     devices: int = 1  # data-parallel devices (0 = all of jax.devices()); num_envs and batch_size divide by it
     seed: int = 0
 
@@ -124,6 +126,8 @@ class ResidualSAC:
                              f"{max(2, c.n_step)} steps of {c.num_envs} envs")
         if c.batch_size % c.num_envs and c.num_envs % c.batch_size:
             raise ValueError(f"batch_size {c.batch_size} must be a multiple or a divisor of num_envs {c.num_envs}")
+        if not 0 <= c.reset_chunk <= c.num_envs:
+            raise ValueError(f"reset_chunk must be in 0..num_envs ({c.num_envs}; 0 = N/32), got {c.reset_chunk}")
         if c.n_step < 1:
             raise ValueError(f"n_step must be >= 1, got {c.n_step}")
         if not 0 < c.tau <= 1:
@@ -247,7 +251,8 @@ class ResidualSAC:
 
         # the finished envs' fresh episodes, reset (and, when the env renders, rendered) for those envs alone; env i
         # gets split(k_reset, N)[i] whichever others finish with it
-        env_state = replace_rows(jax.vmap(self.env.reset), done, jax.random.split(k_reset, n), stepped)
+        env_state = replace_rows(jax.vmap(self.env.reset), done, jax.random.split(k_reset, n), stepped,
+                                 c.reset_chunk or None)
         env_state = constrain(env_state, self.mesh, P("data"))
         fresh, obs = self._query_observed(self._observe(env_state), k_q)
         nxt = ts.chunk_index + 1

@@ -67,9 +67,12 @@ def update_speed(env, cfg: SACConfig, n_updates: int) -> dict:
 def iteration_speed(env, cfg: SACConfig, base=imperfect_policy, embed=None, base_with_embedding=None) -> dict:
     sac = ResidualSAC(env, base, cfg, embed=embed, base_with_embedding=base_with_embedding)
     ts = jax.jit(sac.init)(jax.random.PRNGKey(0))
-    sec, ts = _time(jax.jit(sac.epoch), ts, reps=2)
+    epoch = jax.jit(sac.epoch)
+    sec, ts = _time(epoch, ts, reps=2)
+    _, info = epoch(ts)  # one more epoch for its episode count (the resets an epoch runs)
     n = cfg.num_envs * cfg.iterations_per_epoch
     return {"envs": cfg.num_envs, "batch": cfg.batch_size, "utd": cfg.updates_per_iteration,
+            "reset_chunk": cfg.reset_chunk or max(1, cfg.num_envs // 32), "episodes": int(info["episodes"]),
             "env_steps_per_s": n / sec, "updates_per_s": cfg.iterations_per_epoch * cfg.updates_per_iteration / sec,
             "physics_steps_per_s": n * env.config.n_substeps / sec}
 
@@ -91,6 +94,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--z-pass", default="shared", choices=["shared", "own"],
                     help="--features image: z_t from the base's encoder pass, or from a second pass")
     ap.add_argument("--hidden", default="256,256", help="hidden widths of the actor and critic MLPs")
+    ap.add_argument("--reset-chunk", type=int, default=0,
+                    help="envs reset per loop iteration (0: N/32; N: every env whenever one finishes)")
     ap.add_argument("--skip-updates", action="store_true", help="time the whole iteration only")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out")
@@ -114,7 +119,8 @@ def main(argv: list[str] | None = None) -> int:
     hidden = tuple(int(h) for h in args.hidden.split(","))
     base = SACConfig(num_envs=args.envs, hidden=hidden, layer_norm=True, n_step=5, time_feature=True,
                      updates_per_iteration=args.utd, buffer_capacity=max(args.envs * 64, max(batches)),
-                     actor_warmup_updates=0, sim_only_features=args.features == "privileged")
+                     actor_warmup_updates=0, sim_only_features=args.features == "privileged",
+                     reset_chunk=args.reset_chunk)
     for b in [] if args.skip_updates else batches:
         report["updates"].append(update_speed(env, dataclasses.replace(base, batch_size=b), args.updates))
         print(json.dumps(report["updates"][-1]), file=sys.stderr, flush=True)  # progress: one row per case
