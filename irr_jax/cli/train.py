@@ -81,6 +81,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--batch", type=int, default=512, help="transitions per gradient update")
     ap.add_argument("--eval-every", type=int, default=10,
                     help="epochs between evaluations on the 50 validation layouts")
+    ap.add_argument("--buffer", type=int, default=1_000_000,
+                    help="replay capacity in transitions (rounded down to a multiple of --envs): ~2.3 kB each with "
+                    "z_t features, so a run shorter than 1 M env steps can hold all of them in less memory")
     ap.add_argument("--n-step", type=int, default=5, help="steps of the n-step return")
     ap.add_argument("--gamma", type=float, default=0.99, help="discount per control step")
     ap.add_argument("--tau", type=float, default=SACConfig.tau,
@@ -227,7 +230,7 @@ def _train(args) -> int:
     env = make("cube_to_container", backend=args.backend, **env_kw)
     cfg = SACConfig(num_envs=args.envs, epochs=1, iterations_per_epoch=args.iterations,
                     updates_per_iteration=args.utd, batch_size=args.batch,
-                    buffer_capacity=max(args.batch, 4 * args.envs, 1_000_000 // max(1, args.envs) * args.envs),
+                    buffer_capacity=max(args.batch, 4 * args.envs, args.buffer // max(1, args.envs) * args.envs),
                     residual=ResidualConfig(args.bound_translation, args.bound_rotation),
                     n_step=args.n_step, gamma=args.gamma, tau=args.tau, hidden=hidden,
                     learning_rate=args.lr, devices=args.devices,
