@@ -64,10 +64,15 @@ def update_speed(env, cfg: SACConfig, n_updates: int) -> dict:
             "approx_flops_per_update": flops, "achieved_flops_per_s": flops * n_updates / sec}
 
 
-def iteration_speed(env, cfg: SACConfig, base=imperfect_policy, embed=None, base_with_embedding=None) -> dict:
+def iteration_speed(env, cfg: SACConfig, base=imperfect_policy, embed=None, base_with_embedding=None,
+                    warm_epochs: int = 0) -> dict:
+    """warm_epochs: untimed epochs first, so that the envs' episodes have ended and desynchronized (all envs start
+    together: in the first ~100 steps no episode ends and no reset runs)."""
     sac = ResidualSAC(env, base, cfg, embed=embed, base_with_embedding=base_with_embedding)
     ts = jax.jit(sac.init)(jax.random.PRNGKey(0))
     epoch = jax.jit(sac.epoch)
+    for _ in range(warm_epochs):
+        ts, _ = epoch(ts)
     sec, ts = _time(epoch, ts, reps=2)
     _, info = epoch(ts)  # one more epoch for its episode count (the resets an epoch runs)
     n = cfg.num_envs * cfg.iterations_per_epoch
@@ -96,6 +101,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--hidden", default="256,256", help="hidden widths of the actor and critic MLPs")
     ap.add_argument("--reset-chunk", type=int, default=0,
                     help="envs reset per loop iteration (0: N/32; N: every env whenever one finishes)")
+    ap.add_argument("--warm-epochs", type=int, default=0,
+                    help="untimed epochs before the iteration is timed (episodes end and resets run)")
     ap.add_argument("--skip-updates", action="store_true", help="time the whole iteration only")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out")
@@ -126,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(report["updates"][-1]), file=sys.stderr, flush=True)  # progress: one row per case
     for b in batches[:1]:
         cfg = dataclasses.replace(base, batch_size=b, iterations_per_epoch=args.iterations)
-        report["iteration"].append(iteration_speed(env, cfg, choice.policy, embed, shared))
+        report["iteration"].append(iteration_speed(env, cfg, choice.policy, embed, shared, args.warm_epochs))
         print(json.dumps(report["iteration"][-1]), file=sys.stderr, flush=True)  # progress: one row per case
     emit(report, args.out)
     return 0
