@@ -188,12 +188,12 @@ def test_initial_residual_is_exactly_the_base():
 def test_z_t_and_a_visual_base_share_one_encoder_pass():
     """`--features image` over a visual base whose encoder is phi: the base's query and z_t come from one encoder
     pass (`VisualPolicy.chunk_and_embedding`), equal to the base's chunk and phi's own embedding computed apart;
-    the traced query holds one patch-embedding convolution instead of two. `irr-jax train` shares only where phi's
-    spec equals the base's (the same weights) and the pooling reads patch features."""
+    the traced query holds one patch-embedding convolution instead of two. `shared_encoder_pass` (what `irr-jax
+    train` uses) shares only where phi's spec equals the base's (the same weights) and the pooling reads patch
+    features."""
     from _tiny_visual import tiny_visual_policy
 
-    from irr_jax.cli.train import shared_encoder_pass
-    from irr_jax.policies.base_choice import BaseChoice
+    from irr_jax.policies.base_choice import BaseChoice, shared_encoder_pass
 
     policy = tiny_visual_policy(5, action_std=0.003)
     env = make("cube_to_container", **policy.env_overrides, render_shadows=False, episode_time=1.0)

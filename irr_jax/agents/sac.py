@@ -179,14 +179,13 @@ class ResidualSAC:
         encoder pass with `base_with_embedding`, else as `_observe` made them."""
         if self.base_with_embedding is None:
             return self._query(obs, rng), obs
-        base_obs = {k: v for k, v in obs.items() if k != "z"}
-        chunk, z = jax.vmap(self.base_with_embedding)(base_obs, jax.random.split(rng, obs["proprio"].shape[0]))
+        chunk, z = self._query(obs, rng, self.base_with_embedding)
         return chunk, {**obs, "z": z}
 
-    def _query(self, obs: dict, rng):
-        """The base policy's chunks [N, H, 7] for the observations (z is not shown to it)."""
+    def _query(self, obs: dict, rng, base: Callable | None = None):
+        """`base` (default: the base policy) on each env's observation, which z is not part of: chunks [N, H, 7]."""
         base_obs = {k: v for k, v in obs.items() if k != "z"}
-        return jax.vmap(self.base)(base_obs, jax.random.split(rng, obs["proprio"].shape[0]))
+        return jax.vmap(self.base if base is None else base)(base_obs, jax.random.split(rng, obs["proprio"].shape[0]))
 
     def _frame_records(self, stepped, obs: dict, frame: jax.Array):
         """The reward's frame records [N, ...] of the envs on a window frame (`window_frame_records`)."""

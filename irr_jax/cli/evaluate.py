@@ -63,6 +63,51 @@ def z_t_embedding(cfg, meta: dict, phi_dir=None):
     return lambda img: phi.embed(img[None], pooling)[0]
 
 
+class TrainedResidualError(ValueError):
+    """A checkpoint that cannot be put back on its base: the message names the checkpoint and the stage."""
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainedResidual:
+    """A checkpointed residual rebuilt with what it trained over: `sac.residual_apply(params, ...)` is its
+    deterministic combined controller on `env` over `base`."""
+
+    base: object  # BaseChoice
+    env: object
+    sac: ResidualSAC
+    params: dict
+    config: object  # SACConfig
+    meta: dict
+
+
+def load_trained_residual(checkpoint, step: int | None = None, best: bool = False, backend: str = "mujoco",
+                          phi_dir=None) -> TrainedResidual:
+    """The policy of checkpoint `step` (newest by default; best-so-far with best=True) with its base (weights hash
+    checked), the default cell with the checkpoint's timing (a mismatch is refused) and, for a z_t residual, phi
+    (`z_t_embedding`). Raises TrainedResidualError."""
+    try:
+        policy, config, meta = Checkpoints(checkpoint).restore_policy(step=step, best=best)
+        cfg = config_from_dict(config)
+    except (CheckpointError, ValueError, TypeError, FileNotFoundError) as e:
+        raise TrainedResidualError(f"cannot load {checkpoint}: {e}") from e
+    try:
+        base = base_from_record(meta.get("base_policy"))
+    except (ValueError, FileNotFoundError) as e:
+        raise TrainedResidualError(f"{checkpoint}: its base policy: {e}") from e
+    env = make("cube_to_container", backend=backend, **base.env_overrides)
+    saved = meta.get("env_config") or {}
+    bad = {k: (saved[k], getattr(env.config, k)) for k in TIMING if k in saved and saved[k] != getattr(env.config, k)}
+    if bad:
+        raise TrainedResidualError(f"the checkpoint's env differs from the default cell (saved, default): {bad}")
+    try:
+        embed = z_t_embedding(cfg, meta, phi_dir)
+    except (ValueError, FileNotFoundError) as e:
+        raise TrainedResidualError(f"{checkpoint}: {e}") from e
+    sac = ResidualSAC(env, base.policy, dataclasses.replace(cfg, devices=1), embed=embed)
+    params = {"actor": policy["actor"], "normalizer": Normalizer(**policy["normalizer"])}
+    return TrainedResidual(base, env, sac, params, cfg, meta)
+
+
 def main(argv: list[str] | None = None) -> int:
     from irr_jax.cli.run_record import parse_args
 
@@ -84,29 +129,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     try:
-        policy, config, meta = Checkpoints(args.checkpoint).restore_policy(step=args.step, best=args.best)
-        cfg = config_from_dict(config)
-    except (CheckpointError, ValueError, TypeError, FileNotFoundError) as e:
-        print(f"error: cannot load {args.checkpoint}: {e}", file=sys.stderr)
+        trained = load_trained_residual(args.checkpoint, args.step, args.best, args.backend, args.phi)
+    except TrainedResidualError as e:
+        print(f"error: {e}", file=sys.stderr)
         return 2
-    try:
-        base = base_from_record(meta.get("base_policy"))
-    except (ValueError, FileNotFoundError) as e:
-        print(f"error: {args.checkpoint}: its base policy: {e}", file=sys.stderr)
-        return 2
-    env = make("cube_to_container", backend=args.backend, **base.env_overrides)
-    saved = meta.get("env_config") or {}
-    bad = {k: (saved[k], getattr(env.config, k)) for k in TIMING if k in saved and saved[k] != getattr(env.config, k)}
-    if bad:
-        print(f"error: the checkpoint's env differs from the default cell (saved, default): {bad}", file=sys.stderr)
-        return 2
-    try:
-        embed = z_t_embedding(cfg, meta, args.phi)
-    except (ValueError, FileNotFoundError) as e:
-        print(f"error: {args.checkpoint}: {e}", file=sys.stderr)
-        return 2
-    sac = ResidualSAC(env, base.policy, dataclasses.replace(cfg, devices=1), embed=embed)
-    params = {"actor": policy["actor"], "normalizer": Normalizer(**policy["normalizer"])}
+    base, env, sac, params, cfg = trained.base, trained.env, trained.sac, trained.params, trained.config
     res = evaluate_seeds(base.policy, seeds, env=env, residual=sac.residual_apply, residual_params=params)
     out = {"controller": f"combined controller ({base.description} + residual)", "checkpoint": args.checkpoint,
            "which": "best" if args.best else (args.step or "newest"), "sim_only_features": cfg.sim_only_features,

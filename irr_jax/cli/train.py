@@ -62,7 +62,7 @@ from irr_jax.envs.config import CAMERAS
 from irr_jax.evaluation import evaluate, evaluate_seeds
 from irr_jax.experiments import RunSchedule, TrainingInterrupted, final_report, train_with_selection
 from irr_jax.experiments.tensorboard_log import TensorBoardLog
-from irr_jax.policies.base_choice import BASE_KINDS, load_base, merge_env_overrides
+from irr_jax.policies.base_choice import BASE_KINDS, load_base, merge_env_overrides, shared_encoder_pass
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -163,16 +163,6 @@ def bank_camera(rep: dict | None, bank: str) -> str:
     if camera not in CAMERAS:
         raise ValueError(f"bank {bank}: its report names camera {key!r}, not one of the cell's {CAMERAS}")
     return camera
-
-
-def shared_encoder_pass(base, phi, pooling: str):
-    """The base's query and z_t from one encoder pass (`VisualPolicy.chunk_and_embedding`) where phi is the visual
-    base's own encoder: the same weights, preprocessing and image size (equal `EmbeddingSpec`s) and a pooling of
-    the patch features; None where they differ (phi from another policy, the scripted base, "cls")."""
-    policy = base.policy
-    if base.kind != "visual" or pooling == "cls" or policy.embedding_spec(pooling) != phi.embedding_spec(pooling):
-        return None
-    return lambda obs, rng: policy.chunk_and_embedding(obs, rng, pooling)
 
 
 def _train(args) -> int:

@@ -2,18 +2,17 @@
 
     python -m irr_jax.experiments.export_parity runs/rq2v_img_dec/ckpt --best --out runs/rq2v_img_dec/parity.json
 
-Rebuilds what `irr-jax eval` rebuilds from the checkpoint (the env, the base it trained over, phi for z_t), exports
-the policy (`irr_jax.export`), then drives the combined controller in JAX on the first --layouts validation layouts
-for --steps control steps, recording each step's z_t, p_t, task, clock, a0 and the command a0 + B * tanh(mean). The
-NumPy runtime (`irr_jax.runtime.ResidualController`, what the robot PC runs) then gets the same inputs, one fresh
-controller per env with increasing time stamps, and the JSON gives the largest |difference| of its command (before
-S, as the learner's) and how many steps it refused. The seed's bound for the runtime is 1e-5.
+Rebuilds what `irr-jax eval` rebuilds from the checkpoint (`load_trained_residual`: the env, the base it trained over,
+phi for z_t), exports the policy (`irr_jax.export`), then drives the combined controller in JAX on the first --layouts
+validation layouts for --steps control steps, recording each step's z_t, p_t, task, clock, a0 and the command a0 + B *
+tanh(mean). The NumPy runtime (`irr_jax.runtime.ResidualController`, what the robot PC runs) then gets the same
+inputs, one fresh controller per env with increasing time stamps, and the JSON gives the largest |difference| of its
+command (before S, as the learner's) and how many steps it refused. The seed's bound for the runtime is 1e-5.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import pathlib
 import sys
 import tempfile
@@ -22,13 +21,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from irr_jax.agents.checkpoint import CheckpointError, Checkpoints
-from irr_jax.agents.sac import Normalizer, ResidualSAC, config_from_dict
-from irr_jax.cli.evaluate import z_t_embedding
+from irr_jax.agents.checkpoint import CheckpointError
+from irr_jax.agents.sac import ResidualSAC
+from irr_jax.cli.evaluate import load_trained_residual
 from irr_jax.cli_support import BAD_INPUT, emit_summary
-from irr_jax.envs import make
 from irr_jax.envs.assets import load_layouts
-from irr_jax.policies.base_choice import base_from_record
 
 BOUND = 1e-5  # the seed's parity bound for the exported runtime
 
@@ -104,14 +101,11 @@ def _parity(args) -> int:
 
     if not 1 <= args.layouts <= 50 or args.steps < 1:
         raise ValueError(f"--layouts must be in 1..50 and --steps >= 1, got {args.layouts} and {args.steps}")
-    policy, config, meta = Checkpoints(args.checkpoint).restore_policy(best=args.best)
-    cfg = config_from_dict(config)
+    trained = load_trained_residual(args.checkpoint, best=args.best, phi_dir=args.phi)
+    cfg, meta, base, env, sac, params = (trained.config, trained.meta, trained.base, trained.env, trained.sac,
+                                         trained.params)
     if cfg.sim_only_features:
         raise ValueError(f"{args.checkpoint}: the residual reads privileged sim poses and cannot be exported")
-    base = base_from_record(meta.get("base_policy"))
-    env = make("cube_to_container", **base.env_overrides)
-    sac = ResidualSAC(env, base.policy, dataclasses.replace(cfg, devices=1), embed=z_t_embedding(cfg, meta, args.phi))
-    params = {"actor": policy["actor"], "normalizer": Normalizer(**policy["normalizer"])}
     with tempfile.TemporaryDirectory() as tmp:
         out_dir = pathlib.Path(args.export_dir or tmp)
         export_checkpoint(args.checkpoint, out_dir, best=args.best, onnx=False)

@@ -25,11 +25,12 @@ import time
 import jax
 import jax.numpy as jnp
 
+from irr_jax.agents.row_gather import default_row_chunk
 from irr_jax.agents.sac import ResidualSAC, SACConfig
 from irr_jax.envs import make
 from irr_jax.perf.timing import emit
 from irr_jax.policies import imperfect_policy
-from irr_jax.policies.base_choice import load_base
+from irr_jax.policies.base_choice import load_base, shared_encoder_pass
 
 
 def _time(f, ts, reps=3):
@@ -77,7 +78,7 @@ def iteration_speed(env, cfg: SACConfig, base=imperfect_policy, embed=None, base
     _, info = epoch(ts)  # one more epoch for its episode count (the resets an epoch runs)
     n = cfg.num_envs * cfg.iterations_per_epoch
     return {"envs": cfg.num_envs, "batch": cfg.batch_size, "utd": cfg.updates_per_iteration,
-            "reset_chunk": cfg.reset_chunk or max(1, cfg.num_envs // 32), "episodes": int(info["episodes"]),
+            "reset_chunk": cfg.reset_chunk or default_row_chunk(cfg.num_envs), "episodes": int(info["episodes"]),
             "env_steps_per_s": n / sec, "updates_per_s": cfg.iterations_per_epoch * cfg.updates_per_iteration / sec,
             "physics_steps_per_s": n * env.config.n_substeps / sec}
 
@@ -119,7 +120,7 @@ def main(argv: list[str] | None = None) -> int:
         policy = choice.policy
         embed = lambda img: policy.embed(img[None], "mean")[0]  # noqa: E731
         if args.z_pass == "shared":
-            shared = lambda obs, rng: policy.chunk_and_embedding(obs, rng, "mean")  # noqa: E731
+            shared = shared_encoder_pass(choice, policy, "mean")
     report = {"device": str(jax.devices()[0].device_kind), "platform": jax.default_backend(), "backend": args.backend,
               "base_policy": choice.record, "features": args.features,
               "z_pass": args.z_pass if args.features == "image" else None, "updates": [], "iteration": []}

@@ -94,3 +94,13 @@ def merge_env_overrides(base: dict, other: dict, what: str) -> dict:
     merged = dict(base)
     merged.update({k: v for k, v in other.items() if k not in ("camera", "render", "render_camera")})
     return merged
+
+
+def shared_encoder_pass(base, phi, pooling: str):
+    """The base's query and z_t from one encoder pass (`VisualPolicy.chunk_and_embedding`) where phi is the visual
+    base's own encoder: the same weights, preprocessing and image size (equal `EmbeddingSpec`s) and a pooling of
+    the patch features; None where they differ (phi from another policy, the scripted base, "cls")."""
+    policy = base.policy
+    if base.kind != "visual" or pooling == "cls" or policy.embedding_spec(pooling) != phi.embedding_spec(pooling):
+        return None
+    return lambda obs, rng: policy.chunk_and_embedding(obs, rng, pooling)
