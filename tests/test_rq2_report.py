@@ -68,16 +68,16 @@ def test_bad_run_specs_are_clear_errors(tmp_path):
         load_run(f"x={tmp_path}")
 
 
-def _seed_run(path, seed, curve, selected, final, base="1100", stem=0):
+def _seed_run(path, seed, curve, selected, final, base="1100", stem=0, **flags):
     """A run directory: validation curve [(env_steps, success)], evaluation outcome strings of the selected and
-    final controllers and of the base (the same episodes)."""
+    final controllers and of the base (the same episodes); `flags` go to config.json beside the seed."""
     path.mkdir()
     _log(path / "progress.jsonl", curve, [(s, 10, 5, 5.0, None, None) for s, _ in curve[1:]], 0.01)
     ev = lambda o: {"successes": o.count("1"), "episodes": len(o), "success_rate": o.count("1") / len(o),  # noqa
                     "wilson95": [0, 1], "outcomes": o}
     (path / "summary.json").write_text(json.dumps({"env_steps": curve[-1][0], "selected_eval": ev(selected),
                                                    "final_eval": ev(final), "base_eval": ev(base)}))
-    (path / "config.json").write_text(json.dumps({"flags": {"seed": seed}}))
+    (path / "config.json").write_text(json.dumps({"flags": {"seed": seed, **flags}}))
 
 
 def test_runs_of_one_name_are_seeds_of_one_condition(tmp_path):
@@ -107,8 +107,42 @@ def test_runs_of_one_name_are_seeds_of_one_condition(tmp_path):
     assert irr["gain_vs_oracle"]["validation"]["ratio"] == pytest.approx(1 / 3)
     assert [r["run"] for r in out["runs"]][:2] == ["oracle (seed 0)", "oracle (seed 1)"]
     md = (tmp_path / "report" / "report.md").read_text()
-    assert "| oracle | 2 | 87.5 ± 17.7 (75–100) | 7/8" in md and (tmp_path / "report" / "seeds.png").exists()
+    assert "| oracle | — | 2 | 87.5 ± 17.7 (75–100) | 7/8" in md and (tmp_path / "report" / "seeds.png").exists()
     # runs of one condition that report different bases are not the same experiment
     _seed_run(tmp_path / "odd", 2, [(0, 0.5), (100, 0.6)], "1111", "1111", base="1000")
     with pytest.raises(ValueError, match="base evaluations differ"):
         report(runs + [load_run(f"irr={tmp_path / 'odd'}")], tmp_path / "report2")
+
+
+def test_each_run_is_compared_with_the_oracle_of_its_own_residual_inputs(tmp_path):
+    # privileged: oracle seeds select 4/4, 4/4 (gain 0.5); IRR 3/4, 3/4 (gain 0.25) -> 0.5.
+    # exportable z_t: oracle 3/4, 3/4 (gain 0.25); IRR 3/4, 3/4 (gain 0.25) -> 1.0. Against the privileged oracle the
+    # exportable IRR would read 0.5: the report must not mix the settings.
+    priv = {"features": "privileged", "feature_pooling": "mean"}
+    zt = {"features": "image", "feature_pooling": "grid2x2"}
+    specs = [("oracle", "oracle", priv, "1111", [(0, 0.5), (100, 0.9)]),
+             ("irr", "irr-decision", priv, "1110", [(0, 0.5), (100, 0.7)]),
+             ("oracle-zt", "oracle", zt, "1110", [(0, 0.5), (100, 0.6)]),
+             ("irr-zt", "irr-decision", zt, "1110", [(0, 0.5), (100, 0.6)])]
+    runs = []
+    for i, (name, reward, flags, sel, curve) in enumerate(specs):
+        for seed in (0, 1):
+            d = tmp_path / f"r{i}_{seed}"
+            _seed_run(d, seed, curve, sel, sel, reward=reward, **flags)
+            runs.append(load_run(f"{name}={d}"))
+    assert runs[4][2]["inputs"] == "exportable: z_t grid2x2" and runs[0][2]["inputs"] == "privileged"
+    out = report(runs, tmp_path / "report")
+    by = {c["condition"]: c for c in out["conditions"]}
+    assert by["irr"]["oracle_condition"] == "oracle" and by["irr-zt"]["oracle_condition"] == "oracle-zt"
+    assert by["irr"]["gain_vs_oracle"]["selected_eval"]["ratio"] == pytest.approx(0.5)
+    assert by["irr-zt"]["gain_vs_oracle"]["selected_eval"]["ratio"] == pytest.approx(1.0)
+    assert "gain_vs_oracle" not in by["oracle-zt"]  # an oracle is the reference, not compared with the other one
+    # per run, at matched env steps: validation gains 0.1 / 0.1 (exportable), 0.2 / 0.4 (privileged)
+    rows = {r["run"]: r for r in out["runs"]}
+    assert rows["irr-zt (seed 0)"]["gain_vs_oracle"]["ratio"] == pytest.approx(1.0)
+    assert rows["irr (seed 1)"]["gain_vs_oracle"]["ratio"] == pytest.approx(0.5)
+    md = (tmp_path / "report" / "report.md").read_text()
+    assert "**irr-zt** (against oracle-zt)" in md and "| irr-zt | exportable: z_t grid2x2 | 2 |" in md
+    # two settings under one name are two conditions: refused, naming both
+    with pytest.raises(ValueError, match="residual inputs differ"):
+        report([runs[2], ("irr", *runs[6][1:])], tmp_path / "report2")

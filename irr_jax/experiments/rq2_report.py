@@ -4,8 +4,11 @@
 
 Each --run is NAME=DIR (a `scripts/train_residual.py --out` directory: progress.jsonl and summary.json) or
 NAME=FILE.jsonl (a progress log; a summary.json of the same stem, `X_progress.jsonl` -> `X_summary.json`, is read
-if present). The first run named `oracle` is the reference of the gain ratio. Runs that share a name are training
-seeds of one condition: the report adds their spread, pooled counts and paired tests against the base
+if present). Each run's gain ratio and reward cost are taken against the first oracle run (reward `oracle` in its
+config.json, or named `oracle`) with the same residual inputs (config.json's `--features` and `--feature-pooling`:
+privileged sim-only state, or the exportable z_t), so privileged and exportable runs share one report and are
+never compared across settings. Runs that share a name are training seeds of one condition (they must share their
+inputs): the report adds their spread, pooled counts and paired tests against the base
 (`irr_jax.experiments.seed_spread`; OUT/seeds.png). Writes OUT/report.md, OUT/curves.png and OUT/agreement.png
 (when any run logged eq. 6's decisions) and prints the table as JSON.
 
@@ -56,9 +59,34 @@ def load_run(spec: str) -> tuple[str, list[dict], dict]:
         raise ValueError(f"run {name!r}: {prog} does not start with the base policy's validation row")
     summary = json.loads(summ.read_text()) if summ.is_file() and summ != prog else {}
     config = prog.with_name("config.json")
-    if "seed" not in summary and p.is_dir() and config.is_file():  # the learner seed, for the seed table
-        summary["seed"] = json.loads(config.read_text()).get("flags", {}).get("seed")
+    if p.is_dir() and config.is_file():  # the learner seed (seed table), reward and residual inputs (references)
+        flags = json.loads(config.read_text()).get("flags", {})
+        summary.setdefault("seed", flags.get("seed"))
+        if flags.get("reward") is not None:
+            summary.setdefault("reward", flags["reward"])
+        summary.setdefault("inputs", residual_inputs(flags))
     return name, rows, summary
+
+
+def residual_inputs(flags: dict) -> str | None:
+    """What the residual read, from a run's `irr-jax train` flags: 'privileged' (sim-only state) or
+    'exportable: z_t POOLING' (the image embedding that goes to hardware); None when the flags do not say."""
+    features = flags.get("features")
+    if features is None:
+        return None
+    if features == "privileged":
+        return "privileged"
+    return f"exportable: z_t {flags.get('feature_pooling') or 'default'}" if features == "image" else str(features)
+
+
+def is_oracle(name: str, summary: dict) -> bool:
+    return summary.get("reward", name) == "oracle"
+
+
+def oracle_for(summary: dict, runs: list[tuple[str, list[dict], dict]]):
+    """The first oracle run with the same residual inputs as `summary`'s run, or None."""
+    return next(((n, r, s) for n, r, s in runs if is_oracle(n, s) and s.get("inputs") == summary.get("inputs")),
+                None)
 
 
 def validation_wilson(rows: list[dict]) -> np.ndarray:
@@ -118,13 +146,12 @@ def gain_ratio(run: tuple[np.ndarray, np.ndarray], oracle: tuple[np.ndarray, np.
 
 def report(runs: list[tuple[str, list[dict], dict]], out: pathlib.Path) -> dict:
     out.mkdir(parents=True, exist_ok=True)
-    oracle = next((validation_curve(r)[::2] for n, r, _ in runs if n == "oracle"), None)  # (env steps, success)
     table = []
     for name, rows, summary in runs:
         steps, wall, succ = validation_curve(rows)
         several = summary.get("seed") is not None and len(group_runs(runs)[name]) > 1
         row = {"run": f"{name} (seed {summary['seed']})" if several else name, "name": name,
-               "reward": summary.get("reward", name), "env_steps": int(steps[-1]),
+               "reward": summary.get("reward", name), "inputs": summary.get("inputs"), "env_steps": int(steps[-1]),
                "wall_s": float(wall[-1]), "base_validation": float(succ[0]), "final_validation": float(succ[-1]),
                "final_validation_wilson95": validation_wilson(rows)[-1].tolist(),
                "best_validation": float(succ.max()), "training": training_windows(rows)}
@@ -133,12 +160,16 @@ def report(runs: list[tuple[str, list[dict], dict]], out: pathlib.Path) -> dict:
                 ev = summary[key]
                 row[key] = {k: ev[k] for k in ("successes", "episodes", "success_rate", "wilson95") if k in ev}
         row["cost"] = epoch_cost(rows)
-        if oracle is not None and name != "oracle":
-            row["gain_vs_oracle"] = gain_ratio((steps, succ), oracle)
+        ref = oracle_for(summary, runs)
+        if ref is not None and not is_oracle(name, summary):
+            row["oracle_run"] = ref[0]
+            row["gain_vs_oracle"] = gain_ratio((steps, succ), validation_curve(ref[1])[::2])
+            row["oracle_cost"] = epoch_cost(ref[1])
         table.append(row)
-    ref = next((r["cost"] for r in table if r["name"] == "oracle" and r["cost"]), None)
     for r in table:  # what the reward adds to the same learner: rendering + phi + kNN of the window frames
-        if ref and r["cost"] and r["cost"]["epoch_s"] > 0 and r["name"] != "oracle":
+        ref = r.pop("oracle_cost", None)
+        if ref and r["cost"] and r["cost"]["epoch_s"] > 0:
+            r["cost"]["oracle_epoch_s"] = ref["epoch_s"]
             extra = r["cost"]["epoch_s"] - ref["epoch_s"]
             if extra < 0:  # a reward cannot cost less than none: the two runs' epochs ran under different CPU load
                 r["cost"]["reward_ms_per_episode"] = r["cost"]["reward_share_of_epoch"] = None
@@ -146,11 +177,22 @@ def report(runs: list[tuple[str, list[dict], dict]], out: pathlib.Path) -> dict:
             r["cost"]["reward_ms_per_episode"] = 1e3 * extra / max(1.0, r["cost"]["episodes_per_epoch"])
             r["cost"]["reward_share_of_epoch"] = extra / r["cost"]["epoch_s"]
     groups = group_runs(runs)
-    conds = [condition_summary(n, m) for n, m in groups.items() if len(m) > 1]
-    oracle_cond = next((c for c in conds if c["condition"] == "oracle"), None)
+    conds = []
+    for n, members in groups.items():
+        if len(members) < 2:
+            continue
+        inputs = {s.get("inputs") for _, s in members}
+        if len(inputs) > 1:  # seeds of one condition read the same inputs: a mix is two conditions under one name
+            raise ValueError(f"condition {n!r}: its runs' residual inputs differ ({sorted(map(str, inputs))}): "
+                             "give each setting its own name")
+        c = condition_summary(n, members)
+        c["inputs"], c["oracle"] = inputs.pop(), is_oracle(n, members[0][1])
+        conds.append(c)
     for c in conds:
-        if oracle_cond is not None and c is not oracle_cond:
-            c["gain_vs_oracle"] = gain_ratio_over_seeds(c, oracle_cond)
+        ref = next((o for o in conds if o["oracle"] and o["inputs"] == c["inputs"]), None)
+        if ref is not None and not c["oracle"]:
+            c["oracle_condition"] = ref["condition"]
+            c["gain_vs_oracle"] = gain_ratio_over_seeds(c, ref)
     _plot_curves(runs, out / "curves.png")
     if conds:
         _plot_seed_curves(conds, out / "seeds.png")
@@ -241,9 +283,10 @@ def _markdown(table, out, conds=()) -> str:
     lines = ["# RQ2: residual learning from each reward (written by `python -m irr_jax.experiments.rq2_report`)", "",
              "Combined controller (base + residual). Validation: 50 layouts, one seed, logged during training;",
              "evaluation layouts: each run's one final report, pooled over its seeds.", "",
-             "| run | env steps | wall (s) | validation: base → final (best) | gain / oracle's at same steps | "
-             "evaluation layouts: final | selected on validation | base |",
-             "| --- | ---: | ---: | --- | --- | --- | --- | --- |"]
+             "Each run's gain and reward cost are against the oracle run with the same residual inputs.", "",
+             "| run | residual inputs | env steps | wall (s) | validation: base → final (best) | "
+             "gain / oracle's at same steps | evaluation layouts: final | selected on validation | base |",
+             "| --- | --- | ---: | ---: | --- | --- | --- | --- | --- |"]
     for r in table:
         g = r.get("gain_vs_oracle", {})
         if g.get("ratio") is not None:
@@ -252,7 +295,8 @@ def _markdown(table, out, conds=()) -> str:
             ratio = f"{g['gain']:+.2f} / {g['oracle_gain']:+.2f} (no oracle gain yet)"
         else:
             ratio = g.get("note", "—")
-        lines.append(f"| {r['run']} | {r['env_steps']:,} | {r['wall_s']:.0f} | {r['base_validation']:.2f} → "
+        lines.append(f"| {r['run']} | {r.get('inputs') or '—'} | {r['env_steps']:,} | {r['wall_s']:.0f} | "
+                     f"{r['base_validation']:.2f} → "
                      f"{r['final_validation']:.2f} ({r['best_validation']:.2f}) | {ratio} | "
                      f"{_pct(r['final_eval']) if 'final_eval' in r else '—'} | "
                      f"{_pct(r['selected_eval']) if 'selected_eval' in r else '—'} | "
@@ -274,14 +318,13 @@ def _markdown(table, out, conds=()) -> str:
                   "evaluation, from the logs' wall clock):", "",
                   "| run | s per epoch | oracle's | episodes per epoch | reward ms per episode | share of the epoch |",
                   "| --- | ---: | ---: | ---: | ---: | ---: |"]
-        ref = next(r["cost"] for r in table if r["name"] == "oracle" and r["cost"])
         for r in costs:
             c = r["cost"]
             ms, share = ("— (faster than the oracle's: timed under other CPU load)", "—") \
                 if c["reward_ms_per_episode"] is None else \
                 (f"{c['reward_ms_per_episode']:.0f}", f"{100 * c['reward_share_of_epoch']:.0f} %")
-            lines.append(f"| {r['run']} | {c['epoch_s']:.1f} | {ref['epoch_s']:.1f} | {c['episodes_per_epoch']:.1f} | "
-                         f"{ms} | {share} |")
+            lines.append(f"| {r['run']} | {c['epoch_s']:.1f} | {c['oracle_epoch_s']:.1f} | "
+                         f"{c['episodes_per_epoch']:.1f} | {ms} | {share} |")
     if conds:
         lines += seeds_markdown(conds) + ["", "![seeds](seeds.png)"]
     lines += ["", "![curves](curves.png)"]

@@ -5,7 +5,8 @@ condition. For each condition with more than one run this gives, on the evaluati
 report), the selected and final combined controllers' success per seed, their mean and sample standard deviation
 over seeds, the pooled count with its Wilson interval, each seed's exact paired test against the base (the same
 layouts and base-noise seeds: `irr_jax.stats.paired_exact_test`), and the mean validation curve with the seeds'
-range. Against the oracle condition: the ratio of mean gains over the base at the same env steps.
+range. Against the oracle condition with the same residual inputs: the ratio of mean gains over the base at the same
+env steps.
 """
 
 from __future__ import annotations
@@ -111,9 +112,9 @@ def gain_ratio_over_seeds(cond: dict, oracle: dict) -> dict:
 def seeds_markdown(conds: list[dict]) -> list[str]:
     """The seed table's Markdown lines."""
     lines = ["", "## Across training seeds (evaluation layouts, each seed's one final report)", "",
-             "| condition | seeds | selected: mean ± sd (min–max) | pooled (Wilson 95 %) | final: mean ± sd | "
-             "base | seeds above base | paired p per seed (selected vs base) |",
-             "| --- | ---: | --- | --- | --- | --- | ---: | --- |"]
+             "| condition | residual inputs | seeds | selected: mean ± sd (min–max) | pooled (Wilson 95 %) | "
+             "final: mean ± sd | base | seeds above base | paired p per seed (selected vs base) |",
+             "| --- | --- | ---: | --- | --- | --- | --- | ---: | --- |"]
     for c in conds:
         sel, fin, base = c.get("selected_eval"), c.get("final_eval"), c.get("base_eval")
         if sel is None:
@@ -123,7 +124,8 @@ def seeds_markdown(conds: list[dict]) -> list[str]:
         ps = ", ".join(f"{t['improved']}↑{t['worsened']}↓ {p_text(t['p_value'], sep='')}" for t in tests)
         lo, hi = sel["pooled_wilson95"]
         lines.append(
-            f"| {c['condition']} | {sel['seeds']} | {100 * sel['mean']:.1f} ± {100 * sel['sd']:.1f} "
+            f"| {c['condition']} | {c.get('inputs') or '—'} | {sel['seeds']} | "
+            f"{100 * sel['mean']:.1f} ± {100 * sel['sd']:.1f} "
             f"({100 * sel['min']:.0f}–{100 * sel['max']:.0f}) | {sel['pooled_successes']}/{sel['pooled_episodes']} "
             f"({100 * lo:.1f}–{100 * hi:.1f}) | "
             + (f"{100 * fin['mean']:.1f} ± {100 * fin['sd']:.1f}" if fin else "—") + " | "
@@ -131,7 +133,8 @@ def seeds_markdown(conds: list[dict]) -> list[str]:
             + f" | {sel.get('seeds_better_than_base', '—')} | {ps or '—'} |")
     ratios = [c for c in conds if "gain_vs_oracle" in c]
     if ratios:
-        lines += ["", "Gain over the base against the oracle condition's (mean over seeds, same env steps):", ""]
+        lines += ["", "Gain over the base against the oracle condition's with the same residual inputs (mean over "
+                  "seeds, same env steps):", ""]
         for c in ratios:
             parts = []
             for key, label in (("selected_eval", "selected"), ("final_eval", "final"), ("validation", "validation")):
@@ -139,5 +142,6 @@ def seeds_markdown(conds: list[dict]) -> list[str]:
                 if g:
                     r = "n/a" if g["ratio"] is None else f"{g['ratio']:.2f}"
                     parts.append(f"{label} {100 * g['gain']:+.1f} / {100 * g['oracle_gain']:+.1f} points = {r}")
-            lines.append(f"- **{c['condition']}**: " + "; ".join(parts))
+            ref = f" (against {c['oracle_condition']})" if c.get("oracle_condition") else ""
+            lines.append(f"- **{c['condition']}**{ref}: " + "; ".join(parts))
     return lines
