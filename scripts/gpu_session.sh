@@ -5,6 +5,7 @@
 #   bash scripts/gpu_session.sh mini     # a short budget: reward, render and env headline numbers only
 #   bash scripts/gpu_session.sh speed    # learner speed, brax SAC, env speed (no training run)
 #   bash scripts/gpu_session.sh pi0      # the visual pi_0's targets: collect 245 demos, train, 50-layout evaluations
+#   RQ2V_RUNS="oracle:0 irr-decision:0" bash scripts/gpu_session.sh rq2v   # issue 16: the CPU recipe, exportable z_t
 #   TRAIN_ENVS=1024 TRAIN_UTD=4 TRAIN_BUDGET=420 bash scripts/gpu_session.sh train   # the residual training run alone
 # Expects the wheels from ../shared/device/prepare-wheels.sh in .whl and the GL loaders in .gl (carried).
 # Every result lands in $OUT as JSON plus the log of each step; a step past its time limit is cut, not fatal.
@@ -58,6 +59,21 @@ case "${1:-bench}" in
     step dagger_eval 150 python3 -m irr_jax.evaluation --policy visual --checkpoint assets/policies/visual_pi0_dagger \
       --split validation --backend mjx --out "$OUT/dagger_val.json"
     rm -rf "$OUT"/pi0/n*/ckpt
+    ;;
+  rq2v)  # issue 16 over the visual pi_0 with exportable z_t inputs: the CPU runs' exact recipe (64 envs, 128 k env
+    # steps; docs/results/rq2_visual_zt_cpu/queue.sh) on the GPU, REWARD:SEED pairs from RQ2V_RUNS, the bank rebuilt
+    step bank 120 python3 -m irr_jax.cli.main bank --data assets/demos/pi0_windows \
+      --policy assets/policies/visual_pi0_dagger --pooling grid4x4 --eta-leave-out episode --out "$OUT/bank"
+    for rs in ${RQ2V_RUNS:-oracle:0 irr-decision:0}; do
+      r=${rs%%:*} s=${rs##*:}
+      step "rq2v_${r}_s$s" "${RQ2V_LIMIT:-230}" python3 -m irr_jax.cli.main train --backend mjx --base visual \
+        --base-checkpoint assets/policies/visual_pi0_dagger --envs 64 --batch 256 --utd 8 --hidden 128,128 \
+        --warmup 2000 --init-alpha 0.01 --bound-translation 0.002 --bound-rotation 0 --init-log-std -3 \
+        --epochs 20 --eval-every 10 --final-seeds 0 --no-replay-ckpt --buffer 131072 --features image \
+        --feature-pooling grid2x2 --phi assets/policies/visual_pi0_dagger --bank "$OUT/bank" --seed "$s" \
+        --reward "$r" --out "$OUT/rq2v/${r}_s$s"
+      rm -rf "$OUT/rq2v/${r}_s$s/ckpt"
+    done
     ;;
   train)  # replay ratio utd * batch / envs (16 on the CPU run: 2 * 512 / 64); checkpoints without the replay
     step train $((${TRAIN_BUDGET:-420} + 150)) python3 scripts/train_residual.py --backend mjx \
