@@ -141,6 +141,9 @@ def test_each_run_is_compared_with_the_oracle_of_its_own_residual_inputs(tmp_pat
     rows = {r["run"]: r for r in out["runs"]}
     assert rows["irr-zt (seed 0)"]["gain_vs_oracle"]["ratio"] == pytest.approx(1.0)
     assert rows["irr (seed 1)"]["gain_vs_oracle"]["ratio"] == pytest.approx(0.5)
+    assert rows["irr (seed 1)"]["oracle_run"] == "oracle (seed 1)"
+    alone = report(runs[6:], tmp_path / "alone")["runs"][0]  # exportable IRR without its oracle: no ratio, a note
+    assert alone["gain_vs_oracle"] == {"note": "no oracle run with these inputs"}
     md = (tmp_path / "report" / "report.md").read_text()
     assert "**irr-zt** (against oracle-zt)" in md and "| irr-zt | exportable: z_t grid2x2 | 2 |" in md
     # two settings under one name are two conditions: refused, naming both

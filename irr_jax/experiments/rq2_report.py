@@ -3,14 +3,14 @@
     python -m irr_jax.experiments.rq2_report --run oracle=runs/cpu --run irr=runs/irr_cpu --out docs/results/rq2_cpu
 
 Each --run is NAME=DIR (a `scripts/train_residual.py --out` directory: progress.jsonl and summary.json) or
-NAME=FILE.jsonl (a progress log; a summary.json of the same stem, `X_progress.jsonl` -> `X_summary.json`, is read
-if present). Each run's gain ratio and reward cost are taken against the first oracle run (reward `oracle` in its
-config.json, or named `oracle`) with the same residual inputs (config.json's `--features` and `--feature-pooling`:
-privileged sim-only state, or the exportable z_t), so privileged and exportable runs share one report and are
-never compared across settings. Runs that share a name are training seeds of one condition (they must share their
-inputs): the report adds their spread, pooled counts and paired tests against the base
-(`irr_jax.experiments.seed_spread`; OUT/seeds.png). Writes OUT/report.md, OUT/curves.png and OUT/agreement.png
-(when any run logged eq. 6's decisions) and prints the table as JSON.
+NAME=FILE.jsonl (a progress log; a summary.json of the same stem, `X_progress.jsonl` -> `X_summary.json`, is read if
+present). Each run's gain ratio and reward cost are taken against the oracle run (reward `oracle` in its
+config.json, or named `oracle`; the same learner seed where there is one, else the first) with the same residual
+inputs (config.json's `--features` and `--feature-pooling`: privileged sim-only state, or the exportable z_t), so
+privileged and exportable runs share one report and are never compared across settings. Runs that share a name are
+training seeds of one condition (they must share their inputs): the report adds their spread, pooled counts and
+paired tests against the base (`irr_jax.experiments.seed_spread`; OUT/seeds.png). Writes OUT/report.md,
+OUT/curves.png and OUT/agreement.png (when any run logged eq. 6's decisions) and prints the table as JSON.
 
 What each number is: validation success is the combined controller (base + residual) on the 50 validation layouts,
 one base-noise seed, as logged during training (what selection saw); the evaluation-layout numbers are each run's
@@ -84,9 +84,10 @@ def is_oracle(name: str, summary: dict) -> bool:
 
 
 def oracle_for(summary: dict, runs: list[tuple[str, list[dict], dict]]):
-    """The first oracle run with the same residual inputs as `summary`'s run, or None."""
-    return next(((n, r, s) for n, r, s in runs if is_oracle(n, s) and s.get("inputs") == summary.get("inputs")),
-                None)
+    """The oracle run with the same residual inputs as `summary`'s run (the same learner seed where there is one,
+    else the first), or None."""
+    same = [(n, r, s) for n, r, s in runs if is_oracle(n, s) and s.get("inputs") == summary.get("inputs")]
+    return next((o for o in same if o[2].get("seed") == summary.get("seed")), same[0] if same else None)
 
 
 def validation_wilson(rows: list[dict]) -> np.ndarray:
@@ -161,8 +162,10 @@ def report(runs: list[tuple[str, list[dict], dict]], out: pathlib.Path) -> dict:
                 row[key] = {k: ev[k] for k in ("successes", "episodes", "success_rate", "wilson95") if k in ev}
         row["cost"] = epoch_cost(rows)
         ref = oracle_for(summary, runs)
-        if ref is not None and not is_oracle(name, summary):
-            row["oracle_run"] = ref[0]
+        if ref is None and not is_oracle(name, summary):
+            row["gain_vs_oracle"] = {"note": "no oracle run with these inputs"}
+        elif ref is not None and not is_oracle(name, summary):
+            row["oracle_run"] = ref[0] if ref[2].get("seed") is None else f"{ref[0]} (seed {ref[2]['seed']})"
             row["gain_vs_oracle"] = gain_ratio((steps, succ), validation_curve(ref[1])[::2])
             row["oracle_cost"] = epoch_cost(ref[1])
         table.append(row)
@@ -283,7 +286,8 @@ def _markdown(table, out, conds=()) -> str:
     lines = ["# RQ2: residual learning from each reward (written by `python -m irr_jax.experiments.rq2_report`)", "",
              "Combined controller (base + residual). Validation: 50 layouts, one seed, logged during training;",
              "evaluation layouts: each run's one final report, pooled over its seeds.", "",
-             "Each run's gain and reward cost are against the oracle run with the same residual inputs.", "",
+             "Each run's gain and reward cost are against the oracle run with the same residual inputs (and learner "
+             "seed, where there is one).", "",
              "| run | residual inputs | env steps | wall (s) | validation: base → final (best) | "
              "gain / oracle's at same steps | evaluation layouts: final | selected on validation | base |",
              "| --- | --- | ---: | ---: | --- | --- | --- | --- | --- |"]

@@ -16,3 +16,9 @@ run() {  # run REWARD SEED
 export -f run; export common
 printf "%s\n" "irr-decision 0" "oracle 0" "irr-decision 1" "oracle 1" "irr-decision 2" "oracle 2" \
   | xargs -P 3 -L 1 bash -c 'run $0 $1'
+# condition 5, calibrated IRR: the gripper-gated bank (irr-jax bank ... --proprio-gate gripper.width --out
+# runs/banks/dagger_g4_gate), eta calibrated to 90 % sensitivity on pi_0's 200 labelled attempts (irr-jax calibrate
+# --base visual --bank runs/banks/dagger_g4_gate --sampled 200 --seed 1 --calibrate runs/banks/dagger_g4_gate_cal),
+# run beside the queue above:
+#   irr-jax train $common --bank runs/banks/dagger_g4_gate_cal --seed 0 --reward irr-calibrated \
+#     --out runs/rq2v_zt/irr-calibrated-gate_s0
