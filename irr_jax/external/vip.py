@@ -226,17 +226,23 @@ def train_vip(videos: np.ndarray, lengths: np.ndarray, config: VIPConfig, key: j
         updates, opt_state = opt.update(grads, opt_state, params)
         return (optax.apply_updates(params, updates), opt_state), {"loss": loss, **parts}
 
-    run = jax.jit(lambda carry, keys, v, n: jax.lax.scan(lambda c, k: step(c, k, v, n), carry, keys))
-    curve, start, done = [], time.perf_counter(), 0
+    # One compiled step, driven from the host: inside a lax.scan (an XLA while loop) XLA:CPU runs these convolutions'
+    # gradients ~15x slower than the same step compiled alone (one 128-frame gradient: 2.0 s alone, 29 s per scan
+    # iteration, measured on the 2-core CPU); a 1-s step's dispatch costs nothing, and dispatch stays asynchronous.
+    run = jax.jit(step, donate_argnums=0)
+    curve, start, done, carry = [], time.perf_counter(), 0, (params, opt_state)
     while done < config.steps:
         n = min(log_every, config.steps - done)
         key, sub = jax.random.split(key)
-        (params, opt_state), info = run((params, opt_state), jax.random.split(sub, n), train_v, train_n)
+        for k in jax.random.split(sub, n):
+            carry, info = run(carry, k, train_v, train_n)
         done += n
-        row = {"step": done, "wall_s": time.perf_counter() - start, **{k: float(v[-1]) for k, v in info.items()}}
+        values = {k: float(v) for k, v in info.items()}  # waits for the chunk: the wall clock below includes it
+        row = {"step": done, "wall_s": time.perf_counter() - start, **values}
         curve.append(row)
         if progress is not None:
             progress(done, row)
+    params, opt_state = carry
     train_s = time.perf_counter() - start
     apply = net.apply
     embs = _embed_all(apply, params, videos, lengths)
