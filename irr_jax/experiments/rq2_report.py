@@ -145,6 +145,20 @@ def gain_ratio(run: tuple[np.ndarray, np.ndarray], oracle: tuple[np.ndarray, np.
             "oracle_gain": o_gain, "ratio": gain / o_gain if o_gain > 0 else None}
 
 
+def _add_reward_cost(cost: dict | None, oracle_cost: dict | None) -> None:
+    """What the reward adds to the same learner (rendering + phi + kNN of the window frames): the run's epoch against
+    the same-inputs oracle's, per episode and as a share of the epoch, written into `cost`."""
+    if not (cost and oracle_cost and cost["epoch_s"] > 0):
+        return
+    cost["oracle_epoch_s"] = oracle_cost["epoch_s"]
+    extra = cost["epoch_s"] - oracle_cost["epoch_s"]
+    if extra < 0:  # a reward cannot cost less than none: the two runs' epochs ran under different CPU load
+        cost["reward_ms_per_episode"] = cost["reward_share_of_epoch"] = None
+        return
+    cost["reward_ms_per_episode"] = 1e3 * extra / max(1.0, cost["episodes_per_epoch"])
+    cost["reward_share_of_epoch"] = extra / cost["epoch_s"]
+
+
 def report(runs: list[tuple[str, list[dict], dict]], out: pathlib.Path) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     table = []
@@ -161,24 +175,15 @@ def report(runs: list[tuple[str, list[dict], dict]], out: pathlib.Path) -> dict:
                 ev = summary[key]
                 row[key] = {k: ev[k] for k in ("successes", "episodes", "success_rate", "wilson95") if k in ev}
         row["cost"] = epoch_cost(rows)
-        ref = oracle_for(summary, runs)
-        if ref is None and not is_oracle(name, summary):
-            row["gain_vs_oracle"] = {"note": "no oracle run with these inputs"}
-        elif ref is not None and not is_oracle(name, summary):
-            row["oracle_run"] = ref[0] if ref[2].get("seed") is None else f"{ref[0]} (seed {ref[2]['seed']})"
-            row["gain_vs_oracle"] = gain_ratio((steps, succ), validation_curve(ref[1])[::2])
-            row["oracle_cost"] = epoch_cost(ref[1])
+        if not is_oracle(name, summary):
+            ref = oracle_for(summary, runs)
+            if ref is None:
+                row["gain_vs_oracle"] = {"note": "no oracle run with these inputs"}
+            else:
+                row["oracle_run"] = ref[0] if ref[2].get("seed") is None else f"{ref[0]} (seed {ref[2]['seed']})"
+                row["gain_vs_oracle"] = gain_ratio((steps, succ), validation_curve(ref[1])[::2])
+                _add_reward_cost(row["cost"], epoch_cost(ref[1]))
         table.append(row)
-    for r in table:  # what the reward adds to the same learner: rendering + phi + kNN of the window frames
-        ref = r.pop("oracle_cost", None)
-        if ref and r["cost"] and r["cost"]["epoch_s"] > 0:
-            r["cost"]["oracle_epoch_s"] = ref["epoch_s"]
-            extra = r["cost"]["epoch_s"] - ref["epoch_s"]
-            if extra < 0:  # a reward cannot cost less than none: the two runs' epochs ran under different CPU load
-                r["cost"]["reward_ms_per_episode"] = r["cost"]["reward_share_of_epoch"] = None
-                continue
-            r["cost"]["reward_ms_per_episode"] = 1e3 * extra / max(1.0, r["cost"]["episodes_per_epoch"])
-            r["cost"]["reward_share_of_epoch"] = extra / r["cost"]["epoch_s"]
     groups = group_runs(runs)
     conds = []
     for n, members in groups.items():
