@@ -5,7 +5,7 @@
 #   bash scripts/gpu_session.sh mini     # a short budget: reward, render and env headline numbers only
 #   bash scripts/gpu_session.sh speed    # learner speed, brax SAC, env speed (no training run)
 #   bash scripts/gpu_session.sh pi0      # the visual pi_0's targets: collect 245 demos, train, 50-layout evaluations
-#   RQ2V_RUNS="oracle:0 irr-decision:0" bash scripts/gpu_session.sh rq2v   # issue 16: the CPU recipe, exportable z_t
+#   RQ2V_RUNS="oracle:0 irr-decision-gate:0 vip:0" RQ2V_PARALLEL=3 bash scripts/gpu_session.sh rq2v   # issue 16
 #   TRAIN_ENVS=1024 TRAIN_UTD=4 TRAIN_BUDGET=420 bash scripts/gpu_session.sh train   # the residual training run alone
 # Expects the wheels from ../shared/device/prepare-wheels.sh in .whl and the GL loaders in .gl (carried).
 # Every result lands in $OUT as JSON plus the log of each step; a step past its time limit is cut, not fatal.
@@ -61,19 +61,47 @@ case "${1:-bench}" in
     rm -rf "$OUT"/pi0/n*/ckpt
     ;;
   rq2v)  # issue 16 over the visual pi_0 with exportable z_t inputs: the CPU runs' exact recipe (64 envs, 128 k env
-    # steps; docs/results/rq2_visual_zt_cpu/queue.sh) on the GPU, REWARD:SEED pairs from RQ2V_RUNS, the bank rebuilt
+    # steps; docs/results/rq2_visual_zt_cpu/queue.sh) on the GPU. RQ2V_RUNS holds CONDITION:SEED pairs, CONDITION one
+    # of oracle | irr-decision (no gate) | irr-decision-gate | irr-calibrated-gate | vip; the banks are rebuilt here
+    # and the calibrated one only when a run needs it. RQ2V_PARALLEL runs that many at once (processes share the GPU).
     step bank 120 python3 -m irr_jax.cli.main bank --data assets/demos/pi0_windows \
       --policy assets/policies/visual_pi0_dagger --pooling grid4x4 --eta-leave-out episode --out "$OUT/bank"
-    for rs in ${RQ2V_RUNS:-oracle:0 irr-decision:0}; do
-      r=${rs%%:*} s=${rs##*:}
-      step "rq2v_${r}_s$s" "${RQ2V_LIMIT:-230}" python3 -m irr_jax.cli.main train --backend mjx --base visual \
+    step bank_gate 120 python3 -m irr_jax.cli.main bank --data assets/demos/pi0_windows \
+      --policy assets/policies/visual_pi0_dagger --pooling grid4x4 --eta-leave-out episode \
+      --proprio-gate gripper.width --out "$OUT/bank_gate"
+    case "${RQ2V_RUNS:-}" in *irr-calibrated-gate*)
+      step calibrate "${RQ2V_CAL_LIMIT:-200}" python3 -m irr_jax.cli.main calibrate \
+        --policy assets/policies/visual_pi0_dagger --bank "$OUT/bank_gate" --base visual \
+        --base-checkpoint assets/policies/visual_pi0_dagger --sampled 200 --seed 1 --calibrate "$OUT/bank_gate_cal" \
+        --target-sensitivity 0.9 --out "$OUT/agreement_dev200_gate.json" ;;
+    esac
+    rq2v_run() {  # rq2v_run CONDITION SEED
+      local extra
+      case "$1" in
+        oracle) extra="--reward oracle" ;;
+        irr-decision) extra="--reward irr-decision --bank $OUT/bank" ;;
+        irr-decision-gate) extra="--reward irr-decision --bank $OUT/bank_gate" ;;
+        irr-calibrated-gate) extra="--reward irr-calibrated --bank $OUT/bank_gate_cal" ;;
+        vip) extra="--reward vip --vip assets/external/vip_dart" ;;
+        *) echo "rq2v: unknown condition $1 (oracle | irr-decision | irr-decision-gate | irr-calibrated-gate | vip)"
+           return 2 ;;
+      esac
+      step "rq2v_$1_s$2" "${RQ2V_LIMIT:-230}" python3 -m irr_jax.cli.main train --backend mjx --base visual \
         --base-checkpoint assets/policies/visual_pi0_dagger --envs 64 --batch 256 --utd 8 --hidden 128,128 \
         --warmup 2000 --init-alpha 0.01 --bound-translation 0.002 --bound-rotation 0 --init-log-std -3 \
         --epochs 20 --eval-every 10 --final-seeds 0 --no-replay-ckpt --buffer 131072 --features image \
-        --feature-pooling grid2x2 --phi assets/policies/visual_pi0_dagger --bank "$OUT/bank" --seed "$s" \
-        --reward "$r" --out "$OUT/rq2v/${r}_s$s"
-      rm -rf "$OUT/rq2v/${r}_s$s/ckpt"
+        --feature-pooling grid2x2 --phi assets/policies/visual_pi0_dagger --seed "$2" $extra \
+        --out "$OUT/rq2v/$1_s$2"
+      find "$OUT/rq2v/$1_s$2/ckpt" -mindepth 1 -maxdepth 1 ! -name best -exec rm -rf {} + 2>/dev/null
+    }
+    n=0
+    for rs in ${RQ2V_RUNS:-oracle:0 irr-decision-gate:0}; do
+      rq2v_run "${rs%%:*}" "${rs##*:}" &
+      n=$((n + 1))
+      if [ "$n" -ge "${RQ2V_PARALLEL:-1}" ]; then wait; n=0; fi
     done
+    wait
+    nvidia-smi > "$OUT/nvidia_smi_end.txt" 2>&1
     ;;
   train)  # replay ratio utd * batch / envs (16 on the CPU run: 2 * 512 / 64); checkpoints without the replay
     step train $((${TRAIN_BUDGET:-420} + 150)) python3 scripts/train_residual.py --backend mjx \

@@ -61,6 +61,8 @@ from irr_jax.envs import make
 from irr_jax.envs.config import CAMERAS
 from irr_jax.evaluation import evaluate, evaluate_seeds
 from irr_jax.experiments import RunSchedule, TrainingInterrupted, final_report, train_with_selection
+from irr_jax.experiments.reward_preparation import FILE as PREPARATION_FILE
+from irr_jax.experiments.reward_preparation import reward_preparation
 from irr_jax.experiments.tensorboard_log import TensorBoardLog
 from irr_jax.policies.base_choice import BASE_KINDS, load_base, merge_env_overrides, shared_encoder_pass
 
@@ -235,6 +237,8 @@ def _train(args) -> int:
     (out / "config.json").write_text(json.dumps({"flags": vars(args), "learner": dataclasses.asdict(cfg),
                                                  "bank_eta": bank_eta},
                                                  indent=2, default=str) + "\n")
+    # the labels and compute the reward needed, kept with the run (the bank or encoder it names may not travel)
+    (out / PREPARATION_FILE).write_text(json.dumps(reward_preparation(vars(args)), indent=2) + "\n")
     start = time.perf_counter()
     init, epoch = sac.compiled()
     ts = init(jax.random.PRNGKey(cfg.seed))

@@ -30,6 +30,7 @@ import sys
 
 import numpy as np
 
+from irr_jax.experiments.reward_preparation import load_preparation, preparation_markdown
 from irr_jax.experiments.seed_spread import (
     condition_summary,
     gain_ratio_over_seeds,
@@ -65,6 +66,7 @@ def load_run(spec: str) -> tuple[str, list[dict], dict]:
         if flags.get("reward") is not None:
             summary.setdefault("reward", flags["reward"])
         summary.setdefault("inputs", residual_inputs(flags))
+        summary.setdefault("preparation", load_preparation(p, flags))
     return name, rows, summary
 
 
@@ -175,6 +177,11 @@ def report(runs: list[tuple[str, list[dict], dict]], out: pathlib.Path) -> dict:
                 ev = summary[key]
                 row[key] = {k: ev[k] for k in ("successes", "episodes", "success_rate", "wilson95") if k in ev}
         row["cost"] = epoch_cost(rows)
+        if summary.get("preparation"):
+            row["preparation"] = dict(summary["preparation"])
+            if is_oracle(name, summary):  # its labels: one verified outcome per training episode it learned from
+                row["preparation"]["labels"] = sum(int(r["episodes"]) for r in rows
+                                                   if r.get("episodes") is not None and "wall_s" in r)
         if not is_oracle(name, summary):
             ref = oracle_for(summary, runs)
             if ref is None:
@@ -334,6 +341,7 @@ def _markdown(table, out, conds=()) -> str:
                 (f"{c['reward_ms_per_episode']:.0f}", f"{100 * c['reward_share_of_epoch']:.0f} %")
             lines.append(f"| {r['run']} | {c['epoch_s']:.1f} | {c['oracle_epoch_s']:.1f} | "
                          f"{c['episodes_per_epoch']:.1f} | {ms} | {share} |")
+    lines += preparation_markdown(table)
     if conds:
         lines += seeds_markdown(conds) + ["", "![seeds](seeds.png)"]
     lines += ["", "![curves](curves.png)"]

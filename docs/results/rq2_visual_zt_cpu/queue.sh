@@ -29,3 +29,11 @@ run irr-calibrated-gate irr-calibrated 0 runs/banks/dagger_g4_gate_cal &
 wait
 run oracle oracle 1 & run irr-decision-gate irr-decision 0 runs/banks/dagger_g4_gate &
 wait
+# Fourteenth session (2026-12-21), 4 processes at a time: the gated positive-only IRR's seeds 1 and 2 (the headline
+# condition), the oracle's third seed, and the VIP reward (condition 4, the encoder of assets/external/vip_dart,
+# trained on pi_0's DART demos with irr-jax train-vip; not derived from pi_0).
+run irr-decision-gate irr-decision 1 runs/banks/dagger_g4_gate & run irr-decision-gate irr-decision 2 runs/banks/dagger_g4_gate &
+run oracle oracle 2 &
+irr-jax train $common --seed 0 --reward vip --vip assets/external/vip_dart --out runs/rq2v_zt/vip_s0 \
+  > logs/rq2v_zt_vip_s0.log 2>&1 &
+wait
