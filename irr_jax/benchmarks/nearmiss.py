@@ -230,6 +230,10 @@ def main(argv: list[str] | None = None) -> int:
                     "embeddings (this pooling) on half of the windows, labelled: irr_jax.benchmarks.head_detector")
     ap.add_argument("--report", metavar="DIR", help="also write the report there (report.md, fpr_bars.png, roc.png, "
                     "grid.png: irr_jax.benchmarks.report); needs --policy and --bank")
+    ap.add_argument("--vip", help="also score with the external VIP reward (a VIP encoder directory: irr-jax "
+                    "train-vip): irr_jax.benchmarks.vip_detector")
+    ap.add_argument("--vip-demos", help="--vip: the demos whose successful endpoints set its positive-only eta")
+    ap.add_argument("--vip-acceptance", type=float, default=0.9, help="--vip: share of those endpoints accepted")
     ap.add_argument("--layout-shift", type=float, default=0.0, help="RQ4: m; > 0 places the cube or the container "
                     "outside the training layout region, within this margin of it")
     args = parse_args(ap, argv, "nearmiss")
@@ -240,12 +244,14 @@ def main(argv: list[str] | None = None) -> int:
                              layout_shift_m=args.layout_shift).validate()
         if args.report and not (args.policy and args.bank):
             raise ValueError("--report needs --policy and --bank (it reports IRR's scores)")
+        if args.vip and not args.vip_demos:
+            raise ValueError("--vip needs --vip-demos (the demos whose successful endpoints set its eta)")
         if args.ablation_inputs and not (args.demos and args.policy):
             raise ValueError("--ablation-inputs needs --policy (phi) and --demos (the banks' demonstrations)")
         t0 = time.perf_counter()
         if args.source:
-            if not args.policy:
-                raise ValueError("--from scores an existing dataset: it needs --policy and --bank")
+            if not (args.policy or args.vip):
+                raise ValueError("--from scores an existing dataset: it needs --policy and --bank, or --vip")
             if pathlib.Path(args.out).resolve() == pathlib.Path(args.source).resolve():
                 raise ValueError(f"--out {args.out} is the --from dataset: its summary.json (the generation's) "
                                  "would be overwritten; give another directory")
@@ -281,6 +287,15 @@ def main(argv: list[str] | None = None) -> int:
                 arrays = ablation_inputs(windows, phi, load_demos(args.demos),
                                          tuple(p for p in args.poolings.split(",") if p))
                 summary["ablation_inputs"] = str(write_ablation_inputs(arrays, args.ablation_inputs))
+        if args.vip:
+            from irr_jax.benchmarks.vip_detector import positive_only_eta, score_vip
+            from irr_jax.data.window_export import load_demos
+            from irr_jax.external.vip import VIPEncoder
+
+            t2, vip = time.perf_counter(), VIPEncoder.load(args.vip)
+            eta = positive_only_eta(vip, load_demos(args.vip_demos), args.vip_acceptance)
+            summary["vip"] = {**score_vip(windows, vip, eta["eta"]), "encoder": args.vip, "positive_only": eta}
+            summary["vip_s"] = time.perf_counter() - t2
         if args.report:
             from irr_jax.benchmarks.report import write_report
 
