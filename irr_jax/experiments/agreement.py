@@ -4,6 +4,12 @@
     irr-jax calibrate ... --sampled 200 --seed 1     # 200 freshly sampled training layouts
     irr-jax calibrate ... --sampled 200 --seed 1 --calibrate runs/banks/pi0_g4_cal   # calibrated eta
     irr-jax calibrate ... --base visual --base-checkpoint assets/policies/visual_pi0_dagger   # pi_0's own attempts
+    irr-jax calibrate ... --residual runs/rq2v_zt/irr-decision-gate_s1/ckpt   # a trained combined controller's
+
+--residual CKPT labels the attempts of a trained combined controller instead (its selected, best-so-far checkpoint,
+over the base the checkpoint names; `irr-jax eval`'s loader): on the same layouts and seed as its base's, IRR's FPR
+there says whether the residual learned to be accepted by IRR without succeeding (reward hacking), and the gallery
+shows those attempts.
 
 Rolls the base out on the layouts (one compiled loop; the scripted imperfect base, or with --base visual an imitation-
 trained pi_0 acting from its rendered views: calibrate on the attempts of the base the residual will correct), renders
@@ -54,6 +60,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--bank", required=True, help="reference bank path (with tau and eta)")
     ap.add_argument("--base", default="imperfect", choices=BASE_KINDS, help="whose attempts are labelled")
     ap.add_argument("--base-checkpoint", help="--base visual: its policy directory (default: the shipped pi_0)")
+    ap.add_argument("--residual", metavar="CKPT", help="label a trained combined controller's attempts: the ckpt/ "
+                    "of an irr-jax train run (its best-so-far checkpoint; the base is the checkpoint's)")
     ap.add_argument("--split", default="validation", choices=["validation", "evaluation"])
     ap.add_argument("--sampled", type=int, default=0, help="instead: this many sampled training layouts")
     ap.add_argument("--k", type=int, default=5)
@@ -100,22 +108,42 @@ def write_gallery(path, last_frames: np.ndarray, r: np.ndarray, cause: np.ndarra
     return str(path)
 
 
+def _trained(checkpoint):
+    """The selected (best-so-far) residual of a training run's ckpt/, with its base: `irr-jax eval`'s loader."""
+    import dataclasses
+
+    from irr_jax.cli.evaluate import load_trained_residual
+
+    t = load_trained_residual(checkpoint, best=True)
+    return dataclasses.replace(t, config=dataclasses.replace(t.config, devices=1))
+
+
 def _agreement(args) -> int:
     if args.gallery and args.gallery_max < 1:
         raise ValueError(f"--gallery-max must be >= 1, got {args.gallery_max}")
+    if args.residual and (args.base_checkpoint or args.base != "imperfect"):
+        raise ValueError("--residual: the base is the one its checkpoint names; drop --base and --base-checkpoint")
     t0 = time.perf_counter()
-    base = load_base(args.base, args.base_checkpoint)  # refuses a checkpoint for the scripted base
+    trained = _trained(args.residual) if args.residual else None
+    base = trained.base if trained else load_base(args.base, args.base_checkpoint)  # refuses a checkpoint for imperfect
     phi = VisualPolicy.load(args.policy)
     bank = ReferenceBank.load(args.bank)
     reward = irr_bank_reward(phi, bank, k=args.k, pooling=args.pooling)  # the learner's
     env = make("cube_to_container", **merge_env_overrides(
         base.env_overrides, {"camera": True, "render_size": phi.config.image_size}, "phi's window frames"))
+    residual = {}
+    if trained is not None:  # the same residual on this env (the window camera added): eval's combined controller
+        from irr_jax.agents.sac import ResidualSAC
+        from irr_jax.cli.evaluate import z_t_embedding
+
+        sac = ResidualSAC(env, base.policy, trained.config, embed=z_t_embedding(trained.config, trained.meta))
+        residual = {"residual": sac.residual_apply, "residual_params": trained.params}
     key = jax.random.PRNGKey(args.seed)
     if args.sampled:
         layouts = jax.vmap(lambda k: sample_layout(k, env.config))(jax.random.split(key, args.sampled))
     else:
         layouts = jnp.asarray(load_layouts("cube_to_container", args.split))
-    res = rollout_windows(env, base.policy, layouts, jax.random.fold_in(key, 1))
+    res = rollout_windows(env, base.policy, layouts, jax.random.fold_in(key, 1), **residual)
     images = render_windows(env, res)
     t_roll = time.perf_counter() - t0
     n, m = images.shape[:2]
@@ -130,6 +158,7 @@ def _agreement(args) -> int:
     y = np.asarray(res.success)
     eta = reward.eta
     out = {"base_policy": base.record,
+           "controller": f"combined controller ({args.residual}, best)" if trained else "base policy",
            "layouts": f"{args.sampled} sampled (seed {args.seed})" if args.sampled else args.split, "episodes": n,
            "successes": int(y.sum()), "auc": float(auc(jnp.asarray(r), jnp.asarray(y))) if 0 < y.sum() < n else None,
            "eta": eta, "k": args.k, "pooling": bank.spec.pooling,
