@@ -55,6 +55,7 @@ def test_it_scores_the_last_frame_and_counts_accepted_failures(scene):
     b = out["categories"]["beside"]
     assert b["accepted"] == 1 and b["fpr"] == pytest.approx(0.2) and b["sensitivity"] is None
     assert out["fpr"] == pytest.approx(0.2) and out["auc"] == pytest.approx(1 - 0.5 * 1 / 5)  # one tie of 20
+    assert out["auc_by_task"] == {0: pytest.approx(0.9)}  # windows without a task id are task 0's
 
 
 def test_bad_inputs_are_named(scene):

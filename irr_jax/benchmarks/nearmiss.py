@@ -132,10 +132,13 @@ def score_irr(windows: dict[str, dict], phi, banks: dict, k: int = 5, scores_out
                       "fpr_wilson95": list(wilson_interval(int(acc[~y].sum()), fails)) if fails else None,
                       "sensitivity": float(acc[y].mean()) if y.any() else None}
         out["categories"][c] = row
-    y = np.concatenate(all_y)
+    from irr_jax.benchmarks.vip_detector import auc_by_task
+
+    y, tid = np.concatenate(all_y), np.concatenate([w["task_id"] for w in windows.values()])
     for b in banks:
         r = np.concatenate(all_r[b])
         out[f"{b}_auc"] = float(auc(jnp.asarray(r), jnp.asarray(y))) if 0 < y.sum() < len(y) else None
+        out[f"{b}_auc_by_task"] = auc_by_task(r, y, tid)
     return out
 
 

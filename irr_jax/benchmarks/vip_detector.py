@@ -1,10 +1,12 @@
 """The external visual reward as a success detector on the near-miss benchmark (issue 15; RQ2's condition 4).
 
-VIP scores a window by its last frame, exactly as the learner's r_T does (`irr_jax.external.vip_terminal_reward`):
-clip(1 - d(e, g) / d_start, 0, 1), e the VIP encoder's embedding, g its goal (the mean of its training demos' last
-frames). It has no eta of its own; the positive-only threshold here is IRR's rule applied to it: the score that
-`acceptance` of the demos' successful endpoints reach (their last window frame; the demos the encoder trained on,
-so it is in-sample, as the bank's own eta is leave-one-out on its endpoints). No outcome label enters it.
+VIP scores a window by its last frame, as the learner's r_T does (`irr_jax.external.vip_terminal_reward`):
+1 - d(e, g) / d_start, e the VIP encoder's embedding, g its goal (the mean of its training demos' last frames). The
+learner clips it to [0, 1]; the detector does not (`clip=False`), since clipping ties every frame beyond d_start at
+0 and a quantile of tied scores is no threshold. VIP has no eta of its own; the positive-only threshold here is
+IRR's rule applied to it: the score that `acceptance` of the demos' successful endpoints reach (their last window
+frame; the demos the encoder trained on, so it is in-sample, as the bank's own eta is leave-one-out on its
+endpoints). No outcome label enters it.
 
     irr-jax nearmiss --from data/nearmiss --out runs/nm --policy P --bank gated=B \
         --vip assets/external/vip_dart --vip-demos assets/demos/pi0_windows
@@ -13,19 +15,27 @@ so it is in-sample, as the bank's own eta is leave-one-out on its endpoints). No
 from __future__ import annotations
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from irr_jax.external.vip import VIPEncoder, vip_score
 
 
-def last_frame_scores(vip: VIPEncoder, images: np.ndarray, chunk: int = 64) -> np.ndarray:
-    """[n] VIP score of each window's last frame; images uint8 [n, m, H, W, 3] (or [n, H, W, 3]: one frame each)."""
+def _progress(vip: VIPEncoder, emb: jax.Array) -> jax.Array:
+    """1 - d(emb, g) / d_start, unclipped (vip_score is this clipped to [0, 1])."""
+    return 1.0 - jnp.linalg.norm(emb - jnp.asarray(vip.goal), axis=-1) / vip.d_start
+
+
+def last_frame_scores(vip: VIPEncoder, images: np.ndarray, chunk: int = 64, clip: bool = False) -> np.ndarray:
+    """[n] VIP score of each window's last frame; images uint8 [n, m, H, W, 3] (or [n, H, W, 3]: one frame each).
+    clip=True: the learner's r_T (`vip_score`)."""
     images = np.asarray(images)
     if images.ndim == 5:
         images = images[:, -1]
     if images.ndim != 4 or images.shape[-1] != 3:
         raise ValueError(f"images: expected [n, m, H, W, 3] or [n, H, W, 3], got shape {images.shape}")
-    score = jax.jit(lambda x: vip_score(vip, vip.embed(x)))
+    fn = vip_score if clip else _progress
+    score = jax.jit(lambda x: fn(vip, vip.embed(x)))
     out = [np.asarray(score(images[i:i + chunk])) for i in range(0, len(images), chunk)]
     return np.concatenate(out) if out else np.zeros(0, np.float32)
 
@@ -44,13 +54,27 @@ def positive_only_eta(vip: VIPEncoder, demos, acceptance: float = 0.9) -> dict:
             "endpoint_score_median": float(np.median(s)), "labels_used": 0, "demos": str(demos.root)}
 
 
+def auc_by_task(scores: np.ndarray, success: np.ndarray, task_id: np.ndarray) -> dict:
+    """{task id: AUC of the scores over that task's windows} where the task has both outcomes (a detector's ranking
+    within one task; pooled over tasks it also mixes the tasks' score scales)."""
+    from irr_jax.rewards.metrics import auc
+
+    out = {}
+    for t in np.unique(task_id):
+        sel = task_id == t
+        y = success[sel].astype(bool)
+        if 0 < y.sum() < len(y):
+            out[int(t)] = float(auc(jnp.asarray(scores[sel]), jnp.asarray(y)))
+    return out
+
+
 def score_vip(windows: dict[str, dict], vip: VIPEncoder, eta: float) -> dict:
     """Per category: windows, verified successes, median score, accepted at eta, FPR (Wilson) and sensitivity; the
-    AUC of the score over all windows (score_irr's layout, so the two read side by side)."""
+    AUC of the score over all windows and per task (score_irr's layout, so the two read side by side)."""
     from irr_jax.rewards.metrics import auc
     from irr_jax.stats import wilson_interval
 
-    out, all_s, all_y = {"eta": float(eta), "categories": {}}, [], []
+    out, all_s, all_y, all_t = {"eta": float(eta), "categories": {}}, [], [], []
     for c, w in windows.items():
         s, y = last_frame_scores(vip, w["images"]), np.asarray(w["success"], bool)
         acc, fails = s >= eta, int((~y).sum())
@@ -61,8 +85,10 @@ def score_vip(windows: dict[str, dict], vip: VIPEncoder, eta: float) -> dict:
             "sensitivity": float(acc[y].mean()) if y.any() else None}
         all_s.append(s)
         all_y.append(y)
-    s, y = np.concatenate(all_s), np.concatenate(all_y)
-    out["auc"] = float(auc(s, y)) if 0 < y.sum() < len(y) else None
+        all_t.append(np.asarray(w.get("task_id", np.zeros(len(y), int))))
+    s, y, t = np.concatenate(all_s), np.concatenate(all_y), np.concatenate(all_t)
+    out["auc"] = float(auc(jnp.asarray(s), jnp.asarray(y))) if 0 < y.sum() < len(y) else None
+    out["auc_by_task"] = auc_by_task(s, y, t)
     fails = int((~y).sum())
     out["fpr"] = float((s[~y] >= eta).mean()) if fails else None
     out["sensitivity"] = float((s[y] >= eta).mean()) if y.any() else None
