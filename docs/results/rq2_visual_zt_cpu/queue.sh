@@ -37,3 +37,24 @@ run oracle oracle 2 &
 irr-jax train $common --seed 0 --reward vip --vip assets/external/vip_dart --out runs/rq2v_zt/vip_s0 \
   > logs/rq2v_zt_vip_s0.log 2>&1 &
 wait
+# Then (4 processes): a second seed of the calibrated gated IRR and of VIP, and the reward-hacking check: IRR's
+# agreement on the attempts of two trained combined controllers (a gated-IRR one and an oracle one), on the same 200
+# sampled layouts (seed 1) as pi_0's own labelled attempts above. The calibrated bank is rebuilt without rollouts
+# from the committed calibration report (its eta, 0.694, on the gated bank: what --calibrate writes):
+python - <<'PY'
+import json, shutil
+from irr_jax.rewards import ReferenceBank
+rep = "docs/results/rq2_visual_zt_cpu/bank_dagger_g4_gate_cal.report.json"
+ReferenceBank.load("runs/banks/dagger_g4_gate").with_eta([json.load(open(rep))["calibrated"]["eta"]]).save(
+    "runs/banks/dagger_g4_gate_cal")
+shutil.copy(rep, "runs/banks/dagger_g4_gate_cal.report.json")
+PY
+run irr-calibrated-gate irr-calibrated 1 runs/banks/dagger_g4_gate_cal &
+irr-jax train $common --seed 1 --reward vip --vip assets/external/vip_dart --out runs/rq2v_zt/vip_s1 \
+  > logs/rq2v_zt_vip_s1.log 2>&1 &
+for r in irr-decision-gate_s1 oracle_s2; do
+  irr-jax calibrate --policy assets/policies/visual_pi0_dagger --bank runs/banks/dagger_g4_gate \
+    --residual runs/rq2v_zt/$r/ckpt --sampled 200 --seed 1 --gallery runs/rq2v_hack/${r}_gallery.png \
+    --out runs/rq2v_hack/${r}_agreement200.json > logs/rq2v_hack_$r.log 2>&1 &
+done
+wait
