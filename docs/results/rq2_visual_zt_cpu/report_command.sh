@@ -1,0 +1,9 @@
+R=docs/results/rq2_visual_seeds_cpu; Z=docs/results/rq2_visual_zt_cpu
+args="--run oracle=$R/oracle_s0 --run oracle=$R/oracle_s1 --run oracle=$R/oracle_s2 \
+ --run irr-decision=$R/irr-decision_s0 --run irr-decision=$R/irr-decision_s1 --run irr-decision=$R/irr-decision_s2 \
+ --run oracle-zt=$Z/oracle_s0 --run oracle-zt=$Z/oracle_s1 --run oracle-zt=$Z/oracle_s2 \
+ --run irr-decision-zt=$Z/irr-decision_s0 --run irr-decision-zt=$Z/irr-decision_s1 \
+ --run irr-decision-gate-zt=$Z/irr-decision-gate_s0 --run irr-decision-gate-zt=$Z/irr-decision-gate_s1 \
+ --run irr-decision-gate-zt=$Z/irr-decision-gate_s2"
+for extra in $EXTRA; do args="$args --run $extra"; done
+irr-jax report $args --out $Z
