@@ -8,10 +8,14 @@
 #   RQ2V_RUNS="oracle:0 irr-decision-gate:0 vip:0" RQ2V_PARALLEL=3 bash scripts/gpu_session.sh rq2v   # issue 16
 #   TRAIN_ENVS=1024 TRAIN_UTD=4 TRAIN_BUDGET=420 bash scripts/gpu_session.sh train   # the residual training run alone
 # Expects the wheels from ../shared/device/prepare-wheels.sh in .whl and the GL loaders in .gl (carried).
-# Every result lands in $OUT as JSON plus the log of each step; a step past its time limit is cut, not fatal.
+# Every result lands in $OUT/results.tgz as JSON plus the log of each step; a step past its time limit is cut, not fatal.
 set -u
-OUT=${OUT:-runs/gpu}
-mkdir -p "$OUT"
+# The device tool returns only a few files from $OUT: every step writes to a scratch directory, packed into
+# $OUT/results.tgz (checkpoints and weights left out) on any exit, a step cut by a time limit included.
+RESULTS=${OUT:-runs/gpu}
+mkdir -p "$RESULTS"
+OUT=$(mktemp -d)
+trap 'tar czf "$RESULTS/results.tgz" -C "$OUT" --exclude=ckpt --exclude="*.safetensors" . ; cp "$OUT/steps.txt" "$RESULTS/" 2>/dev/null' EXIT
 if ls .gl/*.deb >/dev/null 2>&1; then for f in .gl/*.deb; do dpkg -x "$f" /; done; ldconfig; fi
 if ls .whl/*.whl >/dev/null 2>&1; then
   python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade --target .site .whl/*.whl

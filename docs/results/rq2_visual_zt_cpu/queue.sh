@@ -58,3 +58,5 @@ for r in irr-decision-gate_s1 oracle_s2; do
     --out runs/rq2v_hack/${r}_agreement200.json > logs/rq2v_hack_$r.log 2>&1 &
 done
 wait
+# And eq. 5's graded score as r_T (the seed's strict positive-only condition 3 read literally), with the gate, seed 0:
+run irr-graded-gate irr 0 runs/banks/dagger_g4_gate
