@@ -231,3 +231,14 @@ def test_success_decision_eq6_threshold_and_aborts():
     # eta 0 would accept everything by the inequality alone; an aborted attempt (r_T = 0) is still rejected
     np.testing.assert_array_equal(np.asarray(success_decision(r, 0.0)), [0, 1, 1, 1, 1])
     assert success_decision(r, 0.5).dtype == jnp.float32
+
+
+def test_auc_by_task_ranks_within_each_task_and_skips_one_outcome_tasks():
+    from irr_jax.rewards.metrics import auc_by_task
+
+    # task 0 ranks perfectly on its own; task 1's scores sit lower but rank its pair backwards; task 2 has no failure.
+    # Pooled, task 1's lower scale would mix into task 0's ranking: per task it does not.
+    scores = np.array([0.9, 0.8, 0.2, 0.1, 0.05, 0.06, 0.5])
+    success = np.array([1, 1, 0, 0, 1, 0, 1], bool)
+    task = np.array([0, 0, 0, 0, 1, 1, 2])
+    assert auc_by_task(scores, success, task) == {0: pytest.approx(1.0), 1: pytest.approx(0.0)}

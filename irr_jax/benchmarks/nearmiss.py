@@ -96,7 +96,7 @@ def score_irr(windows: dict[str, dict], phi, banks: dict, k: int = 5, scores_out
     share phi's pooling). scores_out, when given, receives {bank: {category: (r_T [n], eta [n])}} (the report's)."""
     from irr_jax.agents.rewards import irr_bank_reward
     from irr_jax.envs.config import NUM_TASK_IDS
-    from irr_jax.rewards.metrics import auc
+    from irr_jax.rewards.metrics import auc, auc_by_task
     from irr_jax.stats import wilson_interval
 
     rewards = {b: irr_bank_reward(phi, bank, k=k) for b, bank in banks.items()}
@@ -132,8 +132,6 @@ def score_irr(windows: dict[str, dict], phi, banks: dict, k: int = 5, scores_out
                       "fpr_wilson95": list(wilson_interval(int(acc[~y].sum()), fails)) if fails else None,
                       "sensitivity": float(acc[y].mean()) if y.any() else None}
         out["categories"][c] = row
-    from irr_jax.benchmarks.vip_detector import auc_by_task
-
     y, tid = np.concatenate(all_y), np.concatenate([w["task_id"] for w in windows.values()])
     for b in banks:
         r = np.concatenate(all_r[b])

@@ -54,24 +54,10 @@ def positive_only_eta(vip: VIPEncoder, demos, acceptance: float = 0.9) -> dict:
             "endpoint_score_median": float(np.median(s)), "labels_used": 0, "demos": str(demos.root)}
 
 
-def auc_by_task(scores: np.ndarray, success: np.ndarray, task_id: np.ndarray) -> dict:
-    """{task id: AUC of the scores over that task's windows} where the task has both outcomes (a detector's ranking
-    within one task; pooled over tasks it also mixes the tasks' score scales)."""
-    from irr_jax.rewards.metrics import auc
-
-    out = {}
-    for t in np.unique(task_id):
-        sel = task_id == t
-        y = success[sel].astype(bool)
-        if 0 < y.sum() < len(y):
-            out[int(t)] = float(auc(jnp.asarray(scores[sel]), jnp.asarray(y)))
-    return out
-
-
 def score_vip(windows: dict[str, dict], vip: VIPEncoder, eta: float) -> dict:
     """Per category: windows, verified successes, median score, accepted at eta, FPR (Wilson) and sensitivity; the
     AUC of the score over all windows and per task (score_irr's layout, so the two read side by side)."""
-    from irr_jax.rewards.metrics import auc
+    from irr_jax.rewards.metrics import auc, auc_by_task
     from irr_jax.stats import wilson_interval
 
     out, all_s, all_y, all_t = {"eta": float(eta), "categories": {}}, [], [], []

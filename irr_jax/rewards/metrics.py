@@ -12,8 +12,8 @@ import numpy as np
 
 from irr_jax.stats import bootstrap_interval, wilson_interval
 
-__all__ = ["auc", "bootstrap_interval", "confusion", "fpr_at_sensitivity", "per_category_fpr", "roc_curve",
-           "sensitivity_at_fpr", "wilson_interval"]
+__all__ = ["auc", "auc_by_task", "bootstrap_interval", "confusion", "fpr_at_sensitivity", "per_category_fpr",
+           "roc_curve", "sensitivity_at_fpr", "wilson_interval"]
 
 
 def confusion(scores: jax.Array, labels: jax.Array, eta: jax.Array) -> dict[str, jax.Array]:
@@ -88,4 +88,16 @@ def summary(scores, labels, eta: float) -> dict:
         n, k = int(sel.sum()), int((sel & hit).sum())
         out[name] = k / n if n else None
         out[name + "_wilson95"] = list(wilson_interval(k, n)) if n else None
+    return out
+
+
+def auc_by_task(scores: np.ndarray, success: np.ndarray, task_id: np.ndarray) -> dict:
+    """{task id: AUC of the scores over that task's windows} where the task has both outcomes (a detector's ranking
+    within one task; pooled over tasks it also mixes the tasks' score scales)."""
+    out = {}
+    for t in np.unique(task_id):
+        sel = task_id == t
+        y = success[sel].astype(bool)
+        if 0 < y.sum() < len(y):
+            out[int(t)] = float(auc(jnp.asarray(scores[sel]), jnp.asarray(y)))
     return out
