@@ -60,3 +60,5 @@ done
 wait
 # And eq. 5's graded score as r_T (the seed's strict positive-only condition 3 read literally), with the gate, seed 0:
 run irr-graded-gate irr 0 runs/banks/dagger_g4_gate
+# Last, alone beside CI: the calibrated gated IRR's seed 2
+run irr-calibrated-gate irr-calibrated 2 runs/banks/dagger_g4_gate_cal
