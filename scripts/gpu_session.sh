@@ -96,7 +96,6 @@ case "${1:-bench}" in
         --epochs 20 --eval-every 10 --final-seeds 0 --no-replay-ckpt --buffer 131072 --features image \
         --feature-pooling grid2x2 --phi assets/policies/visual_pi0_dagger --seed "$2" $extra \
         --out "$OUT/rq2v/$1_s$2"
-      find "$OUT/rq2v/$1_s$2/ckpt" -mindepth 1 -maxdepth 1 ! -name best -exec rm -rf {} + 2>/dev/null
     }
     n=0
     for rs in ${RQ2V_RUNS:-oracle:0 irr-decision-gate:0}; do

@@ -96,8 +96,7 @@ def score_irr(windows: dict[str, dict], phi, banks: dict, k: int = 5, scores_out
     share phi's pooling). scores_out, when given, receives {bank: {category: (r_T [n], eta [n])}} (the report's)."""
     from irr_jax.agents.rewards import irr_bank_reward
     from irr_jax.envs.config import NUM_TASK_IDS
-    from irr_jax.rewards.metrics import auc, auc_by_task
-    from irr_jax.stats import wilson_interval
+    from irr_jax.rewards.metrics import acceptance, auc, auc_by_task
 
     rewards = {b: irr_bank_reward(phi, bank, k=k) for b, bank in banks.items()}
     windows_fn = {b: jax.jit(jax.vmap(rw.window)) for b, rw in rewards.items()}
@@ -114,7 +113,6 @@ def score_irr(windows: dict[str, dict], phi, banks: dict, k: int = 5, scores_out
         row = {"windows": int(n), "successes": int(w["success"].sum())}
         y = w["success"].astype(bool)
         all_y.append(y)
-        fails = int((~y).sum())
         for b in rewards:
             r = np.asarray(windows_fn[b](records[keys[b]], jnp.ones((n, m), bool), jnp.asarray(w["cause"])))
             all_r[b].append(r)
@@ -127,10 +125,7 @@ def score_irr(windows: dict[str, dict], phi, banks: dict, k: int = 5, scores_out
                 scores_out.setdefault(b, {})[c] = (r, eta if eta is not None else np.full(n, np.inf))
             shown = None if eta is None else sorted({float(v) for v in eta if np.isfinite(v)}) or None
             row[b] = {"r_T_median": float(np.median(r)), "eta": shown[0] if shown and len(shown) == 1 else shown,
-                      "accepted": int(acc.sum()),
-                      "fpr": float(acc[~y].mean()) if fails else None,
-                      "fpr_wilson95": list(wilson_interval(int(acc[~y].sum()), fails)) if fails else None,
-                      "sensitivity": float(acc[y].mean()) if y.any() else None}
+                      **acceptance(acc, y)}
         out["categories"][c] = row
     y, tid = np.concatenate(all_y), np.concatenate([w["task_id"] for w in windows.values()])
     for b in banks:

@@ -57,25 +57,19 @@ def positive_only_eta(vip: VIPEncoder, demos, acceptance: float = 0.9) -> dict:
 def score_vip(windows: dict[str, dict], vip: VIPEncoder, eta: float) -> dict:
     """Per category: windows, verified successes, median score, accepted at eta, FPR (Wilson) and sensitivity; the
     AUC of the score over all windows and per task (score_irr's layout, so the two read side by side)."""
-    from irr_jax.rewards.metrics import auc, auc_by_task
-    from irr_jax.stats import wilson_interval
+    from irr_jax.rewards.metrics import acceptance, auc, auc_by_task
 
     out, all_s, all_y, all_t = {"eta": float(eta), "categories": {}}, [], [], []
     for c, w in windows.items():
         s, y = last_frame_scores(vip, w["images"]), np.asarray(w["success"], bool)
-        acc, fails = s >= eta, int((~y).sum())
-        out["categories"][c] = {
-            "windows": int(len(y)), "successes": int(y.sum()), "score_median": float(np.median(s)),
-            "accepted": int(acc.sum()), "fpr": float(acc[~y].mean()) if fails else None,
-            "fpr_wilson95": list(wilson_interval(int(acc[~y].sum()), fails)) if fails else None,
-            "sensitivity": float(acc[y].mean()) if y.any() else None}
+        out["categories"][c] = {"windows": int(len(y)), "successes": int(y.sum()), "score_median": float(np.median(s)),
+                                **acceptance(s >= eta, y)}
         all_s.append(s)
         all_y.append(y)
         all_t.append(np.asarray(w.get("task_id", np.zeros(len(y), int))))
     s, y, t = np.concatenate(all_s), np.concatenate(all_y), np.concatenate(all_t)
     out["auc"] = float(auc(jnp.asarray(s), jnp.asarray(y))) if 0 < y.sum() < len(y) else None
     out["auc_by_task"] = auc_by_task(s, y, t)
-    fails = int((~y).sum())
-    out["fpr"] = float((s[~y] >= eta).mean()) if fails else None
-    out["sensitivity"] = float((s[y] >= eta).mean()) if y.any() else None
+    pooled = acceptance(s >= eta, y)
+    out["fpr"], out["sensitivity"] = pooled["fpr"], pooled["sensitivity"]
     return out

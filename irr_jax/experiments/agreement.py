@@ -108,23 +108,17 @@ def write_gallery(path, last_frames: np.ndarray, r: np.ndarray, cause: np.ndarra
     return str(path)
 
 
-def _trained(checkpoint):
-    """The selected (best-so-far) residual of a training run's ckpt/, with its base: `irr-jax eval`'s loader."""
-    import dataclasses
-
-    from irr_jax.cli.evaluate import load_trained_residual
-
-    t = load_trained_residual(checkpoint, best=True)
-    return dataclasses.replace(t, config=dataclasses.replace(t.config, devices=1))
-
-
 def _agreement(args) -> int:
     if args.gallery and args.gallery_max < 1:
         raise ValueError(f"--gallery-max must be >= 1, got {args.gallery_max}")
     if args.residual and (args.base_checkpoint or args.base != "imperfect"):
         raise ValueError("--residual: the base is the one its checkpoint names; drop --base and --base-checkpoint")
     t0 = time.perf_counter()
-    trained = _trained(args.residual) if args.residual else None
+    trained = None
+    if args.residual:  # the selected (best-so-far) residual with its base: `irr-jax eval`'s loader
+        from irr_jax.cli.evaluate import load_trained_residual
+
+        trained = load_trained_residual(args.residual, best=True)
     base = trained.base if trained else load_base(args.base, args.base_checkpoint)  # refuses a checkpoint for imperfect
     phi = VisualPolicy.load(args.policy)
     bank = ReferenceBank.load(args.bank)
@@ -132,11 +126,10 @@ def _agreement(args) -> int:
     env = make("cube_to_container", **merge_env_overrides(
         base.env_overrides, {"camera": True, "render_size": phi.config.image_size}, "phi's window frames"))
     residual = {}
-    if trained is not None:  # the same residual on this env (the window camera added): eval's combined controller
-        from irr_jax.agents.sac import ResidualSAC
-        from irr_jax.cli.evaluate import z_t_embedding
+    if trained is not None:  # the same residual on this env (the window camera added): eval's combined controller,
+        from irr_jax.agents.sac import ResidualSAC  # with the config and z_t embedding the loader checked and built
 
-        sac = ResidualSAC(env, base.policy, trained.config, embed=z_t_embedding(trained.config, trained.meta))
+        sac = ResidualSAC(env, base.policy, trained.sac.c, embed=trained.sac.embed)
         residual = {"residual": sac.residual_apply, "residual_params": trained.params}
     key = jax.random.PRNGKey(args.seed)
     if args.sampled:

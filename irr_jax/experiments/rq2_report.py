@@ -97,9 +97,14 @@ def validation_wilson(rows: list[dict]) -> np.ndarray:
     return np.array([r["wilson95"] for r in validation_rows(rows)], float)
 
 
+def epoch_rows(rows: list[dict]) -> list[dict]:
+    """The training epochs' rows of a progress log (those that count the learner's own episodes)."""
+    return [r for r in rows if r.get("episodes") is not None and "wall_s" in r]
+
+
 def training_windows(rows: list[dict], per: int = 10) -> list[dict]:
     """The learner's own episodes summed over `per` consecutive epochs: success rate, mean r_T, eq. 6 counts."""
-    ep = [r for r in rows if r.get("episodes") is not None and "wall_s" in r]
+    ep = epoch_rows(rows)
     out = []
     for i in range(0, len(ep) - per + 1, per):
         chunk = ep[i:i + per]
@@ -180,8 +185,7 @@ def report(runs: list[tuple[str, list[dict], dict]], out: pathlib.Path) -> dict:
         if summary.get("preparation"):
             row["preparation"] = dict(summary["preparation"])
             if is_oracle(name, summary):  # its labels: one verified outcome per training episode it learned from
-                row["preparation"]["labels"] = sum(int(r["episodes"]) for r in rows
-                                                   if r.get("episodes") is not None and "wall_s" in r)
+                row["preparation"]["labels"] = sum(int(r["episodes"]) for r in epoch_rows(rows))
         if not is_oracle(name, summary):
             ref = oracle_for(summary, runs)
             if ref is None:

@@ -12,8 +12,8 @@ import numpy as np
 
 from irr_jax.stats import bootstrap_interval, wilson_interval
 
-__all__ = ["auc", "auc_by_task", "bootstrap_interval", "confusion", "fpr_at_sensitivity", "per_category_fpr",
-           "roc_curve", "sensitivity_at_fpr", "wilson_interval"]
+__all__ = ["acceptance", "auc", "auc_by_task", "bootstrap_interval", "confusion", "fpr_at_sensitivity",
+           "per_category_fpr", "roc_curve", "sensitivity_at_fpr", "wilson_interval"]
 
 
 def confusion(scores: jax.Array, labels: jax.Array, eta: jax.Array) -> dict[str, jax.Array]:
@@ -101,3 +101,13 @@ def auc_by_task(scores: np.ndarray, success: np.ndarray, task_id: np.ndarray) ->
         if 0 < y.sum() < len(y):
             out[int(t)] = float(auc(jnp.asarray(scores[sel]), jnp.asarray(y)))
     return out
+
+
+def acceptance(accepted: np.ndarray, success: np.ndarray) -> dict:
+    """Host side, one detector's decisions on labelled windows: how many it accepted, FPR (accepted failures /
+    failures) with its Wilson 95 % interval, and sensitivity; None where the windows hold no failure or no success."""
+    acc, y = np.asarray(accepted, bool), np.asarray(success, bool)
+    fails = int((~y).sum())
+    return {"accepted": int(acc.sum()), "fpr": float(acc[~y].mean()) if fails else None,
+            "fpr_wilson95": list(wilson_interval(int(acc[~y].sum()), fails)) if fails else None,
+            "sensitivity": float(acc[y].mean()) if y.any() else None}
