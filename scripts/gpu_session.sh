@@ -65,32 +65,45 @@ case "${1:-bench}" in
     rm -rf "$OUT"/pi0/n*/ckpt
     ;;
   rq2v)  # issue 16 over the visual pi_0 with exportable z_t inputs: the CPU runs' exact recipe (64 envs, 128 k env
-    # steps; docs/results/rq2_visual_zt_cpu/queue.sh) on the GPU. RQ2V_RUNS holds CONDITION:SEED pairs, CONDITION one
-    # of oracle | irr-decision (no gate) | irr-decision-gate | irr-calibrated-gate | vip; the banks are rebuilt here
-    # and the calibrated one only when a run needs it. RQ2V_PARALLEL runs that many at once (processes share the GPU).
-    step bank 120 python3 -m irr_jax.cli.main bank --data assets/demos/pi0_windows \
-      --policy assets/policies/visual_pi0_dagger --pooling grid4x4 --eta-leave-out episode --out "$OUT/bank"
-    step bank_gate 120 python3 -m irr_jax.cli.main bank --data assets/demos/pi0_windows \
-      --policy assets/policies/visual_pi0_dagger --pooling grid4x4 --eta-leave-out episode \
-      --proprio-gate gripper.width --out "$OUT/bank_gate"
-    case "${RQ2V_RUNS:-}" in *irr-calibrated-gate*)
-      step calibrate "${RQ2V_CAL_LIMIT:-200}" python3 -m irr_jax.cli.main calibrate \
-        --policy assets/policies/visual_pi0_dagger --bank "$OUT/bank_gate" --base visual \
-        --base-checkpoint assets/policies/visual_pi0_dagger --sampled 200 --seed 1 --calibrate "$OUT/bank_gate_cal" \
-        --target-sensitivity 0.9 --out "$OUT/agreement_dev200_gate.json" ;;
-    esac
+    # steps; docs/results/rq2_visual_zt_cpu/queue.sh) on the GPU machine. RQ2V_RUNS holds CONDITION:SEED pairs,
+    # CONDITION one of oracle | irr-decision (no gate) | irr-decision-gate | irr-calibrated-gate | irr-graded-gate
+    # (eq. 5's score) | vip.
+    # RQ2V_BACKEND: mujoco (default: MuJoCo C on the host's cores, the CPU runs' physics, so pi_0 keeps its 0.56) or mjx.
+    # The banks come from a carried runs/banks (the CPU's) when present, else are rebuilt here; the calibrated bank
+    # is the gated one with the CPU calibration's eta (its committed report), so every machine's runs share it.
+    # RQ2V_PARALLEL runs that many at once (processes share the GPU and the cores).
+    export JAX_COMPILATION_CACHE_DIR=$PWD/.jax_cache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=5
+    for b in dagger_g4 dagger_g4_gate; do
+      if [ -f "runs/banks/$b.safetensors" ]; then
+        cp runs/banks/$b.* "$OUT/" && echo "bank $b carried" | tee -a "$OUT/steps.txt"
+      else
+        gate=""; [ "$b" = dagger_g4_gate ] && gate="--proprio-gate gripper.width"
+        step "bank_$b" 120 python3 -m irr_jax.cli.main bank --data assets/demos/pi0_windows \
+          --policy assets/policies/visual_pi0_dagger --pooling grid4x4 --eta-leave-out episode $gate --out "$OUT/$b"
+      fi
+    done
+    python3 - "$OUT" <<'PY'
+import json, shutil, sys
+from irr_jax.rewards import ReferenceBank
+out, rep = sys.argv[1], "docs/results/rq2_visual_zt_cpu/bank_dagger_g4_gate_cal.report.json"
+ReferenceBank.load(f"{out}/dagger_g4_gate").with_eta([json.load(open(rep))["calibrated"]["eta"]]).save(
+    f"{out}/dagger_g4_gate_cal")
+shutil.copy(rep, f"{out}/dagger_g4_gate_cal.report.json")
+PY
     rq2v_run() {  # rq2v_run CONDITION SEED
       local extra
       case "$1" in
         oracle) extra="--reward oracle" ;;
-        irr-decision) extra="--reward irr-decision --bank $OUT/bank" ;;
-        irr-decision-gate) extra="--reward irr-decision --bank $OUT/bank_gate" ;;
-        irr-calibrated-gate) extra="--reward irr-calibrated --bank $OUT/bank_gate_cal" ;;
+        irr-decision) extra="--reward irr-decision --bank $OUT/dagger_g4" ;;
+        irr-decision-gate) extra="--reward irr-decision --bank $OUT/dagger_g4_gate" ;;
+        irr-calibrated-gate) extra="--reward irr-calibrated --bank $OUT/dagger_g4_gate_cal" ;;
+        irr-graded-gate) extra="--reward irr --bank $OUT/dagger_g4_gate" ;;
         vip) extra="--reward vip --vip assets/external/vip_dart" ;;
-        *) echo "rq2v: unknown condition $1 (oracle | irr-decision | irr-decision-gate | irr-calibrated-gate | vip)"
+        *) echo "rq2v: unknown condition $1 (oracle | irr-decision | irr-decision-gate | irr-calibrated-gate |" \
+             "irr-graded-gate | vip)"
            return 2 ;;
       esac
-      step "rq2v_$1_s$2" "${RQ2V_LIMIT:-230}" python3 -m irr_jax.cli.main train --backend mjx --base visual \
+      step "rq2v_$1_s$2" "${RQ2V_LIMIT:-230}" python3 -m irr_jax.cli.main train --backend "${RQ2V_BACKEND:-mujoco}" --base visual \
         --base-checkpoint assets/policies/visual_pi0_dagger --envs 64 --batch 256 --utd 8 --hidden 128,128 \
         --warmup 2000 --init-alpha 0.01 --bound-translation 0.002 --bound-rotation 0 --init-log-std -3 \
         --epochs 20 --eval-every 10 --final-seeds 0 --no-replay-ckpt --buffer 131072 --features image \
