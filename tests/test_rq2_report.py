@@ -114,6 +114,22 @@ def test_runs_of_one_name_are_seeds_of_one_condition(tmp_path):
         report(runs + [load_run(f"irr={tmp_path / 'odd'}")], tmp_path / "report2")
 
 
+def test_on_a_gpu_each_seed_gains_against_its_own_runs_base(tmp_path):
+    # GPU runs whose base evaluations differ (floating point not reproducible between processes): seed 0's base
+    # 2/4 -> 3/4 (+0.25), seed 1's base 1/4 -> 3/4 (+0.5): gain 0.375, not 0.75 - 0.375 from a pooled base
+    runs = []
+    for seed, base in ((0, "1100"), (1, "1000")):
+        _seed_run(tmp_path / f"g{seed}", seed, [(0, 0.5), (100, 0.7)], "1110", "1110", base=base)
+        summary = json.loads((tmp_path / f"g{seed}" / "summary.json").read_text())
+        (tmp_path / f"g{seed}" / "summary.json").write_text(json.dumps({**summary, "device": "NVIDIA H100"}))
+        runs.append(load_run(f"irr={tmp_path / f'g{seed}'}"))
+    (cond,) = report(runs, tmp_path / "report")["conditions"]
+    assert cond["selected_eval"]["gain_mean"] == pytest.approx(0.375)
+    assert cond["selected_eval"]["seeds_better_than_base"] == 2
+    assert cond["base_eval"]["per_run"] == ["2/4", "1/4"] and cond["base_eval"]["successes"] == 3
+    assert "(per run: 2/4, 1/4)" in (tmp_path / "report" / "report.md").read_text()
+
+
 def test_each_run_is_compared_with_the_oracle_of_its_own_residual_inputs(tmp_path):
     # privileged: oracle seeds select 4/4, 4/4 (gain 0.5); IRR 3/4, 3/4 (gain 0.25) -> 0.5.
     # exportable z_t: oracle 3/4, 3/4 (gain 0.25); IRR 3/4, 3/4 (gain 0.25) -> 1.0. Against the privileged oracle the

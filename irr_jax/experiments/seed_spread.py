@@ -46,6 +46,12 @@ def mean_curve(members: list[tuple[list[dict], dict]]) -> dict:
             "max": at.max(0).tolist()}
 
 
+def _on_gpu(summary: dict) -> bool:
+    """Whether the run's summary names an accelerator (its `device`), where the base's floating point may differ
+    from run to run."""
+    return str(summary.get("device", "cpu")).lower() not in ("cpu", "")
+
+
 def condition_summary(name: str, members: list[tuple[list[dict], dict]]) -> dict:
     """Seed spread and pooled counts of one condition on the evaluation layouts (summaries without a final
     report count only in the validation curve)."""
@@ -66,28 +72,34 @@ def condition_summary(name: str, members: list[tuple[list[dict], dict]]) -> dict
             row["base_eval"] = {k: base[k] for k in ("successes", "episodes", "success_rate")}
         seeds.append(row)
     out = {"condition": name, "runs": len(members), "seeds": seeds, "validation": mean_curve(members)}
-    bases = {(s["base_eval"]["successes"], s["base_eval"]["episodes"]) for s in seeds if "base_eval" in s}
-    if len(bases) > 1:  # every run reports the same base on the same layouts and seeds: a mismatch is a bug
-        raise ValueError(f"condition {name!r}: the runs' base evaluations differ ({sorted(bases)}): not the same "
+    bases = [(s["base_eval"]["successes"], s["base_eval"]["episodes"]) for s in seeds if "base_eval" in s]
+    if len(set(bases)) > 1 and not all(_on_gpu(summ) for _, summ in members):
+        # on a CPU every run reports the same base on the same layouts and seeds: a mismatch is a bug
+        raise ValueError(f"condition {name!r}: the runs' base evaluations differ ({sorted(set(bases))}): not the same "
                          "layouts or base-noise seeds")
     for key in _EVALS:
-        have = [s[key] for s in seeds if key in s]
+        have = [s for s in seeds if key in s]
         if len(have) < 2:
             continue
-        rates = np.array([h["success_rate"] for h in have])
-        k, n = sum(h["successes"] for h in have), sum(h["episodes"] for h in have)
+        rates = np.array([s[key]["success_rate"] for s in have])
+        k, n = sum(s[key]["successes"] for s in have), sum(s[key]["episodes"] for s in have)
         agg = {"seeds": len(have), "mean": float(rates.mean()), "sd": float(rates.std(ddof=1)),
                "min": float(rates.min()), "max": float(rates.max()), "pooled_successes": k,
                "pooled_episodes": n, "pooled_wilson95": list(wilson_interval(k, n))}
-        if bases:
-            bk, bn = next(iter(bases))
-            agg["gain_mean"] = agg["mean"] - bk / bn
-            agg["seeds_better_than_base"] = int(sum(r > bk / bn for r in rates))
+        if all("base_eval" in s for s in have):  # each seed against its own run's base: paired, layout by layout
+            own = np.array([s["base_eval"]["success_rate"] for s in have])
+            agg["gain_mean"] = float((rates - own).mean())
+            agg["seeds_better_than_base"] = int((rates > own).sum())
         out[key] = agg
     if bases:
-        bk, bn = next(iter(bases))
+        bk, bn = (sum(b[0] for b in bases), sum(b[1] for b in bases)) if len(set(bases)) > 1 else bases[0]
         out["base_eval"] = {"successes": bk, "episodes": bn, "success_rate": bk / bn,
                             "wilson95": list(wilson_interval(bk, bn))}
+        if len(set(bases)) > 1:  # pooled over the runs, each seed's gain against its own run's base
+            out["base_eval"]["per_run"] = [f"{k}/{n}" for k, n in bases]
+            out["base_eval"]["note"] = ("the base's evaluation differs between runs on a GPU (its floating point "
+                                        "is not reproducible from process to process, and a closed loop amplifies "
+                                        "the rounding); each seed's gain is against its own run's base")
     return out
 
 
@@ -130,6 +142,7 @@ def seeds_markdown(conds: list[dict]) -> list[str]:
             f"({100 * lo:.1f}–{100 * hi:.1f}) | "
             + (f"{100 * fin['mean']:.1f} ± {100 * fin['sd']:.1f}" if fin else "—") + " | "
             + (f"{100 * base['success_rate']:.1f} %" if base else "—")
+            + (f" (per run: {', '.join(base['per_run'])})" if base and "per_run" in base else "")
             + f" | {sel.get('seeds_better_than_base', '—')} | {ps or '—'} |")
     ratios = [c for c in conds if "gain_vs_oracle" in c]
     if ratios:
