@@ -62,3 +62,8 @@ wait
 run irr-graded-gate irr 0 runs/banks/dagger_g4_gate
 # Last, alone beside CI: the calibrated gated IRR's seed 2
 run irr-calibrated-gate irr-calibrated 2 runs/banks/dagger_g4_gate_cal
+# Fifteenth session (2026-12-21), 2 processes: the third seeds of the ungated positive-only IRR y-hat and of VIP.
+run irr-decision irr-decision 2 runs/banks/dagger_g4 &
+irr-jax train $common --seed 2 --reward vip --vip assets/external/vip_dart --out runs/rq2v_zt/vip_s2 \
+  > logs/rq2v_zt_vip_s2.log 2>&1 &
+wait
