@@ -131,8 +131,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--policy", default="imperfect", choices=sorted(POLICIES) + ["visual"],
                     help="base policy: a scripted one (privileged poses; imperfect: the paper's 56 %% regime) or the "
-                    "imitation-trained visual pi_0 (below that regime so far: docs/benchmarks.md)")
-    ap.add_argument("--checkpoint", help="visual policy directory (default: assets/policies/visual_pi0, the "
+                    "imitation-trained visual pi_0 (the shipped DAgger one: 34 %% on the evaluation layouts, "
+                    "docs/benchmarks.md)")
+    ap.add_argument("--checkpoint", help="visual policy directory (default: assets/policies/visual_pi0_dagger, the "
                     "project's trained checkpoint)")
     ap.add_argument("--task", default="cube_to_container")
     ap.add_argument("--backend", default="mujoco", choices=["mujoco", "mjx"])
@@ -151,7 +152,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"error: {e}", file=sys.stderr)
             return 2
         env = make(args.task, backend=args.backend, **policy.env_overrides)
-        checkpoint = {"path": str(args.checkpoint or "assets/policies/visual_pi0"),
+        checkpoint = {"path": str(args.checkpoint or "assets/policies/visual_pi0_dagger"),
                       "weights_sha256": policy.meta["weights_sha256"],
                       "phi": policy.meta["phi"]["spec"]["encoder"] + "@" + policy.meta["phi"]["encoder_params_hash"]}
     else:

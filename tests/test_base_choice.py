@@ -71,7 +71,7 @@ def test_train_cli_refuses_a_checkpoint_for_the_scripted_base(tmp_path, capsys):
 
 def test_the_shipped_default_is_rebuilt_from_any_working_directory(tmp_path, monkeypatch):
     base = load_base("visual")  # no checkpoint: the shipped pi_0
-    assert base.record["checkpoint"] == "assets/policies/visual_pi0"
+    assert base.record["checkpoint"] == "assets/policies/visual_pi0_dagger"
     monkeypatch.chdir(tmp_path)  # where that relative path does not exist
     assert base_from_record(base.record).record == base.record
 

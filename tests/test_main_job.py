@@ -73,11 +73,16 @@ def test_main_job_builds_the_bank_trains_reports_and_sums_up(inputs, tmp_path, m
     assert bank.size(0) == report["tasks"]["0"]["bank_endpoints"] == 24  # 4 bank sessions x 6 successes
     assert report["config"]["eta_leave_out"] == "episode" and report["tasks"]["0"]["labels_used"] == 0
     assert summary["bank"]["eta"] == bank.eta[0] and summary["bank"]["tau"] == bank.tau[0]
-    # the training stage got the CPU scale, the bank just built, phi and the budget asked
+    # the training stage got the CPU scale, the bank just built, phi and the budget asked; the default base is the
+    # visual pi_0 (phi's own policy) with y-hat, the gripper gate and the exportable z_t inputs, 20 epochs
     (got,) = calls
     flags = dict(zip(got[::2], got[1::2], strict=False))
     assert flags["--bank"] == str(out / "bank" / "bank") and flags["--phi"] == str(inputs / "policy")
-    assert flags["--reward"] == "irr" and flags["--time-budget"] == "30.0" and flags["--envs"] == "64"
+    assert flags["--reward"] == "irr-decision" and flags["--time-budget"] == "30.0" and flags["--envs"] == "64"
+    assert flags["--base"] == "visual" and flags["--base-checkpoint"] == str(inputs / "policy")
+    assert flags["--features"] == "image" and flags["--epochs"] == "20" and flags["--final-seeds"] == "0"
+    assert flags["--bound-translation"] == "0.002" and flags["--bound-rotation"] == "0"
+    assert report["config"]["proprio_gate"] == ["gripper.width"] and summary["base"] == "visual"
     assert "--progress" in got and "--resume" not in got
     # the gain is the selected combined controller's over the base alone, both on the evaluation layouts
     assert summary["gain"] == pytest.approx(0.18) and summary["selected_step"] == 100
@@ -89,6 +94,24 @@ def test_main_job_builds_the_bank_trains_reports_and_sums_up(inputs, tmp_path, m
     monkeypatch.chdir(tmp_path)  # no --out: the default run directory records its command too
     assert main(argv[:5]) == 0
     assert json.loads((tmp_path / "runs" / "main" / "command.json").read_text())["command"] == ["irr-jax", *argv[:5]]
+
+
+def test_main_job_over_the_scripted_base_is_the_privileged_setting(inputs, tmp_path, monkeypatch, capsys):
+    calls = []
+    monkeypatch.setattr(train_cli, "main", _fake_train(calls))
+    out = tmp_path / "run"
+    argv = ["run", "--base", "imperfect", "--demos", str(inputs / "windows"), "--policy", str(inputs / "policy"),
+            "--out", str(out)]
+    assert main(argv) == 0
+    summary = json.loads(capsys.readouterr().out)
+    (got,) = calls
+    flags = dict(zip(got[::2], got[1::2], strict=False))
+    # eq. 5's graded score, no gate, the scale's 600 s and two base-noise seeds; the scripted base is train's default
+    assert flags["--reward"] == "irr" and flags["--time-budget"] == "600" and flags["--final-seeds"] == "0,1"
+    assert not {"--base", "--features", "--epochs", "--base-checkpoint"} & set(got)
+    report = json.loads((out / "bank" / "bank.report.json").read_text())
+    assert report["config"]["proprio_gate"] in ([], None) and summary["base"] == "imperfect"
+    assert "privileged" in summary["what"]
 
 
 def test_main_job_ctrl_c_and_resume(inputs, tmp_path, monkeypatch, capsys):

@@ -1,22 +1,25 @@
 """The main job: IRR end to end on the embedded default, from the demos' endpoints to a measured gain and a report.
 
-    irr-jax run                                    # CPU scale: about 14 min on a 2-core CPU
-    irr-jax run --scale full --out runs/main_full  # MJX, 1024 envs: for a GPU (not yet run on one)
+    irr-jax run                                    # the paper's loop over the visual pi_0: ~30 min on a 2-core CPU
+    irr-jax run --base imperfect                   # the fast privileged setting: the scripted base, ~14 min
+    irr-jax run --scale full --out runs/main_full  # 1024 envs: for a GPU (not yet run on one)
     irr-jax run --resume                           # continue a stopped run (Ctrl-C checkpoints first)
     irr-jax run --config pipeline.toml             # [run] sets the job's flags, [bank]/[train]/[report] its stages'
 
 Stages, each into the run directory (default runs/main):
 1. bank/: eq. 2's reference bank of the shipped demonstrations' successful endpoints
    (assets/demos/pi0_windows: 245 simulated teleoperation demos, 5 sessions), embedded by phi, the frozen encoder
-   of the shipped visual base policy (assets/policies/visual_pi0), 4x4 grid pooling; tau from other sessions'
-   endpoints, eta positive-only from the bank's own successes (no failure label anywhere: `irr-jax bank`);
-   --proprio-gate gripper.width adds the gate on the successful demo windows' gripper range (off by default).
-2. train/: the residual SAC over the imperfect scripted base with r_T = eq. 5's graded score (--reward irr; over 3
-   learner seeds at 320 k env steps it gained 0.94 of the oracle's on validation against 0.47 for eq. 6's decision,
-   --reward irr-decision: docs/benchmarks.md), the simulator's object poses as the residual's
-   features (sim-only, privileged: the fast setting; `irr-jax train --features image` is the exportable one),
-   selected on the 50 validation layouts; the base alone and the selected combined controller reported once on the
-   50 evaluation layouts (`irr-jax train`).
+   of the base's visual policy, 4x4 grid pooling; tau from other sessions' endpoints, eta positive-only from the
+   bank's own successes (no failure label anywhere: `irr-jax bank`); the gripper gate on the successful demo
+   windows' gripper range (--proprio-gate).
+2. train/: the residual SAC (`irr-jax train`), selected on the 50 validation layouts; the base alone and the
+   selected combined controller reported once on the 50 evaluation layouts. Two bases (--base):
+   - visual (default): the imitation-trained pi_0 (assets/policies/visual_pi0_dagger, DAgger; phi is its own
+     encoder), r_T = eq. 6's y-hat with the gripper gate, the residual on the inputs that export to the robot (z_t
+     from pi_0's encoder pass, p_t, task, clock, a0), B = 2 mm per step, 128 k env steps (20 epochs). Over 3 learner
+     seeds this recipe gained 1.23 of the oracle's gain (docs/benchmarks.md).
+   - imperfect: the scripted base with privileged object-pose features (sim-only), phi of assets/policies/visual_pi0,
+     r_T = eq. 5's graded score, no gate, 600 s of training (0.94 of the oracle's gain on validation over 3 seeds).
 3. report/: learning curves (verified success on validation and the training episodes' mean IRR reward against
    env steps and wall clock), eq. 6's agreement with verified success (`irr-jax report`).
 With --config FILE, each stage also reads its own table of the file ([train] envs = 128 wins over the scale's 64),
@@ -45,7 +48,39 @@ ASSETS = pathlib.Path(__file__).resolve().parents[2] / "assets"
 if not ASSETS.exists():  # installed as a wheel: assets shipped inside the package
     ASSETS = pathlib.Path(__file__).resolve().parents[1] / "assets"
 DEFAULT_DEMOS = ASSETS / "demos" / "pi0_windows"
-DEFAULT_POLICY = ASSETS / "policies" / "visual_pi0"
+
+
+@dataclasses.dataclass(frozen=True)
+class BaseRecipe:
+    """What the job trains over one base policy: phi's checkpoint (the visual base's own), r_T, the gate and the
+    residual's inputs (flags of `irr-jax train`)."""
+    policy: pathlib.Path  # phi's visual policy; for the visual base also the base itself
+    reward: str
+    proprio_gate: str
+    epochs: int  # > 0: training ends after this many epochs (env steps = epochs x 100 x envs); 0: the time budget
+    train_flags: tuple[str, ...]  # the base's own `irr-jax train` flags ({policy}: the policy's path)
+    what: str  # what the summary's numbers are
+    final_seeds: str = ""  # the evaluation-layout report's base-noise seeds ("": the scale's)
+
+
+BASES = {
+    # docs/benchmarks.md ("RQ2 over the visual pi_0 with exportable inputs"): 3 learner seeds on the CPU, 4 on an H100
+    "visual": BaseRecipe(
+        ASSETS / "policies" / "visual_pi0_dagger", reward="irr-decision", proprio_gate="gripper.width", epochs=20,
+        train_flags=("--base", "visual", "--base-checkpoint", "{policy}", "--features", "image",
+                     "--feature-pooling", "grid2x2", "--bound-translation", "0.002", "--bound-rotation", "0",
+                     "--init-log-std", "-3", "--buffer", "131072"),
+        final_seeds="0",  # pi_0 acts from the image alone: one pass of the 50 layouts, as in the measured runs
+        what="combined controller (the imitation-trained visual pi_0 + residual) trained with positive-only IRR "
+             "(eq. 6's y-hat, gripper gate); residual inputs exportable: z_t from pi_0's own encoder pass, p_t, "
+             "task, clock, a0"),
+    # docs/benchmarks.md ("eq. 5's graded score as the reward"): 3 learner seeds at 320 k env steps
+    "imperfect": BaseRecipe(
+        ASSETS / "policies" / "visual_pi0", reward="irr", proprio_gate="none", epochs=0, train_flags=(),
+        what="combined controller (imperfect scripted base + residual) trained with positive-only IRR; residual "
+             "features: the simulator's object poses (sim-only, privileged)"),
+}
+DEFAULT_POLICY = BASES["visual"].policy
 
 
 @dataclasses.dataclass(frozen=True)
@@ -80,17 +115,24 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--scale", default="cpu", choices=sorted(SCALES),
                     help="cpu: 64 MuJoCo envs, 600 s of training (<= 15 min in all on 2 cores); full: 1024 MJX envs, "
                     "1500 s (a GPU)")
-    ap.add_argument("--time-budget", type=float, help="training wall clock in s (default: the scale's)")
+    ap.add_argument("--base", default="visual", choices=sorted(BASES),
+                    help="visual (default): the imitation-trained pi_0, exportable residual inputs, 128 k env steps; "
+                    "imperfect: the scripted base, privileged features, the scale's time budget")
+    ap.add_argument("--time-budget", type=float,
+                    help="training wall clock in s (default: the scale's for --base imperfect; none for visual, "
+                    "which trains 20 epochs)")
     ap.add_argument("--demos", default=str(DEFAULT_DEMOS),
                     help="demonstrations for the bank: a dataset directory or a window export (irr-jax windows)")
-    ap.add_argument("--policy", default=str(DEFAULT_POLICY), help="the visual policy whose frozen encoder is phi")
-    ap.add_argument("--reward", default="irr", choices=["irr", "irr-decision"],
-                    help="r_T: eq. 5's graded score (default), or eq. 6's y-hat with the positive-only eta")
-    ap.add_argument("--proprio-gate", default="none",
+    ap.add_argument("--policy", help="the visual policy whose frozen encoder is phi (and, for --base visual, the "
+                    "base itself; default: the base's, assets/policies/visual_pi0_dagger or visual_pi0)")
+    ap.add_argument("--reward", choices=["irr", "irr-decision"],
+                    help="r_T: eq. 5's graded score, or eq. 6's y-hat with the positive-only eta (default: the base's, "
+                    "irr-decision for visual, irr for imperfect)")
+    ap.add_argument("--proprio-gate",
                     help="comma-separated p_t dimensions (e.g. gripper.width) gated to the successful demo windows' "
-                    "range (q_T = 0 outside: a cube held closed-fingered above the container is no success); "
-                    "default none: the gate removes IRR's false positives but learned less over 3 seeds "
-                    "(docs/benchmarks.md)")
+                    "range (q_T = 0 outside: a cube held closed-fingered above the container is no success), or "
+                    "none; default: the base's (gripper.width for visual: it lifted pi_0 most; none for imperfect, "
+                    "where it learned less over 3 seeds: docs/benchmarks.md)")
     ap.add_argument("--seed", type=int, default=0, help="learner seed")
     ap.add_argument("--resume", action="store_true", help="continue the training stage from OUT/train/ckpt")
     return ap
@@ -198,23 +240,31 @@ def _table(summary: dict) -> str:
 
 def run(args) -> dict:
     out = pathlib.Path(args.out)
-    scale = SCALES[args.scale]
-    budget = scale.time_budget_s if args.time_budget is None else args.time_budget
-    if budget <= 0:
+    scale, recipe = SCALES[args.scale], BASES[args.base]
+    policy = pathlib.Path(args.policy) if args.policy else recipe.policy
+    reward = args.reward or recipe.reward
+    gate = args.proprio_gate or recipe.proprio_gate
+    budget = args.time_budget
+    if budget is None and not recipe.epochs:
+        budget = scale.time_budget_s
+    if budget is not None and budget <= 0:
         raise ValueError(f"--time-budget must be > 0 s, got {budget}")
-    if not (pathlib.Path(args.policy) / "policy.json").exists():
-        raise FileNotFoundError(f"--policy: {pathlib.Path(args.policy) / 'policy.json'} missing")
+    if not (policy / "policy.json").exists():
+        raise FileNotFoundError(f"--policy: {policy / 'policy.json'} missing")
     if args.resume and not (out / "train" / "ckpt").exists():
         raise FileNotFoundError(f"--resume: no checkpoint in {out / 'train' / 'ckpt'}")
     bank_path = out / "bank" / "bank"
     stages = {
-        "bank": ["--data", _shown(args.demos), "--policy", _shown(args.policy), "--pooling", "grid4x4",
-                 "--eta-leave-out", "episode", "--proprio-gate", args.proprio_gate, "--out", str(bank_path)],
+        "bank": ["--data", _shown(args.demos), "--policy", _shown(policy), "--pooling", "grid4x4",
+                 "--eta-leave-out", "episode", "--proprio-gate", gate, "--out", str(bank_path)],
         "train": ["--backend", scale.backend, "--envs", str(scale.envs), "--batch", str(scale.batch),
                   "--utd", str(scale.utd), "--hidden", scale.hidden, "--warmup", str(scale.warmup),
                   "--init-alpha", str(scale.init_alpha), "--eval-every", str(scale.eval_every),
-                  "--time-budget", str(budget), "--final-seeds", scale.final_seeds, "--reward", args.reward,
-                  "--bank", str(bank_path), "--phi", _shown(args.policy), "--seed", str(args.seed),
+                  *(["--time-budget", str(budget)] if budget is not None else []),
+                  *(["--epochs", str(recipe.epochs)] if recipe.epochs else []),
+                  *(a.format(policy=_shown(policy)) for a in recipe.train_flags),
+                  "--final-seeds", recipe.final_seeds or scale.final_seeds, "--reward", reward,
+                  "--bank", str(bank_path), "--phi", _shown(policy), "--seed", str(args.seed),
                   "--no-replay-ckpt", "--progress", "--out", str(out / "train"),
                   *(["--resume"] if args.resume else [])],
         "report": ["--run", f"irr={out / 'train'}", "--out", str(out / "report")],
@@ -224,12 +274,14 @@ def run(args) -> dict:
         _check_stages(stages)
     walls, t0 = {}, time.perf_counter()
     if not (args.resume and pathlib.Path(str(bank_path) + ".json").exists()):
-        print(f"[1/3] bank: {_shown(args.demos)} embedded by phi ({_shown(args.policy)})", file=sys.stderr)
+        print(f"[1/3] bank: {_shown(args.demos)} embedded by phi ({_shown(policy)})", file=sys.stderr)
         _stage("bank", stages["bank"])
     bank_report = json.loads(pathlib.Path(str(bank_path) + ".report.json").read_text())
     walls["bank"] = time.perf_counter() - t0
     t1 = time.perf_counter()
-    print(f"[2/3] train: residual SAC, r_T = {args.reward}, {budget:.0f} s ({args.scale} scale)", file=sys.stderr)
+    length = f"{budget:.0f} s" if budget is not None else f"{recipe.epochs} epochs"
+    print(f"[2/3] train: residual SAC over the {args.base} base, r_T = {reward}, {length} ({args.scale} scale)",
+          file=sys.stderr)
     _stage("train", stages["train"])
     walls["train"] = time.perf_counter() - t1
     t2 = time.perf_counter()
@@ -239,9 +291,8 @@ def run(args) -> dict:
     walls["total"] = time.perf_counter() - t0
     summ = json.loads((out / "train" / "summary.json").read_text())
     base, comb = summ["base_eval"], summ["selected_eval"]
-    summary = {"what": "combined controller (imperfect scripted base + residual) trained with positive-only IRR; "
-                       "residual features: the simulator's object poses (sim-only, privileged)",
-               "scale": args.scale, "reward": args.reward, "bank": {"path": str(bank_path),
+    summary = {"what": recipe.what, "base": args.base,
+               "scale": args.scale, "reward": reward, "bank": {"path": str(bank_path),
                                                                       "tau": bank_report["tasks"]["0"]["tau"],
                                                                       "eta": bank_report["tasks"]["0"]["eta"],
                                                                       "labels_used": 0},

@@ -75,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--base", default="imperfect", choices=BASE_KINDS,
                     help="base policy pi_0: the imperfect scripted one (privileged poses) or a visual pi_0")
     ap.add_argument("--base-checkpoint", help="--base visual: its policy directory (default: "
-                    "assets/policies/visual_pi0)")
+                    "assets/policies/visual_pi0_dagger, the shipped pi_0)")
     ap.add_argument("--envs", type=int, default=64, help="parallel envs")
     ap.add_argument("--epochs", type=int, default=1000, help="upper bound; --time-budget usually stops the run")
     ap.add_argument("--iterations", type=int, default=100, help="iterations per compiled epoch")

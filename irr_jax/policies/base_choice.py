@@ -16,7 +16,7 @@ from collections.abc import Callable
 from irr_jax.policies.scripted import imperfect_policy
 
 BASE_KINDS = ("imperfect", "visual")
-SHIPPED = "assets/policies/visual_pi0"  # how a record names the default visual checkpoint (`default_checkpoint()`)
+SHIPPED = "assets/policies/visual_pi0_dagger"  # how a record names the default checkpoint (`default_checkpoint()`)
 
 
 @dataclasses.dataclass(frozen=True)
