@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import pathlib
+import shutil
 import sys
 import time
 
@@ -79,6 +80,8 @@ def run_point(n: int, args, dispatch) -> dict:
         done = out.exists() if kind == "relabel" else (out / "summary.json").exists()
         t0 = time.perf_counter()
         if not done:
+            if out.exists():  # what a stopped stage left: it starts again from its inputs
+                shutil.rmtree(out) if out.is_dir() else out.unlink()
             argv = stage_argv(kind, _scaled(flags, args.step_scale), out, prev, files, args)
             print(f"[n={n}] {name}: irr-jax {' '.join(argv)}", file=sys.stderr, flush=True)
             status = dispatch(argv)
@@ -156,7 +159,11 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     points = []
     for n in counts:
-        points.append(run_point(n, args, dispatch))
+        try:
+            points.append(run_point(n, args, dispatch))
+        except RuntimeError as e:  # the stage said why on stderr; what finished stays on disk
+            print(f"error: {e}; the same command continues from the stages that finished", file=sys.stderr)
+            return 1
         doc = {"recipe": [{"stage": s, "kind": k, "flags": list(f)} for s, k, f in RECIPE], "common": list(COMMON),
                "data": args.data, "wrist_data": args.wrist_data, "rollouts": args.rollouts, "seed": args.seed,
                "step_scale": args.step_scale, "points": points}

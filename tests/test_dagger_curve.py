@@ -1,0 +1,115 @@
+"""scripts/pi0_dagger_curve.py: each point runs the shipped DAgger recipe on the first N demos (its stages in order,
+each fine-tune from the last policy on every relabelled file so far), the curve continues where it stopped, and bad
+input is refused. The stages themselves (`irr-jax train-base`, `relabel`, `eval-base`) are tested in their own
+modules; here a fake dispatch stands in for them."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import pathlib
+
+import pytest
+
+SCRIPT = pathlib.Path(__file__).parents[1] / "scripts" / "pi0_dagger_curve.py"
+
+
+@pytest.fixture(scope="module")
+def curve():
+    spec = importlib.util.spec_from_file_location("pi0_dagger_curve", SCRIPT)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _fake_dispatch(calls, fail_at=None):
+    def dispatch(argv):
+        calls.append(argv)
+        flags = dict(zip(argv[1::2], argv[2::2], strict=False))
+        if fail_at is not None and len(calls) == fail_at:
+            return 1
+        if argv[0] == "relabel":
+            pathlib.Path(flags["--out"]).write_bytes(b"rows")
+        elif argv[0] == "train-base":
+            out = pathlib.Path(flags["--out"])
+            (out / "policy").mkdir(parents=True)
+            steps = int(flags["--steps"])
+            (out / "summary.json").write_text(json.dumps({"train_frames": 10 * steps, "train_episodes": 7,
+                                                          "best_val_l1": 1.0 / steps}))
+        else:  # eval-base
+            pathlib.Path(flags["--out"]).write_text(json.dumps({"successes": 3, "episodes": 50,
+                                                                "causes": {"success": 3, "timeout": 47}}))
+        return 0
+    return dispatch
+
+
+def _data(tmp_path):
+    (tmp_path / "demos" / "meta").mkdir(parents=True, exist_ok=True)
+    (tmp_path / "demos" / "meta" / "info.json").write_text("{}")
+    return str(tmp_path / "demos")
+
+
+def test_each_point_runs_the_recipe_in_order_and_resumes(curve, tmp_path, monkeypatch):
+    cli = importlib.import_module("irr_jax.cli.main")
+
+    calls = []
+    monkeypatch.setattr(cli, "main", _fake_dispatch(calls))
+    out = tmp_path / "curve"
+    argv = ["--data", _data(tmp_path), "--counts", "25", "--rollouts", "4", "--step-scale", "0.5", "--out", str(out)]
+    assert curve.main(argv) == 0
+    names = [c[0] for c in calls]
+    assert names == ["train-base", "relabel", "train-base", "relabel", "train-base", "relabel", "train-base",
+                     "train-base", "train-base", "eval-base"]
+    flags = [dict(zip(c[1::2], c[2::2], strict=False)) for c in calls]
+    root = out / "n25"
+    assert all(f["--max-episodes"] == "25" for f, n in zip(flags, names, strict=True) if n == "train-base")
+    assert flags[0]["--steps"] == "2000" and "--init" not in calls[0]  # round 0: 4,000 steps, halved; from scratch
+    assert flags[1] == {"--policy": str(root / "d0" / "policy"), "--out": str(root / "r1.npz"), "--episodes": "4",
+                        "--expert-fraction": "0.3", "--seed": "1"}
+    # round 3 fine-tunes round 2's policy on all three relabelled files; the gripper fine-tunes chain after it
+    r3 = calls[6]
+    assert flags[6]["--init"] == str(root / "d2" / "policy")
+    assert r3[r3.index("--relabelled") + 1:r3.index("--relabelled") + 4] == [str(root / f"r{i}.npz") for i in (1, 2, 3)]
+    assert flags[7]["--gripper-weight"] == "5" and flags[8]["--init"] == str(root / "d3g" / "policy")
+    assert flags[9]["--checkpoint"] == str(root / "d3g20" / "policy") and flags[9]["--split"] == "validation"
+    doc = json.loads((out / "curve.json").read_text())
+    (point,) = doc["points"]
+    assert point["validation"]["successes"] == 3 and point["validation"]["wilson95"][0] < 0.06 < \
+        point["validation"]["wilson95"][1]
+    assert [s["stage"] for s in point["stages"]][-1] == "d3g20" and point["stages"][0]["best_val_l1"] == 1 / 2000
+    assert (out / "curve.png").exists()
+    calls.clear()  # everything exists: a second run only adds the new point
+    assert curve.main([*argv[:3], "25,50", *argv[4:]]) == 0
+    assert len(calls) == 10 and all(str(out / "n50") in " ".join(c) for c in calls)
+    assert [p["demos"] for p in json.loads((out / "curve.json").read_text())["points"]] == [25, 50]
+
+
+def test_a_failed_stage_stops_the_curve_and_keeps_what_was_done(curve, tmp_path, monkeypatch, capsys):
+    cli = importlib.import_module("irr_jax.cli.main")
+
+    calls = []
+    monkeypatch.setattr(cli, "main", _fake_dispatch(calls, fail_at=3))
+    out = tmp_path / "curve"
+    assert curve.main(["--data", _data(tmp_path), "--counts", "25", "--rollouts", "2", "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert "error: n=25, stage d1: irr-jax train-base ended with exit 1" in err and "continues" in err
+    assert (out / "n25" / "d0" / "summary.json").exists() and (out / "n25" / "r1.npz").exists()
+    calls.clear()
+    monkeypatch.setattr(cli, "main", _fake_dispatch(calls))
+    assert curve.main(["--data", _data(tmp_path), "--counts", "25", "--rollouts", "2", "--out", str(out)]) == 0
+    assert calls[0][0] == "train-base" and "d1" in calls[0][calls[0].index("--out") + 1]  # resumes at d1
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--counts", "25,x"], "--counts must be comma-separated integers"),
+    (["--counts", "0"], "counts >= 1"),
+    (["--rollouts", "0"], "--rollouts >= 1"),
+])
+def test_bad_input_is_refused(curve, extra, message, tmp_path, capsys):
+    assert curve.main(["--data", _data(tmp_path), "--out", str(tmp_path / "c"), *extra]) == 2
+    assert message in capsys.readouterr().err and not (tmp_path / "c").exists()
+
+
+def test_missing_data_is_refused(curve, tmp_path, capsys):
+    assert curve.main(["--data", str(tmp_path / "none"), "--out", str(tmp_path / "c")]) == 2
+    assert "no meta/info.json" in capsys.readouterr().err
