@@ -6,6 +6,7 @@
 #   bash scripts/gpu_session.sh speed    # learner speed, brax SAC, env speed (no training run)
 #   bash scripts/gpu_session.sh pi0      # the visual pi_0's targets: collect 245 demos, train, 50-layout evaluations
 #   RQ2V_RUNS="oracle:0 irr-decision-gate:0 vip:0" RQ2V_PARALLEL=3 bash scripts/gpu_session.sh rq2v   # issue 16
+#   CURVE_COUNTS=25,50,100 bash scripts/gpu_session.sh dagger_curve   # issue 14's data-efficiency curve (DAgger recipe)
 #   TRAIN_ENVS=1024 TRAIN_UTD=4 TRAIN_BUDGET=420 bash scripts/gpu_session.sh train   # the residual training run alone
 # Expects the wheels from ../shared/device/prepare-wheels.sh in .whl and the GL loaders in .gl (carried).
 # Every result lands in $OUT/results.tgz as JSON plus the log of each step; a step past its time limit is cut, not fatal.
@@ -63,6 +64,22 @@ case "${1:-bench}" in
     step dagger_eval 150 python3 -m irr_jax.evaluation --policy visual --checkpoint assets/policies/visual_pi0_dagger \
       --split validation --backend mjx --out "$OUT/dagger_val.json"
     rm -rf "$OUT"/pi0/n*/ckpt
+    ;;
+  dagger_curve)  # issue 14's data-efficiency curve: the shipped DAgger recipe from N demos (scripts/pi0_dagger_curve.py);
+    # the DART demos (both cameras, 90 MB each: past the carry) are collected here with the shipped pi_0's seed.
+    # CURVE_COUNTS (default 25,50,100) and CURVE_LIMIT (s) set the run; a cut run continues in the next call while
+    # the machine is warm (its stages are kept in runs/dagger_curve, outside the results tar's scratch directory).
+    [ -f data/demos_dart/meta/info.json ] || step demos 240 python3 -m irr_jax.cli.main demos --out data/demos_dart \
+      --perturb-rate 0.04
+    [ -f data/demos_dart_wrist/meta/info.json ] || step demos_wrist 240 python3 -m irr_jax.cli.main demos \
+      --out data/demos_dart_wrist --perturb-rate 0.04 --camera wrist
+    step curve "${CURVE_LIMIT:-540}" python3 scripts/pi0_dagger_curve.py --data data/demos_dart \
+      --wrist-data data/demos_dart_wrist --counts "${CURVE_COUNTS:-25,50,100}" --out runs/dagger_curve
+    cp runs/dagger_curve/curve.json runs/dagger_curve/curve.png "$OUT/" 2>/dev/null
+    for d in runs/dagger_curve/n*; do
+      mkdir -p "$OUT/$(basename "$d")" && cp "$d"/validation.json "$OUT/$(basename "$d")/" 2>/dev/null
+      for st in "$d"/d*/; do [ -f "$st/summary.json" ] && cp "$st/summary.json" "$OUT/$(basename "$d")/$(basename "$st").json"; done
+    done
     ;;
   rq2v)  # issue 16 over the visual pi_0 with exportable z_t inputs: the CPU runs' exact recipe (64 envs, 128 k env
     # steps; docs/results/rq2_visual_zt_cpu/queue.sh) on the GPU machine. RQ2V_RUNS holds CONDITION:SEED pairs,
