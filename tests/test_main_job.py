@@ -88,6 +88,7 @@ def test_main_job_builds_the_bank_trains_reports_and_sums_up(inputs, tmp_path, m
     assert summary["gain"] == pytest.approx(0.18) and summary["selected_step"] == 100
     assert (out / "report" / "report.md").exists() and (out / "report" / "curves.png").exists()
     assert "base policy alone" in captured.err and "+18.0 points" in captured.err
+    assert "the last policy            70/100 = 70.0 %" in captured.err  # shown, but the selected one is reported
     assert "22 fixed, 4 broken: exact McNemar p < 0.001" in captured.err and summary["paired_vs_base"]["improved"] == 22
     record = json.loads((out / "command.json").read_text())
     assert record["exit_status"] == 0 and record["command"][:2] == ["irr-jax", "run"]

@@ -1,6 +1,6 @@
 """The main job: IRR end to end on the embedded default, from the demos' endpoints to a measured gain and a report.
 
-    irr-jax run                                    # the paper's loop over the visual pi_0: ~30 min on a 2-core CPU
+    irr-jax run                                    # the paper's loop over the visual pi_0: ~14 min on a 2-core CPU
     irr-jax run --base imperfect                   # the fast privileged setting: the scripted base, ~14 min
     irr-jax run --scale full --out runs/main_full  # 1024 envs: for a GPU (not yet run on one)
     irr-jax run --resume                           # continue a stopped run (Ctrl-C checkpoints first)
@@ -227,6 +227,8 @@ def _table(summary: dict) -> str:
              f"  base policy alone          {fmt(base)}",
              f"  base + IRR residual        {fmt(comb)}   (selected on validation at {summary['selected_step']:,} "
              "env steps)",
+             f"  the last policy            {fmt(summary['final_eval'])}   (at {summary['env_steps']:,} env steps: "
+             "shown, not selected)",
              f"  gain                       {100 * summary['gain']:+.1f} points"
              + ("  (intervals do not overlap)" if comb["wilson95"][0] > base["wilson95"][1] else "")]
     paired = summary.get("paired_vs_base")
