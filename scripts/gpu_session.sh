@@ -6,6 +6,7 @@
 #   bash scripts/gpu_session.sh speed    # learner speed, brax SAC, env speed (no training run)
 #   bash scripts/gpu_session.sh pi0      # the visual pi_0's targets: collect 245 demos, train, 50-layout evaluations
 #   RQ2V_RUNS="oracle:0 irr-decision-gate:0 vip:0" RQ2V_PARALLEL=3 bash scripts/gpu_session.sh rq2v   # issue 16
+#   bash scripts/gpu_session.sh nearmiss                               # issue 15's benchmark on the GPU machine
 #   CURVE_COUNTS=25,50,100 bash scripts/gpu_session.sh dagger_curve   # issue 14's data-efficiency curve (DAgger recipe)
 #   TRAIN_ENVS=1024 TRAIN_UTD=4 TRAIN_BUDGET=420 bash scripts/gpu_session.sh train   # the residual training run alone
 # Expects the wheels from ../shared/device/prepare-wheels.sh in .whl and the GL loaders in .gl (carried).
@@ -81,6 +82,15 @@ case "${1:-bench}" in
       for st in "$d"/d*/; do [ -f "$st/summary.json" ] && cp "$st/summary.json" "$OUT/$(basename "$d")/$(basename "$st").json"; done
     done
     ;;
+  nearmiss)  # issue 15 on the GPU machine: the 14-category benchmark (100 windows each) generated, rendered and
+    # scored with the DAgger pi_0's phi and its banks (carry runs/banks), as on the CPU (docs/benchmarks.md)
+    for b in dagger_g4 dagger_g4_gate dagger_g4_gate_cal; do [ -f "runs/banks/$b.safetensors" ] || echo "no runs/banks/$b"; done
+    step nearmiss "${NEARMISS_LIMIT:-540}" python3 -m irr_jax.cli.main nearmiss --out data/nearmiss100 \
+      --per-category "${NEARMISS_PER:-100}" --policy assets/policies/visual_pi0_dagger \
+      --bank positive=runs/banks/dagger_g4 --bank gated=runs/banks/dagger_g4_gate \
+      --bank calibrated-gated=runs/banks/dagger_g4_gate_cal --report "$OUT/nearmiss_report"
+    cp data/nearmiss100/summary.json "$OUT/nearmiss_summary.json" 2>/dev/null
+    ;;
   rq2v)  # issue 16 over the visual pi_0 with exportable z_t inputs: the CPU runs' exact recipe (64 envs, 128 k env
     # steps; docs/results/rq2_visual_zt_cpu/queue.sh) on the GPU machine. RQ2V_RUNS holds CONDITION:SEED pairs,
     # CONDITION one of oracle | irr-decision (no gate) | irr-decision-gate | irr-calibrated-gate | irr-graded-gate
@@ -88,7 +98,8 @@ case "${1:-bench}" in
     # RQ2V_BACKEND: mujoco (default: MuJoCo C on the host's cores, the CPU runs' physics, so pi_0 keeps its 0.56) or mjx.
     # The banks come from a carried runs/banks (the CPU's) when present, else are rebuilt here; the calibrated bank
     # is the gated one with the CPU calibration's eta (its committed report), so every machine's runs share it.
-    # RQ2V_PARALLEL runs that many at once (processes share the GPU and the cores).
+    # RQ2V_PARALLEL runs that many at once (processes share the GPU and the cores). A GPU's scale: RQ2V_EPOCHS=200
+    # RQ2V_EVAL_EVERY=25 RQ2V_BUFFER=1048576 (1.28 M env steps a run, 10x the CPU recipe's; ~10 min a run).
     export JAX_COMPILATION_CACHE_DIR=$PWD/.jax_cache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=5
     for b in dagger_g4 dagger_g4_gate; do
       if [ -f "runs/banks/$b.safetensors" ]; then
@@ -123,7 +134,8 @@ PY
       step "rq2v_$1_s$2" "${RQ2V_LIMIT:-230}" python3 -m irr_jax.cli.main train --backend "${RQ2V_BACKEND:-mujoco}" --base visual \
         --base-checkpoint assets/policies/visual_pi0_dagger --envs 64 --batch 256 --utd 8 --hidden 128,128 \
         --warmup 2000 --init-alpha 0.01 --bound-translation 0.002 --bound-rotation 0 --init-log-std -3 \
-        --epochs 20 --eval-every 10 --final-seeds 0 --no-replay-ckpt --buffer 131072 --features image \
+        --epochs "${RQ2V_EPOCHS:-20}" --eval-every "${RQ2V_EVAL_EVERY:-10}" --final-seeds 0 --no-replay-ckpt \
+        --buffer "${RQ2V_BUFFER:-131072}" --features image \
         --feature-pooling grid2x2 --phi assets/policies/visual_pi0_dagger --seed "$2" $extra \
         --out "$OUT/rq2v/$1_s$2"
     }
