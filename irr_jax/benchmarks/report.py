@@ -130,7 +130,7 @@ def write_report(windows: dict, irr: dict, scores: dict, out, command: str = "",
     fig.savefig(out / "grid.png", dpi=55)
     plt.close(fig)
 
-    lines = ["# Near-miss benchmark: positive-only IRR per category", ""]
+    lines = ["# Near-miss benchmark: IRR per category, one column per bank (its τ and η as the bank holds them)", ""]
     if command:
         lines += ["```", command, "```", ""]
     lines += report_table(windows, irr, scores)
