@@ -80,7 +80,6 @@ BASES = {
         what="combined controller (imperfect scripted base + residual) trained with positive-only IRR; residual "
              "features: the simulator's object poses (sim-only, privileged)"),
 }
-DEFAULT_POLICY = BASES["visual"].policy
 
 
 @dataclasses.dataclass(frozen=True)
