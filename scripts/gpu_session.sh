@@ -101,6 +101,12 @@ case "${1:-bench}" in
     # RQ2V_PARALLEL runs that many at once (processes share the GPU and the cores). A GPU's scale: RQ2V_EPOCHS=200
     # RQ2V_EVAL_EVERY=25 RQ2V_BUFFER=1048576 (1.28 M env steps a run, 10x the CPU recipe's; ~10 min a run).
     export JAX_COMPILATION_CACHE_DIR=$PWD/.jax_cache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=5
+    # pi_0's base evaluation differed between processes on the H100 (20-22/50 on the same layouts): XLA's per-process
+    # autotuning and atomics are the usual causes. RQ2V_DETERMINISTIC=1 asks XLA for fixed, deterministic kernels
+    # (not yet tried: it may cost speed; compare the runs' base_eval to see whether it makes them agree).
+    if [ "${RQ2V_DETERMINISTIC:-0}" = 1 ]; then
+      export XLA_FLAGS="${XLA_FLAGS:-} --xla_gpu_deterministic_ops=true --xla_gpu_autotune_level=0"
+    fi
     for b in dagger_g4 dagger_g4_gate; do
       if [ -f "runs/banks/$b.safetensors" ]; then
         cp runs/banks/$b.* "$OUT/" && echo "bank $b carried" | tee -a "$OUT/steps.txt"
