@@ -113,6 +113,12 @@ def test_main_job_over_the_scripted_base_is_the_privileged_setting(inputs, tmp_p
     report = json.loads((out / "bank" / "bank.report.json").read_text())
     assert report["config"]["proprio_gate"] in ([], None) and summary["base"] == "imperfect"
     assert "privileged" in summary["what"]
+    calls.clear()  # at the full scale the scripted base runs on MJX, the visual pi_0 stays on the physics it learned on
+    assert main([*argv, "--scale", "full", "--out", str(tmp_path / "full")]) == 0
+    assert calls[-1][calls[-1].index("--backend") + 1] == "mjx" and "--envs" in calls[-1]
+    assert main([*argv[:1], *argv[3:], "--scale", "full", "--out", str(tmp_path / "full_visual")]) == 0
+    assert calls[-1][calls[-1].index("--backend") + 1] == "mujoco"
+    assert calls[-1][calls[-1].index("--envs") + 1] == "1024"
 
 
 def test_main_job_ctrl_c_and_resume(inputs, tmp_path, monkeypatch, capsys):

@@ -61,6 +61,7 @@ class BaseRecipe:
     train_flags: tuple[str, ...]  # the base's own `irr-jax train` flags ({policy}: the policy's path)
     what: str  # what the summary's numbers are
     final_seeds: str = ""  # the evaluation-layout report's base-noise seeds ("": the scale's)
+    backend: str = ""  # the physics at every scale ("": the scale's)
 
 
 BASES = {
@@ -71,6 +72,9 @@ BASES = {
                      "--feature-pooling", "grid2x2", "--bound-translation", "0.002", "--bound-rotation", "0",
                      "--init-log-std", "-3", "--buffer", "131072"),
         final_seeds="0",  # pi_0 acts from the image alone: one pass of the 50 layouts, as in the measured runs
+        # pi_0 learned from MuJoCo C demos; on MJX it scored 0.32-0.38 on validation against 0.56-0.58 (one H100,
+        # docs/benchmarks.md), and MuJoCo C on a GPU host's cores ran this recipe 5-20x faster than MJX there
+        backend="mujoco",
         what="combined controller (the imitation-trained visual pi_0 + residual) trained with positive-only IRR "
              "(eq. 6's y-hat, gripper gate); residual inputs exportable: z_t from pi_0's own encoder pass, p_t, "
              "task, clock, a0"),
@@ -112,8 +116,8 @@ def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default="runs/main", help="run directory")
     ap.add_argument("--scale", default="cpu", choices=sorted(SCALES),
-                    help="cpu: 64 MuJoCo envs, 600 s of training (<= 15 min in all on 2 cores); full: 1024 MJX envs, "
-                    "1500 s (a GPU)")
+                    help="cpu: 64 MuJoCo envs (<= 15 min in all on 2 cores); full: 1024 envs for a GPU (MJX for the "
+                    "scripted base; the visual pi_0 keeps MuJoCo C, the physics it learned on)")
     ap.add_argument("--base", default="visual", choices=sorted(BASES),
                     help="visual (default): the imitation-trained pi_0, exportable residual inputs, 128 k env steps; "
                     "imperfect: the scripted base, privileged features, the scale's time budget")
@@ -258,7 +262,7 @@ def run(args) -> dict:
     stages = {
         "bank": ["--data", _shown(args.demos), "--policy", _shown(policy), "--pooling", "grid4x4",
                  "--eta-leave-out", "episode", "--proprio-gate", gate, "--out", str(bank_path)],
-        "train": ["--backend", scale.backend, "--envs", str(scale.envs), "--batch", str(scale.batch),
+        "train": ["--backend", recipe.backend or scale.backend, "--envs", str(scale.envs), "--batch", str(scale.batch),
                   "--utd", str(scale.utd), "--hidden", scale.hidden, "--warmup", str(scale.warmup),
                   "--init-alpha", str(scale.init_alpha), "--eval-every", str(scale.eval_every),
                   *(["--time-budget", str(budget)] if budget is not None else []),
