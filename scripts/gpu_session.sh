@@ -78,7 +78,7 @@ case "${1:-bench}" in
       --wrist-data data/demos_dart_wrist --counts "${CURVE_COUNTS:-25,50,100}" --out runs/dagger_curve
     cp runs/dagger_curve/curve.json runs/dagger_curve/curve.png "$OUT/" 2>/dev/null
     for d in runs/dagger_curve/n*; do
-      mkdir -p "$OUT/$(basename "$d")" && cp "$d"/validation.json "$OUT/$(basename "$d")/" 2>/dev/null
+      mkdir -p "$OUT/$(basename "$d")"
       for st in "$d"/d*/; do [ -f "$st/summary.json" ] && cp "$st/summary.json" "$OUT/$(basename "$d")/$(basename "$st").json"; done
     done
     ;;

@@ -10,8 +10,9 @@ by the operator's law; each round fine-tunes the last policy on the N demos and 
 the two fine-tunes with the gripper's L1 weighted 5x and 20x. The gradient steps and the relabelled rollouts are the
 recipe's at every N, so only the demonstrations change. The labeller is the corrected one throughout (the 2 cm
 release tolerance of `RelabelConfig`; the shipped round 1 trained on the first, 8 mm one). The held-out sessions
-(--val-sessions) select nothing here: the last stage's policy is each point's pi_0, scored alone on the 50
-*validation* layouts (the evaluation layouts are for the shipped policy's one report).
+(--val-sessions) only pick each stage's checkpoint by L1: the last stage's policy is each point's pi_0, scored
+alone on the 50 *validation* layouts (the evaluation layouts are for the shipped policy's one report). That score
+is the one train-base gives every stage's selected policy, so the curve records each stage's as well.
 
 Each stage is skipped when its output exists, so a stopped curve continues where it was (nothing is lost but the
 stage that was running). Writes OUT/curve.json (per N: the rows each stage trained on, held-out L1, the validation
@@ -27,9 +28,8 @@ import shutil
 import sys
 import time
 
-from irr_jax.stats import wilson_interval
-
-# (name, kind, flags): the shipped recipe's stages; {prev} is the previous policy, {files} the relabelled files so far
+# (name, kind, flags): the shipped recipe's stages in order; each train stage after round 0 starts from the last
+# policy and trains on the demos and every relabelled file so far
 RECIPE = (
     ("d0", "train", ("--lr", "1e-3", "--steps", "4000")),
     ("r1", "relabel", ("--expert-fraction", "0.3", "--seed", "1")),
@@ -55,11 +55,11 @@ def _scaled(flags: tuple[str, ...], factor: float) -> list[str]:
 
 
 def stage_argv(kind: str, flags: list[str], out: pathlib.Path, prev: pathlib.Path | None, files: list[pathlib.Path],
-               args) -> list[str]:
-    """`irr-jax KIND ...` for one stage of one point."""
+               n: int, args) -> list[str]:
+    """`irr-jax KIND ...` for one stage of the point with n demos."""
     if kind == "relabel":
         return ["relabel", "--policy", str(prev), "--out", str(out), "--episodes", str(args.rollouts), *flags]
-    argv = ["train-base", "--data", args.data, "--out", str(out), "--max-episodes", str(args.n),
+    argv = ["train-base", "--data", args.data, "--out", str(out), "--max-episodes", str(n),
             "--val-sessions", args.val_sessions, "--seed", str(args.seed), *COMMON, *flags]
     if args.wrist_data:
         argv += ["--wrist-data", args.wrist_data]
@@ -73,8 +73,7 @@ def stage_argv(kind: str, flags: list[str], out: pathlib.Path, prev: pathlib.Pat
 def run_point(n: int, args, dispatch) -> dict:
     root = pathlib.Path(args.out) / f"n{n}"
     root.mkdir(parents=True, exist_ok=True)
-    args.n = n
-    prev, files, stages = None, [], []
+    prev, files, stages, summ = None, [], [], {}
     for name, kind, flags in RECIPE:
         out = root / (f"{name}.npz" if kind == "relabel" else name)
         done = out.exists() if kind == "relabel" else (out / "summary.json").exists()
@@ -82,7 +81,7 @@ def run_point(n: int, args, dispatch) -> dict:
         if not done:
             if out.exists():  # what a stopped stage left: it starts again from its inputs
                 shutil.rmtree(out) if out.is_dir() else out.unlink()
-            argv = stage_argv(kind, _scaled(flags, args.step_scale), out, prev, files, args)
+            argv = stage_argv(kind, _scaled(flags, args.step_scale), out, prev, files, n, args)
             print(f"[n={n}] {name}: irr-jax {' '.join(argv)}", file=sys.stderr, flush=True)
             status = dispatch(argv)
             if status != 0:
@@ -93,20 +92,17 @@ def run_point(n: int, args, dispatch) -> dict:
         else:
             summ = json.loads((out / "summary.json").read_text())
             row.update(train_frames=summ.get("train_frames"), train_episodes=summ.get("train_episodes"),
-                       best_val_l1=summ.get("best_val_l1"))
+                       best_val_l1=summ.get("best_val_l1"),
+                       validation_successes=summ.get("validation_eval", {}).get("successes"))
             prev = out / "policy"
         stages.append(row)
-    ev_path = root / "validation.json"
-    if not ev_path.exists():
-        status = dispatch(["eval-base", "--policy", "visual", "--checkpoint", str(prev), "--split", "validation",
-                           "--out", str(ev_path)])
-        if status != 0:
-            raise RuntimeError(f"n={n}: the validation run ended with exit {status}")
-    ev = json.loads(ev_path.read_text())
-    k, total = int(ev["successes"]), int(ev["episodes"])
-    return {"demos": n, "policy": str(prev), "stages": stages, "validation": {
-        "successes": k, "episodes": total, "success_rate": k / total, "wilson95": list(wilson_interval(k, total)),
-        "causes": ev.get("causes")}}
+    # train-base already scored its selected policy alone on the 50 validation layouts: the last stage's is the point's
+    ev = summ.get("validation_eval")
+    if ev is None:
+        raise RuntimeError(f"n={n}: {prev.parent / 'summary.json'} has no validation_eval (train-base scores its "
+                           "policy on the 50 validation layouts)")
+    return {"demos": n, "policy": str(prev), "stages": stages,
+            "validation": {k: ev.get(k) for k in ("successes", "episodes", "success_rate", "wilson95", "causes")}}
 
 
 def plot(points: list[dict], path: pathlib.Path) -> None:

@@ -1,7 +1,7 @@
 """scripts/pi0_dagger_curve.py: each point runs the shipped DAgger recipe on the first N demos (its stages in order,
-each fine-tune from the last policy on every relabelled file so far), the curve continues where it stopped, and bad
-input is refused. The stages themselves (`irr-jax train-base`, `relabel`, `eval-base`) are tested in their own
-modules; here a fake dispatch stands in for them."""
+each fine-tune from the last policy on every relabelled file so far), its pi_0 is the last stage's with the
+validation score train-base gave it, the curve continues where it stopped, and bad input is refused. The stages
+themselves (`irr-jax train-base`, `relabel`) are tested in their own modules; here a fake dispatch stands in."""
 
 from __future__ import annotations
 
@@ -34,11 +34,11 @@ def _fake_dispatch(calls, fail_at=None):
             out = pathlib.Path(flags["--out"])
             (out / "policy").mkdir(parents=True)
             steps = int(flags["--steps"])
+            k = steps // 100  # each stage its own validation score (train-base's, on the 50 validation layouts)
             (out / "summary.json").write_text(json.dumps({"train_frames": 10 * steps, "train_episodes": 7,
-                                                          "best_val_l1": 1.0 / steps}))
-        else:  # eval-base
-            pathlib.Path(flags["--out"]).write_text(json.dumps({"successes": 3, "episodes": 50,
-                                                                "causes": {"success": 3, "timeout": 47}}))
+                                                          "best_val_l1": 1.0 / steps, "validation_eval": {
+                "successes": k, "episodes": 50, "success_rate": k / 50, "wilson95": [k / 100, k / 40],
+                "causes": {"success": k, "timeout": 50 - k}}}))
         return 0
     return dispatch
 
@@ -59,7 +59,7 @@ def test_each_point_runs_the_recipe_in_order_and_resumes(curve, tmp_path, monkey
     assert curve.main(argv) == 0
     names = [c[0] for c in calls]
     assert names == ["train-base", "relabel", "train-base", "relabel", "train-base", "relabel", "train-base",
-                     "train-base", "train-base", "eval-base"]
+                     "train-base", "train-base"]  # no second evaluation: train-base scored each stage already
     flags = [dict(zip(c[1::2], c[2::2], strict=False)) for c in calls]
     root = out / "n25"
     assert all(f["--max-episodes"] == "25" for f, n in zip(flags, names, strict=True) if n == "train-base")
@@ -71,16 +71,19 @@ def test_each_point_runs_the_recipe_in_order_and_resumes(curve, tmp_path, monkey
     assert flags[6]["--init"] == str(root / "d2" / "policy")
     assert r3[r3.index("--relabelled") + 1:r3.index("--relabelled") + 4] == [str(root / f"r{i}.npz") for i in (1, 2, 3)]
     assert flags[7]["--gripper-weight"] == "5" and flags[8]["--init"] == str(root / "d3g" / "policy")
-    assert flags[9]["--checkpoint"] == str(root / "d3g20" / "policy") and flags[9]["--split"] == "validation"
     doc = json.loads((out / "curve.json").read_text())
     (point,) = doc["points"]
-    assert point["validation"]["successes"] == 3 and point["validation"]["wilson95"][0] < 0.06 < \
-        point["validation"]["wilson95"][1]
+    # the point's pi_0 is the last stage's (1,600 steps, halved: 8/50), with the score train-base gave it
+    assert point["policy"] == str(root / "d3g20" / "policy")
+    assert point["validation"] == {"successes": 8, "episodes": 50, "success_rate": 0.16, "wilson95": [0.08, 0.2],
+                                   "causes": {"success": 8, "timeout": 42}}
+    assert [s["validation_successes"] for s in point["stages"] if "validation_successes" in s] == \
+        [20, 10, 13, 19, 11, 8]
     assert [s["stage"] for s in point["stages"]][-1] == "d3g20" and point["stages"][0]["best_val_l1"] == 1 / 2000
     assert (out / "curve.png").exists()
     calls.clear()  # everything exists: a second run only adds the new point
     assert curve.main([*argv[:3], "25,50", *argv[4:]]) == 0
-    assert len(calls) == 10 and all(str(out / "n50") in " ".join(c) for c in calls)
+    assert len(calls) == 9 and all(str(out / "n50") in " ".join(c) for c in calls)
     assert [p["demos"] for p in json.loads((out / "curve.json").read_text())["points"]] == [25, 50]
 
 
