@@ -144,6 +144,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", help="also write the JSON summary here")
     args = parse_args(ap, argv, "eval-base")
     if args.policy == "visual":  # the imitation-trained pi_0: the env renders at its encoder's resolution
+        from irr_jax.policies.base_choice import SHIPPED
         from irr_jax.policies.visual import VisualPolicy, default_checkpoint
 
         try:
@@ -152,7 +153,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"error: {e}", file=sys.stderr)
             return 2
         env = make(args.task, backend=args.backend, **policy.env_overrides)
-        checkpoint = {"path": str(args.checkpoint or "assets/policies/visual_pi0_dagger"),
+        checkpoint = {"path": str(args.checkpoint or SHIPPED),
                       "weights_sha256": policy.meta["weights_sha256"],
                       "phi": policy.meta["phi"]["spec"]["encoder"] + "@" + policy.meta["phi"]["encoder_params_hash"]}
     else:
