@@ -6,6 +6,7 @@
 #   bash scripts/gpu_session.sh speed    # learner speed, brax SAC, env speed (no training run)
 #   bash scripts/gpu_session.sh pi0      # the visual pi_0's targets: collect 245 demos, train, 50-layout evaluations
 #   RQ2V_RUNS="oracle:0 irr-decision-gate:0 vip:0" RQ2V_PARALLEL=3 bash scripts/gpu_session.sh rq2v   # issue 16
+#   bash scripts/gpu_session.sh wheels     # install carried wheel folders only (.whl_arrow, then .whl_av: past one carry)
 #   bash scripts/gpu_session.sh nearmiss                               # issue 15's benchmark on the GPU machine
 #   CURVE_COUNTS=25,50,100 bash scripts/gpu_session.sh dagger_curve   # issue 14's data-efficiency curve (DAgger recipe)
 #   TRAIN_ENVS=1024 TRAIN_UTD=4 TRAIN_BUDGET=420 bash scripts/gpu_session.sh train   # the residual training run alone
@@ -19,9 +20,13 @@ mkdir -p "$RESULTS"
 OUT=$(mktemp -d)
 trap 'tar czf "$RESULTS/results.tgz" -C "$OUT" --exclude=ckpt --exclude="*.safetensors" . ; cp "$OUT/steps.txt" "$RESULTS/" 2>/dev/null' EXIT
 if ls .gl/*.deb >/dev/null 2>&1; then for f in .gl/*.deb; do dpkg -x "$f" /; done; ldconfig; fi
-if ls .whl/*.whl >/dev/null 2>&1; then
-  python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade --target .site .whl/*.whl
-fi
+# every carried wheel folder (.whl, .whl_*) goes into .site, which stays on a warm machine between calls: wheels past
+# one call's 64 MiB carry go in over two calls (see the wheels phase)
+for d in .whl .whl_*; do
+  if ls "$d"/*.whl >/dev/null 2>&1; then
+    python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade --target .site "$d"/*.whl
+  fi
+done
 export PYTHONPATH=$PWD/.site:$PWD XLA_PYTHON_CLIENT_PREALLOCATE=false
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv > "$OUT/gpu.txt" 2>&1
 step() {  # step NAME SECONDS CMD...
@@ -82,8 +87,16 @@ case "${1:-bench}" in
       for st in "$d"/d*/; do [ -f "$st/summary.json" ] && cp "$st/summary.json" "$OUT/$(basename "$d")/$(basename "$st").json"; done
     done
     ;;
+  wheels)  # only installs the carried wheels into .site (above); for packages past one call's carry, e.g. the near-miss
+    # writer's pyarrow (55 MB) and PyAV (37 MB) for cp312: call 1 carries .whl_arrow, call 2 .whl and .whl_av and runs
+    # the phase, both while the machine stays warm (idle release 30 s)
+    python3 -c "import sys; sys.path.insert(0, '.site'); import importlib.util as u; print({m: bool(u.find_spec(m)) for m in ('pyarrow', 'av', 'mujoco', 'brax')})" | tee -a "$OUT/steps.txt"
+    ;;
   nearmiss)  # issue 15 on the GPU machine: the 14-category benchmark (100 windows each) generated, rendered and
-    # scored with the DAgger pi_0's phi and its banks (carry runs/banks), as on the CPU (docs/benchmarks.md)
+    # scored with the DAgger pi_0's phi and its banks (carry runs/banks), as on the CPU (docs/benchmarks.md). Its
+    # dataset writer needs pyarrow and PyAV, which the GPU image lacks (see the wheels phase): checked first, so a
+    # missing one costs a second, not the 136 s that generation took before the writer failed (2026-12-22)
+    python3 -c "import pyarrow, av" 2>> "$OUT/steps.txt" || { echo "nearmiss: pyarrow and av must be installed first (wheels phase)" | tee -a "$OUT/steps.txt"; exit 3; }
     for b in dagger_g4 dagger_g4_gate dagger_g4_gate_cal; do [ -f "runs/banks/$b.safetensors" ] || echo "no runs/banks/$b"; done
     step nearmiss "${NEARMISS_LIMIT:-540}" python3 -m irr_jax.cli.main nearmiss --out data/nearmiss100 \
       --per-category "${NEARMISS_PER:-100}" --policy assets/policies/visual_pi0_dagger \
