@@ -18,17 +18,19 @@ def _bank(tmp_path, name, report_json, started="2026-01-01T00:00:00+00:00", fini
 
 def test_positive_only_calibrated_and_vip_preparation(tmp_path):
     pos = _bank(tmp_path, "pos", {"tasks": {
-        "0": {"bank_endpoints": 30, "labels_used": 0, "rule": "positive_only(acceptance=0.9)"},
-        "1": {"bank_endpoints": 12, "labels_used": 0, "rule": "positive_only(acceptance=0.9)"}}})
+        "0": {"bank_endpoints": 30, "labels_used": 0, "rule": "positive_only(acceptance=0.9)", "eta": 0.61},
+        "1": {"bank_endpoints": 12, "labels_used": 0, "rule": "positive_only(acceptance=0.9)", "eta": 0.55}}})
     p = reward_preparation({"reward": "irr-decision", "bank": pos})
     assert (p["endpoints"], p["labels"], p["build_s"]) == (42, 0, 42.0)
     assert p["eta_rule"] == "positive_only(acceptance=0.9)" and p["calibration_s"] is None
+    assert p["eta"] == {"0": 0.61, "1": 0.55}  # each task's own eta, as the report gave it
     cal = _bank(tmp_path, "cal", {"total_s": 900.5, "calibrated": {
-        "labels_used": 200, "rule": "calibrated(target_sensitivity=0.9)", "from_bank": pos}},
+        "labels_used": 200, "rule": "calibrated(target_sensitivity=0.9)", "eta": 0.694, "from_bank": pos}},
         finished="2026-01-01T00:15:01+00:00")
     c = reward_preparation({"reward": "irr-calibrated", "bank": cal})
     # its labels are the attempts it was calibrated on; its endpoints are those of the bank it came from
     assert (c["labels"], c["calibration_s"], c["endpoints"], c["build_s"]) == (200, 900.5, 42, 901.0)
+    assert c["eta"] == 0.694
     missing = reward_preparation({"reward": "irr", "bank": str(tmp_path / "gone")})
     assert missing["labels"] is None and "no report beside the bank" in missing["note"]
     vip = tmp_path / "vip"

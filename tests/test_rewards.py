@@ -179,6 +179,22 @@ def test_metrics_known_answers():
     assert fprs[-1] == 1.0 and tprs[-1] == 1.0
 
 
+
+def test_acceptance_and_summary_count_the_decisions():
+    # eta 0.65 accepts 0.9, 0.8, 0.7 (successes) and 0.7 (a failure): FPR 1/3, sensitivity 3/4, precision 3/4
+    s = np.array([0.9, 0.8, 0.7, 0.4, 0.6, 0.3, 0.7])
+    y = np.array([1, 1, 1, 1, 0, 0, 0], bool)
+    rep = metrics.summary(s, y, 0.65)
+    assert rep["accepted"] == 4 and rep["eta"] == pytest.approx(0.65) and rep["auc"] == pytest.approx(9.5 / 12)
+    assert (rep["fpr"], rep["sensitivity"], rep["precision"]) == pytest.approx((1 / 3, 3 / 4, 3 / 4))
+    lo, hi = rep["fpr_wilson95"]
+    assert lo < 1 / 3 < hi and 0.0 <= lo and hi <= 1.0
+    assert metrics.acceptance(s >= 0.65, y) == {k: v for k, v in rep.items() if k not in ("eta", "auc")}
+    none = metrics.acceptance(np.zeros(3, bool), np.ones(3, bool))  # no failure, nothing accepted
+    assert none["fpr"] is None and none["precision"] is None and none["sensitivity"] == 0.0
+    with pytest.raises(ValueError, match="shape"):
+        metrics.acceptance(np.zeros(3, bool), np.ones(4, bool))
+
 def test_reward_head_learns_separable_embeddings():
     rng = np.random.default_rng(3)
     z = rng.normal(size=(64, 8)).astype(np.float32)

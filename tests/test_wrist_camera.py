@@ -74,7 +74,8 @@ def test_the_learner_renders_the_reward_from_the_banks_camera(tmp_path):
     """irr-jax train --reward irr reads the bank report's camera (no report, or none named: third-person)."""
     import json
 
-    from irr_jax.cli.train import bank_camera, bank_report
+    from irr_jax.cli.train import bank_camera
+    from irr_jax.experiments.reward_preparation import read_bank_report as bank_report
 
     bank = tmp_path / "bank"
     assert bank_camera(bank_report(str(bank)), str(bank)) == "third_person"

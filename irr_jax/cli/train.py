@@ -62,7 +62,7 @@ from irr_jax.envs.config import CAMERAS
 from irr_jax.evaluation import evaluate, evaluate_seeds
 from irr_jax.experiments import RunSchedule, TrainingInterrupted, final_report, train_with_selection
 from irr_jax.experiments.reward_preparation import FILE as PREPARATION_FILE
-from irr_jax.experiments.reward_preparation import reward_preparation
+from irr_jax.experiments.reward_preparation import read_bank_report, reward_preparation
 from irr_jax.experiments.tensorboard_log import TensorBoardLog
 from irr_jax.policies.base_choice import BASE_KINDS, load_base, merge_env_overrides, shared_encoder_pass
 
@@ -139,23 +139,6 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
 
-def bank_report(bank: str) -> dict | None:
-    """The report its builder wrote beside the bank (BANK.report.json), None when there is none."""
-    path = pathlib.Path(str(bank) + ".report.json")
-    return json.loads(path.read_text()) if path.exists() else None
-
-
-def _bank_eta_rule(rep: dict | None) -> dict | None:
-    """What chose the bank's eta, from its report (None when there is none)."""
-    if rep is None:
-        return None
-    if "calibrated" in rep:  # irr-jax calibrate --calibrate: eta from labelled attempts
-        c = rep["calibrated"]
-        return {"rule": c.get("rule"), "labels_used": c.get("labels_used"), "eta": c.get("eta")}
-    keys = ("rule", "eta_from", "labels_used", "eta")
-    return {g: {k: t.get(k) for k in keys} for g, t in rep.get("tasks", {}).items()}
-
-
 def bank_camera(rep: dict | None, bank: str) -> str:
     """The camera whose frames the bank's endpoints are (its report's "camera", e.g. observation.images.wrist), as
     an `EnvConfig.render_camera`: the reward's window frames must come from the same view. Banks whose report does
@@ -181,7 +164,7 @@ def _train(args) -> int:
         from irr_jax.policies.visual import VisualPolicy
 
         phi = VisualPolicy.load(args.phi)
-    bank_eta = None
+    rep = None  # the bank's report, read once: its camera here, its eta and labels in the run's preparation record
     if args.reward in ("irr", "irr-decision", "irr-calibrated"):
         if not (args.bank and args.phi):
             raise ValueError(f"--reward {args.reward} needs --bank and --phi")
@@ -191,8 +174,7 @@ def _train(args) -> int:
         bank = ReferenceBank.load(args.bank)
         # eq. 1's pooling: the bank's own; irr-calibrated: r_T = y-hat with the bank's (calibrated) eta
         reward = irr_bank_reward(phi, bank, k=args.k, decision=args.reward != "irr")
-        rep = bank_report(args.bank)
-        bank_eta = _bank_eta_rule(rep)
+        rep = read_bank_report(args.bank)
         encoder = dataclasses.asdict(phi.embedding_spec(bank.spec.pooling))
         # renders the window frames alone, from the camera the bank's endpoints were seen by
         env_kw = {"camera": True, "render_size": phi.config.image_size, "render_camera": bank_camera(rep, args.bank)}
@@ -234,11 +216,10 @@ def _train(args) -> int:
     sac = ResidualSAC(env, base.policy, cfg, reward=reward, embed=embed,
                       base_with_embedding=shared)  # refuses a bad config
     out.mkdir(parents=True, exist_ok=True)  # after the inputs loaded: a refused run leaves no directory
-    (out / "config.json").write_text(json.dumps({"flags": vars(args), "learner": dataclasses.asdict(cfg),
-                                                 "bank_eta": bank_eta},
+    (out / "config.json").write_text(json.dumps({"flags": vars(args), "learner": dataclasses.asdict(cfg)},
                                                  indent=2, default=str) + "\n")
     # the labels and compute the reward needed, kept with the run (the bank or encoder it names may not travel)
-    (out / PREPARATION_FILE).write_text(json.dumps(reward_preparation(vars(args)), indent=2) + "\n")
+    (out / PREPARATION_FILE).write_text(json.dumps(reward_preparation(vars(args), rep), indent=2) + "\n")
     start = time.perf_counter()
     init, epoch = sac.compiled()
     ts = init(jax.random.PRNGKey(cfg.seed))

@@ -33,19 +33,26 @@ def _wall_s(command: dict | None) -> float | None:
     return (t1 - t0).total_seconds()
 
 
+def read_bank_report(bank: str | pathlib.Path) -> dict | None:
+    """The report its builder wrote beside the bank (BANK.report.json: `irr-jax bank` or `irr-jax calibrate`), None
+    when there is none."""
+    return _read(pathlib.Path(f"{bank}.report.json"))
+
+
 def bank_preparation(bank: str | pathlib.Path, report: dict | None = None) -> dict:
-    """The bank's endpoints, the labels behind its eta and the wall clock that made it. `report` replaces
-    BANK.report.json (e.g. a copy kept with the results); missing artifacts give None fields, never an error."""
-    rep = report if report is not None else _read(pathlib.Path(f"{bank}.report.json"))
-    out = {"kind": "bank", "bank": str(bank), "endpoints": None, "labels": None, "eta_rule": None,
+    """The bank's endpoints, its eta (per task, or the calibrated one) and the rule and labels behind it, and the wall
+    clock that made it. `report` replaces BANK.report.json (e.g. a copy kept with the results); missing artifacts give
+    None fields, never an error."""
+    rep = report if report is not None else read_bank_report(bank)
+    out = {"kind": "bank", "bank": str(bank), "endpoints": None, "labels": None, "eta_rule": None, "eta": None,
            "build_s": _wall_s(_read(pathlib.Path(f"{bank}.command.json"))), "calibration_s": None}
     if rep is None:
         out["note"] = f"no report beside the bank ({bank}.report.json)"
         return out
     if "calibrated" in rep:  # irr-jax calibrate --calibrate: eta from the labelled attempts it rolled out
         cal = rep["calibrated"]
-        out.update(labels=cal.get("labels_used"), eta_rule=cal.get("rule"), calibration_s=rep.get("total_s"),
-                   from_bank=cal.get("from_bank"))
+        out.update(labels=cal.get("labels_used"), eta_rule=cal.get("rule"), eta=cal.get("eta"),
+                   calibration_s=rep.get("total_s"), from_bank=cal.get("from_bank"))
         if cal.get("from_bank"):  # the endpoints and the build are the bank it was calibrated from
             src = bank_preparation(cal["from_bank"])
             out.update(endpoints=src["endpoints"], build_s=out["build_s"] or src["build_s"])
@@ -53,7 +60,8 @@ def bank_preparation(bank: str | pathlib.Path, report: dict | None = None) -> di
     tasks = rep.get("tasks", {})
     out.update(endpoints=sum(int(t.get("bank_endpoints", 0)) for t in tasks.values()),
                labels=sum(int(t.get("labels_used") or 0) for t in tasks.values()),
-               eta_rule=", ".join(sorted({str(t.get("rule")) for t in tasks.values()})))
+               eta_rule=", ".join(sorted({str(t.get("rule")) for t in tasks.values()})),
+               eta={g: t.get("eta") for g, t in tasks.items()})
     return out
 
 

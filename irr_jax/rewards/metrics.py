@@ -79,16 +79,10 @@ def roc_curve(scores, labels) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def summary(scores, labels, eta: float) -> dict:
-    """Host-side report: FPR, sensitivity, precision with Wilson 95 % intervals, and AUC."""
+    """Host-side report of eq. 6's decision [score >= eta] on labelled windows: `acceptance`'s rates and AUC."""
     s = np.asarray(scores, np.float64)
-    y = np.asarray(labels).astype(bool)
-    pred = s >= eta
-    out = {"eta": float(eta), "auc": float(auc(jnp.asarray(s), jnp.asarray(y)))}
-    for name, sel, hit in (("fpr", ~y, pred), ("sensitivity", y, pred), ("precision", pred, y)):
-        n, k = int(sel.sum()), int((sel & hit).sum())
-        out[name] = k / n if n else None
-        out[name + "_wilson95"] = list(wilson_interval(k, n)) if n else None
-    return out
+    return {"eta": float(eta), "auc": float(auc(jnp.asarray(s), jnp.asarray(labels, bool))),
+            **acceptance(s >= eta, labels)}
 
 
 def auc_by_task(scores: np.ndarray, success: np.ndarray, task_id: np.ndarray) -> dict:
@@ -105,9 +99,14 @@ def auc_by_task(scores: np.ndarray, success: np.ndarray, task_id: np.ndarray) ->
 
 def acceptance(accepted: np.ndarray, success: np.ndarray) -> dict:
     """Host side, one detector's decisions on labelled windows: how many it accepted, FPR (accepted failures /
-    failures) with its Wilson 95 % interval, and sensitivity; None where the windows hold no failure or no success."""
+    failures), sensitivity (accepted successes / successes) and precision (successes among the accepted), each with
+    its Wilson 95 % interval; a rate is None where its denominator is empty (no failure, success or acceptance)."""
     acc, y = np.asarray(accepted, bool), np.asarray(success, bool)
-    fails = int((~y).sum())
-    return {"accepted": int(acc.sum()), "fpr": float(acc[~y].mean()) if fails else None,
-            "fpr_wilson95": list(wilson_interval(int(acc[~y].sum()), fails)) if fails else None,
-            "sensitivity": float(acc[y].mean()) if y.any() else None}
+    if acc.shape != y.shape:
+        raise ValueError(f"acceptance: accepted has shape {acc.shape}, success {y.shape}; they must match")
+    out = {"accepted": int(acc.sum())}
+    for name, sel, hit in (("fpr", ~y, acc), ("sensitivity", y, acc), ("precision", acc, y)):
+        n, k = int(sel.sum()), int((sel & hit).sum())
+        out[name] = k / n if n else None
+        out[name + "_wilson95"] = list(wilson_interval(k, n)) if n else None
+    return out
