@@ -57,6 +57,8 @@ def test_dispatcher_lists_commands_and_refuses_unknown_ones(capsys):
      "error: the imperfect scripted base takes no checkpoint (got {tmp}/pi0)"),
     (["calibrate", "--policy", "p", "--bank", "b", "--residual", "{tmp}/ckpt", "--base", "visual"],
      "error: --residual: the base is the one its checkpoint names; drop --base and --base-checkpoint"),
+    (["calibrate", "--policy", "p", "--bank", "b", "--eta-rule", "unsupervised"],
+     "error: --eta-rule unsupervised chooses the eta that --calibrate OUT writes: give --calibrate"),
     (["calibrate", "--policy", "p", "--bank", "b", "--residual", "{tmp}/nockpt"],
      "error: cannot load {tmp}/nockpt: no complete best checkpoint"),
     (["nearmiss", "--from", "{tmp}/nm", "--out", "{tmp}/run", "--vip", "{tmp}/vip"],

@@ -25,6 +25,7 @@ from irr_jax.rewards import (
     terminal_reward,
     threshold_calibrated,
     threshold_positive_only,
+    threshold_unsupervised,
 )
 
 jax.config.update("jax_default_matmul_precision", "highest")
@@ -162,6 +163,25 @@ def test_tau_rule_and_thresholds_known_answers():
     assert t.eta == pytest.approx(0.7) and t.false_positive_rate == 0.0 and t.labels_used == 7
     t = threshold_calibrated(scores, labels, target_sensitivity=1.0)
     assert t.eta == pytest.approx(0.6) and t.false_positive_rate == pytest.approx(1 / 3)
+
+
+def test_unsupervised_threshold_splits_two_groups_without_labels():
+    # gated-out attempts (0) are left out; the scored ones form {0.50, 0.52, 0.55, 0.56} and {0.74 ... 0.81}: the
+    # between-class variance peaks at the gap, so eta is the high group's lowest score
+    low, high = [0.50, 0.52, 0.55, 0.56], [0.74, 0.75, 0.76, 0.78, 0.80, 0.81]
+    scores = np.r_[np.zeros(7), high, low]
+    t = threshold_unsupervised(scores)
+    assert t.eta == pytest.approx(0.74) and t.labels_used == 0 and np.isnan(t.sensitivity)
+    assert t.rule == "unsupervised(otsu, n=10)"
+    # an unequal split: one high outlier group of 2 against 8 low; the cut still falls in the widest gap
+    t = threshold_unsupervised(np.r_[0.30, 0.31, 0.32, 0.33, 0.34, 0.35, 0.36, 0.37, 0.90, 0.91])
+    assert t.eta == pytest.approx(0.90)
+    with pytest.raises(ValueError, match="at least 10 attempts scored above 0"):
+        threshold_unsupervised(np.r_[np.zeros(20), 0.5, 0.7])
+    with pytest.raises(ValueError, match="same score"):
+        threshold_unsupervised(np.full(12, 0.6))
+    with pytest.raises(ValueError, match="finite 1-D"):
+        threshold_unsupervised(np.r_[np.full(12, 0.6), np.nan])
 
 
 def test_metrics_known_answers():

@@ -20,6 +20,9 @@ eta, the reward by termination cause, and the time. Tune on validation layouts, 
 --calibrate OUT: the calibrated variant (paper section 4.3): eta chosen on these labelled attempts
 (`threshold_calibrated`: the highest eta that keeps --target-sensitivity), written as a copy of the bank with that
 eta (OUT.safetensors, OUT.json) and OUT.report.json recording the rule and the number of labels it used.
+--eta-rule unsupervised: the same copy, with eta from these attempts' scores alone (`threshold_unsupervised`: Otsu's
+split of the scored attempts; 0 labels, a rule beyond the paper's). The attempts' verified outcomes still give its
+sensitivity and FPR in the report, measured after the choice, never used by it: judge it on other layouts.
 --gallery PNG: the disagreements as images, the last window frame of each (up to --gallery-max each): verified
 successes that y-hat rejects (false negatives) and failures it accepts (false positives), each titled with its
 r_T and termination cause; the same attempts' indices in the JSON (`disagreements`).
@@ -28,6 +31,7 @@ r_T and termination cause; the same attempts' indices in the JSON (`disagreement
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import pathlib
 import sys
@@ -47,7 +51,7 @@ from irr_jax.envs.layouts import sample_layout
 from irr_jax.policies.base_choice import BASE_KINDS, load_base, merge_env_overrides
 from irr_jax.policies.visual import VisualPolicy
 from irr_jax.rewards import ReferenceBank
-from irr_jax.rewards.calibration import threshold_calibrated
+from irr_jax.rewards.calibration import threshold_calibrated, threshold_unsupervised
 from irr_jax.rewards.metrics import auc
 from irr_jax.stats import wilson_interval
 
@@ -68,6 +72,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--pooling", default=None, help="eq. 1's pooling (default: the bank's)")
     ap.add_argument("--calibrate", help="write the bank with eta calibrated on these attempts here")
     ap.add_argument("--target-sensitivity", type=float, default=0.9, help="--calibrate: sensitivity kept")
+    ap.add_argument("--eta-rule", default="calibrated", choices=["calibrated", "unsupervised"],
+                    help="--calibrate: eta from the labelled attempts (calibrated) or their scores alone")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--gallery", help="write the disagreements (y-hat != verified success) as a PNG here")
     ap.add_argument("--gallery-max", type=int, default=16, help="--gallery: attempts shown per kind")
@@ -109,6 +115,8 @@ def write_gallery(path, last_frames: np.ndarray, r: np.ndarray, cause: np.ndarra
 
 
 def _agreement(args) -> int:
+    if args.eta_rule != "calibrated" and not args.calibrate:
+        raise ValueError(f"--eta-rule {args.eta_rule} chooses the eta that --calibrate OUT writes: give --calibrate")
     if args.gallery and args.gallery_max < 1:
         raise ValueError(f"--gallery-max must be >= 1, got {args.gallery_max}")
     if args.residual and (args.base_checkpoint or args.base != "imperfect"):
@@ -173,7 +181,13 @@ def _agreement(args) -> int:
                                                           "accepted": int((r[cause == c] >= (eta or 1.0)).sum())}
                        for c in np.unique(cause)}
     if args.calibrate:
-        th = threshold_calibrated(r, y, args.target_sensitivity)
+        if args.eta_rule == "unsupervised":  # no label: the outcomes below only measure it
+            th = threshold_unsupervised(r)
+            acc = r >= th.eta
+            th = dataclasses.replace(th, sensitivity=float(acc[y].mean()) if y.any() else float("nan"),
+                                     false_positive_rate=float(acc[~y].mean()) if (~y).any() else None)
+        else:
+            th = threshold_calibrated(r, y, args.target_sensitivity)
         if bank.num_tasks > 1 and bank.eta is None:
             raise ValueError("--calibrate: these attempts are task 0's; the bank's other tasks have no eta to keep")
         etas = list(bank.eta or [th.eta])

@@ -9,6 +9,7 @@ from irr_jax.rewards.calibration import (
                                          select_tau,
                                          threshold_calibrated,
                                          threshold_positive_only,
+                                         threshold_unsupervised,
 )
 from irr_jax.rewards.knn import (
     knn_distance,
@@ -23,4 +24,4 @@ from irr_jax.rewards.knn import (
 __all__ = ["AblationGrid", "EmbeddingSpec", "ReferenceBank", "RewardHead", "Threshold", "check_disjoint",
            "knn_distance", "knn_indices", "loo_distances", "normalize", "persistence", "run_ablation", "score",
            "select_tau", "split_episodes", "success_decision", "terminal_reward", "threshold_calibrated",
-           "threshold_positive_only"]
+           "threshold_positive_only", "threshold_unsupervised"]

@@ -5,6 +5,8 @@
 - `threshold_positive_only`: the eta that accepts a desired fraction of held-out successes (eq. 6's y-hat).
 - `threshold_calibrated`: sweep candidate eta on a labeled development set; the highest eta whose sensitivity
   still reaches the target (so false positives are minimal among those).
+- `threshold_unsupervised`: Otsu's split of the base policy's own *unlabelled* attempts' scores (a rule beyond the
+  paper's two: no labels, but the policy's own distribution instead of the demonstrations').
 - `RewardHead`: logistic regression on frozen embeddings, trained with optax: the second calibrated variant.
 """
 
@@ -94,6 +96,33 @@ def threshold_calibrated(scores, labels, target_sensitivity: float = 0.9) -> Thr
         best = float(s.min())
     return Threshold(float(best), f"calibrated(target_sensitivity={target_sensitivity})", int(s.size),
                      float(np.mean(s[y] >= best)), float(np.mean(s[~y] >= best)))
+
+
+def threshold_unsupervised(scores, min_scored: int = 10) -> Threshold:
+    """eta from a policy's own unlabelled attempts: Otsu's threshold over the scores above 0 (r_T = 0 is an attempt
+    the gate or an abort already rejected), the cut that maximises the between-class variance of the two groups.
+
+    Positive-only eta comes from demonstration endpoints; a policy whose successes end differently (e.g. its gripper
+    left over the container) scores them near that eta. When its attempts' scores form two groups, this eta sits
+    between them. Exact over the sorted scores, no histogram. Uses no label: sensitivity is unknown (NaN)."""
+    s = np.asarray(scores, np.float64)
+    if s.ndim != 1 or not np.all(np.isfinite(s)):
+        raise ValueError(f"scores must be a finite 1-D array, got shape {s.shape}")
+    pos = np.sort(s[s > 0])
+    if pos.size < min_scored:
+        raise ValueError(f"an unsupervised eta needs at least {min_scored} attempts scored above 0, got {pos.size}")
+    if pos[0] == pos[-1]:
+        raise ValueError(f"every scored attempt has the same score ({pos[0]}): no two groups to split")
+    n = pos.size
+    csum = np.cumsum(pos)
+    i = np.arange(1, n)  # split after the i-th smallest: [0, i) low, [i, n) high
+    w0, w1 = i / n, (n - i) / n
+    m0, m1 = csum[i - 1] / i, (csum[-1] - csum[i - 1]) / (n - i)
+    between = w0 * w1 * (m0 - m1) ** 2
+    between[pos[i] == pos[i - 1]] = -1.0  # a cut must fall between distinct scores
+    j = int(np.argmax(between)) + 1
+    eta = float(pos[j])  # the lowest score of the high group: y-hat = [r_T >= eta] accepts exactly that group
+    return Threshold(eta, f"unsupervised(otsu, n={n})", 0, float("nan"), None)
 
 
 @dataclasses.dataclass(frozen=True)
