@@ -107,7 +107,7 @@ case "${1:-bench}" in
   rq2v)  # issue 16 over the visual pi_0 with exportable z_t inputs: the CPU runs' exact recipe (64 envs, 128 k env
     # steps; docs/results/rq2_visual_zt_cpu/queue.sh) on the GPU machine. RQ2V_RUNS holds CONDITION:SEED pairs,
     # CONDITION one of oracle | irr-decision (no gate) | irr-decision-gate | irr-calibrated-gate | irr-graded-gate
-    # (eq. 5's score) | vip.
+    # (eq. 5's score) | irr-unsupervised-gate (eta from pi_0's own unlabelled attempts: docs/results/eta_unsupervised) | vip.
     # RQ2V_BACKEND: mujoco (default: MuJoCo C on the host's cores, the CPU runs' physics, so pi_0 keeps its 0.56) or mjx.
     # The banks come from a carried runs/banks (the CPU's) when present, else are rebuilt here; the calibrated bank
     # is the gated one with the CPU calibration's eta (its committed report), so every machine's runs share it.
@@ -132,10 +132,14 @@ case "${1:-bench}" in
     python3 - "$OUT" <<'PY'
 import json, shutil, sys
 from irr_jax.rewards import ReferenceBank
-out, rep = sys.argv[1], "docs/results/rq2_visual_zt_cpu/bank_dagger_g4_gate_cal.report.json"
-ReferenceBank.load(f"{out}/dagger_g4_gate").with_eta([json.load(open(rep))["calibrated"]["eta"]]).save(
-    f"{out}/dagger_g4_gate_cal")
-shutil.copy(rep, f"{out}/dagger_g4_gate_cal.report.json")
+out = sys.argv[1]
+# the gated bank with the CPU's calibrated eta (200 labels) and with its unsupervised eta (0 labels), each from its
+# committed report, so that every machine's runs share them
+for name, rep in (("dagger_g4_gate_cal", "docs/results/rq2_visual_zt_cpu/bank_dagger_g4_gate_cal.report.json"),
+                  ("dagger_g4_gate_otsu", "docs/results/eta_unsupervised/bank_dagger_g4_gate_otsu.report.json")):
+    ReferenceBank.load(f"{out}/dagger_g4_gate").with_eta([json.load(open(rep))["calibrated"]["eta"]]).save(
+        f"{out}/{name}")
+    shutil.copy(rep, f"{out}/{name}.report.json")
 PY
     rq2v_run() {  # rq2v_run CONDITION SEED
       local extra
@@ -145,9 +149,10 @@ PY
         irr-decision-gate) extra="--reward irr-decision --bank $OUT/dagger_g4_gate" ;;
         irr-calibrated-gate) extra="--reward irr-calibrated --bank $OUT/dagger_g4_gate_cal" ;;
         irr-graded-gate) extra="--reward irr --bank $OUT/dagger_g4_gate" ;;
+        irr-unsupervised-gate) extra="--reward irr-calibrated --bank $OUT/dagger_g4_gate_otsu" ;;  # eta: 0 labels
         vip) extra="--reward vip --vip assets/external/vip_dart" ;;
         *) echo "rq2v: unknown condition $1 (oracle | irr-decision | irr-decision-gate | irr-calibrated-gate |" \
-             "irr-graded-gate | vip)"
+             "irr-unsupervised-gate | irr-graded-gate | vip)"
            return 2 ;;
       esac
       step "rq2v_$1_s$2" "${RQ2V_LIMIT:-230}" python3 -m irr_jax.cli.main train --backend "${RQ2V_BACKEND:-mujoco}" --base visual \
