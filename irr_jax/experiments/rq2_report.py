@@ -223,32 +223,54 @@ def report(runs: list[tuple[str, list[dict], dict]], out: pathlib.Path) -> dict:
     return result
 
 
+def _condition_colours(names) -> dict:
+    """One colour per condition (a run's name; seeds of one condition share it), in the order they first appear."""
+    import matplotlib.pyplot as plt
+
+    cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    order = list(dict.fromkeys(names))
+    return {n: cycle[i % len(cycle)] for i, n in enumerate(order)}
+
+
+def _legend_below(fig, colours: dict, extra=(), ncol: int = 6) -> None:
+    """One legend for the figure under its axes: a line per condition (and `extra` handles, e.g. line styles)."""
+    from matplotlib.lines import Line2D
+
+    handles = [Line2D([], [], color=c, marker="o", ms=3, label=n) for n, c in colours.items()] + list(extra)
+    fig.legend(handles=handles, loc="outside lower center", ncol=min(len(handles), ncol), fontsize=8)
+
+
 def _plot_curves(runs, path):
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
 
-    fig, ax = plt.subplots(1, 3, figsize=(15, 4))
+    colours = _condition_colours(name for name, _, _ in runs)
+    seeds = {n: sum(1 for name, _, _ in runs if name == n) for n in colours}
+    fig, ax = plt.subplots(1, 3, figsize=(15, 4.8), layout="constrained")
     for name, rows, _ in runs:
+        c = colours[name]
         steps, wall, succ = validation_curve(rows)
         lo, hi = validation_wilson(rows).T
         for a, x in ((ax[0], steps), (ax[1], wall)):
-            (line,) = a.plot(x, succ, marker="o", ms=3, label=name)
-            a.fill_between(x, lo, hi, alpha=0.15, color=line.get_color())
+            a.plot(x, succ, marker="o", ms=3, lw=1.2, color=c)
+            if seeds[name] == 1:  # one seed: its Wilson band; several: the lines themselves are the spread
+                a.fill_between(x, lo, hi, alpha=0.12, color=c)
         tw = training_windows(rows)
         if tw and "mean_r_T" in tw[0]:
-            ax[2].plot([w["env_steps"] for w in tw], [w["mean_r_T"] for w in tw], label=f"{name}: mean r_T")
-        ax[2].plot([w["env_steps"] for w in tw], [w["success_rate"] for w in tw], ls="--",
-                   label=f"{name}: verified success")
+            ax[2].plot([w["env_steps"] for w in tw], [w["mean_r_T"] for w in tw], color=c, lw=1)
+        ax[2].plot([w["env_steps"] for w in tw], [w["success_rate"] for w in tw], ls="--", color=c, lw=1)
     base = validation_curve(runs[0][1])[2][0]
     for a, xl in ((ax[0], "env steps"), (ax[1], "wall clock (s)")):
-        a.axhline(base, color="gray", ls="--", lw=1, label="base alone")
+        a.axhline(base, color="gray", ls=":", lw=1)
         a.set(xlabel=xl, ylabel="validation success (50 layouts, combined)", ylim=(0, 1))
-        a.legend(loc="lower right")
     ax[2].set(xlabel="env steps", ylabel="training episodes (exploring)", ylim=(0, 1))
-    ax[2].legend(loc="lower right", fontsize=8)
-    fig.tight_layout()
+    _legend_below(fig, {f"{n} ({seeds[n]} seeds)" if seeds[n] > 1 else n: c for n, c in colours.items()},
+                  (Line2D([], [], color="gray", ls=":", label="base alone (validation)"),
+                   Line2D([], [], color="k", lw=1, label="training: mean r_T"),
+                   Line2D([], [], color="k", lw=1, ls="--", label="training: verified success")))
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
@@ -277,18 +299,19 @@ def _plot_agreement(table, path):
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
 
-    fig, ax = plt.subplots(figsize=(6, 4))
-    for r in table:
+    shown = [r for r in table if any(w.get("fpr") is not None for w in r["training"])]
+    colours = _condition_colours(r["name"] for r in shown)
+    fig, ax = plt.subplots(figsize=(7, 5), layout="constrained")
+    for r in shown:
         tw = [w for w in r["training"] if w.get("fpr") is not None]
-        if not tw:
-            continue
         x = [w["env_steps"] for w in tw]
-        ax.plot(x, [w["fpr"] for w in tw], label=f"{r['run']}: FPR (accepted failures)")
-        ax.plot(x, [w["sensitivity"] for w in tw], ls="--", label=f"{r['run']}: sensitivity")
+        ax.plot(x, [w["fpr"] for w in tw], color=colours[r["name"]], lw=1)
+        ax.plot(x, [w["sensitivity"] for w in tw], ls="--", color=colours[r["name"]], lw=1)
     ax.set(xlabel="env steps", ylabel="eq. 6 against verified success", ylim=(0, 1.02))
-    ax.legend(fontsize=8)
-    fig.tight_layout()
+    _legend_below(fig, colours, (Line2D([], [], color="k", lw=1, label="FPR (accepted failures)"),
+                                 Line2D([], [], color="k", lw=1, ls="--", label="sensitivity")), ncol=3)
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
