@@ -67,3 +67,11 @@ run irr-decision irr-decision 2 runs/banks/dagger_g4 &
 irr-jax train $common --seed 2 --reward vip --vip assets/external/vip_dart --out runs/rq2v_zt/vip_s2 \
   > logs/rq2v_zt_vip_s2.log 2>&1 &
 wait
+# Sixteenth session (2026-12-22), 2 processes: y-hat with the gate and the unsupervised eta (Otsu over pi_0's own
+# unlabelled attempts on 100 sampled training layouts; 0 labels; docs/results/eta_unsupervised/), seeds 0 and 1.
+irr-jax calibrate --policy assets/policies/visual_pi0_dagger --bank runs/banks/dagger_g4_gate --base visual \
+  --sampled 100 --seed 0 --calibrate runs/banks/dagger_g4_gate_otsu --eta-rule unsupervised \
+  --out runs/agreement/pi0_gate_otsu_sampled100.json
+run irr-unsupervised-gate irr-calibrated 0 runs/banks/dagger_g4_gate_otsu &
+run irr-unsupervised-gate irr-calibrated 1 runs/banks/dagger_g4_gate_otsu &
+wait
