@@ -52,8 +52,7 @@ from irr_jax.policies.base_choice import BASE_KINDS, load_base, merge_env_overri
 from irr_jax.policies.visual import VisualPolicy
 from irr_jax.rewards import ReferenceBank
 from irr_jax.rewards.calibration import threshold_calibrated, threshold_unsupervised
-from irr_jax.rewards.metrics import auc
-from irr_jax.stats import wilson_interval
+from irr_jax.rewards.metrics import acceptance, auc
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -168,9 +167,8 @@ def _agreement(args) -> int:
            "rollout_render_s": t_roll, "total_s": time.perf_counter() - t0}
     if eta is not None:
         acc = r >= eta
-        out["sensitivity"] = float(acc[y].mean()) if y.any() else None
-        out["fpr"] = float(acc[~y].mean()) if (~y).any() else None
-        out["fpr_wilson95"] = wilson_interval(int(acc[~y].sum()), int((~y).sum())) if (~y).any() else None
+        rates = acceptance(acc, y)
+        out.update({k: rates[k] for k in ("sensitivity", "fpr", "fpr_wilson95")})
         out["disagreements"] = {"false_negatives": np.flatnonzero(y & ~acc).tolist(),
                                 "false_positives": np.flatnonzero(~y & acc).tolist()}
         if args.gallery:
@@ -183,9 +181,10 @@ def _agreement(args) -> int:
     if args.calibrate:
         if args.eta_rule == "unsupervised":  # no label: the outcomes below only measure it
             th = threshold_unsupervised(r)
-            acc = r >= th.eta
-            th = dataclasses.replace(th, sensitivity=float(acc[y].mean()) if y.any() else float("nan"),
-                                     false_positive_rate=float(acc[~y].mean()) if (~y).any() else None)
+            rates = acceptance(r >= th.eta, y)
+            sens = rates["sensitivity"]
+            th = dataclasses.replace(th, sensitivity=float("nan") if sens is None else sens,
+                                     false_positive_rate=rates["fpr"])
         else:
             th = threshold_calibrated(r, y, args.target_sensitivity)
         if bank.num_tasks > 1 and bank.eta is None:

@@ -24,6 +24,7 @@ IRR the eq. 6 decisions ŷ = [r_T >= eta] against verified success (false positi
 from __future__ import annotations
 
 import argparse
+import collections
 import json
 import pathlib
 import sys
@@ -247,8 +248,8 @@ def _plot_curves(runs, path):
     import matplotlib.pyplot as plt
     from matplotlib.lines import Line2D
 
-    colours = _condition_colours(name for name, _, _ in runs)
-    seeds = {n: sum(1 for name, _, _ in runs if name == n) for n in colours}
+    seeds = collections.Counter(name for name, _, _ in runs)  # runs per condition, in first-appearance order
+    colours = _condition_colours(seeds)
     fig, ax = plt.subplots(1, 3, figsize=(15, 4.8), layout="constrained")
     for name, rows, _ in runs:
         c = colours[name]
