@@ -2,6 +2,8 @@
 
     python scripts/pi0_dagger_curve.py --data data/demos_dart --wrist-data data/demos_dart_wrist \
         --counts 25,50,100 --out runs/dagger_curve
+    python scripts/pi0_dagger_curve.py --data data/demos_dart2 --counts 50   # both views in one dataset
+                                                                              # (irr-jax demos --camera both)
 
 Each point runs the whole recipe of `assets/policies/visual_pi0_dagger` (docs/benchmarks.md, "Visual pi_0 with
 DAgger") on the first N training episodes of the DART demos: round 0 (`irr-jax train-base`, 4,000 steps), three
@@ -63,6 +65,8 @@ def stage_argv(kind: str, flags: list[str], out: pathlib.Path, prev: pathlib.Pat
             "--val-sessions", args.val_sessions, "--seed", str(args.seed), *COMMON, *flags]
     if args.wrist_data:
         argv += ["--wrist-data", args.wrist_data]
+    else:  # main() checked that --data holds the wrist view
+        argv += ["--wrist"]
     if prev is not None:
         argv += ["--init", str(prev)]
     if files:
@@ -128,7 +132,8 @@ def plot(points: list[dict], path: pathlib.Path) -> None:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", required=True, help="the DART demos (irr-jax demos --perturb-rate 0.04)")
-    ap.add_argument("--wrist-data", help="the same episodes by the wrist camera (the shipped pi_0 sees both)")
+    ap.add_argument("--wrist-data", help="the same episodes by the wrist camera (the shipped pi_0 sees both); "
+                    "without it --data must hold the wrist view too (irr-jax demos --camera both)")
     ap.add_argument("--counts", default="25,50,100", help="training episodes per point")
     ap.add_argument("--val-sessions", default="4")
     ap.add_argument("--rollouts", type=int, default=147, help="relabelled rollouts per DAgger round")
@@ -148,6 +153,12 @@ def main(argv: list[str] | None = None) -> int:
     if not (pathlib.Path(args.data) / "meta" / "info.json").exists():
         print(f"error: --data {args.data}: no meta/info.json (a LeRobot-layout dataset: irr-jax demos)",
               file=sys.stderr)
+        return 2
+    info = json.loads((pathlib.Path(args.data) / "meta" / "info.json").read_text())
+    cameras = [k for k, f in info.get("features", {}).items() if isinstance(f, dict) and f.get("dtype") == "video"]
+    if not args.wrist_data and "observation.images.wrist" not in cameras:
+        print(f"error: the shipped recipe sees both cameras: give --wrist-data, or --data with the wrist view too "
+              f"(irr-jax demos --camera both); {args.data} has {cameras}", file=sys.stderr)
         return 2
     from irr_jax.cli.main import main as dispatch
 

@@ -22,10 +22,16 @@ def curve():
     return mod
 
 
+def _pairs(argv):
+    """A command's --flag value pairs (its one valueless flag, --wrist, left out)."""
+    rest = [a for a in argv[1:] if a != "--wrist"]
+    return dict(zip(rest[::2], rest[1::2], strict=False))
+
+
 def _fake_dispatch(calls, fail_at=None):
     def dispatch(argv):
         calls.append(argv)
-        flags = dict(zip(argv[1::2], argv[2::2], strict=False))
+        flags = _pairs(argv)
         if fail_at is not None and len(calls) == fail_at:
             return 1
         if argv[0] == "relabel":
@@ -43,9 +49,11 @@ def _fake_dispatch(calls, fail_at=None):
     return dispatch
 
 
-def _data(tmp_path):
+def _data(tmp_path, cameras=("third_person", "wrist")):
+    """A dataset's info.json with these video features (both: `irr-jax demos --camera both`)."""
     (tmp_path / "demos" / "meta").mkdir(parents=True, exist_ok=True)
-    (tmp_path / "demos" / "meta" / "info.json").write_text("{}")
+    features = {f"observation.images.{c}": {"dtype": "video"} for c in cameras}
+    (tmp_path / "demos" / "meta" / "info.json").write_text(json.dumps({"features": features}))
     return str(tmp_path / "demos")
 
 
@@ -60,9 +68,10 @@ def test_each_point_runs_the_recipe_in_order_and_resumes(curve, tmp_path, monkey
     names = [c[0] for c in calls]
     assert names == ["train-base", "relabel", "train-base", "relabel", "train-base", "relabel", "train-base",
                      "train-base", "train-base"]  # no second evaluation: train-base scored each stage already
-    flags = [dict(zip(c[1::2], c[2::2], strict=False)) for c in calls]
+    flags = [_pairs(c) for c in calls]
     root = out / "n25"
     assert all(f["--max-episodes"] == "25" for f, n in zip(flags, names, strict=True) if n == "train-base")
+    assert all("--wrist" in c for c in calls if c[0] == "train-base")  # the second view, from --data itself
     assert flags[0]["--steps"] == "2000" and "--init" not in calls[0]  # round 0: 4,000 steps, halved; from scratch
     assert flags[1] == {"--policy": str(root / "d0" / "policy"), "--out": str(root / "r1.npz"), "--episodes": "4",
                         "--expert-fraction": "0.3", "--seed": "1"}
@@ -116,3 +125,6 @@ def test_bad_input_is_refused(curve, extra, message, tmp_path, capsys):
 def test_missing_data_is_refused(curve, tmp_path, capsys):
     assert curve.main(["--data", str(tmp_path / "none"), "--out", str(tmp_path / "c")]) == 2
     assert "no meta/info.json" in capsys.readouterr().err
+    # one view and no --wrist-data: the recipe's second image is missing
+    assert curve.main(["--data", _data(tmp_path, ("third_person",)), "--out", str(tmp_path / "c")]) == 2
+    assert "sees both cameras" in capsys.readouterr().err and not (tmp_path / "c").exists()

@@ -3,6 +3,8 @@ records images can pick it; one bank takes one camera's frames."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -108,3 +110,33 @@ def test_the_env_serves_both_views_and_the_wrist_ignores_the_sittings_camera_jit
     again = env._obs(moved)
     np.testing.assert_array_equal(np.asarray(again["wrist_image"]), np.asarray(obs["wrist_image"]))
     assert not np.array_equal(np.asarray(again["image"]), np.asarray(obs["image"]))
+
+
+def test_both_cameras_record_one_episode_in_two_views(tmp_path):
+    """`--camera both`: the wrist frames of the very same steps as a second video feature, so the two-view pi_0's
+    data needs no second run to agree with the first; the recording is the one-camera collection's, seed for seed."""
+    from irr_jax.data import DemoDataset
+    from irr_jax.data.collect import CollectConfig, collect, episode_records
+    from irr_jax.data.lerobot_format import DatasetWriter, EpisodeRecord, camera_key
+    from irr_jax.policies.training_rows import wrist_source
+
+    cfg = CollectConfig(sessions=1, per_session=2, image_size=32, seed=5, episode_time_s=30.0)  # test_data's compile
+    collect(dataclasses.replace(cfg, both_cameras=True), tmp_path / "both", progress=False)
+    ds = DemoDataset(tmp_path / "both")
+    assert ds.cameras == [camera_key("third_person"), camera_key("wrist")]
+    assert wrist_source(ds, None) == (ds, camera_key("wrist"))
+    plain = list(episode_records(cfg, progress=False))
+    for i, rec in enumerate(plain):
+        ep = ds.episode(i)
+        np.testing.assert_array_equal(ep["action"], rec.action)
+        np.testing.assert_array_equal(ep["observation.state"], rec.state)
+        third, wrist = ds.frames(i), ds.frames(i, camera=camera_key("wrist"))
+        assert third.shape == wrist.shape == rec.frames.shape
+        assert np.abs(third.astype(int) - rec.frames).mean() < 6.0  # the same view, through H.264
+        assert np.abs(third.astype(int) - wrist).mean() > 20.0  # another view
+    with pytest.raises(ValueError, match="camera must be 'third_person'"):
+        CollectConfig(camera="wrist", both_cameras=True).validate()
+    with DatasetWriter(tmp_path / "w", fps=5, image_size=32, more_cameras=(camera_key("wrist"),)) as w:
+        with pytest.raises(ValueError, match="the dataset's cameras are"):
+            w.add_episode(EpisodeRecord(frames=plain[0].frames, state=plain[0].state, action=plain[0].action,
+                                        task="t"))

@@ -2,6 +2,7 @@
 
     python -m irr_jax.data.collect --out data/demos                      # 5 sessions x 49 = 245 demos, 96 px
     python -m irr_jax.data.collect --out runs/tiny --sessions 1 --per-session 4 --image-size 32
+    python -m irr_jax.data.collect --out data/demos2 --camera both    # + the wrist camera at the same steps
 
 A session is one sitting of the operator: one draw of the lighting, the camera-pose jitter and the appearance
 (`CollectConfig.session_randomization`, sampled from the session's key with `irr_jax.envs.randomize`), shared by
@@ -58,6 +59,8 @@ class CollectConfig:
     per_session: int = 49  # demonstrations per session (collected in parallel)
     image_size: int = 96  # px, square camera images
     camera: str = "third_person"  # the camera recorded (`CAMERAS`; "wrist": the Hand-E's, for a second-view bank)
+    both_cameras: bool = False  # the third-person and the wrist camera of the very same steps (one recording, two
+    #                             video features): what the two-view pi_0 trains on, with no second run to agree
     seed: int = 0
     episode_time_s: float = 60.0  # s, an attempt's deadline (a demo still running then is kept as a timeout)
     teleop: TeleopConfig = TeleopConfig()
@@ -86,6 +89,9 @@ class CollectConfig:
             raise ValueError(f"image_size must be >= 8 px, got {self.image_size}")
         if self.camera not in CAMERAS:
             raise ValueError(f"camera must be one of {CAMERAS}, got {self.camera!r}")
+        if self.both_cameras and self.camera != "third_person":
+            raise ValueError(f"both_cameras records the wrist view beside the third-person one: camera must be "
+                             f"'third_person', got {self.camera!r}")
         self.teleop.validate()
         self.perturbation.validate()
         return self
@@ -93,7 +99,7 @@ class CollectConfig:
 
 def make_env(config: CollectConfig):
     return make(config.task, render=True, render_size=config.image_size, episode_time=config.episode_time_s,
-                render_camera=config.camera)
+                render_camera=config.camera, wrist_image=config.both_cameras)
 
 
 def _session_fn(env, config: CollectConfig):
@@ -133,13 +139,16 @@ def _session_fn(env, config: CollectConfig):
             rec = {"action": action, "executed_action": cs.a_exec, "clipped": cs.clipped, "live": live,
                    "image": after["image"], "state": after["proprio"], "window_frame": new.info["window_frame"] > 0,
                    "phase": cs.phase, "cause": cs.cause, "pushed": jnp.any(push != 0, -1)}
+            if "wrist_image" in after:
+                rec["wrist_image"] = after["wrist_image"]
             keep = lambda a, b: jnp.where(jnp.reshape(live, live.shape + (1,) * (a.ndim - 1)), a, b)
             return (jax.tree.map(keep, new, state), jax.tree.map(keep, ops2, ops),
                     jax.tree.map(keep, pushes2, pushes)), rec
 
         _, recs = jax.lax.scan(step, (state, ops, pushes), jax.random.split(k_run, steps))
-        return {"image": first["image"], "state": first["proprio"], "phase": state.pipeline_state.phase}, recs, \
-            layouts, styles
+        head = {"image": first["image"], "state": first["proprio"], "phase": state.pipeline_state.phase,
+                **({"wrist_image": first["wrist_image"]} if "wrist_image" in first else {})}
+        return head, recs, layouts, styles
 
     return jax.jit(run)
 
@@ -161,7 +170,8 @@ def _episode(first: dict, recs: dict, i: int) -> dict:
             "executed_action": np.concatenate([recs["executed_action"][:steps, i], np.zeros_like(hold)]),
             "clipped": np.concatenate([recs["clipped"][:steps, i], [False]]),
             "cause": TerminationCause(int(recs["cause"][steps - 1, i])),
-            "pushed_steps": int(recs["pushed"][:steps, i].sum())}
+            "pushed_steps": int(recs["pushed"][:steps, i].sum()),
+            **({"more_frames": {camera_key("wrist"): obs("wrist_image")}} if "wrist_image" in recs else {})}
 
 
 @functools.lru_cache(maxsize=2)
@@ -206,6 +216,7 @@ def dataset_writer(config: CollectConfig, out, overwrite: bool = False) -> Datas
     env = _env(config.validate())
     return DatasetWriter(out, fps=round(1.0 / env.config.ctrl_dt), image_size=config.image_size,
                          robot_type="comau_racer3_hande", overwrite=overwrite, camera=camera_key(config.camera),
+                         more_cameras=(camera_key("wrist"),) if config.both_cameras else (),
                          extra_info={"irr_jax": {"collect_config": _jsonable(config), "env_task": config.task,
                                                  "window_steps": env.config.window_steps}})
 
@@ -231,6 +242,8 @@ def collect_in_memory(config: CollectConfig, progress: bool = True):
     from irr_jax.data.memory import InMemoryDemos
 
     env = _env(config.validate())
+    if config.both_cameras:
+        raise ValueError("collect_in_memory keeps one camera: collect both_cameras demos to a dataset (collect)")
     t0 = time.perf_counter()
     records = list(episode_records(config, progress))
     demos = InMemoryDemos(records, fps=round(1.0 / env.config.ctrl_dt),
@@ -268,8 +281,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sessions", type=int, default=5)
     ap.add_argument("--per-session", type=int, default=49)
     ap.add_argument("--image-size", type=int, default=96, help="px, square")
-    ap.add_argument("--camera", default="third_person", choices=CAMERAS, help="the camera recorded: the policy's "
-                    "third-person view, or the wrist camera (a second view for a bank; the same demos, seed for seed)")
+    ap.add_argument("--camera", default="third_person", choices=(*CAMERAS, "both"), help="the camera recorded: the "
+                    "policy's third-person view, or the wrist camera (a second view for a bank; the same demos, seed "
+                    "for seed), or both at the very same steps (two video features of one recording: the two-view "
+                    "pi_0's training data, with nothing for a second run to disagree on)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--episode-time", type=float, default=CollectConfig.episode_time_s,
                     help="s, each attempt's deadline (a demo still running then is kept, labelled timeout)")
@@ -284,7 +299,8 @@ def main(argv: list[str] | None = None) -> int:
         extra["perturbation"] = PerturbationConfig(rate=args.perturb_rate)
     cfg = CollectConfig(task=args.task, sessions=args.sessions, per_session=args.per_session,
                         image_size=args.image_size, seed=args.seed, episode_time_s=args.episode_time,
-                        camera=args.camera, **extra)
+                        camera="third_person" if args.camera == "both" else args.camera,
+                        both_cameras=args.camera == "both", **extra)
     def run() -> dict:
         if args.shift == "camera" and args.camera == "wrist":
             raise ValueError("--shift camera moves the third-person camera between sittings; the wrist camera is "

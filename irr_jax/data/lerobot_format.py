@@ -2,6 +2,8 @@
 
     with DatasetWriter("data/demos", fps=5, image_size=96) as w:
         w.add_episode(EpisodeRecord(frames=..., state=..., action=..., task="put the green cube into the container"))
+    DatasetWriter(..., more_cameras=("observation.images.wrist",))   # more views of the same frames:
+        EpisodeRecord(..., more_frames={"observation.images.wrist": ...})   # one video feature each
     ds = DemoDataset("data/demos")            # any LeRobot v3.0 dataset: yours from the real robot too
     ep = ds.episode(0)                        # per-frame arrays + decoded camera frames uint8 [T, H, W, 3]
 
@@ -49,7 +51,7 @@ class DatasetError(ValueError):
 class EpisodeRecord:
     """One demonstration: per-frame arrays (T rows) and per-episode labels."""
 
-    frames: np.ndarray  # uint8 [T, H, W, 3] third-person camera
+    frames: np.ndarray  # uint8 [T, H, W, 3] the writer's camera (third-person by default)
     state: np.ndarray  # float32 [T, 20] proprioception p_t
     action: np.ndarray  # float32 [T, 7] the command issued at each frame
     task: str  # instruction text
@@ -64,6 +66,55 @@ class EpisodeRecord:
     cause: str = ""
     success: bool = False
     extra: dict = dataclasses.field(default_factory=dict)  # more per-episode scalars
+    more_frames: dict | None = None  # {video key: uint8 [T, H, W, 3]}: the writer's more_cameras, the same instants
+
+
+class _VideoStream:
+    """One camera's MP4 files (libx264, yuv420p, constant fps, first pts 0): a new file past the size limit."""
+
+    def __init__(self, root: pathlib.Path, key: str, fps: int, size: int, crf: int, limit: float):
+        self.root, self.key, self.fps, self.size, self.crf, self.limit = root, key, fps, size, crf, limit
+        self.container, self.file, self.frames = None, -1, 0
+
+    def _open(self):
+        import av
+
+        self.file += 1
+        self.path = self.root / VIDEO_PATH.format(video_key=self.key, chunk_index=0, file_index=self.file)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.container = av.open(str(self.path), "w")
+        stream = self.container.add_stream("libx264", rate=self.fps)
+        stream.width = stream.height = self.size
+        stream.pix_fmt = "yuv420p"
+        stream.time_base = fractions.Fraction(1, self.fps)
+        stream.options = {"crf": str(self.crf), "g": "2", "bf": "0"}
+        self.stream, self.frames = stream, 0
+
+    def close(self):
+        if self.container is not None:
+            for packet in self.stream.encode():
+                self.container.mux(packet)
+            self.container.close()
+            self.container = None
+
+    def add(self, frames: np.ndarray) -> dict:
+        """Encodes one episode's frames; its episode-table columns (file index, from/to timestamps)."""
+        import av
+
+        # (the encoder may hold a few short episodes' frames before the file exists on disk)
+        if self.container is None or (self.path.exists() and self.path.stat().st_size > self.limit):
+            self.close()
+            self._open()
+        start = self.frames
+        for img in frames:
+            frame = av.VideoFrame.from_ndarray(np.ascontiguousarray(img), format="rgb24")
+            frame.pts = self.frames
+            self.frames += 1
+            for packet in self.stream.encode(frame):
+                self.container.mux(packet)
+        return {f"videos/{self.key}/chunk_index": 0, f"videos/{self.key}/file_index": self.file,
+                f"videos/{self.key}/from_timestamp": start / self.fps,
+                f"videos/{self.key}/to_timestamp": self.frames / self.fps}
 
 
 class DatasetWriter:
@@ -71,7 +122,7 @@ class DatasetWriter:
 
     def __init__(self, root, fps: int, image_size: int, robot_type: str = "", overwrite: bool = False,
                  camera: str = CAMERA, crf: int = 15, data_file_mb: float = 100.0, video_file_mb: float = 200.0,
-                 extra_info: dict | None = None):
+                 extra_info: dict | None = None, more_cameras: tuple[str, ...] = ()):
         import av  # noqa: F401  (fail here, before any file is written, if PyAV is missing)
 
         self.root = pathlib.Path(root)
@@ -81,6 +132,9 @@ class DatasetWriter:
             shutil.rmtree(self.root)
         if image_size % 2:
             raise ValueError(f"image_size must be even for yuv420p video, got {image_size}")
+        keys = (camera, *more_cameras)
+        if len(set(keys)) != len(keys) or not all(k.startswith("observation.images.") for k in keys):
+            raise ValueError(f"cameras must be distinct video keys observation.images.<name>, got {list(keys)}")
         self.root.mkdir(parents=True, exist_ok=True)
         self.fps, self.size, self.camera, self.crf = int(fps), int(image_size), camera, int(crf)
         self.robot_type, self.extra_info = robot_type, extra_info or {}
@@ -89,8 +143,8 @@ class DatasetWriter:
         self.episodes: list[dict] = []
         self.rows: dict[str, list] = {}
         self.data_file, self.data_bytes, self.total = 0, 0, 0
-        self.video, self.video_file, self.video_frames = None, -1, 0
         self.stats_rows: dict[str, list] = {}
+        self.videos = {k: _VideoStream(self.root, k, self.fps, self.size, self.crf, self.video_limit) for k in keys}
 
     def __enter__(self):
         return self
@@ -98,48 +152,22 @@ class DatasetWriter:
     def __exit__(self, *exc):
         self.close()
 
-    def _open_video(self):
-        import av
-
-        self.video_file += 1
-        path = self.root / VIDEO_PATH.format(video_key=self.camera, chunk_index=0, file_index=self.video_file)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        container = av.open(str(path), "w")
-        stream = container.add_stream("libx264", rate=self.fps)
-        stream.width = stream.height = self.size
-        stream.pix_fmt = "yuv420p"
-        stream.time_base = fractions.Fraction(1, self.fps)
-        stream.options = {"crf": str(self.crf), "g": "2", "bf": "0"}
-        self.video, self.stream, self.video_path, self.video_frames = container, stream, path, 0
-
-    def _close_video(self):
-        if self.video is not None:
-            for packet in self.stream.encode():
-                self.video.mux(packet)
-            self.video.close()
-            self.video = None
-
     def add_episode(self, ep: EpisodeRecord) -> int:
-        import av
-
         t = int(ep.frames.shape[0])
-        if ep.frames.shape[1:] != (self.size, self.size, 3) or ep.frames.dtype != np.uint8:
-            raise ValueError(f"frames must be uint8 [T, {self.size}, {self.size}, 3], got {ep.frames.dtype} "
-                             f"{ep.frames.shape}")
+        views = {self.camera: ep.frames, **(ep.more_frames or {})}
+        if set(views) != set(self.videos):
+            raise ValueError(f"the episode has frames of {sorted(views)}, the dataset's cameras are "
+                             f"{sorted(self.videos)}")
+        for key, frames in views.items():
+            if frames.shape != (t, self.size, self.size, 3) or frames.dtype != np.uint8:
+                raise ValueError(f"{key} frames must be uint8 [{t}, {self.size}, {self.size}, 3], got {frames.dtype} "
+                                 f"{frames.shape}")
         for name in ("state", "action"):
             if getattr(ep, name).shape[0] != t:
                 raise ValueError(f"{name} has {getattr(ep, name).shape[0]} rows, frames {t}")
-        # (the encoder may hold a few short episodes' frames before the file exists on disk)
-        if self.video is None or (self.video_path.exists() and self.video_path.stat().st_size > self.video_limit):
-            self._close_video()
-            self._open_video()
-        start_frame = self.video_frames
-        for img in ep.frames:
-            frame = av.VideoFrame.from_ndarray(np.ascontiguousarray(img), format="rgb24")
-            frame.pts = self.video_frames
-            self.video_frames += 1
-            for packet in self.stream.encode(frame):
-                self.video.mux(packet)
+        video_cols = {}
+        for key, frames in views.items():
+            video_cols.update(self.videos[key].add(frames))
         task_index = self.tasks.setdefault(ep.task, len(self.tasks))
         e = len(self.episodes)
         cols = {"observation.state": ep.state.astype(np.float32), "action": ep.action.astype(np.float32),
@@ -154,16 +182,15 @@ class DatasetWriter:
             self.rows.setdefault(k, []).append(v)
             self.stats_rows.setdefault(k, []).append(v)
         # camera statistics in [0, 1] per channel: exact moments, quantiles from a fixed subsample of pixels
-        px = ep.frames.reshape(-1, 3)
-        self.stats_rows.setdefault(self.camera, []).append(px[:: max(1, len(px) // 2048)] / 255.0)
+        for key, frames in views.items():
+            px = frames.reshape(-1, 3)
+            self.stats_rows.setdefault(key, []).append(px[:: max(1, len(px) // 2048)] / 255.0)
         window = np.flatnonzero(cols["window_frame"]).tolist()
         self.episodes.append({
             "episode_index": e, "length": t, "tasks": [ep.task], "meta/episodes/chunk_index": 0,
             "meta/episodes/file_index": 0, "data/chunk_index": 0, "data/file_index": self.data_file,
             "dataset_from_index": self.total, "dataset_to_index": self.total + t,
-            f"videos/{self.camera}/chunk_index": 0, f"videos/{self.camera}/file_index": self.video_file,
-            f"videos/{self.camera}/from_timestamp": start_frame / self.fps,
-            f"videos/{self.camera}/to_timestamp": self.video_frames / self.fps,
+            **video_cols,
             "env_task_id": int(ep.env_task_id), "session": int(ep.session), "seed": int(ep.seed),
             "layout": _or(ep.layout, np.zeros(0), np.float32).tolist(), "cause": ep.cause, "success": bool(ep.success),
             "window_frames": window, **ep.extra})
@@ -197,7 +224,8 @@ class DatasetWriter:
 
         if self.episodes and self.rows:
             self._flush_data()
-        self._close_video()
+        for video in self.videos.values():
+            video.close()
         meta = self.root / "meta"
         (meta / "episodes/chunk-000").mkdir(parents=True, exist_ok=True)
         tasks = pd.DataFrame({"task_index": list(self.tasks.values())}, index=pd.Index(list(self.tasks), name="task"))
@@ -216,12 +244,11 @@ class DatasetWriter:
             "video_files_size_in_mb": self.video_limit / 2**20, "data_path": DATA_PATH, "video_path": VIDEO_PATH,
             "splits": {"train": f"0:{len(self.episodes)}"},
             "features": {
-                self.camera: {"dtype": "video", "shape": [self.size, self.size, 3],
-                              "names": ["height", "width", "channels"],
-                              "info": {"video.height": self.size, "video.width": self.size, "video.codec": "h264",
-                                       "video.pix_fmt": "yuv420p", "video.is_depth_map": False,
-                                       "video.fps": self.fps, "video.channels": 3, "has_audio": False,
-                                       "video.g": 2, "video.crf": self.crf}},
+                **{key: {"dtype": "video", "shape": [self.size, self.size, 3], "names": ["height", "width", "channels"],
+                         "info": {"video.height": self.size, "video.width": self.size, "video.codec": "h264",
+                                  "video.pix_fmt": "yuv420p", "video.is_depth_map": False, "video.fps": self.fps,
+                                  "video.channels": 3, "has_audio": False, "video.g": 2, "video.crf": self.crf}}
+                   for key in self.videos},
                 "observation.state": vec("float32", STATE_NAMES), "action": vec("float32", ACTION_NAMES),
                 "executed_action": vec("float32", ACTION_NAMES), "clipped": one("bool"),
                 "window_frame": one("bool"), "phase": one("int64"), "next.done": one("bool"),
@@ -235,10 +262,11 @@ class DatasetWriter:
             v = np.concatenate(parts).astype(np.float64)
             v = v.reshape(len(v), -1)
             q = lambda p, v=v: np.quantile(v, p, axis=0)
-            shape = (lambda a: np.asarray(a).reshape(3, 1, 1).tolist()) if k == self.camera else (
+            video = k in self.videos
+            shape = (lambda a: np.asarray(a).reshape(3, 1, 1).tolist()) if video else (
                 lambda a: np.asarray(a).tolist())
             out[k] = {"min": shape(v.min(0)), "max": shape(v.max(0)), "mean": shape(v.mean(0)),
-                      "std": shape(v.std(0)), "count": [len(v) if k != self.camera else self.total],
+                      "std": shape(v.std(0)), "count": [len(v) if not video else self.total],
                       **{f"q{p:02d}": shape(q(p / 100)) for p in (1, 10, 50, 90, 99)}}
         return out
 
