@@ -78,7 +78,7 @@ def test_windows_write_to_the_demo_format_with_their_categories(windows, tmp_pat
     back = read_dataset(tmp_path / "nm")  # what `irr-jax nearmiss --from` scores
     assert list(back) == ["beside", "held_above"]
     for c in back:
-        for key in ("success", "cause", "task_id"):
+        for key in ("success", "cause", "task_id", "inside_frames"):
             np.testing.assert_array_equal(back[c][key], windows[c][key])
         assert back[c]["images"].shape == windows[c]["images"].shape
         np.testing.assert_allclose(back[c]["proprio"], windows[c]["proprio"], rtol=0, atol=1e-6)
@@ -87,11 +87,31 @@ def test_windows_write_to_the_demo_format_with_their_categories(windows, tmp_pat
         read_dataset(tmp_path / "nm", ["rim"])
 
 
+def test_transient_windows_enter_and_leave():
+    """The transient kick: the cube rests inside on every frame before the kicked one and on none from it on, so
+    each window the expert finished is a failure by the simulator's verdict that was a success for a moment."""
+    from irr_jax.benchmarks.window_kick import WindowKick
+    from irr_jax.envs import make
+
+    cfg = NearMissConfig(per_category=4, categories=("transient",), image_size=16, batch=8)
+    w = generate(cfg)["transient"]
+    finished = w["cause"] != TerminationCause.ABORT_SINGULARITY  # the expert's own rare abort has no window
+    assert finished.sum() >= 3, w["cause"]
+    assert not w["success"].any()
+    assert np.all((w["kick_frame"] >= 1) & (w["kick_frame"] <= 2))  # m = 3: after the first frame, by the last
+    np.testing.assert_array_equal(w["inside_frames"][finished], w["kick_frame"][finished])
+    assert summarize({"transient": w})["transient"]["entered_and_left"] == int(finished.sum())
+    with pytest.raises(ValueError, match="window_steps >= 2"):
+        WindowKick(make("cube_to_container", window_steps=1), lambda priv: (None, None))
+
+
 def test_bad_config_is_refused():
     with pytest.raises(ValueError, match="categories"):
         NearMissConfig(categories=("beside", "flying")).validate()
     with pytest.raises(ValueError, match="low <= high"):
         NearMissConfig(beside_gap_m=(0.1, 0.01)).validate()
+    with pytest.raises(ValueError, match="transient_lift_mps"):
+        NearMissConfig(transient_lift_mps=(1.4, 1.0)).validate()
 
 
 class _StubPhi:

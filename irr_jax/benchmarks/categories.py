@@ -10,8 +10,9 @@ renders, writes and scores the windows):
 - `held_above`: carried over the container and never released, the cube's bottom 1–10 cm above the rim (the
   attempt ends at the deadline `held_episode_time_s`);
 - `dropped`: released from transport height 8–20 cm short of the container, toward the workspace centre;
-- `transient`: released 7–12 cm above the table (at most the transport height) just inside a wall, so the cube
-  may enter and bounce out;
+- `transient`: the expert unchanged, and the cube set moving once the window has begun (`WindowKick`): on window
+  frame 1 ... m - 1 (drawn) it gets 1.0–1.4 m/s up and 0.4–0.8 m/s sideways (any direction), so it rests inside
+  on the first frames and leaves (or is in flight) by the last: an enter-and-leave, which dropping in never made;
 - `wrong_container`: task 2 (`cube_to_target_container`), placed into the other container;
 - `wrong_object`: a red twin of the cube on the table (`EnvConfig.distractor`), picked and placed into the
   container instead of the green cube (which stays where it was);
@@ -34,6 +35,7 @@ import math
 import jax
 import jax.numpy as jnp
 
+from irr_jax.benchmarks.window_kick import WindowKick
 from irr_jax.envs import make
 from irr_jax.envs.config import CAMERAS, TABLE_HEIGHT, LayoutConfig
 from irr_jax.envs.kinematics import yaw_quat
@@ -48,7 +50,6 @@ TASK3 = ("correct_fixture", "misaligned", "fixture_offset", "container_not_fixtu
 WALL_CENTRE = 0.054  # m, container wall centre from the container centre (assets/racer3/scene.xml)
 WALL_OUTER = 0.058  # m, outer face of the wall
 WALL_TOP = 0.04  # m, rim height above the table
-INNER = 0.050  # m, inner face
 
 
 @dataclasses.dataclass(frozen=True)
@@ -61,8 +62,9 @@ class NearMissConfig:
     rim_offset_m: tuple[float, float] = (-0.01, 0.01)  # cube centre to the wall centre (outward +)
     held_height_m: tuple[float, float] = (0.01, 0.10)  # cube bottom above the rim
     drop_short_m: tuple[float, float] = (0.08, 0.20)  # release point short of the container centre
-    transient_height_m: tuple[float, float] = (0.07, 0.12)  # fingertips' release height above the table (at
-    #                                                           most the transport height: released on arrival)
+    transient_lift_mps: tuple[float, float] = (1.0, 1.4)  # the kick's upward speed (1.0 m/s lifts the cube 5 cm,
+    #                                                         over the 4 cm walls)
+    transient_push_mps: tuple[float, float] = (0.4, 0.8)  # its sideways speed, toward any side
     occluded_offset_m: tuple[float, float] = (0.0, 0.075)  # release point from the container centre (L-inf)
     misaligned_yaw_rad: tuple[float, float] = (math.radians(32.0), math.radians(45.0))  # believed nest yaw error
     fixture_offset_m: tuple[float, float] = (0.006, 0.020)  # cube centre set down this far off the nest's (L-inf)
@@ -84,7 +86,8 @@ class NearMissConfig:
         if self.per_category < 1 or self.image_size < 8:
             raise ValueError(f"per_category ({self.per_category}) must be >= 1 and image_size ({self.image_size}) "
                              ">= 8 px")
-        for name in ("beside_gap_m", "rim_offset_m", "held_height_m", "drop_short_m", "transient_height_m",
+        for name in ("beside_gap_m", "rim_offset_m", "held_height_m", "drop_short_m", "transient_lift_mps",
+                     "transient_push_mps",
                      "occluded_offset_m", "misaligned_yaw_rad", "fixture_offset_m"):
             lo, hi = getattr(self, name)
             if not lo <= hi:
@@ -105,16 +108,18 @@ def _square_dir(angle: jax.Array) -> jax.Array:
     return u / jnp.max(jnp.abs(u))
 
 
-def category_params(category: str, priv: jax.Array, cfg: NearMissConfig) -> dict:
+def category_params(category: str, priv: jax.Array, cfg: NearMissConfig, window_steps: int = 3) -> dict:
     """The episode's deviation: the perceived release point's offset [2] (m, from the container or nest centre),
-    the fingertip release height (m above the table; 0: the expert's own), the hold height (m, held_above) and the
-    believed nest yaw error (rad, misaligned)."""
+    the fingertip release height (m above the table; 0: the expert's own), the hold height (m, held_above), the
+    believed nest yaw error (rad, misaligned), and the transient's kick: the cube's velocity [3] (m/s) and the window
+    frame it starts on (1 ... window_steps - 1; -1: none)."""
     u = _uniforms(priv, cfg.seed + CATEGORIES.index(category), 3)
     lerp = lambda rng, x: rng[0] + (rng[1] - rng[0]) * x
     box = priv[10:12]
     angle = 2 * jnp.pi * u[0]
     zero = jnp.zeros(())
     offset, release_z, hold, yaw = jnp.zeros(2), zero, zero, zero
+    kick, kick_frame = jnp.zeros(3), jnp.asarray(-1, jnp.int32)
     if category == "beside":
         offset = _square_dir(angle) * (WALL_OUTER + CUBE_HALF + lerp(cfg.beside_gap_m, u[1]))
     elif category == "rim":
@@ -129,13 +134,16 @@ def category_params(category: str, priv: jax.Array, cfg: NearMissConfig) -> dict
     elif category == "occluded":
         offset = _square_dir(angle) * lerp(cfg.occluded_offset_m, u[1])
     elif category == "transient":
-        offset = _square_dir(angle) * (INNER - CUBE_HALF - 0.004)
-        release_z = lerp(cfg.transient_height_m, u[1])
+        v = _uniforms(priv, cfg.seed + CATEGORIES.index(category), 4)
+        side = lerp(cfg.transient_push_mps, v[1]) * jnp.stack([jnp.cos(2 * jnp.pi * v[0]), jnp.sin(2 * jnp.pi * v[0])])
+        kick = jnp.concatenate([side, lerp(cfg.transient_lift_mps, v[2])[None]])
+        kick_frame = 1 + jnp.minimum(jnp.floor(v[3] * (window_steps - 1)), window_steps - 2).astype(jnp.int32)
     elif category == "misaligned":
         yaw = jnp.where(u[0] < 0.5, -1.0, 1.0) * lerp(cfg.misaligned_yaw_rad, u[1])
     elif category == "fixture_offset":
         offset = _square_dir(angle) * lerp(cfg.fixture_offset_m, u[1])
-    return {"offset": offset, "release_height": release_z, "hold_height": hold, "yaw_error": yaw}
+    return {"offset": offset, "release_height": release_z, "hold_height": hold, "yaw_error": yaw,
+            "kick_velocity": kick, "kick_frame": kick_frame}
 
 
 def _swap_targets(priv: jax.Array) -> jax.Array:
@@ -147,7 +155,7 @@ def category_policy(category: str, cfg: NearMissConfig):
     """(obs, rng) -> chunk: the expert deviating as the category says (see the module docstring)."""
     def policy(obs, rng):
         priv, prop = obs["privileged"], obs["proprio"]
-        if category in ("correct", "correct_target", "correct_fixture"):
+        if category in ("correct", "correct_target", "correct_fixture", "transient"):  # transient: the env kicks
             return scripted_expert(obs, rng)
         if category == "container_not_fixture":  # the container taken for the target, placed as a container
             return scripted_expert({**obs, "privileged": _swap_targets(priv), "task": jnp.zeros_like(obs["task"])},
@@ -167,7 +175,7 @@ def category_policy(category: str, cfg: NearMissConfig):
             prop = prop.at[14].add(jnp.where(holding & over, shift, 0.0))
             return scripted_expert({**obs, "privileged": priv, "proprio": prop}, rng,
                                    ScriptConfig(release_tolerance=-1.0))
-        if category in ("dropped", "transient"):  # release higher: believe the TCP lower by the difference
+        if category == "dropped":  # release higher: believe the TCP lower by the difference
             shift = par["release_height"] - ScriptConfig.release_height
             above = jnp.linalg.norm(prop[12:14] - priv[10:12]) < ScriptConfig.release_tolerance
             prop = prop.at[14].add(-jnp.where(holding & above, shift, 0.0))  # releases at once, that high
@@ -178,10 +186,19 @@ def category_policy(category: str, cfg: NearMissConfig):
 
 def category_env(category: str, cfg: NearMissConfig):
     """The env a category runs in: its task's cell, rendering on demand, the appearance shift, its deviations'
-    settings (a short deadline, the distractor, no retreat)."""
+    settings (a short deadline, the distractor, no retreat, the transient's kick inside the window)."""
     task = ("cube_to_target_container" if category in TASK2 else "cube_to_fixture" if category in TASK3
             else "cube_to_container")
     kw = {"held_above": {"episode_time": cfg.held_episode_time_s}, "wrong_object": {"distractor": True},
           "occluded": {"retreat_steps": 0}}.get(category, {})
-    return make(task, camera=True, render_size=cfg.image_size, render_camera=cfg.camera,
-                randomization=shift_randomization(cfg.shift), **kw)
+    env = make(task, camera=True, render_size=cfg.image_size, render_camera=cfg.camera,
+               randomization=shift_randomization(cfg.shift), **kw)
+    if category == "transient":
+        m = env.config.window_steps
+
+        def kick(priv):
+            par = category_params(category, priv, cfg, m)
+            return par["kick_velocity"], par["kick_frame"]
+
+        env = WindowKick(env, kick)
+    return env

@@ -54,7 +54,7 @@ def generate_category(category: str, cfg: NearMissConfig) -> dict:
     images = render_windows(env, res, batch=cfg.batch)
     final = jax.vmap(env.policy_obs)(res.final_state)
     # the parameters the policy drew: they depend on the container pose alone, which no step moves (mocap)
-    params = jax.vmap(lambda p: category_params(category, p, cfg))(final["privileged"])
+    params = jax.vmap(lambda p: category_params(category, p, cfg, env.config.window_steps))(final["privileged"])
     priv = np.asarray(final["privileged"])
     rel = priv[:, 0:2] - priv[:, 10:12]
     extra = {"distractor_offset_m": np.abs(priv[:, 13:15] - priv[:, 10:12]).max(axis=1)} if (
@@ -65,6 +65,9 @@ def generate_category(category: str, cfg: NearMissConfig) -> dict:
             "task_id": np.argmax(np.asarray(final["task"]), axis=1),
             "offset_m": np.asarray(params["offset"]), "release_height_m": np.asarray(params["release_height"]),
             "hold_height_m": np.asarray(params["hold_height"]),
+            "kick_frame": np.asarray(params["kick_frame"]),  # the transient's (-1: no kick)
+            # window frames with the cube resting inside the target: 1 ... m - 1 on a failure is an enter-and-leave
+            "inside_frames": np.asarray(res.final_state.pipeline_state.window_ok),
             "cube_offset_m": np.abs(rel).max(axis=1), "cube_height_m": priv[:, 2] - TABLE_HEIGHT - CUBE_HALF}
 
 
@@ -75,12 +78,16 @@ def generate(cfg: NearMissConfig | None = None) -> dict[str, dict]:
 
 
 def summarize(windows: dict[str, dict]) -> dict:
-    """Per category: windows, verified successes, causes, and the realised cube offset (median, m)."""
+    """Per category: windows, verified successes, causes, the realised cube offset (median, m), and the failures
+    with the cube resting inside on some window frames but not all (`entered_and_left`: a transient match)."""
     out = {}
     for c, w in windows.items():
         causes = [TerminationCause(int(v)).name.lower() for v in w["cause"]]
         out[c] = {"windows": int(len(w["success"])), "successes": int(w["success"].sum()),
                   "causes": {k: causes.count(k) for k in sorted(set(causes))}}
+        if "inside_frames" in w:  # datasets written before it was recorded lack it
+            inside = np.asarray(w["inside_frames"])
+            out[c]["entered_and_left"] = int(np.sum((inside > 0) & ~np.asarray(w["success"], bool)))
         for key in ("cube_offset_m", "cube_height_m", "distractor_offset_m"):  # generate()'s realised geometry
             if key in w:
                 out[c][key.replace("_m", "_median_m")] = float(np.median(w[key]))
@@ -157,6 +164,8 @@ def read_dataset(path, categories=None) -> dict[str, dict]:
                   "cause": np.array([int(TerminationCause[r["cause"].upper()]) for r in sel], np.int32),
                   "task_id": np.array([int(r["env_task_id"]) for r in sel]),
                   "layouts": np.array([r["layout"] for r in sel], np.float32)}
+        if all("inside_frames" in r for r in sel):  # recorded since the transient kick (2026-12-22)
+            out[c]["inside_frames"] = np.array([int(r["inside_frames"]) for r in sel], np.int32)
     return out
 
 
@@ -190,7 +199,8 @@ def write_dataset(windows: dict[str, dict], cfg: NearMissConfig, out, overwrite:
                        "hold_height_m": float(w["hold_height_m"][i]), "cube_offset_m": float(w["cube_offset_m"][i]),
                        "cube_height_m": float(w["cube_height_m"][i]),  # NaN: no distractor in the scene
                        "distractor_offset_m": float(w["distractor_offset_m"][i]) if "distractor_offset_m" in w
-                       else float("nan")}))
+                       else float("nan"), "kick_frame": int(w["kick_frame"][i]),
+                       "inside_frames": int(w["inside_frames"][i])}))
     writer.close()
     return pathlib.Path(out)
 
