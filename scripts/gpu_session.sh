@@ -20,8 +20,23 @@ mkdir -p "$RESULTS"
 OUT=$(mktemp -d)
 trap 'tar czf "$RESULTS/results.tgz" -C "$OUT" --exclude=ckpt --exclude="*.safetensors" . ; cp "$OUT/steps.txt" "$RESULTS/" 2>/dev/null' EXIT
 if ls .gl/*.deb >/dev/null 2>&1; then for f in .gl/*.deb; do dpkg -x "$f" /; done; ldconfig; fi
-# every carried wheel folder (.whl, .whl_*) goes into .site, which stays on a warm machine between calls: wheels past
-# one call's 64 MiB carry go in over two calls (see the wheels phase)
+# every carried wheel folder (.whl, .whl_*) goes into .site, which stays on a warm machine between calls. Wheels past
+# one call's 64 MiB carry (the tree takes 36 MB of it) come in pieces over several warm calls (scripts/split_wheels.py:
+# NAME.whl.part-K-of-N in .whl_p1, .whl_p2, ..., kept there between calls); a wheel is joined into .whl_joined once all
+# its parts are here, its sha256 checked
+for first in .whl_*/*.whl.part-1-of-*; do
+  [ -e "$first" ] || continue
+  base=${first##*/}; name=${base%.part-1-of-*}; n=${base##*-of-}
+  [ -f ".whl_joined/$name" ] && continue
+  parts=()
+  for k in $(seq 1 "$n"); do for p in .whl_*/"$name.part-$k-of-$n"; do [ -e "$p" ] && parts+=("$p"); done; done
+  if [ "${#parts[@]}" -eq "$n" ]; then
+    mkdir -p .whl_joined && cat "${parts[@]}" > ".whl_joined/$name.tmp"
+    if [ "$(sha256sum < ".whl_joined/$name.tmp" | cut -d' ' -f1)" = "$(cut -d' ' -f1 "${first%.part-1-of-*}.sha256")" ]; then
+      mv ".whl_joined/$name.tmp" ".whl_joined/$name"; echo "joined $name from $n parts"
+    else rm ".whl_joined/$name.tmp"; echo "error: $name: joined parts do not match its sha256"; fi
+  else echo "$name: ${#parts[@]} of $n parts here"; fi
+done
 for d in .whl .whl_*; do
   if ls "$d"/*.whl >/dev/null 2>&1; then
     python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade --target .site "$d"/*.whl
@@ -72,24 +87,26 @@ case "${1:-bench}" in
     rm -rf "$OUT"/pi0/n*/ckpt
     ;;
   dagger_curve)  # issue 14's data-efficiency curve: the shipped DAgger recipe from N demos (scripts/pi0_dagger_curve.py);
-    # the DART demos (both cameras, 90 MB each: past the carry) are collected here with the shipped pi_0's seed.
+    # the DART demos (90 MB a camera: past the carry) are collected here with the shipped pi_0's seed, both cameras in
+    # one pass (--camera both): two runs, one per camera, compile two programs that round differently on the GPU and
+    # drift apart within a session (2026-12-22: train-base refused them). Needs PyAV (wheels phase).
     # CURVE_COUNTS (default 25,50,100) and CURVE_LIMIT (s) set the run; a cut run continues in the next call while
     # the machine is warm (its stages are kept in runs/dagger_curve, outside the results tar's scratch directory).
-    [ -f data/demos_dart/meta/info.json ] || step demos 240 python3 -m irr_jax.cli.main demos --out data/demos_dart \
-      --perturb-rate 0.04
-    [ -f data/demos_dart_wrist/meta/info.json ] || step demos_wrist 240 python3 -m irr_jax.cli.main demos \
-      --out data/demos_dart_wrist --perturb-rate 0.04 --camera wrist
-    step curve "${CURVE_LIMIT:-540}" python3 scripts/pi0_dagger_curve.py --data data/demos_dart \
-      --wrist-data data/demos_dart_wrist --counts "${CURVE_COUNTS:-25,50,100}" --out runs/dagger_curve
+    [ -f data/demos_dart2/meta/info.json ] || step demos 240 python3 -m irr_jax.cli.main demos --out data/demos_dart2 \
+      --perturb-rate 0.04 --camera both --overwrite
+    step curve "${CURVE_LIMIT:-540}" python3 scripts/pi0_dagger_curve.py --data data/demos_dart2 \
+      --counts "${CURVE_COUNTS:-25,50,100}" --out runs/dagger_curve
     cp runs/dagger_curve/curve.json runs/dagger_curve/curve.png "$OUT/" 2>/dev/null
     for d in runs/dagger_curve/n*; do
       mkdir -p "$OUT/$(basename "$d")"
       for st in "$d"/d*/; do [ -f "$st/summary.json" ] && cp "$st/summary.json" "$OUT/$(basename "$d")/$(basename "$st").json"; done
     done
     ;;
-  wheels)  # only installs the carried wheels into .site (above); for packages past one call's carry, e.g. the near-miss
-    # writer's pyarrow (55 MB) and PyAV (37 MB) for cp312: call 1 carries .whl_arrow, call 2 .whl and .whl_av and runs
-    # the phase, both while the machine stays warm (idle release 30 s)
+  wheels)  # only installs the carried wheels into .site (above); for packages past one call's carry, e.g. the dataset
+    # writer's pyarrow (55 MB) and PyAV (37 MB) for cp312, which the GPU image lacks: split them with .whl's wheels
+    # (python scripts/split_wheels.py --max-mb 28 --out .whl_p .whl/*.whl .whl_arrow/*.whl .whl_av/*.whl), carry
+    # .whl_p1, .whl_p2, ... one per call with this phase, back to back while the machine stays warm (idle release
+    # 30 s), then the phase that needs them
     python3 -c "import sys; sys.path.insert(0, '.site'); import importlib.util as u; print({m: bool(u.find_spec(m)) for m in ('pyarrow', 'av', 'mujoco', 'brax')})" | tee -a "$OUT/steps.txt"
     ;;
   nearmiss)  # issue 15 on the GPU machine: the 14-category benchmark (100 windows each) generated, rendered and
