@@ -27,6 +27,7 @@ from irr_jax.envs.config import TABLE_HEIGHT
 from irr_jax.envs.termination import ABORTED_CAUSES, CUBE_HALF, TerminationCause
 from irr_jax.rewards.knn import success_decision, terminal_reward
 from irr_jax.rewards.proprio_gate import gate_passes
+from irr_jax.rewards.stillness import stillness_limits, window_motion
 
 
 @dataclasses.dataclass(frozen=True)
@@ -93,7 +94,8 @@ def irr_bank_reward(phi, bank, k: int, pooling: str | None = None, decision: boo
     decision: r_T = y-hat = [eq. 5's score >= eta_g] (eq. 6; the task's own eta, required), the reward of the
     calibrated variant whose eta was chosen on labelled attempts; otherwise r_T is eq. 5's graded score.
     A bank with a proprioceptive gate (`irr_jax.rewards.proprio_gate`) sets q_T = 0 for a window with a frame
-    whose gated p_t dimensions (obs["proprio"]) leave the task's range of successful demo windows."""
+    whose gated p_t dimensions (obs["proprio"]) leave the task's range of successful demo windows, and a bank with
+    a stillness limit (`irr_jax.rewards.stillness`) for a window whose frames' embeddings move more than it."""
     if decision and (bank.eta is None or len(bank.eta) != bank.num_tasks):
         raise ValueError("decision=True needs an eta per task in the bank (irr_jax.rewards.demo_bank or "
                          "scripts/irr_agreement.py --calibrate)")
@@ -109,6 +111,7 @@ def irr_bank_reward(phi, bank, k: int, pooling: str | None = None, decision: boo
     if gate is not None:
         gate_low, gate_high = gate.arrays()
         gate_dims = jnp.asarray(gate.dims)
+    still = None if bank.stillness is None else stillness_limits(bank.stillness)
 
     def frame(obs):
         rec = {"z": phi.embed(obs["image"][None], pooling)[0], "task": jnp.argmax(obs["task"]).astype(jnp.int32)}
@@ -123,6 +126,8 @@ def irr_bank_reward(phi, bank, k: int, pooling: str | None = None, decision: boo
         r = terminal_reward(rec["z"], valid, emb[g], k, taus[g], mask[g], aborted=aborted(cause))
         if gate is not None:  # q_T = 0 outside the successes' proprioceptive range
             r = jnp.where(gate_passes(rec["p"], valid, gate_low[g], gate_high[g]), r, 0.0)
+        if still is not None:  # q_T = 0 for a window that changes while it is watched
+            r = jnp.where(window_motion(rec["z"], valid) <= still[g], r, 0.0)
         if decision:  # eq. 6; an aborted or invalid attempt (r = 0) is never accepted
             r = success_decision(r, etas_g[g])
         return jnp.where(known & jnp.any(mask[g]), r, 0.0)

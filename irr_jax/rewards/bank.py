@@ -34,6 +34,8 @@ class ReferenceBank:
     tau: tuple[float, ...] | None = None  # per task, fixed before learning (see calibration.select_tau)
     eta: tuple[float, ...] | None = None  # per task, eq. 6's threshold (see calibration.threshold_*), if chosen
     proprio_gate: ProprioGate | None = None  # per task, p_t ranges of the successful windows (q_T = 0 outside)
+    stillness: tuple[float, ...] | None = None  # per task, the most a window may move in phi (q_T = 0 above;
+    #                                             irr_jax.rewards.stillness); NaN: a task without references
 
     @staticmethod
     def from_endpoints(embeddings, task_ids, episode_ids, session_ids, spec: EmbeddingSpec,
@@ -112,6 +114,13 @@ class ReferenceBank:
             raise ValueError(f"the proprio gate has ranges for {len(gate.low)} tasks, the bank {self.num_tasks}")
         return dataclasses.replace(self, proprio_gate=gate)
 
+    def with_stillness(self, delta) -> ReferenceBank:
+        if delta is not None:
+            delta = tuple(float(d) for d in np.atleast_1d(delta))
+            if len(delta) != self.num_tasks or any(d < 0 for d in delta if not np.isnan(d)):
+                raise ValueError(f"need one stillness limit >= 0 (or NaN) per task ({self.num_tasks}), got {delta}")
+        return dataclasses.replace(self, stillness=delta)
+
     def save(self, path: str | pathlib.Path) -> None:
         from safetensors.numpy import save_file
 
@@ -122,6 +131,8 @@ class ReferenceBank:
                 "session_ids": self.session_ids, "tau": self.tau, "eta": self.eta, "format": "irr_jax.ReferenceBank/1"}
         if self.proprio_gate is not None:  # optional key: banks without it load as before
             meta["proprio_gate"] = self.proprio_gate.to_json()
+        if self.stillness is not None:  # optional key, likewise (NaN written as null)
+            meta["stillness"] = [None if np.isnan(d) else d for d in self.stillness]
         path.with_suffix(".json").write_text(json.dumps(meta, indent=1))
 
     @staticmethod
@@ -145,7 +156,9 @@ class ReferenceBank:
         bank = ReferenceBank(emb, mask, EmbeddingSpec(**meta["spec"]),
                              tuple(tuple(e) for e in meta["episode_ids"]),
                              tuple(tuple(s) for s in meta["session_ids"]), tau, eta)
-        return bank.with_proprio_gate(gate)
+        still = meta.get("stillness")
+        return bank.with_proprio_gate(gate).with_stillness(
+            None if still is None else [float("nan") if d is None else d for d in still])
 
 
 def split_episodes(episode_ids, session_ids, fractions=(0.6, 0.2, 0.2), by: str = "session",

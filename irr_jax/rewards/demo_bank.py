@@ -18,7 +18,9 @@ would put a new session's successes far out on eq. 4's tail. eta per task, posit
 The held-out sessions' rewards (successes and failures) are reported either way, for information only.
 `proprio_gate` (names of p_t dimensions, e.g. "gripper.width") adds a positive-only proprioceptive gate
 (`irr_jax.rewards.proprio_gate`): the range of those dimensions over the bank's successful windows, widened by
-`proprio_margin`; eta is then chosen on the gated rewards.
+`proprio_margin`; eta is then chosen on the gated rewards. `stillness` adds the positive-only stillness gate
+(`irr_jax.rewards.stillness`): the most the bank's successful windows move in phi, plus `stillness_margin`; eta is
+chosen on those gated rewards too.
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ from irr_jax.rewards.bank import ReferenceBank
 from irr_jax.rewards.calibration import select_tau, threshold_positive_only
 from irr_jax.rewards.knn import terminal_reward
 from irr_jax.rewards.proprio_gate import fit_proprio_gate, gate_passes
+from irr_jax.rewards.stillness import fit_stillness, stillness_limits, window_motion
 
 
 @dataclasses.dataclass(frozen=True)
@@ -54,6 +57,8 @@ class DemoBankConfig:
     batch: int = 64  # images per embedding call (one compiled shape)
     proprio_gate: tuple[str, ...] = ()  # p_t dimensions gated to the successes' range (empty: no gate)
     proprio_margin: float = 0.002  # widening of the gate's range on both sides (the dimensions' units: m, rad)
+    stillness: bool = False  # gate windows that move in phi more than the successful bank windows do
+    stillness_margin: float = 0.005  # added to that largest motion (phi's L2-normalized embedding distance)
 
     def validate(self) -> DemoBankConfig:
         if self.k < 1 or self.batch < 1:
@@ -70,6 +75,8 @@ class DemoBankConfig:
             proprio_dims(self.proprio_gate)  # names checked here, before any embedding
         if not self.proprio_margin >= 0:
             raise ValueError(f"proprio_margin must be >= 0, got {self.proprio_margin}")
+        if not self.stillness_margin >= 0:
+            raise ValueError(f"stillness_margin must be >= 0, got {self.stillness_margin}")
         return self
 
 
@@ -128,7 +135,10 @@ def _window_rewards(bank, phi, wins, rows, row_tasks, cfg, leave_own_out: bool =
         ok = jax.vmap(lambda p, g: gate_passes(p, jnp.ones(m, bool), low[g], high[g]))(
             jnp.asarray(states[:, :, dims]), jnp.asarray(row_tasks))
         rewards = np.where(np.asarray(ok), rewards, 0.0).astype(np.float32)
-    return rewards
+    if bank.stillness is not None:
+        moved = np.asarray(window_motion(jnp.asarray(zw), jnp.ones((n, m), bool)))
+        rewards = np.where(moved <= np.asarray(stillness_limits(bank.stillness))[row_tasks], rewards, 0.0)
+    return rewards.astype(np.float32)
 
 
 def build_demo_bank(demos, phi, config: DemoBankConfig = DemoBankConfig()) -> tuple[ReferenceBank, dict]:
@@ -169,6 +179,11 @@ def build_demo_bank(demos, phi, config: DemoBankConfig = DemoBankConfig()) -> tu
         held_states = stack_window_states(demos, [r["episode_index"] for r in held])
         bank = bank.with_proprio_gate(fit_proprio_gate(bank_states, tasks, num_tasks, cfg.proprio_gate,
                                                        cfg.proprio_margin))
+    if cfg.stillness:  # positive-only: how much the successful bank windows move in phi
+        n_b, m_b = bank_wins.shape[:2]
+        zb = embed_images(phi, bank_wins.reshape(n_b * m_b, *bank_wins.shape[2:]), cfg.pooling, cfg.batch)
+        bank_motion = np.asarray(window_motion(jnp.asarray(zb.reshape(n_b, m_b, -1)), jnp.ones((n_b, m_b), bool)))
+        bank = bank.with_stillness(fit_stillness(bank_motion, tasks, num_tasks, cfg.stillness_margin))
     rewards = _window_rewards(bank, phi, held_wins, held, held_tasks, cfg, states=held_states)
     success = np.array([bool(r.get("success", False)) for r in held])
     own = None
@@ -198,6 +213,10 @@ def build_demo_bank(demos, phi, config: DemoBankConfig = DemoBankConfig()) -> tu
               "config": dataclasses.asdict(cfg), "window_frames": held_wins.shape[1], "tasks": per_task}
     if bank.proprio_gate is not None:
         report["proprio_gate"] = bank.proprio_gate.to_json()
+    if bank.stillness is not None:
+        report["stillness"] = {"limit": list(bank.stillness), "margin": cfg.stillness_margin,
+                               "bank_window_motion_quantiles": {f"q{q}": float(np.quantile(bank_motion, q / 100))
+                                                                for q in (50, 90, 99, 100)}}
     return bank, report
 
 
@@ -233,6 +252,10 @@ def main(argv: list[str] | None = None) -> int:
                     "range over the successful bank windows gates eq. 5 (q_T = 0 outside); default: none")
     ap.add_argument("--proprio-margin", type=float, default=DemoBankConfig.proprio_margin,
                     help="widening of the gate's range on both sides, in the dimensions' units (m, rad)")
+    ap.add_argument("--stillness", action="store_true", help="also gate eq. 5 on stillness: q_T = 0 for a window "
+                    "whose frames move in phi more than the successful bank windows' do (irr_jax.rewards.stillness)")
+    ap.add_argument("--stillness-margin", type=float, default=DemoBankConfig.stillness_margin,
+                    help="added to the bank windows' largest motion (phi's embedding distance)")
     args = parse_args(ap, argv, "bank")
 
     def run() -> dict:
@@ -242,6 +265,7 @@ def main(argv: list[str] | None = None) -> int:
         cfg = DemoBankConfig(k=args.k, acceptance=args.acceptance, pooling=args.pooling,
                              tau_quantile=args.tau_quantile, tau_leave_out=args.tau_leave_out,
                              eta_leave_out=args.eta_leave_out, proprio_margin=args.proprio_margin,
+                             stillness=args.stillness, stillness_margin=args.stillness_margin,
                              proprio_gate=name_list(args.proprio_gate),
                              holdout_sessions=int_list(args.holdout_sessions, "--holdout-sessions", nonempty=True))
         from irr_jax.data.concat import ConcatDemos
