@@ -93,8 +93,9 @@ def test_transient_windows_enter_and_leave():
     from irr_jax.benchmarks.window_kick import WindowKick
     from irr_jax.envs import make
 
-    cfg = NearMissConfig(per_category=4, categories=("transient",), image_size=16, batch=8)
+    cfg = NearMissConfig(per_category=2, sizes=(("transient", 4),), categories=("transient",), image_size=16, batch=8)
     w = generate(cfg)["transient"]
+    assert len(w["success"]) == 4  # the category's own size
     finished = w["cause"] != TerminationCause.ABORT_SINGULARITY  # the expert's own rare abort has no window
     assert finished.sum() >= 3, w["cause"]
     assert not w["success"].any()
@@ -110,6 +111,11 @@ def test_bad_config_is_refused():
         NearMissConfig(categories=("beside", "flying")).validate()
     with pytest.raises(ValueError, match="low <= high"):
         NearMissConfig(beside_gap_m=(0.1, 0.01)).validate()
+    with pytest.raises(ValueError, match="sizes must name categories"):
+        NearMissConfig(categories=("beside",), sizes=(("rim", 5),)).validate()
+    with pytest.raises(ValueError, match="sizes must name categories"):
+        NearMissConfig(categories=("beside",), sizes=(("beside", 0),)).validate()
+    assert NearMissConfig(categories=("beside", "rim"), sizes=(("rim", 7),)).size("beside") == 100
     with pytest.raises(ValueError, match="transient_lift_mps"):
         NearMissConfig(transient_lift_mps=(1.4, 1.0)).validate()
 

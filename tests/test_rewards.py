@@ -278,3 +278,17 @@ def test_auc_by_task_ranks_within_each_task_and_skips_one_outcome_tasks():
     success = np.array([1, 1, 0, 0, 1, 0, 1], bool)
     task = np.array([0, 0, 0, 0, 1, 1, 2])
     assert auc_by_task(scores, success, task) == {0: pytest.approx(1.0), 1: pytest.approx(0.0)}
+
+
+def test_auc_interval_is_a_bootstrap_over_windows():
+    from irr_jax.rewards.metrics import auc_interval
+
+    y = np.arange(40) % 2 == 0
+    assert auc_interval(np.where(y, 1.0, 0.0), y) == (1.0, 1.0)  # separated in every resample
+    rng = np.random.default_rng(0)
+    s, yy = rng.normal(size=400), rng.random(400) < 0.5  # unrelated: around 0.5, about +- 2 / sqrt(12 n / 4) wide
+    lo, hi = auc_interval(s, yy)
+    assert lo < 0.5 < hi and 0.06 < hi - lo < 0.16
+    assert auc_interval(s, yy) == (lo, hi)  # seeded
+    with pytest.raises(ValueError, match="n >= 2"):
+        auc_interval(s[:1], yy[:1])

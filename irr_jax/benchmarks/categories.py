@@ -55,6 +55,7 @@ WALL_TOP = 0.04  # m, rim height above the table
 @dataclasses.dataclass(frozen=True)
 class NearMissConfig:
     per_category: int = 100  # windows per category
+    sizes: tuple[tuple[str, int], ...] = ()  # (category, windows) overriding per_category, e.g. (("correct", 200),)
     categories: tuple[str, ...] = CATEGORIES
     seed: int = 0
     image_size: int = 96  # px, the camera's (phi's) resolution
@@ -74,6 +75,10 @@ class NearMissConfig:
     layout_shift_m: float = 0.0  # RQ4's layout shift: > 0 draws layouts outside the training region, within this
     batch: int = 32  # window frames per render call
 
+    def size(self, category: str) -> int:
+        """Windows of `category`: its entry in `sizes`, else per_category."""
+        return int(dict(self.sizes).get(category, self.per_category))
+
     def validate(self) -> NearMissConfig:
         unknown = sorted(set(self.categories) - set(CATEGORIES))
         if unknown or not self.categories:
@@ -83,6 +88,10 @@ class NearMissConfig:
             raise ValueError(f"camera must be one of {CAMERAS}, got {self.camera!r}")
         if not 0.0 <= self.layout_shift_m <= 0.15:
             raise ValueError(f"layout_shift_m must be in [0, 0.15] m, got {self.layout_shift_m}")
+        bad = [(c, n) for c, n in self.sizes if c not in self.categories or int(n) < 1]
+        if bad or len({c for c, _ in self.sizes}) != len(self.sizes):
+            raise ValueError(f"sizes must name categories of this benchmark once each with >= 1 windows, got "
+                             f"{self.sizes} (categories: {self.categories})")
         if self.per_category < 1 or self.image_size < 8:
             raise ValueError(f"per_category ({self.per_category}) must be >= 1 and image_size ({self.image_size}) "
                              ">= 8 px")

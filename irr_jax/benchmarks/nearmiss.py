@@ -49,7 +49,7 @@ def generate_category(category: str, cfg: NearMissConfig) -> dict:
     env = category_env(category, cfg)
     key = jax.random.fold_in(jax.random.PRNGKey(cfg.seed), CATEGORIES.index(category))
     k_layout, k_roll = jax.random.split(key)
-    layouts = sample_layouts(env.config, k_layout, cfg.per_category, cfg.layout_shift_m)
+    layouts = sample_layouts(env.config, k_layout, cfg.size(category), cfg.layout_shift_m)
     res = rollout_windows(env, category_policy(category, cfg), layouts, k_roll)
     images = render_windows(env, res, batch=cfg.batch)
     final = jax.vmap(env.policy_obs)(res.final_state)
@@ -103,7 +103,7 @@ def score_irr(windows: dict[str, dict], phi, banks: dict, k: int = 5, scores_out
     share phi's pooling). scores_out, when given, receives {bank: {category: (r_T [n], eta [n])}} (the report's)."""
     from irr_jax.agents.rewards import irr_bank_reward
     from irr_jax.envs.config import NUM_TASK_IDS
-    from irr_jax.rewards.metrics import acceptance, auc, auc_by_task
+    from irr_jax.rewards.metrics import acceptance, auc, auc_by_task, auc_interval
 
     rewards = {b: irr_bank_reward(phi, bank, k=k) for b, bank in banks.items()}
     windows_fn = {b: jax.jit(jax.vmap(rw.window)) for b, rw in rewards.items()}
@@ -137,8 +137,11 @@ def score_irr(windows: dict[str, dict], phi, banks: dict, k: int = 5, scores_out
     y, tid = np.concatenate(all_y), np.concatenate([w["task_id"] for w in windows.values()])
     for b in banks:
         r = np.concatenate(all_r[b])
-        out[f"{b}_auc"] = float(auc(jnp.asarray(r), jnp.asarray(y))) if 0 < y.sum() < len(y) else None
+        both = 0 < y.sum() < len(y)
+        out[f"{b}_auc"] = float(auc(jnp.asarray(r), jnp.asarray(y))) if both else None
+        out[f"{b}_auc_ci95"] = auc_interval(r, y) if both else None  # bootstrap over windows
         out[f"{b}_auc_by_task"] = auc_by_task(r, y, tid)
+        out[f"{b}_auc_by_task_ci95"] = {t: auc_interval(r[tid == t], y[tid == t]) for t in out[f"{b}_auc_by_task"]}
     return out
 
 
@@ -215,6 +218,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--from", dest="source", help="score an existing benchmark dataset (written by this command) "
                     "instead of generating one; the generation flags are then ignored")
     ap.add_argument("--per-category", type=int, default=NearMissConfig.per_category)
+    ap.add_argument("--size", action="append", default=[], metavar="CATEGORY=N", help="windows of one category "
+                    "instead of --per-category (repeat), e.g. correct=200 for more successes")
     ap.add_argument("--categories", default=",".join(CATEGORIES))
     ap.add_argument("--image-size", type=int, default=NearMissConfig.image_size, help="px, square")
     ap.add_argument("--seed", type=int, default=NearMissConfig.seed)
@@ -245,7 +250,14 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(ap, argv, "nearmiss")
 
     def run() -> dict:
+        sizes = []
+        for item in args.size:
+            name, _, n = item.partition("=")
+            if not n.isdigit():
+                raise ValueError(f"--size must be CATEGORY=N with N a whole number, got {item!r}")
+            sizes.append((name, int(n)))
         cfg = NearMissConfig(per_category=args.per_category, categories=tuple(args.categories.split(",")),
+                             sizes=tuple(sizes),
                              image_size=args.image_size, seed=args.seed, shift=args.shift, camera=args.camera,
                              layout_shift_m=args.layout_shift).validate()
         if args.report and not (args.policy and args.bank):

@@ -47,8 +47,18 @@ def report_table(windows: dict, irr: dict, scores: dict) -> list[str]:
             fpr = f"{_cell(acc_f, f)} ({100 * acc_f / f:.0f} %, {100 * lo:.1f}–{100 * hi:.1f})" if f else "—"
             cells.append(f"{fpr} · {_cell(acc_s, s)}")
         lines.append(f"| {c.replace('_', ' ')} | {f + s} | {s} | " + " | ".join(cells) + " |")
-    aucs = " · ".join(f"{b} {irr[f'{b}_auc']:.3f}" for b in banks if irr.get(f"{b}_auc") is not None)
-    lines += ["", f"AUC of r_T over all {sum(len(w['success']) for w in windows.values())} windows: {aucs or '—'}."]
+    def with_ci(value, ci):
+        return f"{value:.3f}" + (f" ({ci[0]:.3f}–{ci[1]:.3f})" if ci else "")
+
+    aucs = " · ".join(f"{b} {with_ci(irr[f'{b}_auc'], irr.get(f'{b}_auc_ci95'))}" for b in banks
+                      if irr.get(f"{b}_auc") is not None)
+    lines += ["", f"AUC of r_T over all {sum(len(w['success']) for w in windows.values())} windows (95 % bootstrap "
+              f"interval over windows): {aucs or '—'}."]
+    tasks = sorted({t for b in banks for t in irr.get(f"{b}_auc_by_task", {})}, key=int)
+    for t in tasks:  # within one task: the ranking a task's own bank is judged by
+        per = " · ".join(f"{b} {with_ci(irr[f'{b}_auc_by_task'][t], irr.get(f'{b}_auc_by_task_ci95', {}).get(t))}"
+                         for b in banks if t in irr.get(f"{b}_auc_by_task", {}))
+        lines.append(f"AUC within task {t}'s windows: {per}.")
     return lines
 
 

@@ -12,7 +12,7 @@ import numpy as np
 
 from irr_jax.stats import bootstrap_interval, wilson_interval
 
-__all__ = ["acceptance", "auc", "auc_by_task", "bootstrap_interval", "confusion", "fpr_at_sensitivity",
+__all__ = ["acceptance", "auc", "auc_by_task", "auc_interval", "bootstrap_interval", "confusion", "fpr_at_sensitivity",
            "per_category_fpr", "roc_curve", "sensitivity_at_fpr", "wilson_interval"]
 
 
@@ -95,6 +95,23 @@ def auc_by_task(scores: np.ndarray, success: np.ndarray, task_id: np.ndarray) ->
         if 0 < y.sum() < len(y):
             out[int(t)] = float(auc(jnp.asarray(scores[sel]), jnp.asarray(y)))
     return out
+
+
+_resampled_auc = jax.jit(jax.vmap(lambda s, y: auc(s, y)))  # [B, n] each -> [B]: one compile per shape
+
+
+def auc_interval(scores, success, seed: int = 0, n_boot: int = 1000, level: float = 0.95) -> tuple[float, float]:
+    """Percentile bootstrap interval of the AUC over windows resampled with replacement (one compiled call for all
+    n_boot resamples; a resample with one outcome only counts as NaN and is left out)."""
+    r, y = jnp.asarray(scores, jnp.float32), jnp.asarray(success, bool)
+    if r.shape != y.shape or r.ndim != 1 or len(r) < 2:
+        raise ValueError(f"scores and success must be [n] each with n >= 2, got {r.shape} and {y.shape}")
+    idx = jax.random.randint(jax.random.PRNGKey(seed), (n_boot, len(r)), 0, len(r))
+    yb = y[idx]
+    both = np.asarray(jnp.any(yb, axis=1) & ~jnp.all(yb, axis=1))
+    a = np.where(both, np.asarray(_resampled_auc(r[idx], yb)), np.nan)
+    lo, hi = np.nanquantile(a, [(1 - level) / 2, (1 + level) / 2])
+    return float(lo), float(hi)
 
 
 def acceptance(accepted: np.ndarray, success: np.ndarray) -> dict:
