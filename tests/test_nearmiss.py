@@ -340,3 +340,26 @@ def test_report_writes_markdown_and_figures_from_the_scores(windows, tmp_path):
         assert (tmp_path / "rep" / png).stat().st_size > 1000
     with pytest.raises(ValueError, match="per-window scores"):
         write_report(windows, irr, {}, tmp_path / "rep2")
+
+
+def test_auc_within_a_task_counts_only_tasks_the_bank_knows(windows):
+    """Within task 0, a bank of the held-above endpoints ranks those windows (called successes here) above the
+    beside ones: AUC 1 with a bootstrap interval of (1, 1); task 1, which the bank has no references for, scores 0
+    everywhere and gets no AUC of its own (it would read 0.5)."""
+    import jax.numpy as jnp
+
+    from irr_jax.benchmarks.nearmiss import score_irr
+    from irr_jax.rewards import ReferenceBank
+
+    phi = _StubPhi()
+    held = windows["held_above"]
+    z = np.asarray(phi.embed(jnp.asarray(held["images"][:, -1]), "mean"))
+    bank = ReferenceBank.from_endpoints(z, np.zeros(3, int), list("abc"), ["0"] * 3, phi.embedding_spec("mean"), 1)
+    labelled = {"pos": {**held, "success": np.ones(3, bool), "cause": np.zeros(3, np.int32)},
+                "neg": windows["beside"],
+                "task1": {**held, "task_id": np.ones(3, int), "success": np.array([True, False, True])}}
+    out = score_irr(labelled, phi, {"toy": bank.with_tau([0.05]).with_eta([0.5])}, k=1)
+    assert out["toy_auc_by_task"] == {0: pytest.approx(1.0)}
+    assert out["toy_auc_by_task_ci95"] == {0: (1.0, 1.0)}
+    lo, hi = out["toy_auc_ci95"]
+    assert lo <= out["toy_auc"] <= hi

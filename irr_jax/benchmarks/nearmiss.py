@@ -140,7 +140,8 @@ def score_irr(windows: dict[str, dict], phi, banks: dict, k: int = 5, scores_out
         both = 0 < y.sum() < len(y)
         out[f"{b}_auc"] = float(auc(jnp.asarray(r), jnp.asarray(y))) if both else None
         out[f"{b}_auc_ci95"] = auc_interval(r, y) if both else None  # bootstrap over windows
-        out[f"{b}_auc_by_task"] = auc_by_task(r, y, tid)
+        known = [t for t in range(banks[b].num_tasks) if banks[b].size(t)]  # a task without references scores 0
+        out[f"{b}_auc_by_task"] = {t: v for t, v in auc_by_task(r, y, tid).items() if t in known}
         out[f"{b}_auc_by_task_ci95"] = {t: auc_interval(r[tid == t], y[tid == t]) for t in out[f"{b}_auc_by_task"]}
     return out
 
