@@ -2,6 +2,7 @@
 
     python scripts/pi0_dagger_curve.py --data data/demos_dart --wrist-data data/demos_dart_wrist \
         --counts 25,50,100 --out runs/dagger_curve
+    python scripts/pi0_dagger_curve.py ... --counts 25 --with-points docs/results/pi0_dagger_curve/curve.json
     python scripts/pi0_dagger_curve.py --data data/demos_dart2 --counts 50   # both views in one dataset
                                                                               # (irr-jax demos --camera both)
 
@@ -140,6 +141,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0, help="the training seed")
     ap.add_argument("--step-scale", type=float, default=1.0, help="scales every stage's gradient steps (smoke runs)")
     ap.add_argument("--out", default="runs/dagger_curve")
+    ap.add_argument("--with-points", action="append", default=[], metavar="CURVE_JSON", help="also the points of an "
+                    "earlier curve.json of the same recipe (another session or machine) at counts not run here; "
+                    "each keeps its source (repeat)")
     args = ap.parse_args(argv)
     try:
         counts = sorted({int(c) for c in args.counts.split(",")})
@@ -160,6 +164,22 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: the shipped recipe sees both cameras: give --wrist-data, or --data with the wrist view too "
               f"(irr-jax demos --camera both); {args.data} has {cameras}", file=sys.stderr)
         return 2
+    recipe = {"recipe": [{"stage": s, "kind": k, "flags": list(f)} for s, k, f in RECIPE], "common": list(COMMON),
+              "rollouts": args.rollouts, "seed": args.seed, "step_scale": args.step_scale}
+    earlier = []
+    for path in args.with_points:
+        try:
+            other = json.loads(pathlib.Path(path).read_text())
+        except (OSError, ValueError) as e:
+            print(f"error: --with-points {path}: {e}", file=sys.stderr)
+            return 2
+        differs = [k for k in recipe if other.get(k) != recipe[k]]
+        if differs:
+            print(f"error: --with-points {path}: another recipe ({', '.join(differs)} differ): its points are not "
+                  "this curve's", file=sys.stderr)
+            return 2
+        earlier += [{**pt, "source": pt.get("source", str(path))} for pt in other.get("points", [])
+                    if pt["demos"] not in counts and pt["demos"] not in {e["demos"] for e in earlier}]
     from irr_jax.cli.main import main as dispatch
 
     out = pathlib.Path(args.out)
@@ -171,11 +191,10 @@ def main(argv: list[str] | None = None) -> int:
         except RuntimeError as e:  # the stage said why on stderr; what finished stays on disk
             print(f"error: {e}; the same command continues from the stages that finished", file=sys.stderr)
             return 1
-        doc = {"recipe": [{"stage": s, "kind": k, "flags": list(f)} for s, k, f in RECIPE], "common": list(COMMON),
-               "data": args.data, "wrist_data": args.wrist_data, "rollouts": args.rollouts, "seed": args.seed,
-               "step_scale": args.step_scale, "points": points}
+        merged = sorted(points + earlier, key=lambda pt: pt["demos"])
+        doc = {**recipe, "data": args.data, "wrist_data": args.wrist_data, "points": merged}
         (out / "curve.json").write_text(json.dumps(doc, indent=2) + "\n")  # after every point: nothing lost
-        plot(points, out / "curve.png")
+        plot(merged, out / "curve.png")
     print(json.dumps(points, indent=2))
     return 0
 

@@ -128,3 +128,21 @@ def test_missing_data_is_refused(curve, tmp_path, capsys):
     # one view and no --wrist-data: the recipe's second image is missing
     assert curve.main(["--data", _data(tmp_path, ("third_person",)), "--out", str(tmp_path / "c")]) == 2
     assert "sees both cameras" in capsys.readouterr().err and not (tmp_path / "c").exists()
+
+
+def test_points_of_an_earlier_curve_join_this_one_only_with_its_recipe(curve, tmp_path, monkeypatch, capsys):
+    cli = importlib.import_module("irr_jax.cli.main")
+
+    monkeypatch.setattr(cli, "main", _fake_dispatch([]))
+    first = tmp_path / "first"
+    assert curve.main(["--data", _data(tmp_path), "--counts", "100", "--rollouts", "2", "--out", str(first)]) == 0
+    out = tmp_path / "second"
+    argv = ["--data", _data(tmp_path), "--counts", "25", "--rollouts", "2", "--out", str(out),
+            "--with-points", str(first / "curve.json")]
+    assert curve.main(argv) == 0
+    points = json.loads((out / "curve.json").read_text())["points"]
+    assert [p["demos"] for p in points] == [25, 100]
+    assert "source" not in points[0] and points[1]["source"] == str(first / "curve.json")
+    # another recipe (here: other rollouts per round) is refused, and nothing is run
+    assert curve.main([*argv[:5], "3", *argv[6:]]) == 2
+    assert "another recipe (rollouts differ)" in capsys.readouterr().err
