@@ -114,7 +114,8 @@ def test_the_env_serves_both_views_and_the_wrist_ignores_the_sittings_camera_jit
 
 def test_both_cameras_record_one_episode_in_two_views(tmp_path):
     """`--camera both`: the wrist frames of the very same steps as a second video feature, so the two-view pi_0's
-    data needs no second run to agree with the first; the recording is the one-camera collection's, seed for seed."""
+    data needs no second run to agree with the first; on this CPU the recording is a one-camera run's, seed for
+    seed, frames included."""
     from irr_jax.data import DemoDataset
     from irr_jax.data.collect import CollectConfig, collect, episode_records
     from irr_jax.data.lerobot_format import DatasetWriter, EpisodeRecord, camera_key
@@ -125,18 +126,20 @@ def test_both_cameras_record_one_episode_in_two_views(tmp_path):
     ds = DemoDataset(tmp_path / "both")
     assert ds.cameras == [camera_key("third_person"), camera_key("wrist")]
     assert wrist_source(ds, None) == (ds, camera_key("wrist"))
-    plain = list(episode_records(cfg, progress=False))
-    for i, rec in enumerate(plain):
+    alone = list(episode_records(dataclasses.replace(cfg, camera="wrist"), progress=False))  # a wrist-only run
+    for i, rec in enumerate(alone):
         ep = ds.episode(i)
-        np.testing.assert_array_equal(ep["action"], rec.action)
+        np.testing.assert_array_equal(ep["action"], rec.action)  # the same recording, step for step
         np.testing.assert_array_equal(ep["observation.state"], rec.state)
         third, wrist = ds.frames(i), ds.frames(i, camera=camera_key("wrist"))
         assert third.shape == wrist.shape == rec.frames.shape
-        assert np.abs(third.astype(int) - rec.frames).mean() < 6.0  # the same view, through H.264
-        assert np.abs(third.astype(int) - wrist).mean() > 20.0  # another view
+        # every frame the wrist run's through H.264, the reset frame too (rendered in the session's scene)
+        per_frame = np.abs(wrist.astype(int) - rec.frames).reshape(len(wrist), -1).mean(1)
+        assert per_frame.max() < 6.0, per_frame.argmax()
+        assert np.abs(third.astype(int) - wrist).mean() > 20.0  # the other view
     with pytest.raises(ValueError, match="camera must be 'third_person'"):
         CollectConfig(camera="wrist", both_cameras=True).validate()
     with DatasetWriter(tmp_path / "w", fps=5, image_size=32, more_cameras=(camera_key("wrist"),)) as w:
         with pytest.raises(ValueError, match="the dataset's cameras are"):
-            w.add_episode(EpisodeRecord(frames=plain[0].frames, state=plain[0].state, action=plain[0].action,
+            w.add_episode(EpisodeRecord(frames=alone[0].frames, state=alone[0].state, action=alone[0].action,
                                         task="t"))

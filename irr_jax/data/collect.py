@@ -115,7 +115,9 @@ def _session_fn(env, config: CollectConfig):
         state = jax.vmap(env.reset_to_layout)(layouts, jax.random.split(k_noise, n))
         cs = state.pipeline_state.replace(scene=jax.tree.map(lambda v: jnp.broadcast_to(v, (n,) + v.shape), scene))
         state = state.replace(pipeline_state=cs)
-        state = state.replace(obs={**state.obs, "image": jax.vmap(env.render)(state)["rgb"]})
+        state = state.replace(obs={**state.obs, "image": jax.vmap(env.render)(state)["rgb"]})  # the session's scene
+        if config.both_cameras:  # reset rendered the wrist view with the default scene too
+            state = state.replace(obs={**state.obs, "wrist_image": jax.vmap(env.render_wrist)(state)})
         first = jax.vmap(env.policy_obs)(state)
         ops = jax.vmap(lambda _: TeleopState.initial())(jnp.arange(n))
         pushes = jax.vmap(lambda _: PerturbationState.initial())(jnp.arange(n))

@@ -310,11 +310,16 @@ class Racer3PickPlace(Env):
         if not self.config.render:
             return vec
         obs = {"state": vec, "image": self.renderer(cs.data, cs.scene)["rgb"]}
-        if self.wrist_renderer is not None:  # bolted to the gripper: no camera-pose jitter
-            rigid = cs.scene.replace(cam_offset=jnp.zeros_like(cs.scene.cam_offset),
-                                     cam_rotvec=jnp.zeros_like(cs.scene.cam_rotvec))
-            obs["wrist_image"] = self.wrist_renderer(cs.data, rigid)["rgb"]
+        if self.wrist_renderer is not None:
+            obs["wrist_image"] = self._wrist_rgb(cs)
         return obs
+
+    def _wrist_rgb(self, cs: CellState) -> jax.Array:
+        """The wrist camera's rgb [H, W, 3]: bolted to the gripper, so the scene's camera-pose jitter does not move
+        it (light and colours apply)."""
+        rigid = cs.scene.replace(cam_offset=jnp.zeros_like(cs.scene.cam_offset),
+                                 cam_rotvec=jnp.zeros_like(cs.scene.cam_rotvec))
+        return self.wrist_renderer(cs.data, rigid)["rgb"]
 
     def render(self, state: State) -> dict[str, jax.Array]:
         """Camera frame of `state` (e.g. the post-attempt window): rgb uint8 [H, W, 3], depth, segmentation."""
@@ -322,6 +327,12 @@ class Racer3PickPlace(Env):
             raise ValueError("rendering is off: build the env with render=True or camera=True")
         cs = state.pipeline_state
         return self.renderer(cs.data, cs.scene)
+
+    def render_wrist(self, state: State) -> jax.Array:
+        """The wrist camera's rgb [H, W, 3] of `state` (`EnvConfig.wrist_image`), as the observation holds it."""
+        if self.wrist_renderer is None:
+            raise ValueError("the wrist camera is off: build the env with wrist_image=True")
+        return self._wrist_rgb(state.pipeline_state)
 
     def _privileged(self, cs: CellState) -> jax.Array:
         """[17]: cube position (3, m), quaternion (4), linear velocity (3, m/s), target container (x, y, yaw),
