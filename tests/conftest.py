@@ -71,3 +71,23 @@ def imperfect_result(env, eval_layouts):
 
 def to_np(tree):
     return jax.tree.map(np.asarray, tree)
+
+
+@pytest.fixture(scope="session")
+def load_script():
+    """name -> the module of scripts/NAME.py (the scripts are not a package), loaded once per name."""
+    import importlib.util
+    import pathlib
+
+    loaded = {}
+
+    def load(name: str):
+        if name not in loaded:
+            spec = importlib.util.spec_from_file_location(
+                name, pathlib.Path(__file__).parents[1] / "scripts" / f"{name}.py")
+            mod = importlib.util.module_from_spec(spec)
+            spec.loader.exec_module(mod)
+            loaded[name] = mod
+        return loaded[name]
+
+    return load

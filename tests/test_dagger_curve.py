@@ -11,15 +11,10 @@ import pathlib
 
 import pytest
 
-SCRIPT = pathlib.Path(__file__).parents[1] / "scripts" / "pi0_dagger_curve.py"
-
 
 @pytest.fixture(scope="module")
-def curve():
-    spec = importlib.util.spec_from_file_location("pi0_dagger_curve", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+def curve(load_script):
+    return load_script("pi0_dagger_curve")
 
 
 def _pairs(argv):

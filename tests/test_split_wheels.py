@@ -4,21 +4,14 @@ bit for bit (what scripts/gpu_session.sh does on the device), with the sha256 th
 from __future__ import annotations
 
 import hashlib
-import importlib.util
 import json
-import pathlib
 
 import pytest
 
-SCRIPT = pathlib.Path(__file__).parents[1] / "scripts" / "split_wheels.py"
-
 
 @pytest.fixture(scope="module")
-def split():
-    spec = importlib.util.spec_from_file_location("split_wheels", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+def split(load_script):
+    return load_script("split_wheels")
 
 
 def test_plan_fills_folders_in_order_and_cuts_what_does_not_fit(split):
