@@ -158,9 +158,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: --data {args.data}: no meta/info.json (a LeRobot-layout dataset: irr-jax demos)",
               file=sys.stderr)
         return 2
-    info = json.loads((pathlib.Path(args.data) / "meta" / "info.json").read_text())
-    cameras = [k for k, f in info.get("features", {}).items() if isinstance(f, dict) and f.get("dtype") == "video"]
-    if not args.wrist_data and "observation.images.wrist" not in cameras:
+    from irr_jax.data.dataset import video_features
+    from irr_jax.data.lerobot_format import camera_key
+
+    cameras = video_features(json.loads((pathlib.Path(args.data) / "meta" / "info.json").read_text()))
+    if not args.wrist_data and camera_key("wrist") not in cameras:
         print(f"error: the shipped recipe sees both cameras: give --wrist-data, or --data with the wrist view too "
               f"(irr-jax demos --camera both); {args.data} has {cameras}", file=sys.stderr)
         return 2

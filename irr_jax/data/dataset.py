@@ -48,6 +48,11 @@ def _column(col) -> np.ndarray:
     return np.asarray(col.to_numpy(zero_copy_only=False))
 
 
+def video_features(info: dict) -> list[str]:
+    """The video feature keys (the cameras) that a LeRobot `meta/info.json` declares, in its order."""
+    return [k for k, f in info.get("features", {}).items() if f.get("dtype") == "video"]
+
+
 class DemoDataset:
     def __init__(self, root, camera: str | None = None):
         self.root = pathlib.Path(root)
@@ -67,7 +72,7 @@ class DemoDataset:
                 raise DatasetError(f"{info_path}: no {key!r}")
         self.fps = float(self.info["fps"])
         self.features = self.info["features"]
-        self.cameras = [k for k, f in self.features.items() if f.get("dtype") == "video"]
+        self.cameras = video_features(self.info)
         if camera is not None and camera not in self.cameras:
             raise DatasetError(f"{info_path}: no video feature {camera!r}; cameras: {self.cameras}")
         self.camera = camera or (self.cameras[0] if self.cameras else None)

@@ -108,13 +108,18 @@ def _windows(demos, rows: list[dict], size: int) -> np.ndarray:
     return wins
 
 
-def _window_rewards(bank, phi, wins, rows, row_tasks, cfg, leave_own_out: bool = False,
-                    states: np.ndarray | None = None) -> np.ndarray:
-    """Eq. 5 reward of each row's observation window (wins [n, m, H, W, 3]) against its task's bank [n];
-    leave_own_out: the episode's own bank endpoint (matched by episode id) is masked out of its kNN; states
-    [n, m, 20]: the windows' p_t, for the bank's proprioceptive gate (required when it has one)."""
+def _embed_windows(phi, wins: np.ndarray, cfg) -> np.ndarray:
+    """Eq. 1 on every frame of the windows wins [n, m, H, W, 3]: z [n, m, d]."""
     n, m = wins.shape[:2]
-    zw = embed_images(phi, wins.reshape(n * m, *wins.shape[2:]), cfg.pooling, cfg.batch).reshape(n, m, -1)
+    return embed_images(phi, wins.reshape(n * m, *wins.shape[2:]), cfg.pooling, cfg.batch).reshape(n, m, -1)
+
+
+def _window_rewards(bank, zw, rows, row_tasks, cfg, leave_own_out: bool = False,
+                    states: np.ndarray | None = None) -> np.ndarray:
+    """Eq. 5 reward of each row's observation window (its frames' embeddings zw [n, m, d], `_embed_windows`)
+    against its task's bank [n]; leave_own_out: the episode's own bank endpoint (matched by episode id) is masked out
+    of its kNN; states [n, m, 20]: the windows' p_t, for the bank's proprioceptive gate (required when it has one)."""
+    n, m = zw.shape[:2]
     rewards = np.zeros(n, np.float32)
     valid = jnp.ones((1, m), bool)
     for g in np.unique(row_tasks):
@@ -134,7 +139,7 @@ def _window_rewards(bank, phi, wins, rows, row_tasks, cfg, leave_own_out: bool =
         dims = np.asarray(bank.proprio_gate.dims)
         ok = jax.vmap(lambda p, g: gate_passes(p, jnp.ones(m, bool), low[g], high[g]))(
             jnp.asarray(states[:, :, dims]), jnp.asarray(row_tasks))
-        rewards = np.where(np.asarray(ok), rewards, 0.0).astype(np.float32)
+        rewards = np.where(np.asarray(ok), rewards, 0.0)
     if bank.stillness is not None:
         moved = np.asarray(window_motion(jnp.asarray(zw), jnp.ones((n, m), bool)))
         rewards = np.where(moved <= np.asarray(stillness_limits(bank.stillness))[row_tasks], rewards, 0.0)
@@ -179,16 +184,16 @@ def build_demo_bank(demos, phi, config: DemoBankConfig = DemoBankConfig()) -> tu
         held_states = stack_window_states(demos, [r["episode_index"] for r in held])
         bank = bank.with_proprio_gate(fit_proprio_gate(bank_states, tasks, num_tasks, cfg.proprio_gate,
                                                        cfg.proprio_margin))
+    # the bank windows' frames, embedded once for what needs them: the stillness limit and the own-success rewards
+    zb = _embed_windows(phi, bank_wins, cfg) if cfg.stillness or cfg.eta_leave_out == "episode" else None
     if cfg.stillness:  # positive-only: how much the successful bank windows move in phi
-        n_b, m_b = bank_wins.shape[:2]
-        zb = embed_images(phi, bank_wins.reshape(n_b * m_b, *bank_wins.shape[2:]), cfg.pooling, cfg.batch)
-        bank_motion = np.asarray(window_motion(jnp.asarray(zb.reshape(n_b, m_b, -1)), jnp.ones((n_b, m_b), bool)))
+        bank_motion = np.asarray(window_motion(jnp.asarray(zb), jnp.ones(zb.shape[:2], bool)))
         bank = bank.with_stillness(fit_stillness(bank_motion, tasks, num_tasks, cfg.stillness_margin))
-    rewards = _window_rewards(bank, phi, held_wins, held, held_tasks, cfg, states=held_states)
+    rewards = _window_rewards(bank, _embed_windows(phi, held_wins, cfg), held, held_tasks, cfg, states=held_states)
     success = np.array([bool(r.get("success", False)) for r in held])
     own = None
     if cfg.eta_leave_out == "episode":  # the bank's successes, each scored without its own endpoint
-        own = _window_rewards(bank, phi, bank_wins, bank_rows, tasks, cfg, leave_own_out=True, states=bank_states)
+        own = _window_rewards(bank, zb, bank_rows, tasks, cfg, leave_own_out=True, states=bank_states)
     etas, per_task = [], {}
     for g in range(num_tasks):
         sel = success & (held_tasks == g)

@@ -97,7 +97,7 @@ def auc_by_task(scores: np.ndarray, success: np.ndarray, task_id: np.ndarray) ->
     return out
 
 
-_resampled_auc = jax.jit(jax.vmap(lambda s, y: auc(s, y)))  # [B, n] each -> [B]: one compile per shape
+_resampled_auc = jax.jit(jax.vmap(auc))  # [B, n] each -> [B]: one compile per shape
 
 
 def auc_interval(scores, success, seed: int = 0, n_boot: int = 1000, level: float = 0.95) -> tuple[float, float]:
