@@ -9,6 +9,7 @@
 #   bash scripts/gpu_session.sh wheels     # install carried wheel folders only (.whl_arrow, then .whl_av: past one carry)
 #   bash scripts/gpu_session.sh nearmiss                               # issue 15's benchmark on the GPU machine
 #   CURVE_COUNTS=25,50,100 bash scripts/gpu_session.sh dagger_curve   # issue 14's data-efficiency curve (DAgger recipe)
+#   bash scripts/gpu_session.sh scaling   # issue 18, on nvidia-h100-x2 or larger: scaling efficiency, jax.distributed
 #   TRAIN_ENVS=1024 TRAIN_UTD=4 TRAIN_BUDGET=420 bash scripts/gpu_session.sh train   # the residual training run alone
 # Expects the wheels from ../shared/device/prepare-wheels.sh in .whl and the GL loaders in .gl (carried).
 # Every result lands in $OUT/results.tgz as JSON plus the log of each step; a step past its time limit is cut, not fatal.
@@ -188,6 +189,17 @@ PY
     done
     wait
     nvidia-smi > "$OUT/nvidia_smi_end.txt" 2>&1
+    ;;
+  scaling)  # issue 18 on a kind with several GPUs: weak scaling of the env and the learner over 1, 2, 4, ... GPUs
+    # (MJX, the same per-GPU envs and batch), then two jax.distributed processes, one GPU each, against one process
+    # on two GPUs. NVLink multicast stays off (NCCL_NVLS_ENABLE=0: the device library's KINDS.md).
+    export NCCL_NVLS_ENABLE=${NCCL_NVLS_ENABLE:-0}
+    step scaling "${SCALING_LIMIT:-420}" python3 scripts/bench_scaling.py --devices all \
+      --per-device-envs "${SCALING_ENVS:-2048}" --per-device-batch "${SCALING_BATCH:-4096}" --out "$OUT/scaling.json"
+    step multiprocess 150 python3 -m irr_jax.perf.multiprocess_check --processes 2 --platform gpu \
+      --out "$OUT/multiprocess.json"
+    step multiprocess_mjx 240 python3 -m irr_jax.perf.multiprocess_check --processes 2 --platform gpu \
+      --task cube_to_container --per-device-envs 64 --per-device-batch 256 --out "$OUT/multiprocess_mjx.json"
     ;;
   train)  # replay ratio utd * batch / envs (16 on the CPU run: 2 * 512 / 64); checkpoints without the replay
     step train $((${TRAIN_BUDGET:-420} + 150)) python3 scripts/train_residual.py --backend mjx \

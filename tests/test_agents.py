@@ -9,8 +9,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from brax.envs.base import State
-from flax import struct
 
 from irr_jax.agents import (
     Actor,
@@ -25,6 +23,7 @@ from irr_jax.agents import (
     residual_action,
     tanh_gaussian_sample,
 )
+from irr_jax.agents.toy_reach import ToyReach, biased_reach_base
 
 
 def test_residual_bounds_and_gripper():
@@ -177,45 +176,8 @@ def test_tanh_gaussian_density_and_networks():
     assert critic.apply(pc, obs, jnp.zeros((3, 6))).shape == (2, 3)
 
 
-@struct.dataclass
-class _ToyCell:
-    p: jax.Array
-    g: jax.Array
-    a_exec: jax.Array
-    clipped: jax.Array
-    cause: jax.Array
-    step: jax.Array
-
-
-class _ToyReach:
-    """A 6-D reach task with the env interface ResidualSAC uses: move p toward the goal g in `horizon` steps,
-    reward -|p - g|^2 each step. The base policy overshoots every axis by a fixed bias the residual must learn."""
-
-    class config:  # noqa: N801 - mirrors EnvConfig's one field the learner reads
-        ctrl_dt = 0.2
-
-    horizon = 8
-
-    def state(self, p, g, t, reward, a):
-        return State(pipeline_state=_ToyCell(p, g, a, jnp.bool_(False), jnp.int32(0), t), obs=p, reward=reward,
-                     done=(t >= self.horizon).astype(jnp.float32), metrics={}, info={})
-
-    def reset(self, rng):
-        g = jax.random.uniform(rng, (6,), minval=-1, maxval=1)
-        return self.state(jnp.zeros(6), g, jnp.int32(0), jnp.float32(0), jnp.zeros(7))
-
-    def step(self, s, a):
-        cs = s.pipeline_state
-        p = cs.p + jnp.clip(a[:6], -0.5, 0.5)
-        return self.state(p, cs.g, cs.step + 1, -jnp.sum((p - cs.g) ** 2), a)
-
-    def policy_obs(self, s):
-        return {"proprio": s.pipeline_state.p, "task": jnp.zeros(1), "privileged": s.pipeline_state.g}
-
-
-def _biased_base(obs, rng):
-    step = 0.5 * (obs["privileged"] - obs["proprio"]) + 0.3
-    return jnp.tile(jnp.concatenate([step, jnp.zeros(1)])[None], (5, 1))
+# the toy reach task lives in the library (the multi-process check uses it too)
+_ToyReach, _biased_base = ToyReach, biased_reach_base
 
 
 def test_residual_sac_learns_tiny_task():

@@ -22,6 +22,8 @@ BENCHMARKS = {  # name -> (module, what it measures)
     "reward": ("irr_jax.perf.reward_speed", "kNN reward and ablation-grid throughput against a matmul ceiling"),
     "encoder": ("irr_jax.perf.encoder_speed", "encoder images/s in bf16, Flax vs timm"),
     "learner": ("irr_jax.perf.learner_speed", "SAC updates/s and env steps/s of the compiled iteration"),
+    "multiprocess": ("irr_jax.perf.multiprocess_check", "N jax.distributed processes against one process on N devices"),
+    "scaling": ("irr_jax.perf.scaling", "data-parallel efficiency of the env and the learner over 1..n devices"),
 }
 
 

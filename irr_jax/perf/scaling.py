@@ -1,0 +1,188 @@
+"""Data-parallel scaling of the env and of the residual learner over the devices of one host, printed as JSON.
+
+    irr-jax bench scaling --devices 1,2,4,8 --per-device-envs 2048 --per-device-batch 4096   # GPUs, MJX physics
+    XLA_FLAGS=--xla_force_host_platform_device_count=2 irr-jax bench scaling --quick          # CPU: the plumbing only
+
+Weak scaling: every device keeps the same envs and the same batch, so n devices step n x the envs and each
+gradient update averages an n x batch (`SACConfig.devices`, `irr_jax.agents.sharding`). Scaling efficiency at n
+devices is rate(n) / (n x rate(1)) for three rates:
+
+- env: control steps/s of the env alone (every env runs the scripted expert, 5-action chunks, 2 executed);
+- learner: env steps/s of the learner's whole compiled iteration (step every env, insert, `--utd` updates);
+- updates: sampled transitions/s of the updates alone (updates/s x global batch).
+
+The report also records what decides the collectives: the NCCL_* and XLA_FLAGS environment, jax's version and the
+devices. Forced host devices on a CPU share the same cores, so their efficiencies say nothing about speed; the
+numbers test that the sharded programs compile and run at every size.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+import jax
+import numpy as np
+from jax.sharding import NamedSharding
+from jax.sharding import PartitionSpec as P
+
+from irr_jax.agents.sac import ResidualSAC, SACConfig
+from irr_jax.agents.sharding import data_mesh
+from irr_jax.perf.timing import emit
+
+TARGETS = {2: 0.9, 8: 0.8}  # issue 18: efficiency at 2 and at 8 devices
+RATES = ("env_steps_per_s", "learner_env_steps_per_s", "update_samples_per_s")
+
+
+def scaling_efficiency(rows: list[dict], rates: tuple[str, ...] = RATES) -> list[dict]:
+    """Each row with `<rate>_efficiency` = rate(n) / (n x rate(1)) added for every rate it has, n = row["devices"];
+    the reference is the 1-device row. Rows without a 1-device row, or with a rate of 0 there, are an error."""
+    ref = [r for r in rows if r["devices"] == 1]
+    if len(ref) != 1:
+        raise ValueError(f"expected exactly one 1-device row to scale against, got {len(ref)} in {rows}")
+    out = []
+    for r in rows:
+        r = dict(r)
+        for k in rates:
+            if k in r and k in ref[0]:
+                if not ref[0][k] > 0:
+                    raise ValueError(f"the 1-device {k} is {ref[0][k]}: nothing to scale against")
+                r[f"{k.removesuffix('_per_s')}_efficiency"] = r[k] / (r["devices"] * ref[0][k])
+        out.append(r)
+    return out
+
+
+def meets_targets(rows: list[dict], rate: str = "learner_env_steps", targets: dict = TARGETS) -> dict:
+    """{n: efficiency >= target} for the device counts that have a target and a row."""
+    return {str(n): bool(r[f"{rate}_efficiency"] >= t) for n, t in targets.items()
+            for r in rows if r["devices"] == n and f"{rate}_efficiency" in r}
+
+
+def _best(f, x, reps: int) -> tuple[float, object]:
+    """Best wall time of x = f(x)[0] over `reps` chained calls, after one untimed call (compile, warm-up)."""
+    x = f(x)[0]
+    jax.block_until_ready(x)
+    best = float("inf")
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        x = f(x)[0]
+        jax.block_until_ready(x)
+        best = min(best, time.perf_counter() - t0)
+    return best, x
+
+
+def env_rate(env, devices: int, per_device_envs: int, steps: int, reps: int = 2) -> float:
+    """Control steps/s of devices x per_device_envs envs running the scripted expert, their states sharded over
+    the first `devices` devices (axis 0)."""
+    from irr_jax.perf.env_speed import _initial, _runner
+
+    n = devices * per_device_envs
+    state = _initial(env, n)
+    if devices > 1:
+        state = jax.device_put(state, NamedSharding(data_mesh(devices), P("data")))
+    run = _runner(env, steps)
+    keys = iter(jax.random.split(jax.random.PRNGKey(1), reps + 1))
+    sec, _ = _best(lambda s: (run(s, next(keys)),), state, reps)
+    return n * steps / sec
+
+
+def learner_rates(env, base, cfg: SACConfig, reps: int = 2) -> dict:
+    """The learner's iteration (env steps/s, updates/s) and its updates' sampled transitions/s, on cfg.devices."""
+    sac = ResidualSAC(env, base, cfg)
+    init, epoch = sac.compiled()
+    ts = init(jax.random.PRNGKey(cfg.seed))
+    ts, _ = epoch(ts)  # past the replay warm-up: every timed iteration runs its updates
+    sec, _ = _best(epoch, ts, reps)
+    updates = cfg.iterations_per_epoch * cfg.updates_per_iteration
+    return {"learner_env_steps_per_s": cfg.num_envs * cfg.iterations_per_epoch / sec, "updates_per_s": updates / sec,
+            "update_samples_per_s": updates * cfg.batch_size / sec}
+
+
+def _task(name: str, backend: str):
+    """(env, base policy, sim_only_features) of a task the benchmark can scale."""
+    if name == "toy-reach":
+        from irr_jax.agents.toy_reach import ToyReach, biased_reach_base
+
+        return ToyReach(), biased_reach_base
+    from irr_jax.envs import make
+    from irr_jax.policies import imperfect_policy
+
+    return make(name, backend=backend), imperfect_policy
+
+
+def device_counts(spec: str, available: int) -> list[int]:
+    """Parse `--devices` ("1,2,4" or "all": 1, 2, 4, ... up to every device); 1 is always measured first."""
+    if spec == "all":
+        counts = [1 << k for k in range(available.bit_length()) if (1 << k) <= available]
+        counts += [] if available in counts else [available]
+    else:
+        try:
+            counts = sorted({int(v) for v in spec.split(",")} | {1})
+        except ValueError:
+            raise ValueError(f"--devices must be 'all' or comma-separated integers, got {spec!r}") from None
+    bad = [n for n in counts if not 1 <= n <= available]
+    if bad:
+        raise ValueError(f"--devices {bad} outside 1..{available}: this host has {available} {jax.default_backend()} "
+                         f"devices ({jax.devices()})")
+    return counts
+
+
+def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli.run_record import parse_args
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--devices", default="all", help="device counts, e.g. 1,2,4,8 ('all': powers of two up to all)")
+    ap.add_argument("--task", default="cube_to_container", help="an env name, or toy-reach (compiles in seconds)")
+    ap.add_argument("--backend", default="mjx", choices=["mjx", "mujoco"], help="physics of the cell's env")
+    ap.add_argument("--per-device-envs", type=int, default=2048)
+    ap.add_argument("--per-device-batch", type=int, default=4096)
+    ap.add_argument("--utd", type=int, default=2, help="gradient updates per iteration")
+    ap.add_argument("--iterations", type=int, default=20, help="iterations per timed learner epoch")
+    ap.add_argument("--env-steps", type=int, default=20, help="control steps per timed env run (0: skip the env)")
+    ap.add_argument("--hidden", default="256,256")
+    ap.add_argument("--quick", action="store_true", help="tiny shapes on the toy task: the JSON's keys in seconds")
+    ap.add_argument("--out", help="write the JSON here too")
+    args = parse_args(ap, argv, "bench scaling")
+    if args.quick:
+        args.task, args.per_device_envs, args.per_device_batch, args.iterations = "toy-reach", 8, 16, 4
+        args.hidden, args.env_steps = "16", 0
+    if min(args.per_device_envs, args.per_device_batch, args.iterations, args.utd) < 1 or args.env_steps < 0:
+        raise ValueError(f"--per-device-envs, --per-device-batch, --iterations, --utd >= 1 and --env-steps >= 0 "
+                         f"expected, got {args.per_device_envs}, {args.per_device_batch}, {args.iterations}, "
+                         f"{args.utd}, {args.env_steps}")
+    counts = device_counts(args.devices, len(jax.devices()))
+    env, base = _task(args.task, args.backend)
+    toy = args.task == "toy-reach"
+    hidden = tuple(int(h) for h in args.hidden.split(","))
+    rows = []
+    for n in counts:
+        cfg = SACConfig(num_envs=n * args.per_device_envs, batch_size=n * args.per_device_batch, hidden=hidden,
+                        layer_norm=True, n_step=5, updates_per_iteration=args.utd, iterations_per_epoch=args.iterations,
+                        buffer_capacity=max(n * args.per_device_envs * 64, 2 * n * args.per_device_batch),
+                        actor_warmup_updates=0, execute=1 if toy else 2, time_feature=not toy, devices=n)
+        row = {"devices": n, "envs": cfg.num_envs, "batch": cfg.batch_size}
+        if args.env_steps and not toy:
+            row["env_steps_per_s"] = env_rate(env, n, args.per_device_envs, args.env_steps)
+        row.update(learner_rates(env, base, cfg))
+        rows.append(row)
+        print(json.dumps(row), file=sys.stderr, flush=True)  # progress: one row per device count
+    rows = scaling_efficiency(rows)
+    report = {"device": str(jax.devices()[0].device_kind), "platform": jax.default_backend(),
+              "devices_available": len(jax.devices()), "processes": jax.process_count(), "jax": jax.__version__,
+              "task": args.task, "backend": None if toy else args.backend, "per_device_envs": args.per_device_envs,
+              "per_device_batch": args.per_device_batch, "utd": args.utd, "hidden": list(hidden),
+              "collectives_env": {k: v for k, v in sorted(os.environ.items()) if k.startswith(("NCCL_", "XLA_FLAGS"))},
+              "rows": rows, "targets": {str(k): v for k, v in TARGETS.items()},
+              "meets_targets": meets_targets(rows),
+              "note": ("forced host devices share one CPU's cores: efficiencies here test the plumbing, not speed"
+                       if jax.default_backend() == "cpu" and len(counts) > 1 else None)}
+    report["rows"] = [{k: (float(v) if isinstance(v, np.floating) else v) for k, v in r.items()} for r in rows]
+    emit(report, args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
