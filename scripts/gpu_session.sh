@@ -91,14 +91,15 @@ case "${1:-bench}" in
     # the DART demos (90 MB a camera: past the carry) are collected here with the shipped pi_0's seed, both cameras in
     # one pass (--camera both): two runs, one per camera, compile two programs that round differently on the GPU and
     # drift apart within a session (2026-12-22: train-base refused them). Needs PyAV (wheels phase).
-    # CURVE_COUNTS (default 25,50,100) and CURVE_LIMIT (s) set the run; a cut run continues in the next call while
-    # the machine is warm (its stages are kept in runs/dagger_curve, outside the results tar's scratch directory).
+    # CURVE_COUNTS (default 25,50,100), CURVE_SEED (the training seed: the seed spread per point) and CURVE_LIMIT
+    # (s) set the run; a cut run continues in the next call while the machine is warm (its stages are kept in
+    # runs/dagger_curve_sSEED, outside the results tar's scratch directory).
     [ -f data/demos_dart2/meta/info.json ] || step demos 240 python3 -m irr_jax.cli.main demos --out data/demos_dart2 \
       --perturb-rate 0.04 --camera both --overwrite
     step curve "${CURVE_LIMIT:-540}" python3 scripts/pi0_dagger_curve.py --data data/demos_dart2 \
-      --counts "${CURVE_COUNTS:-25,50,100}" --out runs/dagger_curve
-    cp runs/dagger_curve/curve.json runs/dagger_curve/curve.png "$OUT/" 2>/dev/null
-    for d in runs/dagger_curve/n*; do
+      --counts "${CURVE_COUNTS:-25,50,100}" --seed "${CURVE_SEED:-0}" --out "runs/dagger_curve_s${CURVE_SEED:-0}"
+    cp "runs/dagger_curve_s${CURVE_SEED:-0}"/curve.{json,png} "$OUT/" 2>/dev/null
+    for d in "runs/dagger_curve_s${CURVE_SEED:-0}"/n*; do
       mkdir -p "$OUT/$(basename "$d")"
       for st in "$d"/d*/; do [ -f "$st/summary.json" ] && cp "$st/summary.json" "$OUT/$(basename "$d")/$(basename "$st").json"; done
     done

@@ -125,6 +125,7 @@ def plot(points: list[dict], path: pathlib.Path) -> None:
     ax.set(xscale="log", xlabel="training demonstrations", ylabel="π0 success, 50 validation layouts",
            ylim=(0, 1), title="DAgger π0: success against demonstrations")
     ax.set_xticks(x, [str(v) for v in x])
+    ax.set_xticks([], minor=True)  # the log axis's minor labels (3x10^1, ...) would crowd the points' own
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
