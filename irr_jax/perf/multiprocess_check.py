@@ -174,17 +174,14 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         port, procs = _free_port(), []
         for k in range(args.processes):
-            e = {**env, "JAX_PLATFORMS": args.platform}
-            if args.platform == "gpu":
-                e["CUDA_VISIBLE_DEVICES"] = str(k)
+            e = {**env, "JAX_PLATFORMS": "cpu"} if args.platform == "cpu" else {**env, "CUDA_VISIBLE_DEVICES": str(k)}
             procs.append(_spawn(args, ["--process-id", str(k), "--processes", str(args.processes), "--coordinator",
                                        f"127.0.0.1:{port}", "--save", f"{tmp}/p{k}.npz"], e))
         t0 = time.perf_counter()
         _wait(procs, args.timeout)
         multi_wall = time.perf_counter() - t0
-        e = {**env, "JAX_PLATFORMS": args.platform}
-        if args.platform == "cpu":
-            e["XLA_FLAGS"] = f"--xla_force_host_platform_device_count={args.processes}"
+        forced = f"--xla_force_host_platform_device_count={args.processes}"  # one process, N CPU devices
+        e = env if args.platform == "gpu" else {**env, "JAX_PLATFORMS": "cpu", "XLA_FLAGS": forced}
         _wait([_spawn(args, ["--reference", "--processes", str(args.processes), "--save", f"{tmp}/ref.npz"], e)],
               args.timeout)
         runs = [_load(pathlib.Path(tmp, f"p{k}.npz")) for k in range(args.processes)]
