@@ -24,13 +24,19 @@ def _synthetic(rng, t, size=32, task="put the green cube into the container"):
                          cause="success", success=True, extra={"teleop_speed_m_per_step": 0.006})
 
 
-def test_dataset_round_trip_and_layout(tmp_path):
+def write_synthetic(root, episodes: int, other_task: int) -> list[EpisodeRecord]:
+    """`episodes` synthetic episodes of 8, 9, ... frames written to root (episode `other_task` has a second task)."""
     rng = np.random.default_rng(0)
-    eps = [_synthetic(rng, 8 + e, task="put the green cube into the container" if e != 2 else "other task")
-           for e in range(4)]
-    with DatasetWriter(tmp_path / "ds", fps=5, image_size=32, robot_type="comau_racer3_hande") as w:
+    eps = [_synthetic(rng, 8 + e, task="put the green cube into the container" if e != other_task else "other task")
+           for e in range(episodes)]
+    with DatasetWriter(root, fps=5, image_size=32, robot_type="comau_racer3_hande") as w:
         for ep in eps:
             w.add_episode(ep)
+    return eps
+
+
+def test_dataset_round_trip_and_layout(tmp_path):
+    eps = write_synthetic(tmp_path / "ds", 4, other_task=2)
     root = tmp_path / "ds"
     for rel in ("meta/info.json", "meta/stats.json", "meta/tasks.parquet", "meta/episodes/chunk-000/file-000.parquet",
                 "data/chunk-000/file-000.parquet",

@@ -20,8 +20,6 @@ import sys
 import numpy as np
 import pytest
 
-from irr_jax.data import DatasetWriter
-
 pytestmark = pytest.mark.lerobot
 
 
@@ -35,14 +33,9 @@ def _lerobot_python() -> str:
 
 
 def test_lerobot_reads_what_irr_jax_writes(tmp_path):
-    from test_data import _synthetic
+    from test_data import write_synthetic
 
-    rng = np.random.default_rng(0)
-    eps = [_synthetic(rng, 8 + e, task="put the green cube into the container" if e != 1 else "other task")
-           for e in range(3)]
-    with DatasetWriter(tmp_path / "ds", fps=5, image_size=32, robot_type="comau_racer3_hande") as w:
-        for ep in eps:
-            w.add_episode(ep)
+    eps = write_synthetic(tmp_path / "ds", 3, other_task=1)
     reader = pathlib.Path(__file__).parent / "_lerobot_reader.py"
     res = subprocess.run([_lerobot_python(), str(reader), str(tmp_path / "ds"), "observation.images.third_person"],
                          capture_output=True, text=True, env={**os.environ, "HF_HUB_OFFLINE": "1"}, timeout=600)
