@@ -29,8 +29,9 @@ class ToyCell:
 class ToyReach:
     """The 6-D reach task (module docstring); brax-style reset(rng) / step(state, action) / policy_obs(state)."""
 
-    class config:  # noqa: N801 - mirrors the one EnvConfig field the learner reads
+    class config:  # noqa: N801 - mirrors the EnvConfig fields the learner and its benchmark read
         ctrl_dt = 0.2
+        n_substeps = 1  # one "physics" update per control step
 
     horizon = 8
 

@@ -20,7 +20,6 @@ import argparse
 import dataclasses
 import json
 import sys
-import time
 
 import jax
 import jax.numpy as jnp
@@ -28,23 +27,9 @@ import jax.numpy as jnp
 from irr_jax.agents.row_gather import default_row_chunk
 from irr_jax.agents.sac import ResidualSAC, SACConfig
 from irr_jax.envs import make
-from irr_jax.perf.timing import emit
+from irr_jax.perf.timing import best_chained_seconds, emit
 from irr_jax.policies import imperfect_policy
 from irr_jax.policies.base_choice import load_base, shared_encoder_pass
-
-
-def _time(f, ts, reps=3):
-    """Best wall time of ts = f(ts)[0], chained (unlike _report.median_seconds): each timed epoch starts from the
-    previous one's state, so the replay buffer is past its warm-up and every iteration runs its updates."""
-    ts, _ = f(ts)
-    jax.block_until_ready(ts)
-    best = float("inf")
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        ts, _ = f(ts)
-        jax.block_until_ready(ts)
-        best = min(best, time.perf_counter() - t0)
-    return best, ts
 
 
 def update_speed(env, cfg: SACConfig, n_updates: int) -> dict:
@@ -55,7 +40,7 @@ def update_speed(env, cfg: SACConfig, n_updates: int) -> dict:
             for k, v in ts.replay.data.items()}
     ts = ts.replace(replay=ts.replay.replace(data=data, size=jnp.int32(ts.replay.slots)))
     run = jax.jit(lambda t: jax.lax.scan(lambda s, _: sac._update(s), t, None, length=n_updates))
-    sec, _ = _time(run, ts)
+    sec, _ = best_chained_seconds(run, ts)  # chained: the buffer stays past its warm-up
     # one update = 16 network forward passes' worth of matmuls (critic: next-action actor pass, 2 target critics,
     # 2 critics forward + backward; actor: forward + backward, 2 critics forward + input gradient), 2 FLOP per MAC
     feat = int(ts.normalizer.mean.shape[0])
@@ -70,11 +55,11 @@ def iteration_speed(env, cfg: SACConfig, base=imperfect_policy, embed=None, base
     """warm_epochs: untimed epochs first, so that the envs' episodes have ended and desynchronized (all envs start
     together: in the first ~100 steps no episode ends and no reset runs)."""
     sac = ResidualSAC(env, base, cfg, embed=embed, base_with_embedding=base_with_embedding)
-    ts = jax.jit(sac.init)(jax.random.PRNGKey(0))
-    epoch = jax.jit(sac.epoch)
+    init, epoch = sac.compiled()  # data-parallel over cfg.devices when > 1 (irr_jax.perf.scaling)
+    ts = init(jax.random.PRNGKey(0))
     for _ in range(warm_epochs):
         ts, _ = epoch(ts)
-    sec, ts = _time(epoch, ts, reps=2)
+    sec, ts = best_chained_seconds(epoch, ts, reps=2)  # chained: past the replay warm-up, every update runs
     _, info = epoch(ts)  # one more epoch for its episode count (the resets an epoch runs)
     n = cfg.num_envs * cfg.iterations_per_epoch
     return {"envs": cfg.num_envs, "batch": cfg.batch_size, "utd": cfg.updates_per_iteration,

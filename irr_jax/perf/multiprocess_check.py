@@ -42,9 +42,9 @@ def _train(args, devices: int) -> dict:
     import jax
 
     from irr_jax.agents.sac import ResidualSAC, SACConfig
-    from irr_jax.perf.scaling import _task
+    from irr_jax.perf.scaling import task_env
 
-    env, base = _task(args.task, "mjx")
+    env, base = task_env(args.task, "mjx")
     toy = args.task == "toy-reach"
     n = devices or len(jax.devices())
     cfg = SACConfig(num_envs=args.per_device_envs * n, batch_size=args.per_device_batch * n, iterations_per_epoch=10,

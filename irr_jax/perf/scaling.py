@@ -22,16 +22,15 @@ import argparse
 import json
 import os
 import sys
-import time
 
 import jax
-import numpy as np
 from jax.sharding import NamedSharding
 from jax.sharding import PartitionSpec as P
 
-from irr_jax.agents.sac import ResidualSAC, SACConfig
+from irr_jax.agents.sac import SACConfig
 from irr_jax.agents.sharding import data_mesh
-from irr_jax.perf.timing import emit
+from irr_jax.perf.learner_speed import iteration_speed
+from irr_jax.perf.timing import best_chained_seconds, emit
 
 TARGETS = {2: 0.9, 8: 0.8}  # issue 18: efficiency at 2 and at 8 devices
 RATES = ("env_steps_per_s", "learner_env_steps_per_s", "update_samples_per_s")
@@ -61,19 +60,6 @@ def meets_targets(rows: list[dict], rate: str = "learner_env_steps", targets: di
             for r in rows if r["devices"] == n and f"{rate}_efficiency" in r}
 
 
-def _best(f, x, reps: int) -> tuple[float, object]:
-    """Best wall time of x = f(x)[0] over `reps` chained calls, after one untimed call (compile, warm-up)."""
-    x = f(x)[0]
-    jax.block_until_ready(x)
-    best = float("inf")
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        x = f(x)[0]
-        jax.block_until_ready(x)
-        best = min(best, time.perf_counter() - t0)
-    return best, x
-
-
 def env_rate(env, devices: int, per_device_envs: int, steps: int, reps: int = 2) -> float:
     """Control steps/s of devices x per_device_envs envs running the scripted expert, their states sharded over
     the first `devices` devices (axis 0)."""
@@ -85,24 +71,20 @@ def env_rate(env, devices: int, per_device_envs: int, steps: int, reps: int = 2)
         state = jax.device_put(state, NamedSharding(data_mesh(devices), P("data")))
     run = _runner(env, steps)
     keys = iter(jax.random.split(jax.random.PRNGKey(1), reps + 1))
-    sec, _ = _best(lambda s: (run(s, next(keys)),), state, reps)
+    sec, _ = best_chained_seconds(lambda s: (run(s, next(keys)),), state, reps)
     return n * steps / sec
 
 
-def learner_rates(env, base, cfg: SACConfig, reps: int = 2) -> dict:
-    """The learner's iteration (env steps/s, updates/s) and its updates' sampled transitions/s, on cfg.devices."""
-    sac = ResidualSAC(env, base, cfg)
-    init, epoch = sac.compiled()
-    ts = init(jax.random.PRNGKey(cfg.seed))
-    ts, _ = epoch(ts)  # past the replay warm-up: every timed iteration runs its updates
-    sec, _ = _best(epoch, ts, reps)
-    updates = cfg.iterations_per_epoch * cfg.updates_per_iteration
-    return {"learner_env_steps_per_s": cfg.num_envs * cfg.iterations_per_epoch / sec, "updates_per_s": updates / sec,
-            "update_samples_per_s": updates * cfg.batch_size / sec}
+def learner_rates(env, base, cfg: SACConfig) -> dict:
+    """The learner's iteration on cfg.devices (`learner_speed.iteration_speed`): env steps/s, updates/s, and the
+    updates' sampled transitions/s (updates/s x global batch)."""
+    it = iteration_speed(env, cfg, base)
+    return {"learner_env_steps_per_s": it["env_steps_per_s"], "updates_per_s": it["updates_per_s"],
+            "update_samples_per_s": it["updates_per_s"] * cfg.batch_size}
 
 
-def _task(name: str, backend: str):
-    """(env, base policy, sim_only_features) of a task the benchmark can scale."""
+def task_env(name: str, backend: str):
+    """(env, base policy) of a task the scaling and multi-process checks run: the toy reach, or an env by name."""
     if name == "toy-reach":
         from irr_jax.agents.toy_reach import ToyReach, biased_reach_base
 
@@ -154,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
                          f"expected, got {args.per_device_envs}, {args.per_device_batch}, {args.iterations}, "
                          f"{args.utd}, {args.env_steps}")
     counts = device_counts(args.devices, len(jax.devices()))
-    env, base = _task(args.task, args.backend)
+    env, base = task_env(args.task, args.backend)
     toy = args.task == "toy-reach"
     hidden = tuple(int(h) for h in args.hidden.split(","))
     rows = []
@@ -179,7 +161,6 @@ def main(argv: list[str] | None = None) -> int:
               "meets_targets": meets_targets(rows),
               "note": ("forced host devices share one CPU's cores: efficiencies here test the plumbing, not speed"
                        if jax.default_backend() == "cpu" and len(counts) > 1 else None)}
-    report["rows"] = [{k: (float(v) if isinstance(v, np.floating) else v) for k, v in r.items()} for r in rows]
     emit(report, args.out)
     return 0
 

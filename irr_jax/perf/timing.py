@@ -23,6 +23,21 @@ def median_seconds(f, *args, reps: int = 5) -> float:  # reps: timed calls
     return float(np.median(times))
 
 
+def best_chained_seconds(f, x, reps: int = 3) -> tuple[float, object]:
+    """Best wall time of x = f(x)[0] over `reps` calls, each starting from the previous one's result (unlike
+    `median_seconds`), after one untimed call (compile, warm-up): for stateful loops (a training epoch, an env run)
+    whose later calls differ from the first. Returns (seconds, the last x)."""
+    x = f(x)[0]
+    jax.block_until_ready(x)
+    best = float("inf")
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        x = f(x)[0]
+        jax.block_until_ready(x)
+        best = min(best, time.perf_counter() - t0)
+    return best, x
+
+
 def emit(report: dict, out: str | None) -> None:
     """The benchmark's report: `emit_summary` on standard output, and the JSON into `out` when given."""
     emit_summary(report)
