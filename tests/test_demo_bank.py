@@ -57,7 +57,7 @@ def test_bank_from_demo_endpoints_tau_and_positive_only_eta(tmp_path):
     records = _records(rng)
     demos = InMemoryDemos(records, fps=5)
     phi = _phi()
-    cfg = DemoBankConfig(k=3, holdout_sessions=(2,), acceptance=0.8, batch=8)
+    cfg = DemoBankConfig(k=3, holdout_sessions=(2,), acceptance=0.8, batch=8, eta_leave_out="holdout")
     bank, report = build_demo_bank(demos, phi, cfg)
     bank_eps = [e for e, r in enumerate(records) if r.success and r.session != 2]
     assert bank.num_tasks == 1 and bank.size(0) == len(bank_eps) == 12
@@ -74,6 +74,7 @@ def test_bank_from_demo_endpoints_tau_and_positive_only_eta(tmp_path):
     want_eta = ok[math.ceil(0.8 * len(ok)) - 1]
     assert bank.eta[0] == pytest.approx(want_eta, abs=1e-5)
     t = report["tasks"]["0"]
+    assert t["eta_judged_on_its_own_sessions"]  # fitted on the held-out sessions, so not a test of them
     assert t["labels_used"] == 0 and t["heldout_successes"] == len(ok) == 6 and t["heldout_failures"] == 2
     assert t["heldout_failures_accepted"] == sum(rewards[e] >= bank.eta[0] for e in held if not records[e].success)
     # tau: the median distance to the 3 nearest endpoints of the *other* session, over ln 2 (float64)
@@ -95,7 +96,8 @@ def test_positive_only_eta_from_the_banks_own_successes_each_without_its_endpoin
     demos, phi = InMemoryDemos(records, fps=5), _phi()
     cfg = DemoBankConfig(k=3, holdout_sessions=(2,), acceptance=0.8, batch=8, eta_leave_out="episode")
     bank, report = build_demo_bank(demos, phi, cfg)
-    base, _ = build_demo_bank(demos, phi, DemoBankConfig(k=3, holdout_sessions=(2,), acceptance=0.8, batch=8))
+    base, _ = build_demo_bank(demos, phi, DemoBankConfig(k=3, holdout_sessions=(2,), acceptance=0.8, batch=8,
+                                                         eta_leave_out="holdout"))
     np.testing.assert_array_equal(bank.embeddings, base.embeddings)
     assert bank.tau == base.tau and bank.eta != base.eta
     bank_eps = [e for e, r in enumerate(records) if r.success and r.session != 2]
@@ -111,6 +113,38 @@ def test_positive_only_eta_from_the_banks_own_successes_each_without_its_endpoin
     assert t["bank_success_reward_median"] == pytest.approx(float(np.median(own)), abs=1e-5)
     with pytest.raises(ValueError, match="eta_leave_out"):
         DemoBankConfig(eta_leave_out="sessions").validate()
+
+
+def test_default_eta_leaves_each_bank_session_out_and_never_sees_the_held_out_one():
+    """The default eta (leave one session out): each bank demo's window scored against the bank without its own
+    session's endpoints (float64 recomputation), the acceptance quantile of those; the held-out session is judged by
+    it and cannot move it (its frames replaced, eta is unchanged and its sensitivity is not); a bank from one
+    sitting is refused, naming what is left."""
+    rng = np.random.default_rng(5)
+    records = _records(rng, sessions=4)
+    demos, phi = InMemoryDemos(records, fps=5), _phi()
+    cfg = DemoBankConfig(k=3, holdout_sessions=(3,), acceptance=0.8, batch=8)
+    assert cfg.eta_leave_out == "session"
+    bank, report = build_demo_bank(demos, phi, cfg)
+    bank_eps = [e for e, r in enumerate(records) if r.success and r.session != 3]
+    sess = np.array([records[e].session for e in bank_eps])
+    z_ends = embed_images(phi, np.stack([records[e].frames[-1] for e in bank_eps]), "mean", 5)
+    cv = np.sort([_np_reward(embed_images(phi, records[e].frames[-M:], "mean", 8), z_ends[sess != records[e].session],
+                             3, bank.tau[0]) for e in bank_eps])[::-1]
+    assert bank.eta[0] == pytest.approx(cv[math.ceil(0.8 * len(cv)) - 1], abs=1e-5)
+    t = report["tasks"]["0"]
+    assert not t["eta_judged_on_its_own_sessions"] and t["labels_used"] == 0
+    assert sorted(t["left_out_sessions"]) == ["0", "1", "2"]
+    assert sum(v["successes"] for v in t["left_out_sessions"].values()) == len(bank_eps)
+    # the held-out session: other frames, the same eta; what it is judged to accept follows its frames
+    dark = [EpisodeRecord(**{**r.__dict__, "frames": (r.frames // 4).astype(np.uint8)}) if r.session == 3 else r
+            for r in records]
+    again, again_report = build_demo_bank(InMemoryDemos(dark, fps=5), phi, cfg)
+    assert again.eta == bank.eta and again.tau == bank.tau
+    assert again_report["tasks"]["0"]["heldout_success_reward_median"] != t["heldout_success_reward_median"]
+    one = [r for r in records if r.session in (0, 3)]
+    with pytest.raises(ValueError, match="needs two or more .*eta_leave_out='episode' is what is left"):
+        build_demo_bank(InMemoryDemos(one, fps=5), phi, cfg)
 
 
 def test_window_export_builds_the_same_bank_as_its_dataset(tmp_path):

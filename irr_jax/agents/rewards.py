@@ -83,7 +83,8 @@ def irr_reward(embed: Callable[[jax.Array], jax.Array], bank: jax.Array, k: int,
     return TerminalReward("irr", frame=lambda obs: embed(obs["image"]), window=window, needs_image=True)
 
 
-def irr_bank_reward(phi, bank, k: int, pooling: str | None = None, decision: bool = False) -> TerminalReward:
+def irr_bank_reward(phi, bank, k: int, pooling: str | None = None, decision: bool = False,
+                    image_key: str = "image") -> TerminalReward:
     """Eq. 5 with a task-conditioned `ReferenceBank` (eq. 2): the episode's task id (obs["task"]) selects the bank
     and its tau inside the jitted window reward; a task without references rewards 0.
 
@@ -95,7 +96,11 @@ def irr_bank_reward(phi, bank, k: int, pooling: str | None = None, decision: boo
     calibrated variant whose eta was chosen on labelled attempts; otherwise r_T is eq. 5's graded score.
     A bank with a proprioceptive gate (`irr_jax.rewards.proprio_gate`) sets q_T = 0 for a window with a frame
     whose gated p_t dimensions (obs["proprio"]) leave the task's range of successful demo windows, and a bank with
-    a stillness limit (`irr_jax.rewards.stillness`) for a window whose frames' embeddings move more than it."""
+    a stillness limit (`irr_jax.rewards.stillness`) for a window whose frames' embeddings move more than it.
+    image_key: the observation's image that the bank's camera saw: "image" (the env's own camera) or "wrist_image"
+    (the second view, when the env serves it beside the third-person image the policy reads)."""
+    if image_key not in ("image", "wrist_image"):
+        raise ValueError(f"image_key must be 'image' or 'wrist_image', got {image_key!r}")
     if decision and (bank.eta is None or len(bank.eta) != bank.num_tasks):
         raise ValueError("decision=True needs an eta per task in the bank (irr_jax.rewards.demo_bank or "
                          "scripts/irr_agreement.py --calibrate)")
@@ -114,7 +119,7 @@ def irr_bank_reward(phi, bank, k: int, pooling: str | None = None, decision: boo
     still = None if bank.stillness is None else stillness_limits(bank.stillness)
 
     def frame(obs):
-        rec = {"z": phi.embed(obs["image"][None], pooling)[0], "task": jnp.argmax(obs["task"]).astype(jnp.int32)}
+        rec = {"z": phi.embed(obs[image_key][None], pooling)[0], "task": jnp.argmax(obs["task"]).astype(jnp.int32)}
         if gate is not None:
             rec["p"] = obs["proprio"][gate_dims]
         return rec

@@ -20,6 +20,8 @@ renders, writes and scores the windows):
   retreats (`retreat_steps` 0): the open gripper hangs over the container in every window frame;
 - `correct_target`: task 2 unchanged, placed into the target container (the successes that `wrong_container`'s
   false positives are weighed against, for a bank with task 2's endpoints);
+- `absent` and `elsewhere`: controls, not deviations: `correct`'s own windows with the cube taken out of the scene
+  or moved onto the table beside the container (`irr_jax.benchmarks.sanity`), paired with them layout by layout;
 - task 3 (`cube_to_fixture`, the yellow nest that takes the cube only turned to its yaw): `correct_fixture` (the
   expert unchanged); `misaligned` (the expert believes the nest turned 32–45° further, either way, and sets the cube
   down at that yaw: it perches on the walls, or slips in where the walls turn it); `fixture_offset` (set down with
@@ -44,7 +46,8 @@ from irr_jax.envs.termination import CUBE_HALF
 from irr_jax.policies.scripted import ScriptConfig, holding_cube, scripted_expert
 
 CATEGORIES = ("correct", "beside", "rim", "held_above", "dropped", "transient", "wrong_container", "wrong_object",
-              "occluded", "correct_target", "correct_fixture", "misaligned", "fixture_offset", "container_not_fixture")
+              "occluded", "correct_target", "correct_fixture", "misaligned", "fixture_offset", "container_not_fixture",
+              "absent", "elsewhere")  # the last two: controls derived from `correct` (irr_jax.benchmarks.sanity)
 TASK2 = ("wrong_container", "correct_target")  # categories on cube_to_target_container (task ids 1 and 2)
 TASK3 = ("correct_fixture", "misaligned", "fixture_offset", "container_not_fixture")  # on cube_to_fixture (id 3)
 WALL_CENTRE = 0.054  # m, container wall centre from the container centre (assets/racer3/scene.xml)
@@ -74,6 +77,10 @@ class NearMissConfig:
     shift: str = "none"  # RQ4's appearance shift of every window (`irr_jax.envs.randomize_config.SHIFTS`)
     layout_shift_m: float = 0.0  # RQ4's layout shift: > 0 draws layouts outside the training region, within this
     batch: int = 32  # window frames per render call
+    elsewhere_distance_m: tuple[float, float] = (0.12, 0.25)  # `elsewhere`: cube centre to the container centre
+    sitting: int = -1  # -1: the cell's default scene; N >= 0: every window in the scene of demo-collection sitting N
+    #                   (`irr_jax.data.collect.session_scene`, the default collection's seed and spread): 4 is the
+    #                   demos' held-out sitting, 5 and up sittings no demo was recorded in
 
     def size(self, category: str) -> int:
         """Windows of `category`: its entry in `sizes`, else per_category."""
@@ -88,6 +95,12 @@ class NearMissConfig:
             raise ValueError(f"camera must be one of {CAMERAS}, got {self.camera!r}")
         if not 0.0 <= self.layout_shift_m <= 0.15:
             raise ValueError(f"layout_shift_m must be in [0, 0.15] m, got {self.layout_shift_m}")
+        derived = [c for c in ("absent", "elsewhere") if c in self.categories]
+        if derived and "correct" not in self.categories:
+            raise ValueError(f"categories {derived} are correct's windows edited (paired with them): add 'correct'")
+        if bigger := [c for c in derived if self.size(c) > self.size("correct")]:
+            raise ValueError(f"{bigger} may not have more windows than 'correct' ({self.size('correct')}): each is one "
+                             "of its windows edited")
         bad = [(c, n) for c, n in self.sizes if c not in self.categories or int(n) < 1]
         if bad or len({c for c, _ in self.sizes}) != len(self.sizes):
             raise ValueError(f"sizes must name categories of this benchmark once each with >= 1 windows, got "
@@ -95,9 +108,13 @@ class NearMissConfig:
         if self.per_category < 1 or self.image_size < 8:
             raise ValueError(f"per_category ({self.per_category}) must be >= 1 and image_size ({self.image_size}) "
                              ">= 8 px")
-        for name in ("beside_gap_m", "rim_offset_m", "held_height_m", "drop_short_m", "transient_lift_mps",
-                     "transient_push_mps",
-                     "occluded_offset_m", "misaligned_yaw_rad", "fixture_offset_m"):
+        if self.sitting < -1:
+            raise ValueError(f"sitting must be -1 (the default scene) or a sitting index >= 0, got {self.sitting}")
+        if self.sitting >= 0 and self.shift != "none":
+            raise ValueError(f"sitting {self.sitting} and shift {self.shift!r} both set the scene: choose one")
+        for name in ("beside_gap_m", "rim_offset_m", "elsewhere_distance_m", "held_height_m", "drop_short_m",
+                     "transient_lift_mps", "transient_push_mps", "occluded_offset_m", "misaligned_yaw_rad",
+                     "fixture_offset_m"):
             lo, hi = getattr(self, name)
             if not lo <= hi:
                 raise ValueError(f"{name} must be (low, high) with low <= high, got {(lo, hi)}")
@@ -164,7 +181,8 @@ def category_policy(category: str, cfg: NearMissConfig):
     """(obs, rng) -> chunk: the expert deviating as the category says (see the module docstring)."""
     def policy(obs, rng):
         priv, prop = obs["privileged"], obs["proprio"]
-        if category in ("correct", "correct_target", "correct_fixture", "transient"):  # transient: the env kicks
+        if category in ("correct", "correct_target", "correct_fixture", "transient", "absent", "elsewhere"):
+            # transient: the env kicks; absent and elsewhere: correct's own rollout, edited before rendering
             return scripted_expert(obs, rng)
         if category == "container_not_fixture":  # the container taken for the target, placed as a container
             return scripted_expert({**obs, "privileged": _swap_targets(priv), "task": jnp.zeros_like(obs["task"])},

@@ -36,6 +36,7 @@ from irr_jax.benchmarks.categories import (  # noqa: F401  (re-exported: the ben
     category_params,
     category_policy,
 )
+from irr_jax.benchmarks.sanity import SANITY, derive_windows, paired_differences
 from irr_jax.benchmarks.windows import render_windows, rollout_windows, sample_layouts
 from irr_jax.envs import TerminationCause
 from irr_jax.envs.config import CAMERAS, TABLE_HEIGHT
@@ -43,14 +44,28 @@ from irr_jax.envs.randomize_config import SHIFTS
 from irr_jax.envs.termination import CUBE_HALF
 
 
-def generate_category(category: str, cfg: NearMissConfig) -> dict:
-    """One category's windows: images uint8 [n, m, H, W, 3], p_t [n, m, 20] and per-window labels, causes,
-    parameters, outcome."""
+def category_rollout(category: str, cfg: NearMissConfig) -> tuple:
+    """(env, layouts, EpisodeResult) of one category's episodes; with `cfg.sitting` >= 0 the final states carry that
+    sitting's scene, so every window is rendered in it (the physics and labels are the scene's own either way)."""
     env = category_env(category, cfg)
     key = jax.random.fold_in(jax.random.PRNGKey(cfg.seed), CATEGORIES.index(category))
     k_layout, k_roll = jax.random.split(key)
     layouts = sample_layouts(env.config, k_layout, cfg.size(category), cfg.layout_shift_m)
     res = rollout_windows(env, category_policy(category, cfg), layouts, k_roll)
+    if cfg.sitting >= 0:
+        from irr_jax.data.collect import session_scene
+
+        scene = session_scene(env, cfg.sitting)
+        cs = res.final_state.pipeline_state
+        cs = cs.replace(scene=jax.tree.map(lambda v: jnp.broadcast_to(v, (len(layouts),) + v.shape), scene))
+        res = dataclasses.replace(res, final_state=res.final_state.replace(pipeline_state=cs))
+    return env, layouts, res
+
+
+def generate_category(category: str, cfg: NearMissConfig, rollout: tuple | None = None) -> dict:
+    """One category's windows: images uint8 [n, m, H, W, 3], p_t [n, m, 20] and per-window labels, causes,
+    parameters, outcome. rollout: `category_rollout`'s result, when the caller has it."""
+    env, layouts, res = rollout or category_rollout(category, cfg)
     images = render_windows(env, res, batch=cfg.batch)
     final = jax.vmap(env.policy_obs)(res.final_state)
     # the parameters the policy drew: they depend on the container pose alone, which no step moves (mocap)
@@ -74,7 +89,19 @@ def generate_category(category: str, cfg: NearMissConfig) -> dict:
 def generate(cfg: NearMissConfig | None = None) -> dict[str, dict]:
     """Every category of `cfg` (the defaults without one): {category: generate_category(...)}."""
     cfg = (cfg or NearMissConfig()).validate()
-    return {c: generate_category(c, cfg) for c in cfg.categories}
+    out, correct_run = {}, None
+    for c in cfg.categories:
+        if c in SANITY:  # correct's own episodes, edited (validate() asks for correct among the categories)
+            continue
+        run = category_rollout(c, cfg)
+        correct_run = run if c == "correct" else correct_run
+        out[c] = generate_category(c, cfg, run)
+    for c in (c for c in cfg.categories if c in SANITY):
+        env, _, res = correct_run
+        region = (env.config.layout.region_low, env.config.layout.region_high)
+        out[c] = derive_windows(c, env, res, out["correct"], cfg.size(c), cfg.seed + CATEGORIES.index(c),
+                                cfg.elsewhere_distance_m, region, lambda e, r: render_windows(e, r, batch=cfg.batch))
+    return {c: out[c] for c in cfg.categories}
 
 
 def summarize(windows: dict[str, dict]) -> dict:
@@ -111,6 +138,7 @@ def score_irr(windows: dict[str, dict], phi, banks: dict, k: int = 5, scores_out
     frames_fn = {key: jax.jit(jax.vmap(jax.vmap(next(rewards[b].frame for b in banks if keys[b] == key))))
                  for key in set(keys.values())}  # the records depend on phi, the pooling and the gated dims alone
     out, all_r, all_y = {"categories": {}}, {b: [] for b in banks}, []
+    by_cat, acc_by_cat = {b: {} for b in banks}, {b: {} for b in banks}  # for the paired controls
     for c, w in windows.items():
         imgs = jnp.asarray(w["images"])
         n, m = imgs.shape[:2]
@@ -128,6 +156,7 @@ def score_irr(windows: dict[str, dict], phi, banks: dict, k: int = 5, scores_out
                 e, tid = np.asarray(banks[b].eta, np.float32), np.asarray(w["task_id"])
                 eta = np.where(tid < len(e), e[np.minimum(tid, len(e) - 1)], np.inf)
             acc = r >= eta if eta is not None else np.zeros(n, bool)
+            by_cat[b][c], acc_by_cat[b][c] = r, acc
             if scores_out is not None:
                 scores_out.setdefault(b, {})[c] = (r, eta if eta is not None else np.full(n, np.inf))
             shown = None if eta is None else sorted({float(v) for v in eta if np.isfinite(v)}) or None
@@ -143,6 +172,8 @@ def score_irr(windows: dict[str, dict], phi, banks: dict, k: int = 5, scores_out
         known = [t for t in range(banks[b].num_tasks) if banks[b].size(t)]  # a task without references scores 0
         out[f"{b}_auc_by_task"] = {t: v for t, v in auc_by_task(r, y, tid).items() if t in known}
         out[f"{b}_auc_by_task_ci95"] = {t: auc_interval(r[tid == t], y[tid == t]) for t in out[f"{b}_auc_by_task"]}
+        if paired := paired_differences(windows, by_cat[b], acc_by_cat[b] if banks[b].eta is not None else None):
+            out[f"{b}_paired"] = paired  # the controls: the same layouts with and without the cube in place
     return out
 
 
@@ -170,6 +201,8 @@ def read_dataset(path, categories=None) -> dict[str, dict]:
                   "layouts": np.array([r["layout"] for r in sel], np.float32)}
         if all("inside_frames" in r for r in sel):  # recorded since the transient kick (2026-12-22)
             out[c]["inside_frames"] = np.array([int(r["inside_frames"]) for r in sel], np.int32)
+        if c in SANITY:  # the correct window each is made from
+            out[c]["pair_index"] = np.array([int(r["pair_index"]) for r in sel], np.int32)
     return out
 
 
@@ -204,7 +237,8 @@ def write_dataset(windows: dict[str, dict], cfg: NearMissConfig, out, overwrite:
                        "cube_height_m": float(w["cube_height_m"][i]),  # NaN: no distractor in the scene
                        "distractor_offset_m": float(w["distractor_offset_m"][i]) if "distractor_offset_m" in w
                        else float("nan"), "kick_frame": int(w["kick_frame"][i]),
-                       "inside_frames": int(w["inside_frames"][i])}))
+                       "inside_frames": int(w["inside_frames"][i]),
+                       "pair_index": int(w["pair_index"][i]) if "pair_index" in w else -1}))
     writer.close()
     return pathlib.Path(out)
 
@@ -226,6 +260,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=NearMissConfig.seed)
     ap.add_argument("--shift", default="none", choices=list(SHIFTS), help="RQ4: every window under this appearance "
                     "shift (light, camera pose, colours; per window), the physics and labels unchanged")
+    ap.add_argument("--sitting", type=int, default=NearMissConfig.sitting, help="render every window in the scene "
+                    "of demo-collection sitting N (light, camera jitter, colours of `irr-jax demos`' session N, "
+                    "default seed): 4 is the demos' held-out sitting, 5 and up sittings no demo was recorded in; "
+                    "-1: the cell's default scene")
     ap.add_argument("--camera", default="third_person", choices=CAMERAS, help="the camera that sees the windows: "
                     "the policy's third-person view or the wrist camera (a second view; score it with a bank of "
                     "wrist-camera demos)")
@@ -260,6 +298,7 @@ def main(argv: list[str] | None = None) -> int:
         cfg = NearMissConfig(per_category=args.per_category, categories=tuple(args.categories.split(",")),
                              sizes=tuple(sizes),
                              image_size=args.image_size, seed=args.seed, shift=args.shift, camera=args.camera,
+                             sitting=args.sitting,
                              layout_shift_m=args.layout_shift).validate()
         if args.report and not (args.policy and args.bank):
             raise ValueError("--report needs --policy and --bank (it reports IRR's scores)")

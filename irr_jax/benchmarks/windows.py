@@ -11,6 +11,8 @@ Labels come from the simulator's verdict on every window frame (`result.success`
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -35,12 +37,7 @@ def render_windows(env, result: EpisodeResult, batch: int = 32) -> np.ndarray:
         raise ValueError(f"batch must be >= 1, got {batch}")
     cs = result.final_state.pipeline_state
     n, m, _ = result.window_qpos.shape
-
-    @jax.jit
-    def frames(qpos, data, scene):  # qpos [B, nq]: one window frame per env of the batch
-        d = data.replace(qpos=qpos)
-        return jax.vmap(lambda dd, sc: env.renderer(dd, sc)["rgb"])(d, scene)
-
+    frames = _frames_fn(env)
     out = []
     flat_q = result.window_qpos.reshape(n * m, -1)
     rows = np.repeat(np.arange(n), m)
@@ -51,6 +48,18 @@ def render_windows(env, result: EpisodeResult, batch: int = 32) -> np.ndarray:
         data, scene = _take((cs.data, cs.scene), jnp.asarray(rows[sel]))
         out.append(np.asarray(frames(flat_q[jnp.asarray(sel)], data, scene))[: len(idx)])
     return np.concatenate(out).reshape(n, m, *out[0].shape[1:])
+
+
+@functools.lru_cache(maxsize=8)
+def _frames_fn(env):
+    """Compiled once per env (every category and control rendered by it shares the compile): qpos [B, nq], one
+    window frame per env of the batch, with each env's data and scene -> rgb [B, H, W, 3]."""
+    @jax.jit
+    def frames(qpos, data, scene):
+        d = data.replace(qpos=qpos)
+        return jax.vmap(lambda dd, sc: env.renderer(dd, sc)["rgb"])(d, scene)
+
+    return frames
 
 
 def _take(tree, rows: jax.Array):

@@ -56,15 +56,14 @@ from irr_jax.agents.residual import ResidualConfig
 from irr_jax.agents.rewards import geometric_reward
 from irr_jax.agents.sac import ResidualSAC, SACConfig
 from irr_jax.cli_support import BAD_INPUT, emit_summary, int_list
-from irr_jax.data.lerobot_format import camera_name
 from irr_jax.envs import make
-from irr_jax.envs.config import CAMERAS
 from irr_jax.evaluation import evaluate, evaluate_seeds
 from irr_jax.experiments import RunSchedule, TrainingInterrupted, final_report, train_with_selection
 from irr_jax.experiments.reward_preparation import FILE as PREPARATION_FILE
 from irr_jax.experiments.reward_preparation import read_bank_report, reward_preparation
 from irr_jax.experiments.tensorboard_log import TensorBoardLog
 from irr_jax.policies.base_choice import BASE_KINDS, load_base, merge_env_overrides, shared_encoder_pass
+from irr_jax.rewards.demo_bank import bank_camera  # noqa: F401  (the reward's view: re-exported)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -139,17 +138,6 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
 
-def bank_camera(rep: dict | None, bank: str) -> str:
-    """The camera whose frames the bank's endpoints are (its report's "camera", e.g. observation.images.wrist), as
-    an `EnvConfig.render_camera`: the reward's window frames must come from the same view. Banks whose report does
-    not say were built from third-person demos (every bank before the wrist camera existed)."""
-    key = (rep or {}).get("camera")
-    camera = camera_name(str(key)) if key else "third_person"
-    if camera not in CAMERAS:
-        raise ValueError(f"bank {bank}: its report names camera {key!r}, not one of the cell's {CAMERAS}")
-    return camera
-
-
 def _train(args) -> int:
     out = pathlib.Path(args.out)
     hidden = int_list(args.hidden, "--hidden", minimum=1, nonempty=True)
@@ -172,12 +160,19 @@ def _train(args) -> int:
         from irr_jax.rewards import ReferenceBank
 
         bank = ReferenceBank.load(args.bank)
-        # eq. 1's pooling: the bank's own; irr-calibrated: r_T = y-hat with the bank's (calibrated) eta
-        reward = irr_bank_reward(phi, bank, k=args.k, decision=args.reward != "irr")
         rep = read_bank_report(args.bank)
+        camera = bank_camera(rep, args.bank)
+        # a wrist bank beside an env that renders every step (image features, or a two-view base): the env serves
+        # the wrist view as obs["wrist_image"] and the reward reads it there
+        wrist_beside = camera == "wrist" and (args.features == "image" or base.env_overrides.get("wrist_image"))
+        # eq. 1's pooling: the bank's own; irr-calibrated: r_T = y-hat with the bank's (calibrated) eta
+        reward = irr_bank_reward(phi, bank, k=args.k, decision=args.reward != "irr",
+                                 image_key="wrist_image" if wrist_beside else "image")
         encoder = dataclasses.asdict(phi.embedding_spec(bank.spec.pooling))
-        # renders the window frames alone, from the camera the bank's endpoints were seen by
-        env_kw = {"camera": True, "render_size": phi.config.image_size, "render_camera": bank_camera(rep, args.bank)}
+        # renders the window frames alone, from the camera the bank's endpoints were seen by (or, wrist_beside,
+        # every step's both views)
+        env_kw = ({"render": True, "render_size": phi.config.image_size, "wrist_image": True} if wrist_beside else
+                  {"camera": True, "render_size": phi.config.image_size, "render_camera": camera})
     elif args.reward == "geometric":
         reward = geometric_reward()
     elif args.reward == "vip":
@@ -195,11 +190,8 @@ def _train(args) -> int:
         spec = phi.embedding_spec(pooling)  # refuses an unknown pooling
         embed = lambda img: phi.embed(img[None], pooling)[0]  # noqa: E731
         encoder = dataclasses.asdict(spec)  # the spec the exported residual checks z_t against
-        if env_kw.get("render_camera", "third_person") != "third_person":  # one image per step serves both
-            raise ValueError(f"--features image embeds the third-person image the policy sees; the bank {args.bank} "
-                             f"holds {env_kw['render_camera']}-camera endpoints: use a third-person bank, or "
-                             "--features privileged")
-        env_kw = {"render": True, "render_size": phi.config.image_size}
+        env_kw = {"render": True, "render_size": phi.config.image_size,
+                  **({"wrist_image": True} if env_kw.get("wrist_image") else {})}
     env_kw = merge_env_overrides(base.env_overrides, env_kw, f"--reward {args.reward} / --features {args.features}")
     env = make("cube_to_container", backend=args.backend, **env_kw)
     cfg = SACConfig(num_envs=args.envs, epochs=1, iterations_per_epoch=args.iterations,

@@ -108,8 +108,8 @@ def _session_fn(env, config: CollectConfig):
     n, steps = config.per_session, env.config.max_episode_steps
 
     def run(key):
-        k_scene, k_layout, k_style, k_noise, k_run = jax.random.split(key, 5)
-        scene = sample_params(k_scene, env.renderer.default_params(), config.scene_randomization, env._slots)
+        _, k_layout, k_style, k_noise, k_run = jax.random.split(key, 5)
+        scene = _scene_of(env, config, key)
         layouts = jax.vmap(lambda k: sample_layout(k, env.config))(jax.random.split(k_layout, n))
         styles = jax.vmap(lambda k: sample_style(k, config.teleop))(jax.random.split(k_style, n))
         state = jax.vmap(env.reset_to_layout)(layouts, jax.random.split(k_noise, n))
@@ -153,6 +153,22 @@ def _session_fn(env, config: CollectConfig):
         return head, recs, layouts, styles
 
     return jax.jit(run)
+
+
+def _scene_of(env, config: CollectConfig, session_key: jax.Array):
+    """The sitting's appearance (light, camera jitter, colours) from its session key: one draw shared by its demos."""
+    k_scene = jax.random.split(session_key, 5)[0]
+    return sample_params(k_scene, env.renderer.default_params(), config.scene_randomization, env._slots)
+
+
+def session_scene(env, session: int, config: CollectConfig = CollectConfig()):
+    """The `SceneParams` of demo-collection sitting `session` of `config` (its seed and randomization; the camera
+    the env renders decides whether the camera-pose jitter applies, as in `CollectConfig.scene_randomization`):
+    the very scene that sitting's demos were recorded in, or, past `config.sessions`, a sitting no demo was."""
+    if session < 0:
+        raise ValueError(f"session must be >= 0, got {session}")
+    cfg = dataclasses.replace(config, camera=env.config.render_camera)
+    return _scene_of(env, cfg, jax.random.fold_in(jax.random.PRNGKey(config.seed), session))
 
 
 def _episode(first: dict, recs: dict, i: int) -> dict:

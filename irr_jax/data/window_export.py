@@ -22,6 +22,7 @@ import sys
 import numpy as np
 
 from irr_jax.data.lerobot_format import DatasetError
+from irr_jax.envs.config import CAMERAS
 
 FORMAT = "irr_jax.DemoWindows/1"
 ROW_KEYS = ("episode_index", "session", "success", "env_task_id", "cause", "task_index", "tasks", "seed")
@@ -61,7 +62,8 @@ def export_windows(demos, out) -> dict:
     npz.parent.mkdir(parents=True, exist_ok=True)
     states = stack_window_states(demos, [r["episode_index"] for r in rows])
     np.savez_compressed(npz, frames=frames, states=states)
-    summary = {"source": str(demos.root), "episodes": len(rows), "window_frames": frames.shape[1],
+    summary = {"source": str(demos.root), "camera": getattr(demos, "camera", None), "episodes": len(rows),
+               "window_frames": frames.shape[1],
                "image": list(frames.shape[2:]), "successes": int(sum(bool(r.get("success")) for r in rows)),
                "sessions": sorted({int(r.get("session", 0)) for r in rows}), "fps": float(demos.fps)}
     meta.write_text(json.dumps({"format": FORMAT, **summary,
@@ -83,6 +85,7 @@ class WindowDemos:
             self.frames = z["frames"]
             self.states = z["states"] if "states" in z else None
         self.root, self.fps, self.episodes = str(path), float(m["fps"]), list(m["rows"])
+        self.camera = m.get("camera")  # the video feature the frames came from (exports before it: third-person)
         if self.frames.shape[0] != len(self.episodes):
             raise DatasetError(f"{npz}: {self.frames.shape[0]} windows for {len(self.episodes)} rows")
         self._row = {int(r["episode_index"]): i for i, r in enumerate(self.episodes)}
@@ -130,12 +133,16 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", required=True, help="demo dataset directory (the project's LeRobot layout)")
     ap.add_argument("--out", required=True, help="export path: writes OUT.npz and OUT.json")
+    ap.add_argument("--camera", choices=CAMERAS, help="the camera whose frames to export, of a dataset that recorded "
+                    "several (irr-jax demos --camera both); default: the dataset's first")
     args = parse_args(ap, argv, "windows")
 
     def run() -> dict:
         from irr_jax.data.dataset import DemoDataset
+        from irr_jax.data.lerobot_format import camera_key
 
-        return export_windows(DemoDataset(args.data), args.out)
+        return export_windows(DemoDataset(args.data, camera=camera_key(args.camera) if args.camera else None),
+                              args.out)
 
     return run_json(run)
 

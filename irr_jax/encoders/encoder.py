@@ -68,7 +68,8 @@ PRESETS: dict[str, tuple[tuple[str, ViTConfig, tuple, tuple], ...]] = {
     "tiny_dinosiglip": (("dino", _dino(32, 4, 2, 64, image=56), DINO_MEAN, DINO_STD),
                         ("siglip", _siglip(48, 5, 4, 96, image=56), SIGLIP_MEAN, SIGLIP_STD)),
 }
-POOLINGS = ("mean", "cls", "grid2x2", "grid4x4", "grid2x2+4x4")
+POOLINGS = ("mean", "cls", "grid2x2", "grid4x4", "grid2x2+4x4", "max")
+POOLED_CELLS = {"mean": 1, "cls": 1, "grid2x2": 4, "grid4x4": 16, "grid2x2+4x4": 20, "max": 1}  # d = cells x width
 
 
 @dataclasses.dataclass(frozen=True)
@@ -180,7 +181,7 @@ class Encoder:
         """The record to store with embeddings made by `embed(params, ..., pooling, eps)`."""
         if pooling not in POOLINGS:
             raise ValueError(f"unknown pooling {pooling!r}; choose one of {POOLINGS}")
-        dim = self.dim * {"mean": 1, "cls": 1, "grid2x2": 4, "grid4x4": 16, "grid2x2+4x4": 20}[pooling]
+        dim = self.dim * POOLED_CELLS[pooling]
         return EmbeddingSpec(self.name, params_hash(params), pooling, "resize-naive-bicubic-antialias",
                              self.image_size, eps, dim)
 
@@ -200,7 +201,9 @@ class Encoder:
 def pool(enc: Encoder, params: dict, pixels: jax.Array, pooling: str) -> jax.Array:
     """P of eq. 1 on the OpenVLA features: "mean" over patch tokens; "cls" (DINOv2 branches' CLS token at the
     feature block); "gridNxN": mean over each cell of an N x N grid of the 16 x 16 patches, cells concatenated;
-    "grid2x2+4x4" both grids concatenated."""
+    "grid2x2+4x4" both grids concatenated; "max": each channel's largest value over the patch tokens (global max
+    pooling: blind to where, like "mean", but a feature that fires on a few patches only, an object's, keeps its
+    full strength instead of being averaged away with the rest of the image)."""
     if pooling not in POOLINGS:
         raise ValueError(f"unknown pooling {pooling!r}; choose one of {POOLINGS}")
     if pooling == "cls":
@@ -220,6 +223,8 @@ def pool_features(enc: Encoder, f: jax.Array, pooling: str) -> jax.Array:
                          f"{tuple(p for p in POOLINGS if p != 'cls')}, got {pooling!r}")
     if pooling == "mean":
         return f.mean(axis=1)
+    if pooling == "max":
+        return f.max(axis=1)
     g = enc.branches[0][1].grid
     grid = f.reshape(f.shape[0], g, g, f.shape[-1])
     cells = []

@@ -10,12 +10,18 @@ arm still), embedded by phi through its own preprocessing (eq. 1; `phi.embed`, `
 (`select_tau`), by default leaving each entry's whole session out: endpoints of one session share its lighting
 and camera pose and sit far closer to each other than to a new session's, so the plain leave-one-out median
 would put a new session's successes far out on eq. 4's tail. eta per task, positive-only (no failure labels,
-`threshold_positive_only` at the acceptance rate asked), from the eq. 5 rewards of either
-- `eta_leave_out="session"` (the default): the held-out sessions' successful windows, what a new sitting's
-  successes score (its lighting and camera pose unseen by the bank); or
+`threshold_positive_only` at the acceptance rate asked), from the eq. 5 rewards of
+- `eta_leave_out="session"` (the default): leave one session out, over the bank's own sessions: each bank
+  session's successful windows scored against the bank without that session's endpoints, what a new sitting's
+  successes score (its light and camera pose unseen by the bank) — and the held-out sessions stay untouched, so
+  their sensitivity (`heldout_successes_accepted`) is a test of eta on a sitting nothing was fitted on;
+- `eta_leave_out="holdout"`: the held-out sessions' successful windows themselves (eta is then judged on the
+  sessions it was fitted on: the report says so, `eta_judged_on_its_own_sessions`); or
 - `eta_leave_out="episode"`: the bank's own successful windows, each scored with its own endpoint left out, what a
   success scores under conditions the bank has seen (a simulator's fixed scene, the same sitting on a robot).
-The held-out sessions' rewards (successes and failures) are reported either way, for information only.
+A user with demos from one sitting only has no session to leave out: "session" refuses, "episode" is what is left,
+and its eta says nothing about a new sitting (docs/concepts.md). The held-out sessions' rewards (successes and
+failures) are reported either way.
 `proprio_gate` (names of p_t dimensions, e.g. "gripper.width") adds a positive-only proprioceptive gate
 (`irr_jax.rewards.proprio_gate`): the range of those dimensions over the bank's successful windows, widened by
 `proprio_margin`; eta is then chosen on the gated rewards. `stillness` adds the positive-only stillness gate
@@ -42,6 +48,8 @@ from irr_jax.rewards.knn import terminal_reward
 from irr_jax.rewards.proprio_gate import fit_proprio_gate, gate_passes
 from irr_jax.rewards.stillness import fit_stillness, stillness_limits, window_motion
 
+ETA_RULES = ("session", "holdout", "episode")  # DemoBankConfig.eta_leave_out: where the positive-only eta comes from
+
 
 @dataclasses.dataclass(frozen=True)
 class DemoBankConfig:
@@ -50,8 +58,9 @@ class DemoBankConfig:
     tau_leave_out: str = "session"  # "session": each entry's distance to other sessions' entries (what an
     #                                  endpoint of a new session meets); "episode": to every other entry
     acceptance: float = 0.9  # positive-only eta accepts this fraction of held-out successes (eq. 6)
-    eta_leave_out: str = "session"  # eta from: "session": the held-out sessions' successes; "episode": the bank's
-    #                                  own successes, each without its own endpoint
+    eta_leave_out: str = "session"  # eta from: "session": each bank session's successes against the bank without
+    #                                  that session; "holdout": the held-out sessions' successes; "episode": the
+    #                                  bank's own successes, each without its own endpoint
     holdout_sessions: tuple[int, ...] = (4,)  # sessions that choose eta and never enter the bank
     pooling: str = "mean"  # eq. 1's P
     batch: int = 64  # images per embedding call (one compiled shape)
@@ -67,8 +76,8 @@ class DemoBankConfig:
             raise ValueError(f"acceptance must be in (0, 1], got {self.acceptance}")
         if self.tau_leave_out not in ("session", "episode"):
             raise ValueError(f"tau_leave_out must be 'session' or 'episode', got {self.tau_leave_out!r}")
-        if self.eta_leave_out not in ("session", "episode"):
-            raise ValueError(f"eta_leave_out must be 'session' or 'episode', got {self.eta_leave_out!r}")
+        if self.eta_leave_out not in ETA_RULES:
+            raise ValueError(f"eta_leave_out must be one of {ETA_RULES}, got {self.eta_leave_out!r}")
         if self.proprio_gate:
             from irr_jax.rewards.proprio_gate import proprio_dims
 
@@ -114,11 +123,12 @@ def _embed_windows(phi, wins: np.ndarray, cfg) -> np.ndarray:
     return embed_images(phi, wins.reshape(n * m, *wins.shape[2:]), cfg.pooling, cfg.batch).reshape(n, m, -1)
 
 
-def _window_rewards(bank, zw, rows, row_tasks, cfg, leave_own_out: bool = False,
+def _window_rewards(bank, zw, rows, row_tasks, cfg, leave_out: str | None = None,
                     states: np.ndarray | None = None) -> np.ndarray:
     """Eq. 5 reward of each row's observation window (its frames' embeddings zw [n, m, d], `_embed_windows`)
-    against its task's bank [n]; leave_own_out: the episode's own bank endpoint (matched by episode id) is masked out
-    of its kNN; states [n, m, 20]: the windows' p_t, for the bank's proprioceptive gate (required when it has one)."""
+    against its task's bank [n]; leave_out "episode": the episode's own bank endpoint (matched by episode id) is
+    masked out of its kNN, "session": every endpoint of its session; states [n, m, 20]: the windows' p_t, for the
+    bank's proprioceptive gate (required when it has one)."""
     n, m = zw.shape[:2]
     rewards = np.zeros(n, np.float32)
     valid = jnp.ones((1, m), bool)
@@ -126,10 +136,17 @@ def _window_rewards(bank, zw, rows, row_tasks, cfg, leave_own_out: bool = False,
         emb, mask = bank.task_bank(int(g))
         sel = np.flatnonzero(row_tasks == g)
         masks = np.repeat(np.asarray(mask)[None], len(sel), 0)
-        if leave_own_out:
+        if leave_out == "episode":
             slot = {e: i for i, e in enumerate(bank.episode_ids[int(g)])}
             for j, i in enumerate(sel):
                 masks[j, slot[str(rows[i]["episode_index"])]] = False
+        elif leave_out == "session":
+            sessions = np.asarray(bank.session_ids[int(g)])
+            for j, i in enumerate(sel):
+                masks[j, : len(sessions)] &= sessions != str(rows[i].get("session", 0))
+            if (short := masks.sum(1).min()) < cfg.k:
+                raise ValueError(f"task {int(g)}: leaving a session out leaves {short} bank endpoints, fewer than "
+                                 f"k={cfg.k}")
         fn = jax.vmap(lambda z, msk, e=emb, t=bank.tau[int(g)]: terminal_reward(z[None], valid, e, cfg.k, t, msk)[0])
         rewards[sel] = np.asarray(fn(jnp.asarray(zw[sel]), jnp.asarray(masks)))
     if bank.proprio_gate is not None:
@@ -144,6 +161,10 @@ def _window_rewards(bank, zw, rows, row_tasks, cfg, leave_own_out: bool = False,
         moved = np.asarray(window_motion(jnp.asarray(zw), jnp.ones((n, m), bool)))
         rewards = np.where(moved <= np.asarray(stillness_limits(bank.stillness))[row_tasks], rewards, 0.0)
     return rewards.astype(np.float32)
+
+
+ETA_FROM = {"session": "bank successes, each against the bank without its own session",
+            "holdout": "held-out sessions' successes", "episode": "bank successes, each without its own endpoint"}
 
 
 def build_demo_bank(demos, phi, config: DemoBankConfig = DemoBankConfig()) -> tuple[ReferenceBank, dict]:
@@ -161,6 +182,14 @@ def build_demo_bank(demos, phi, config: DemoBankConfig = DemoBankConfig()) -> tu
                          "(positive-only eta needs some)")
     tasks = np.array([int(r.get("env_task_id", 0) or 0) for r in bank_rows])
     num_tasks = int(tasks.max()) + 1
+    bank_sessions = np.array([int(r.get("session", 0)) for r in bank_rows])
+    if cfg.eta_leave_out == "session":
+        for g in range(num_tasks):
+            if len(sessions := np.unique(bank_sessions[tasks == g])) < 2:
+                raise ValueError(f"{demos.root}: task {g}'s bank endpoints come from {len(sessions)} session "
+                                 f"{sessions.tolist()}: leaving one session out for eta needs two or more (with one "
+                                 "sitting of demos, eta_leave_out='episode' is what is left, and it says nothing about "
+                                 "a new sitting)")
     bank_wins = _windows(demos, bank_rows, spec.image_size)  # read once: the endpoints and, for eta, the windows
     z = embed_images(phi, bank_wins[:, -1], cfg.pooling, cfg.batch)
     bank = ReferenceBank.from_endpoints(z, tasks, [str(r["episode_index"]) for r in bank_rows],
@@ -185,15 +214,15 @@ def build_demo_bank(demos, phi, config: DemoBankConfig = DemoBankConfig()) -> tu
         bank = bank.with_proprio_gate(fit_proprio_gate(bank_states, tasks, num_tasks, cfg.proprio_gate,
                                                        cfg.proprio_margin))
     # the bank windows' frames, embedded once for what needs them: the stillness limit and the own-success rewards
-    zb = _embed_windows(phi, bank_wins, cfg) if cfg.stillness or cfg.eta_leave_out == "episode" else None
+    zb = _embed_windows(phi, bank_wins, cfg) if cfg.stillness or cfg.eta_leave_out != "holdout" else None
     if cfg.stillness:  # positive-only: how much the successful bank windows move in phi
         bank_motion = np.asarray(window_motion(jnp.asarray(zb), jnp.ones(zb.shape[:2], bool)))
         bank = bank.with_stillness(fit_stillness(bank_motion, tasks, num_tasks, cfg.stillness_margin))
     rewards = _window_rewards(bank, _embed_windows(phi, held_wins, cfg), held, held_tasks, cfg, states=held_states)
     success = np.array([bool(r.get("success", False)) for r in held])
     own = None
-    if cfg.eta_leave_out == "episode":  # the bank's successes, each scored without its own endpoint
-        own = _window_rewards(bank, zb, bank_rows, tasks, cfg, leave_own_out=True, states=bank_states)
+    if cfg.eta_leave_out != "holdout":  # the bank's successes, each without its own endpoint or its own session's
+        own = _window_rewards(bank, zb, bank_rows, tasks, cfg, leave_out=cfg.eta_leave_out, states=bank_states)
     etas, per_task = [], {}
     for g in range(num_tasks):
         sel = success & (held_tasks == g)
@@ -204,8 +233,8 @@ def build_demo_bank(demos, phi, config: DemoBankConfig = DemoBankConfig()) -> tu
         etas.append(th.eta)
         fails = rewards[~success & (held_tasks == g)]
         per_task[str(g)] = {"bank_endpoints": bank.size(g), "tau": bank.tau[g], "eta": th.eta, "rule": th.rule,
-                            "eta_from": ("held-out sessions' successes" if own is None else
-                                         "bank successes, each without its own endpoint"),
+                            "eta_from": ETA_FROM[cfg.eta_leave_out],
+                            "eta_judged_on_its_own_sessions": own is None,
                             "labels_used": th.labels_used, "heldout_successes": int(sel.sum()),
                             "heldout_success_reward_median": float(np.median(rewards[sel])),
                             "heldout_successes_accepted": int((rewards[sel] >= th.eta).sum()),
@@ -213,6 +242,12 @@ def build_demo_bank(demos, phi, config: DemoBankConfig = DemoBankConfig()) -> tu
                             "heldout_failures_accepted": int((fails >= th.eta).sum())}
         if own is not None:
             per_task[str(g)]["bank_success_reward_median"] = float(np.median(own[tasks == g]))
+            if cfg.eta_leave_out == "session":  # what each left-out sitting's successes scored, and kept
+                own_g, sess_g = own[tasks == g], bank_sessions[tasks == g]
+                per_task[str(g)]["left_out_sessions"] = {
+                    str(v): {"successes": int((sess_g == v).sum()),
+                             "accepted": int((own_g[sess_g == v] >= th.eta).sum()),
+                             "reward_median": float(np.median(own_g[sess_g == v]))} for v in np.unique(sess_g)}
     bank = bank.with_eta(etas)
     report = {"data": str(demos.root), "camera": getattr(demos, "camera", None), "spec": dataclasses.asdict(spec),
               "config": dataclasses.asdict(cfg), "window_frames": held_wins.shape[1], "tasks": per_task}
@@ -223,6 +258,20 @@ def build_demo_bank(demos, phi, config: DemoBankConfig = DemoBankConfig()) -> tu
                                "bank_window_motion_quantiles": {f"q{q}": float(np.quantile(bank_motion, q / 100))
                                                                 for q in (50, 90, 99, 100)}}
     return bank, report
+
+
+def bank_camera(rep: dict | None, bank: str) -> str:
+    """The camera whose frames the bank's endpoints are (its report's "camera", e.g. observation.images.wrist), as
+    an `EnvConfig.render_camera`: the reward's window frames must come from the same view. Banks whose report does
+    not say were built from third-person demos (every bank before the wrist camera existed)."""
+    from irr_jax.data.lerobot_format import camera_name
+    from irr_jax.envs.config import CAMERAS
+
+    key = (rep or {}).get("camera")
+    camera = camera_name(str(key)) if key else "third_person"
+    if camera not in CAMERAS:
+        raise ValueError(f"bank {bank}: its report names camera {key!r}, not one of the cell's {CAMERAS}")
+    return camera
 
 
 def save_demo_bank(bank: ReferenceBank, report: dict, out) -> None:
@@ -250,9 +299,10 @@ def main(argv: list[str] | None = None) -> int:
                     help="the leave-one-out distance quantile that scores 0.5 (eq. 4)")
     ap.add_argument("--tau-leave-out", choices=("session", "episode"), default=DemoBankConfig.tau_leave_out,
                     help="leave each entry's session out (default) or only the entry itself")
-    ap.add_argument("--eta-leave-out", choices=("session", "episode"), default=DemoBankConfig.eta_leave_out,
-                    help="positive-only eta from the held-out sessions' successes (default) or from the bank's own "
-                         "successes, each without its own endpoint")
+    ap.add_argument("--eta-leave-out", choices=ETA_RULES, default=DemoBankConfig.eta_leave_out,
+                    help="positive-only eta from: session (default): each bank session's successes against the bank "
+                         "without that session (the held-out sessions then test it); holdout: the held-out sessions' "
+                         "successes; episode: the bank's own successes, each without its own endpoint")
     ap.add_argument("--proprio-gate", default="", help="comma-separated p_t dimensions (e.g. gripper.width) whose "
                     "range over the successful bank windows gates eq. 5 (q_T = 0 outside); default: none")
     ap.add_argument("--proprio-margin", type=float, default=DemoBankConfig.proprio_margin,
