@@ -148,6 +148,10 @@ case "${1:-bench}" in
           --policy assets/policies/visual_pi0_dagger --pooling grid4x4 --eta-leave-out episode $gate --out "$OUT/$b"
       fi
     done
+    # the wrist-view detector (issue 41's measured default: max pooling, eta leaving one session out, both gates)
+    step bank_wrist_max 120 python3 -m irr_jax.cli.main bank --data assets/demos/pi0_windows_wrist \
+      --policy assets/policies/visual_pi0_dagger --pooling max --proprio-gate gripper.width --stillness \
+      --out "$OUT/wrist_max"
     python3 - "$OUT" <<'PY'
 import json, shutil, sys
 from irr_jax.rewards import ReferenceBank
@@ -170,8 +174,9 @@ PY
         irr-graded-gate) extra="--reward irr --bank $OUT/dagger_g4_gate" ;;
         irr-unsupervised-gate) extra="--reward irr-calibrated --bank $OUT/dagger_g4_gate_otsu" ;;  # eta: 0 labels
         vip) extra="--reward vip --vip assets/external/vip_dart" ;;
+        irr-wrist) extra="--reward irr-decision --bank $OUT/wrist_max" ;;  # the wrist view's y-hat, 0 labels
         *) echo "rq2v: unknown condition $1 (oracle | irr-decision | irr-decision-gate | irr-calibrated-gate |" \
-             "irr-unsupervised-gate | irr-graded-gate | vip)"
+             "irr-unsupervised-gate | irr-graded-gate | vip | irr-wrist)"
            return 2 ;;
       esac
       step "rq2v_$1_s$2" "${RQ2V_LIMIT:-230}" python3 -m irr_jax.cli.main train --backend "${RQ2V_BACKEND:-mujoco}" --base visual \
