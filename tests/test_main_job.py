@@ -67,11 +67,14 @@ def test_main_job_builds_the_bank_trains_reports_and_sums_up(inputs, tmp_path, m
     captured = capsys.readouterr()
     summary = json.loads(captured.out)
     assert summary == json.loads((out / "summary.json").read_text())
-    # the bank: the demos' successes outside the held-out session, eta positive-only from the bank's own windows
+    # the bank: the demos' successes outside the held-out session; RQ1's detector for the visual base: max pooling,
+    # eta positive-only by leaving one bank session out (the held-out session judges it), the stillness gate
     bank = ReferenceBank.load(out / "bank" / "bank")
     report = json.loads((out / "bank" / "bank.report.json").read_text())
     assert bank.size(0) == report["tasks"]["0"]["bank_endpoints"] == 24  # 4 bank sessions x 6 successes
-    assert report["config"]["eta_leave_out"] == "episode" and report["tasks"]["0"]["labels_used"] == 0
+    assert report["config"]["eta_leave_out"] == "session" and report["tasks"]["0"]["labels_used"] == 0
+    assert not report["tasks"]["0"]["eta_judged_on_its_own_sessions"]
+    assert bank.spec.pooling == "max" and bank.stillness is not None
     assert summary["bank"]["eta"] == bank.eta[0] and summary["bank"]["tau"] == bank.tau[0]
     # the training stage got the CPU scale, the bank just built, phi and the budget asked; the default base is the
     # visual pi_0 (phi's own policy) with y-hat, the gripper gate and the exportable z_t inputs, 20 epochs
@@ -112,6 +115,7 @@ def test_main_job_over_the_scripted_base_is_the_privileged_setting(inputs, tmp_p
     assert not {"--base", "--features", "--epochs", "--base-checkpoint"} & set(got)
     report = json.loads((out / "bank" / "bank.report.json").read_text())
     assert report["config"]["proprio_gate"] in ([], None) and summary["base"] == "imperfect"
+    assert report["config"]["pooling"] == "grid4x4" and report["config"]["eta_leave_out"] == "episode"
     assert "privileged" in summary["what"]
     calls.clear()  # at the full scale the scripted base runs on MJX, the visual pi_0 stays on the physics it learned on
     assert main([*argv, "--scale", "full", "--out", str(tmp_path / "full")]) == 0
@@ -169,7 +173,7 @@ def test_main_job_config_file_sets_its_stages_checked_before_any_runs(inputs, tm
     assert "--envs" not in got and "--tau" not in got  # the table's values, read by train from the file, win
     assert flags["--config"] == str(cfg) and flags["--seed"] == "3" and flags["--batch"] == "256"
     bank_record = json.loads((out / "bank" / "bank.command.json").read_text())
-    assert bank_record["config"]["k"] == 3 and bank_record["config"]["pooling"] == "grid4x4"
+    assert bank_record["config"]["k"] == 3 and bank_record["config"]["pooling"] == "max"  # the visual base's detector
     assert json.loads((out / "command.json").read_text())["config"]["seed"] == 3
     for table, message in [("[train]\nenvz = 128\n", "[train]: 'envz' is no flag of this command"),
                            ("[train]\nout = 'x'\n", "[train] out is set by `irr-jax run` itself")]:

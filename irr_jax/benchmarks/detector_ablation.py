@@ -268,7 +268,8 @@ def write_ablation(result: dict, out, command: str = "") -> dict:
             ax.text(j, i, f"{100 * fpr[i, j]:.0f}", ha="center", va="center", fontsize=7,
                     color="white" if fpr[i, j] > 0.5 else "black")
     ax.set_xticks(range(len(fails)), [c.replace("_", " ") for c in fails], rotation=40, ha="right", fontsize=8)
-    ax.set_yticks(range(len(rows)), [f"{r['row']}: {r['name']}" for r in rows], fontsize=7)
+    ax.set_yticks(range(len(rows)), [r["name"] if r["row"] == "default" else f"{r['row']}: {r['name']}"
+                                     for r in rows], fontsize=7)
     ax.set_title("FPR (%) per failure category at 90 % held-out-sitting sensitivity", fontsize=9)
     fig.colorbar(im, ax=ax, fraction=0.03)
     fig.tight_layout()

@@ -54,6 +54,13 @@ def report_table(windows: dict, irr: dict, scores: dict) -> list[str]:
                       if irr.get(f"{b}_auc") is not None)
     lines += ["", f"AUC of r_T over all {sum(len(w['success']) for w in windows.values())} windows (95 % bootstrap "
               f"interval over windows): {aucs or '—'}."]
+    for b in banks:  # the controls: the same layouts with the cube taken out or moved onto the table
+        for c, p in irr.get(f"{b}_paired", {}).items():
+            same = f", the same decision on {100 * p['same_decision']:.0f} % of layouts" if "same_decision" in p else ""
+            lines.append(f"Control {c} ({b}): r_T of the success minus r_T without the cube in place, over "
+                         f"{p['pairs']} layouts: median {p['median']:+.3f} (the successes' spread: "
+                         f"{p['success_r_T_std']:.3f}); higher with the cube on {100 * p['success_scores_higher']:.0f} "
+                         f"%{same}: {'moves with the object' if p['moves_with_object'] else 'BLIND to the object'}.")
     tasks = sorted({t for b in banks for t in irr.get(f"{b}_auc_by_task", {})}, key=int)
     for t in tasks:  # within one task: the ranking a task's own bank is judged by
         per = " · ".join(f"{b} {with_ci(irr[f'{b}_auc_by_task'][t], irr.get(f'{b}_auc_by_task_ci95', {}).get(t))}"

@@ -17,17 +17,6 @@ from irr_jax.benchmarks.detector_ablation import AblationConfig
 from irr_jax.envs.config import CAMERAS
 
 
-def dataset_camera(path) -> str:
-    """The camera a benchmark dataset was rendered by (its generation config in meta/info.json)."""
-    from irr_jax.data.dataset import DemoDataset
-
-    extra = DemoDataset(path).info.get("irr_jax", {})
-    cfg = extra.get("irr_jax", extra).get("nearmiss_config")  # the writer nests the benchmark's extra info once
-    if cfg is None:
-        raise ValueError(f"{path}: not a near-miss benchmark dataset (its info has no nearmiss_config)")
-    return str(cfg.get("camera", "third_person"))
-
-
 def _demos(spec: str):
     """CAMERA=PATH[,PATH...] -> (camera, demos): several sources (e.g. two tasks' windows) pooled."""
     from irr_jax.data.concat import ConcatDemos
@@ -67,7 +56,7 @@ def main(argv: list[str] | None = None) -> int:
 
     def run() -> dict:
         from irr_jax.benchmarks.detector_ablation import detector_ablation, write_ablation
-        from irr_jax.benchmarks.nearmiss import read_dataset
+        from irr_jax.benchmarks.nearmiss import dataset_camera, read_dataset
         from irr_jax.policies.visual import VisualPolicy
 
         cfg = AblationConfig(camera=args.camera, pooling=args.pooling, window=args.window, k=args.k,

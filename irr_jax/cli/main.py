@@ -67,7 +67,7 @@ COMMANDS: dict[str, Command] = {
                      "train the residual SAC (oracle | geometric | irr | irr-decision | irr-calibrated | vip)"),
     "eval": Command("irr_jax.cli.evaluate", "evaluate a checkpointed residual with its base over seeds", FILE),
     "eval-base": Command("irr_jax.evaluation", "evaluate a base policy alone on 50 fixed layouts", FILE),
-    "nearmiss": Command("irr_jax.benchmarks.nearmiss", "RQ1's labelled near-miss windows, scored by IRR"),
+    "nearmiss": Command("irr_jax.cli.nearmiss", "RQ1's labelled near-miss windows, scored by IRR"),
     "ablation": Command("irr_jax.cli.ablation", "RQ1: the seed's ablations of IRR's detector on near-miss datasets"),
     "report": Command("irr_jax.experiments.rq2_report", "RQ2 report: curves, agreement, gain vs the oracle"),
     "export": Command("irr_jax.export", "export a residual for the robot's NumPy runtime"),

@@ -7,17 +7,20 @@
     irr-jax run --config pipeline.toml             # [run] sets the job's flags, [bank]/[train]/[report] its stages'
 
 Stages, each into the run directory (default runs/main):
-1. bank/: eq. 2's reference bank of the shipped demonstrations' successful endpoints
-   (assets/demos/pi0_windows: 245 simulated teleoperation demos, 5 sessions), embedded by phi, the frozen encoder
-   of the base's visual policy, 4x4 grid pooling; tau from other sessions' endpoints, eta positive-only from the
-   bank's own successes (no failure label anywhere: `irr-jax bank`); the gripper gate on the successful demo
-   windows' gripper range (--proprio-gate).
+1. bank/: eq. 2's reference bank of the shipped demonstrations' successful endpoints (245 simulated
+   teleoperation demos, 5 sessions; session 4 held out), embedded by phi, the frozen encoder of the base's visual
+   policy; tau from other sessions' endpoints, eta positive-only (no failure label anywhere: `irr-jax bank`); the
+   gripper gate on the successful demo windows' gripper range (--proprio-gate). For the visual base: the wrist
+   camera's endpoint frames (assets/demos/pi0_windows_wrist), max pooling, eta by leaving one bank session out and
+   the stillness gate (RQ1's measured detector); for the imperfect base: the third-person frames
+   (assets/demos/pi0_windows), 4x4 grid pooling, eta from the bank's own successes.
 2. train/: the residual SAC (`irr-jax train`), selected on the 50 validation layouts; the base alone and the
    selected combined controller reported once on the 50 evaluation layouts. Two bases (--base):
    - visual (default): the imitation-trained pi_0 (assets/policies/visual_pi0_dagger, DAgger; phi is its own
-     encoder), r_T = eq. 6's y-hat with the gripper gate, the residual on the inputs that export to the robot (z_t
-     from pi_0's encoder pass, p_t, task, clock, a0), B = 2 mm per step, 128 k env steps (20 epochs). Over 3 learner
-     seeds this recipe gained 1.23 of the oracle's gain (docs/benchmarks.md).
+     encoder, which sees the wrist view too), r_T = eq. 6's y-hat on the wrist view's window, the residual on the
+     inputs that export to the robot (z_t from pi_0's encoder pass, p_t, task, clock, a0), B = 2 mm per step,
+     128 k env steps (20 epochs). At 960 k env steps on one H200 (3 learner seeds) this reward gained 1.07 of the
+     oracle's gain, accepting no failure in training (docs/results/rq2_wrist_detector_gpu).
    - imperfect: the scripted base with privileged object-pose features (sim-only), phi of assets/policies/visual_pi0,
      r_T = eq. 5's graded score, no gate, 600 s of training (0.94 of the oracle's gain on validation over 3 seeds).
 3. report/: learning curves (verified success on validation and the training episodes' mean IRR reward against
@@ -48,6 +51,10 @@ ASSETS = pathlib.Path(__file__).resolve().parents[2] / "assets"
 if not ASSETS.exists():  # installed as a wheel: assets shipped inside the package
     ASSETS = pathlib.Path(__file__).resolve().parents[1] / "assets"
 DEFAULT_DEMOS = ASSETS / "demos" / "pi0_windows"
+WRIST_DEMOS = ASSETS / "demos" / "pi0_windows_wrist"  # the same 245 demos' windows seen by the wrist camera
+# RQ1's measured detector (docs/benchmarks.md, "A detector that sees the cube"): the wrist view's endpoint, max
+# pooling, eta by leaving one demo session out, the gripper and stillness gates
+WRIST_BANK = ("--pooling", "max", "--eta-leave-out", "session", "--stillness")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -62,6 +69,8 @@ class BaseRecipe:
     what: str  # what the summary's numbers are
     final_seeds: str = ""  # the evaluation-layout report's base-noise seeds ("": the scale's)
     backend: str = ""  # the physics at every scale ("": the scale's)
+    demos: pathlib.Path = DEFAULT_DEMOS  # the bank's demonstrations (a window export of the camera it sees by)
+    bank_flags: tuple[str, ...] = ("--pooling", "grid4x4", "--eta-leave-out", "episode")  # `irr-jax bank`'s
 
 
 BASES = {
@@ -74,10 +83,10 @@ BASES = {
         final_seeds="0",  # pi_0 acts from the image alone: one pass of the 50 layouts, as in the measured runs
         # pi_0 learned from MuJoCo C demos; on MJX it scored 0.32-0.38 on validation against 0.56-0.58 (one H100,
         # docs/benchmarks.md), and MuJoCo C on a GPU host's cores ran this recipe 5-20x faster than MJX there
-        backend="mujoco",
+        backend="mujoco", demos=WRIST_DEMOS, bank_flags=WRIST_BANK,
         what="combined controller (the imitation-trained visual pi_0 + residual) trained with positive-only IRR "
-             "(eq. 6's y-hat, gripper gate); residual inputs exportable: z_t from pi_0's own encoder pass, p_t, "
-             "task, clock, a0"),
+             "(eq. 6's y-hat on the wrist view's endpoint, gripper and stillness gates); residual inputs "
+             "exportable: z_t from pi_0's own encoder pass, p_t, task, clock, a0"),
     # docs/benchmarks.md ("eq. 5's graded score as the reward"): 3 learner seeds at 320 k env steps
     "imperfect": BaseRecipe(
         ASSETS / "policies" / "visual_pi0", reward="irr", proprio_gate="none", epochs=0, train_flags=(),
@@ -124,8 +133,9 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--time-budget", type=float,
                     help="training wall clock in s (default: the scale's for --base imperfect; none for visual, "
                     "which trains 20 epochs)")
-    ap.add_argument("--demos", default=str(DEFAULT_DEMOS),
-                    help="demonstrations for the bank: a dataset directory or a window export (irr-jax windows)")
+    ap.add_argument("--demos", help="demonstrations for the bank: a dataset directory or a window export (irr-jax "
+                    "windows) of the camera the base's bank sees by (default: the base's, "
+                    "assets/demos/pi0_windows_wrist for visual, assets/demos/pi0_windows for imperfect)")
     ap.add_argument("--policy", help="the visual policy whose frozen encoder is phi (and, for --base visual, the "
                     "base itself; default: the base's, assets/policies/visual_pi0_dagger or visual_pi0)")
     ap.add_argument("--reward", choices=["irr", "irr-decision"],
@@ -248,6 +258,7 @@ def run(args) -> dict:
     scale, recipe = SCALES[args.scale], BASES[args.base]
     policy = pathlib.Path(args.policy) if args.policy else recipe.policy
     reward = args.reward or recipe.reward
+    demos = pathlib.Path(args.demos) if args.demos else recipe.demos
     gate = args.proprio_gate or recipe.proprio_gate
     budget = args.time_budget
     if budget is None and not recipe.epochs:
@@ -260,8 +271,8 @@ def run(args) -> dict:
         raise FileNotFoundError(f"--resume: no checkpoint in {out / 'train' / 'ckpt'}")
     bank_path = out / "bank" / "bank"
     stages = {
-        "bank": ["--data", _shown(args.demos), "--policy", _shown(policy), "--pooling", "grid4x4",
-                 "--eta-leave-out", "episode", "--proprio-gate", gate, "--out", str(bank_path)],
+        "bank": ["--data", _shown(demos), "--policy", _shown(policy), *recipe.bank_flags,
+                 "--proprio-gate", gate, "--out", str(bank_path)],
         "train": ["--backend", recipe.backend or scale.backend, "--envs", str(scale.envs), "--batch", str(scale.batch),
                   "--utd", str(scale.utd), "--hidden", scale.hidden, "--warmup", str(scale.warmup),
                   "--init-alpha", str(scale.init_alpha), "--eval-every", str(scale.eval_every),
@@ -279,7 +290,7 @@ def run(args) -> dict:
         _check_stages(stages)
     walls, t0 = {}, time.perf_counter()
     if not (args.resume and pathlib.Path(str(bank_path) + ".json").exists()):
-        print(f"[1/3] bank: {_shown(args.demos)} embedded by phi ({_shown(policy)})", file=sys.stderr)
+        print(f"[1/3] bank: {_shown(demos)} embedded by phi ({_shown(policy)})", file=sys.stderr)
         _stage("bank", stages["bank"])
     bank_report = json.loads(pathlib.Path(str(bank_path) + ".report.json").read_text())
     walls["bank"] = time.perf_counter() - t0
