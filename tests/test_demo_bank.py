@@ -237,6 +237,15 @@ def test_learner_reward_selects_the_task_bank_and_decides_with_eta():
         irr_bank_reward(phi, bank, k=k, decision=True)
     with pytest.raises(ValueError, match="pooling"):
         irr_bank_reward(phi, bank, k=k, pooling="cls")
+    # a wrist bank beside a rendering env: the reward reads obs["wrist_image"], never the third-person image
+    beside = irr_bank_reward(phi, bank, k=k, image_key="wrist_image")
+    obs = {"image": np.zeros_like(window), "wrist_image": window,
+           "task": np.broadcast_to(np.eye(NUM_TASK_IDS)[0], (3, NUM_TASK_IDS))}
+    np.testing.assert_allclose(np.asarray(jax.vmap(beside.frame)(obs)["z"]), zw, atol=1e-5)
+    assert r_T(0, fn=jax.jit(beside.window), rec_fn=lambda o: jax.vmap(beside.frame)(
+        {**o, "image": np.zeros_like(window), "wrist_image": o["image"]})) == pytest.approx(want[0], rel=1e-4)
+    with pytest.raises(ValueError, match="image_key must be 'image' or 'wrist_image'"):
+        irr_bank_reward(phi, bank, k=k, image_key="depth")
 
 
 def test_two_demo_sources_make_one_bank_with_each_tasks_endpoints():

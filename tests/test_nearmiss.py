@@ -363,3 +363,38 @@ def test_auc_within_a_task_counts_only_tasks_the_bank_knows(windows):
     assert out["toy_auc_by_task_ci95"] == {0: (1.0, 1.0)}
     lo, hi = out["toy_auc_ci95"]
     assert lo <= out["toy_auc"] <= hi
+
+
+def test_each_bank_is_scored_on_its_own_cameras_windows_in_one_table(windows, tmp_path):
+    """score_views: two views of the same episodes; each bank (its report naming its camera) is scored on its view,
+    both land in one table; a bank whose view has no windows, or views that are not the same episodes, are
+    refused."""
+    import json
+
+    import jax.numpy as jnp
+
+    from irr_jax.benchmarks.nearmiss import score_views
+    from irr_jax.rewards import ReferenceBank
+
+    phi = _StubPhi()
+    wrist = {c: {**w, "images": 255 - w["images"]} for c, w in windows.items()}  # another look at the same episodes
+    views = {"third_person": windows, "wrist": wrist}
+    paths = {}
+    for name, cam, view in (("third", None, windows), ("wristbank", "observation.images.wrist", wrist)):
+        z = np.asarray(phi.embed(jnp.asarray(view["held_above"]["images"][:, -1]), "mean"))
+        bank = ReferenceBank.from_endpoints(z, np.zeros(3, int), ["a", "b", "c"], ["0"] * 3,
+                                            phi.embedding_spec("mean"), 1).with_tau([0.05]).with_eta([0.5])
+        bank.save(tmp_path / name)
+        (tmp_path / f"{name}.report.json").write_text(json.dumps({"camera": cam}))
+        paths[name] = str(tmp_path / name)
+    banks = {n: ReferenceBank.load(p) for n, p in paths.items()}
+    out = score_views(views, phi, banks, paths, k=1)
+    assert out["cameras"] == {"third": "third_person", "wristbank": "wrist"}
+    row = out["categories"]["held_above"]
+    assert set(row) >= {"third", "wristbank", "windows"} and row["third"]["accepted"] == 3  # its own endpoints
+    assert row["wristbank"]["accepted"] == 3 and out["categories"]["beside"]["wristbank"]["r_T_median"] < 0.5
+    with pytest.raises(ValueError, match=r"banks of the \['wrist'\] camera have no benchmark windows"):
+        score_views({"third_person": windows}, phi, banks, paths, k=1)
+    short = {c: {k: v[:2] for k, v in w.items()} for c, w in wrist.items()}
+    with pytest.raises(ValueError, match="not the same episodes"):
+        score_views({"third_person": windows, "wrist": short}, phi, banks, paths, k=1)

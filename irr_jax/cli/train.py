@@ -162,9 +162,9 @@ def _train(args) -> int:
         bank = ReferenceBank.load(args.bank)
         rep = read_bank_report(args.bank)
         camera = bank_camera(rep, args.bank)
-        # a wrist bank beside an env that renders every step (image features, or a two-view base): the env serves
-        # the wrist view as obs["wrist_image"] and the reward reads it there
-        wrist_beside = camera == "wrist" and (args.features == "image" or base.env_overrides.get("wrist_image"))
+        # a wrist bank beside an env that renders every step (image features, or a visual base): the env serves the
+        # wrist view as obs["wrist_image"] beside the third-person image, and the reward reads it there
+        wrist_beside = camera == "wrist" and (args.features == "image" or base.env_overrides.get("render", False))
         # eq. 1's pooling: the bank's own; irr-calibrated: r_T = y-hat with the bank's (calibrated) eta
         reward = irr_bank_reward(phi, bank, k=args.k, decision=args.reward != "irr",
                                  image_key="wrist_image" if wrist_beside else "image")

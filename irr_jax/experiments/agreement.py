@@ -48,10 +48,12 @@ from irr_jax.envs import TerminationCause, make
 from irr_jax.envs.assets import load_layouts
 from irr_jax.envs.config import NUM_TASK_IDS
 from irr_jax.envs.layouts import sample_layout
+from irr_jax.experiments.reward_preparation import read_bank_report
 from irr_jax.policies.base_choice import BASE_KINDS, load_base, merge_env_overrides
 from irr_jax.policies.visual import VisualPolicy
 from irr_jax.rewards import ReferenceBank
 from irr_jax.rewards.calibration import threshold_calibrated, threshold_unsupervised
+from irr_jax.rewards.demo_bank import bank_camera
 from irr_jax.rewards.metrics import acceptance, auc
 
 
@@ -144,7 +146,12 @@ def _agreement(args) -> int:
     else:
         layouts = jnp.asarray(load_layouts("cube_to_container", args.split))
     res = rollout_windows(env, base.policy, layouts, jax.random.fold_in(key, 1), **residual)
-    images = render_windows(env, res)
+    # the windows as the bank's camera sees them: the wrist view's from the same episodes' states, rendered by an env
+    # of the same cell whose camera is that one (physics and labels are the rollout's own)
+    camera = bank_camera(read_bank_report(args.bank), args.bank)
+    view = env if camera == env.config.render_camera else make(
+        "cube_to_container", camera=True, render_size=phi.config.image_size, render_camera=camera)
+    images = render_windows(view, res)
     t_roll = time.perf_counter() - t0
     n, m = images.shape[:2]
     cause = np.asarray(res.cause)
@@ -157,7 +164,7 @@ def _agreement(args) -> int:
     r = np.asarray(jax.jit(jax.vmap(reward.window))(records, jnp.ones((n, m), bool), jnp.asarray(cause)))
     y = np.asarray(res.success)
     eta = reward.eta
-    out = {"base_policy": base.record,
+    out = {"base_policy": base.record, "camera": camera,
            "controller": f"combined controller ({args.residual}, best)" if trained else "base policy",
            "layouts": f"{args.sampled} sampled (seed {args.seed})" if args.sampled else args.split, "episodes": n,
            "successes": int(y.sum()), "auc": float(auc(jnp.asarray(r), jnp.asarray(y))) if 0 < y.sum() < n else None,
