@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # RQ2 over the visual pi_0 with EXPORTABLE residual inputs (z_t from pi_0's own encoder pass, grid2x2 pooling,
 # p_t, task, clock, a0), the same learner recipe as docs/results/rq2_visual_seeds_cpu/ (privileged inputs), 128 k
-# env steps each. What ran in the thirteenth session, on the 2-core CPU (3-5 processes at a time):
+# env steps each. What ran on 2026-12-18, on the 2-core CPU (3-5 processes at a time):
 #   oracle seeds 0 and 1; positive-only IRR y-hat (no gate) seeds 0 and 1; positive-only IRR y-hat with the
 #   gripper gate, seed 0; calibrated IRR y-hat with the gate (200 labels), seed 0.
 # The third seeds of the oracle and the ungated IRR gave their CPU time to the gated runs and the VIP encoder.
@@ -11,7 +11,7 @@ common="--base visual --base-checkpoint assets/policies/visual_pi0_dagger --envs
   --hidden 128,128 --warmup 2000 --init-alpha 0.01 --bound-translation 0.002 --bound-rotation 0 --init-log-std -3 \
   --epochs 20 --eval-every 10 --final-seeds 0 --no-replay-ckpt --buffer 131072 \
   --features image --feature-pooling grid2x2 --phi assets/policies/visual_pi0_dagger"
-# the banks: the twelfth session's (no gate), the gated one, and the gated one with eta calibrated on pi_0's attempts
+# the banks: the 2026-12-18 (no gate), the gated one, and the gated one with eta calibrated on pi_0's attempts
 irr-jax bank --data assets/demos/pi0_windows --policy assets/policies/visual_pi0_dagger --pooling grid4x4 \
   --eta-leave-out episode --out runs/banks/dagger_g4
 irr-jax bank --data assets/demos/pi0_windows --policy assets/policies/visual_pi0_dagger --pooling grid4x4 \
@@ -29,7 +29,7 @@ run irr-calibrated-gate irr-calibrated 0 runs/banks/dagger_g4_gate_cal &
 wait
 run oracle oracle 1 & run irr-decision-gate irr-decision 0 runs/banks/dagger_g4_gate &
 wait
-# Fourteenth session (2026-12-21), 4 processes at a time: the gated positive-only IRR's seeds 1 and 2 (the headline
+# 2026-12-21 (2026-12-21), 4 processes at a time: the gated positive-only IRR's seeds 1 and 2 (the headline
 # condition), the oracle's third seed, and the VIP reward (condition 4, the encoder of assets/external/vip_dart,
 # trained on pi_0's DART demos with irr-jax train-vip; not derived from pi_0).
 run irr-decision-gate irr-decision 1 runs/banks/dagger_g4_gate & run irr-decision-gate irr-decision 2 runs/banks/dagger_g4_gate &
@@ -62,12 +62,12 @@ wait
 run irr-graded-gate irr 0 runs/banks/dagger_g4_gate
 # Last, alone beside CI: the calibrated gated IRR's seed 2
 run irr-calibrated-gate irr-calibrated 2 runs/banks/dagger_g4_gate_cal
-# Fifteenth session (2026-12-21), 2 processes: the third seeds of the ungated positive-only IRR y-hat and of VIP.
+# 2026-12-21 (2026-12-21), 2 processes: the third seeds of the ungated positive-only IRR y-hat and of VIP.
 run irr-decision irr-decision 2 runs/banks/dagger_g4 &
 irr-jax train $common --seed 2 --reward vip --vip assets/external/vip_dart --out runs/rq2v_zt/vip_s2 \
   > logs/rq2v_zt_vip_s2.log 2>&1 &
 wait
-# Sixteenth session (2026-12-22), 2 processes: y-hat with the gate and the unsupervised eta (Otsu over pi_0's own
+# 2026-12-22 (2026-12-22), 2 processes: y-hat with the gate and the unsupervised eta (Otsu over pi_0's own
 # unlabelled attempts on 100 sampled training layouts; 0 labels; docs/results/eta_unsupervised/), seeds 0 and 1.
 irr-jax calibrate --policy assets/policies/visual_pi0_dagger --bank runs/banks/dagger_g4_gate --base visual \
   --sampled 100 --seed 0 --calibrate runs/banks/dagger_g4_gate_otsu --eta-rule unsupervised \
