@@ -53,21 +53,21 @@ step() {  # step NAME SECONDS CMD...
 }
 case "${1:-bench}" in
   bench)
-    step reward 60 python3 scripts/bench_reward.py --out "$OUT/reward.json"
-    step encoder 120 python3 scripts/bench_encoder.py --out "$OUT/encoder.json"
-    MUJOCO_GL=egl step render 150 python3 scripts/bench_render.py --envs 1024,4096 --sizes 64,128,224 \
+    step reward 60 python3 -m irr_jax.cli.main bench reward --out "$OUT/reward.json"
+    step encoder 120 python3 -m irr_jax.cli.main bench encoder --out "$OUT/encoder.json"
+    MUJOCO_GL=egl step render 150 python3 -m irr_jax.cli.main bench render --envs 1024,4096 --sizes 64,128,224 \
       --out "$OUT/render.json"
-    step env 150 python3 scripts/bench_env.py --envs 1024,4096,16384 --mujoco-envs 1024,4096 --out "$OUT/env.json"
+    step env 150 python3 -m irr_jax.cli.main bench env --envs 1024,4096,16384 --mujoco-envs 1024,4096 --out "$OUT/env.json"
     ;;
   mini)  # what fits a short remaining device budget: reward, render and env headline numbers
-    step reward 50 python3 scripts/bench_reward.py --out "$OUT/reward.json"
-    MUJOCO_GL=egl step render 100 python3 scripts/bench_render.py --envs 4096 --sizes 64,224 --out "$OUT/render.json"
-    step env 120 python3 scripts/bench_env.py --envs 4096 --mujoco-envs 4096 --out "$OUT/env.json"
+    step reward 50 python3 -m irr_jax.cli.main bench reward --out "$OUT/reward.json"
+    MUJOCO_GL=egl step render 100 python3 -m irr_jax.cli.main bench render --envs 4096 --sizes 64,224 --out "$OUT/render.json"
+    step env 120 python3 -m irr_jax.cli.main bench env --envs 4096 --mujoco-envs 4096 --out "$OUT/env.json"
     ;;
   learn)  # learner speed, a 200 s training run, brax SAC on the same env, in one call
-    step learner 110 python3 scripts/bench_learner.py --backend mjx --envs 2048 --batches 4096,8192 --updates 100 \
+    step learner 110 python3 -m irr_jax.cli.main bench learner --backend mjx --envs 2048 --batches 4096,8192 --updates 100 \
       --iterations 10 --out "$OUT/learner.json"
-    step train $((${TRAIN_BUDGET:-200} + 130)) python3 scripts/train_residual.py --backend mjx --envs 1024 \
+    step train $((${TRAIN_BUDGET:-200} + 130)) python3 -m irr_jax.cli.main train --backend mjx --envs 1024 \
       --epochs 1000 --iterations 50 --batch 4096 --utd 8 --eval-every 4 --no-replay-ckpt \
       --time-budget "${TRAIN_BUDGET:-200}" --final-seeds 0,1 --out "$OUT/train"
     step brax 120 python3 scripts/brax_sac_baseline.py --backend mjx --envs 2048 --steps 400000 --batch 4096 \
@@ -75,11 +75,11 @@ case "${1:-bench}" in
     rm -rf "$OUT/train/ckpt"
     ;;
   speed)
-    step learner 150 python3 scripts/bench_learner.py --backend mjx --envs 2048 --batches 4096,8192 \
+    step learner 150 python3 -m irr_jax.cli.main bench learner --backend mjx --envs 2048 --batches 4096,8192 \
       --out "$OUT/learner.json"
     step brax 150 python3 scripts/brax_sac_baseline.py --backend mjx --envs 2048 --steps 400000 --batch 4096 \
       --out "$OUT/brax_sac.json"
-    step env 150 python3 scripts/bench_env.py --envs 1024,4096 --mujoco-envs 1024 --out "$OUT/env.json"
+    step env 150 python3 -m irr_jax.cli.main bench env --envs 1024,4096 --mujoco-envs 1024 --out "$OUT/env.json"
     ;;
   pi0)  # issue 14's one-GPU targets (collect <= 1 min, train <= 5 min, a 50-layout evaluation <= 1 min)
     step pi0 420 python3 scripts/pi0_pipeline.py --out "$OUT/pi0" --time-budget 200 --final-eval --no-progress
@@ -200,7 +200,7 @@ PY
     # (MJX, the same per-GPU envs and batch), then two jax.distributed processes, one GPU each, against one process
     # on two GPUs. NVLink multicast stays off (NCCL_NVLS_ENABLE=0: the device library's KINDS.md).
     export NCCL_NVLS_ENABLE=${NCCL_NVLS_ENABLE:-0}
-    step scaling "${SCALING_LIMIT:-420}" python3 scripts/bench_scaling.py --devices all \
+    step scaling "${SCALING_LIMIT:-420}" python3 -m irr_jax.cli.main bench scaling --devices all \
       --per-device-envs "${SCALING_ENVS:-2048}" --per-device-batch "${SCALING_BATCH:-4096}" --out "$OUT/scaling.json"
     step multiprocess 150 python3 -m irr_jax.perf.multiprocess_check --processes 2 --platform gpu \
       --out "$OUT/multiprocess.json"
@@ -208,7 +208,7 @@ PY
       --task cube_to_container --per-device-envs 64 --per-device-batch 256 --out "$OUT/multiprocess_mjx.json"
     ;;
   train)  # replay ratio utd * batch / envs (16 on the CPU run: 2 * 512 / 64); checkpoints without the replay
-    step train $((${TRAIN_BUDGET:-420} + 150)) python3 scripts/train_residual.py --backend mjx \
+    step train $((${TRAIN_BUDGET:-420} + 150)) python3 -m irr_jax.cli.main train --backend mjx \
       --envs "${TRAIN_ENVS:-1024}" --epochs 1000 --iterations "${TRAIN_ITERS:-50}" --batch "${TRAIN_BATCH:-4096}" \
       --utd "${TRAIN_UTD:-4}" --eval-every "${TRAIN_EVAL:-4}" --no-replay-ckpt --time-budget "${TRAIN_BUDGET:-420}" \
       --out "${TRAIN_OUT:-$OUT/train}" ${TRAIN_ARGS:-}

@@ -103,7 +103,7 @@ def irr_bank_reward(phi, bank, k: int, pooling: str | None = None, decision: boo
         raise ValueError(f"image_key must be 'image' or 'wrist_image', got {image_key!r}")
     if decision and (bank.eta is None or len(bank.eta) != bank.num_tasks):
         raise ValueError("decision=True needs an eta per task in the bank (irr_jax.rewards.demo_bank or "
-                         "scripts/irr_agreement.py --calibrate)")
+                         "irr-jax calibrate --calibrate)")
     pooling = bank.spec.pooling if pooling is None else pooling
     bank.spec.check_matches(phi.embedding_spec(pooling))
     if bank.tau is None:

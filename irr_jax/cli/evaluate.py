@@ -3,7 +3,6 @@
     irr-jax eval runs/cpu_t1/ckpt --seeds 0,1,2,3          # newest checkpoint
     irr-jax eval runs/cpu_t1/ckpt --best --seeds 0,1,2,3   # best-so-far (selection-biased)
 
-(`python scripts/eval_residual.py ...` is the same command.)
 
 The base policy is stochastic (per-query perception noise, hesitation), so each seed is a new draw of the
 protocol on the same layouts; the residual is the deterministic B * tanh(mean). Prints a table on a terminal, JSON

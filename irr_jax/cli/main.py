@@ -24,7 +24,7 @@ keeps its exit codes: 0 done, 2 bad input with a one-line message on stderr. Eve
 and every command that writes something leaves its run record beside it (OUT/command.json in a run directory):
 the exact command line, the resolved config (every flag after defaults and the file), the summary it printed,
 the package version, start and end times and the exit status, so every output says how it was made.
-`scripts/bench_*.py` are wrappers of `irr-jax bench` (the same modules, `irr_jax.perf`).
+`irr-jax bench NAME` runs the benchmarks (`irr_jax.perf`).
 """
 
 from __future__ import annotations

@@ -15,7 +15,6 @@ same images).
 
 Ctrl-C saves the state after the last logged epoch (exit 130); --resume continues from it.
 
-(`python scripts/train_residual.py ...` is the same command.)
 
 Reward: the oracle terminal reward (1 for verified success on the window; stands for the paper's human
 outcome reward), the dense geometric window reward (--reward geometric), or IRR (--reward irr --bank B --phi P:

@@ -4,7 +4,7 @@
 
     irr-jax video --out runs/render --policy imperfect --bank runs/banks/pi0_g4 --phi assets/policies/visual_pi0
 
-(`python scripts/render_rollout.py ...` is the same command.) Writes OUT/episode.mp4 (5 Hz), OUT/frames.png (16
+Writes OUT/episode.mp4 (5 Hz), OUT/frames.png (16
 frames spread over the episode) and OUT/window.png (the terminal window's frames, what IRR scores). With --bank
 and --phi, every frame is embedded by phi (eq. 1, the bank's pooling) and scored against the task's bank (eq. 4,
 the bank's tau), the score is drawn on the frames (a bar and its value; the window frames framed), the episode's

@@ -2,7 +2,7 @@
 
     python -m irr_jax.experiments.rq2_report --run oracle=runs/cpu --run irr=runs/irr_cpu --out docs/results/rq2_cpu
 
-Each --run is NAME=DIR (a `scripts/train_residual.py --out` directory: progress.jsonl and summary.json) or
+Each --run is NAME=DIR (an `irr-jax train --out` directory: progress.jsonl and summary.json) or
 NAME=FILE.jsonl (a progress log; a summary.json of the same stem, `X_progress.jsonl` -> `X_summary.json`, is read if
 present). Each run's gain ratio and reward cost are taken against the oracle run (reward `oracle` in its
 config.json, or named `oracle`; the same learner seed where there is one, else the first) with the same residual

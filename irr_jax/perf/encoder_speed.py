@@ -1,7 +1,7 @@
 """Encoder throughput in bf16: Flax vs timm (PyTorch, SDPA, torch.compile where it works), JSON.
 
-    python scripts/bench_encoder.py --quick      # tiny CPU version, same keys
-    python scripts/bench_encoder.py              # GPU: ViT-S/14-reg4, ViT-L/14-reg4, So400m/14, fused
+    irr-jax bench encoder --quick      # tiny CPU version, same keys
+    irr-jax bench encoder              # GPU: ViT-S/14-reg4, ViT-L/14-reg4, So400m/14, fused
 
 Images/s at batch 256 and at the best of a few batches; the FLOP floor counts 2 x params-in-matmuls x tokens
 plus attention (4 T^2 D per block) up to the feature block, over the bf16 matrix rate measured in the run.

@@ -1,7 +1,7 @@
 """Env throughput: control and physics steps/s and compile time, MJX vs MuJoCo C, printed as JSON.
 
-    python scripts/bench_env.py --quick            # tiny CPU version (< 1 min), same keys
-    python scripts/bench_env.py                     # GPU: 1024 / 4096 / 8192 / 16384 envs, MJX + MuJoCo C
+    irr-jax bench env --quick            # tiny CPU version (< 1 min), same keys
+    irr-jax bench env                     # GPU: 1024 / 4096 / 8192 / 16384 envs, MJX + MuJoCo C
 
 Workload: every env runs the scripted expert (chunks of 5, 2 executed) from the home pose of its own
 training layout for `--steps` control steps, so approach, grasp and lift contacts are all in the timing.

@@ -1,9 +1,9 @@
 """Learner speed of the residual SAC: gradient updates/s at given batch sizes and env steps/s of the
 whole compiled iteration (step every env + insert + updates). Prints JSON.
 
-    python scripts/bench_learner.py --backend mjx --envs 2048 --batches 4096,8192      # GPU
-    python scripts/bench_learner.py --quick                                           # CPU, same keys
-    python scripts/bench_learner.py --base visual --base-checkpoint assets/policies/visual_pi0_dagger \
+    irr-jax bench learner --backend mjx --envs 2048 --batches 4096,8192      # GPU
+    irr-jax bench learner --quick                                           # CPU, same keys
+    irr-jax bench learner --base visual --base-checkpoint assets/policies/visual_pi0_dagger \
         --features image --envs 64 --batches 256 --utd 8 --iterations 10 --skip-updates   # a visual base, z_t
 
 With --base visual the env renders the base's views every step; --features image adds z_t, phi = the base's own

@@ -1,9 +1,9 @@
 """Renderer throughput: frames/s at 64^2 / 96^2 / 128^2 / 224^2, the ratio to the counted floor and to MuJoCo's own
 renderer in the same run, as JSON.
 
-    python scripts/bench_render.py                        # CPU: 16 envs, MuJoCo on OSMesa (MUJOCO_GL=osmesa)
-    python scripts/bench_render.py --quick                # tiny, same keys
-    MUJOCO_GL=egl python scripts/bench_render.py --envs 1024,4096      # GPU, MuJoCo's renderer on EGL
+    irr-jax bench render                        # CPU: 16 envs, MuJoCo on OSMesa (MUJOCO_GL=osmesa)
+    irr-jax bench render --quick                # tiny, same keys
+    MUJOCO_GL=egl irr-jax bench render --envs 1024,4096      # GPU, MuJoCo's renderer on EGL
 
 Workload: `jax.jit(jax.vmap(make_renderer(model, "third_person", S, S, shadows=True)))` on the cell's states after
 a reset (median of --reps calls after compilation), the same states through `mujoco.Renderer` (one context).

@@ -2,7 +2,7 @@
 CPU needs) and unrolled (one fused kernel per pass, which may suit a GPU). Prints JSON; same workload as
 bench_render.py.
 
-    python scripts/bench_render_variants.py --envs 4096 --sizes 64,224
+    irr-jax bench render-variants --envs 4096 --sizes 64,224
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """kNN reward and ablation-grid throughput, printed as JSON.
 
-    python scripts/bench_reward.py --quick      # tiny CPU version, same keys
-    python scripts/bench_reward.py              # GPU: 4096 x 10k x 2176 and 65536 x 100k x 1024; 1020-config grid
+    irr-jax bench reward --quick      # tiny CPU version, same keys
+    irr-jax bench reward              # GPU: 4096 x 10k x 2176 and 65536 x 100k x 1024; 1020-config grid
 
 Floor: the kNN is a [Q, d] x [d, N] matrix product (2 Q N d FLOPs) plus a top-k over [Q, N]; the ceiling is a
 float32 matrix product at the same precision (HIGHEST) measured in the same run on the same device.
