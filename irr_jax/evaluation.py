@@ -1,7 +1,7 @@
 """The evaluation protocol: N fixed layouts, success with a 95 % Wilson interval, termination-cause counts.
 
-    python -m irr_jax.evaluation --policy imperfect                      # the 50 evaluation layouts, JSON + table
-    python -m irr_jax.evaluation --policy imperfect --split validation   # the 50 validation layouts
+    irr-jax eval-base --policy imperfect                      # the 50 evaluation layouts, JSON + table
+    irr-jax eval-base --policy imperfect --split validation   # the 50 validation layouts
 
 Evaluation layouts report a final policy once; validation layouts (another seed, no layout in common) are for
 tuning and checkpoint selection. The seed's imitation baseline (section 3) is 28/50 success, 20/50 time limit,
@@ -12,9 +12,6 @@ table to standard error.
 
 from __future__ import annotations
 
-import argparse
-import json
-import sys
 import time
 from collections.abc import Callable
 
@@ -26,10 +23,9 @@ from irr_jax.envs.assets import load_layouts
 from irr_jax.envs.layouts import validate_layouts
 from irr_jax.envs.rollout import EpisodeResult, rollout_episodes
 from irr_jax.envs.termination import TerminationCause
-from irr_jax.policies import POLICIES
 from irr_jax.stats import wilson_interval
 
-__all__ = ["evaluate", "evaluate_seeds", "main", "summarize", "wilson_interval"]
+__all__ = ["evaluate", "evaluate_seeds", "summarize", "wilson_interval"]
 
 
 def summarize(result: EpisodeResult) -> dict:
@@ -122,57 +118,3 @@ def summary_text(summary: dict) -> str:
     buf = io.StringIO()
     Console(file=buf, width=100).print(t)
     return buf.getvalue().rstrip("\n")
-
-
-def main(argv: list[str] | None = None) -> int:
-    from irr_jax.cli.run_record import parse_args
-    from irr_jax.cli_support import emit_summary
-
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--policy", default="imperfect", choices=sorted(POLICIES) + ["visual"],
-                    help="base policy: a scripted one (privileged poses; imperfect: the paper's 56 %% regime) or the "
-                    "imitation-trained visual pi_0 (the shipped DAgger one: 34 %% on the evaluation layouts, "
-                    "docs/benchmarks.md)")
-    ap.add_argument("--checkpoint", help="visual policy directory (default: assets/policies/visual_pi0_dagger, the "
-                    "project's trained checkpoint)")
-    ap.add_argument("--task", default="cube_to_container")
-    ap.add_argument("--backend", default="mujoco", choices=["mujoco", "mjx"])
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--split", default="evaluation", choices=["evaluation", "validation"],
-                    help="which fixed 50-layout set (validation: for tuning and selection)")
-    ap.add_argument("--execute", type=int, default=2, help="actions executed per chunk (OFT: 2 of 5)")
-    ap.add_argument("--out", help="also write the JSON summary here")
-    args = parse_args(ap, argv, "eval-base")
-    if args.policy == "visual":  # the imitation-trained pi_0: the env renders at its encoder's resolution
-        from irr_jax.policies.base_choice import SHIPPED
-        from irr_jax.policies.visual import VisualPolicy, default_checkpoint
-
-        try:
-            policy = VisualPolicy.load(args.checkpoint or default_checkpoint())
-        except (FileNotFoundError, ValueError) as e:
-            print(f"error: {e}", file=sys.stderr)
-            return 2
-        env = make(args.task, backend=args.backend, **policy.env_overrides)
-        checkpoint = {"path": str(args.checkpoint or SHIPPED),
-                      "weights_sha256": policy.meta["weights_sha256"],
-                      "phi": policy.meta["phi"]["spec"]["encoder"] + "@" + policy.meta["phi"]["encoder_params_hash"]}
-    else:
-        policy, env, checkpoint = POLICIES[args.policy], None, None
-    try:
-        summary = evaluate(policy, args.task, args.backend, args.seed, execute=args.execute, split=args.split,
-                           env=env)
-    except (ValueError, FileNotFoundError, NotImplementedError) as e:  # an unknown task, a bad --execute
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    summary["policy"] = args.policy
-    if checkpoint:
-        summary["checkpoint"] = checkpoint
-    if args.out:
-        with open(args.out, "w") as f:
-            f.write(json.dumps(summary, indent=2) + "\n")
-    emit_summary(summary, table=summary_text)
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

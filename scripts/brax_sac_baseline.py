@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 
 sys.path.insert(0, os.path.dirname(__file__))
-from irr_jax.perf.timing import emit  # noqa: E402
+from irr_jax.cli.bench import emit  # noqa: E402
 
 
 def _jax_compat() -> None:

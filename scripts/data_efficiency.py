@@ -3,7 +3,7 @@
     python scripts/data_efficiency.py --data data/demos10 --val-sessions 9 --counts 25,50,100,245 --steps 3000 \
         --out runs/data_eff
 
-Each point trains `irr_jax.policies.train` (the default recipe, or the flags') on the first N training episodes
+Each point trains `irr_jax.imitation.train` (the default recipe, or the flags') on the first N training episodes
 (the held-out sessions select the checkpoint by validation loss, as for the full policy) for the same number of
 gradient steps, about 10 validation passes each, then runs the 50 *validation* layouts (the evaluation layouts are
 for the one final report). Writes OUT/data_efficiency.json and OUT/data_efficiency.png.
@@ -16,7 +16,7 @@ import dataclasses
 import json
 import pathlib
 
-from irr_jax.policies.train import TrainConfig, split, train
+from irr_jax.imitation.train import TrainConfig, split, train
 from irr_jax.policies.visual import VisualPolicyConfig
 
 

@@ -83,7 +83,7 @@ case "${1:-bench}" in
     ;;
   pi0)  # issue 14's one-GPU targets (collect <= 1 min, train <= 5 min, a 50-layout evaluation <= 1 min)
     step pi0 420 python3 scripts/pi0_pipeline.py --out "$OUT/pi0" --time-budget 200 --final-eval --no-progress
-    step dagger_eval 150 python3 -m irr_jax.evaluation --policy visual --checkpoint assets/policies/visual_pi0_dagger \
+    step dagger_eval 150 python3 -m irr_jax.cli.main eval-base --policy visual --checkpoint assets/policies/visual_pi0_dagger \
       --split validation --backend mjx --out "$OUT/dagger_val.json"
     rm -rf "$OUT"/pi0/n*/ckpt
     ;;
@@ -202,9 +202,9 @@ PY
     export NCCL_NVLS_ENABLE=${NCCL_NVLS_ENABLE:-0}
     step scaling "${SCALING_LIMIT:-420}" python3 -m irr_jax.cli.main bench scaling --devices all \
       --per-device-envs "${SCALING_ENVS:-2048}" --per-device-batch "${SCALING_BATCH:-4096}" --out "$OUT/scaling.json"
-    step multiprocess 150 python3 -m irr_jax.perf.multiprocess_check --processes 2 --platform gpu \
+    step multiprocess 150 python3 -m irr_jax.cli.bench.multiprocess --processes 2 --platform gpu \
       --out "$OUT/multiprocess.json"
-    step multiprocess_mjx 240 python3 -m irr_jax.perf.multiprocess_check --processes 2 --platform gpu \
+    step multiprocess_mjx 240 python3 -m irr_jax.cli.bench.multiprocess --processes 2 --platform gpu \
       --task cube_to_container --per-device-envs 64 --per-device-batch 256 --out "$OUT/multiprocess_mjx.json"
     ;;
   train)  # replay ratio utd * batch / envs (16 on the CPU run: 2 * 512 / 64); checkpoints without the replay

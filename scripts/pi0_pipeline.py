@@ -8,8 +8,8 @@
         --counts 25,50,100,195 --steps 3272                                               # recorded demos, two views
 
 The demonstrations are collected into memory (`irr_jax.data.collect.collect_in_memory`: the same seeded sessions as
-`python -m irr_jax.data.collect`, without the dataset files, so it runs where pyarrow and PyAV are not installed;
-`--write-dataset DIR` also writes them in the LeRobot layout), then `irr_jax.policies.train` trains on the training
+`irr-jax demos`, without the dataset files, so it runs where pyarrow and PyAV are not installed;
+`--write-dataset DIR` also writes them in the LeRobot layout), then `irr_jax.imitation.train` trains on the training
 sessions and selects by the held-out session's validation loss. Each count in `--counts` trains on the first N
 training episodes (the full set when absent) and is evaluated on the 50 validation layouts; the full set also once
 on the 50 evaluation layouts with `--final-eval`. `--data DIR` trains on a recorded dataset instead of collecting
@@ -31,7 +31,7 @@ import jax
 
 from irr_jax.cli_support import run_json
 from irr_jax.data.collect import CollectConfig, collect_in_memory, dataset_writer
-from irr_jax.policies.train import TrainConfig, evaluate_policy, split, train
+from irr_jax.imitation.train import TrainConfig, evaluate_policy, split, train
 from irr_jax.policies.visual import VisualPolicy, VisualPolicyConfig
 
 

@@ -28,8 +28,8 @@ def _result(ev: dict) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--run", required=True, help="a training run directory (OUT of irr_jax.policies.train)")
-    ap.add_argument("--evaluation", help="JSON of the one evaluation-layout run (python -m irr_jax.evaluation)")
+    ap.add_argument("--run", required=True, help="a training run directory (OUT of irr_jax.imitation.train)")
+    ap.add_argument("--evaluation", help="JSON of the one evaluation-layout run (irr-jax eval-base)")
     ap.add_argument("--dest", default=str(default_checkpoint()))
     ap.add_argument("--note", default="", help="a paragraph for the README: what this checkpoint is for")
     args = ap.parse_args(argv)
@@ -65,9 +65,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.evaluation:
         report = json.loads(pathlib.Path(args.evaluation).read_text())
         lines.append(f"- 50 evaluation layouts (reported once): {_result(report)}")
-    lines += ["", f"The demonstrations: `python -m irr_jax.data.collect --out {m['trained_on']}` with the seed its "
+    lines += ["", f"The demonstrations: `irr-jax demos --out {m['trained_on']}` with the seed its "
               "meta/info.json records (the default collection is seed 0).",
-              "", f"Load it with `VisualPolicy.load(\"{shown}\")`; `python -m irr_jax.evaluation --policy visual"
+              "", f"Load it with `VisualPolicy.load(\"{shown}\")`; `irr-jax eval-base --policy visual"
               f"{dest_flag.replace('--dest', '--checkpoint')}` evaluates it. `load` checks the SHA-256 above "
               "and phi's weights hash."]
     if policy.config.wrist:

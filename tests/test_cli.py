@@ -163,7 +163,7 @@ def test_summaries_are_tables_on_a_terminal_and_json_when_piped(monkeypatch, cap
 
 
 def test_bench_runs_a_benchmark_and_refuses_unknown_ones(tmp_path, capsys):
-    from irr_jax.perf.bench import BENCHMARKS
+    from irr_jax.cli.bench import BENCHMARKS
 
     out = tmp_path / "reward.json"
     assert main(["bench", "reward", "--quick", "--out", str(out)]) == 0

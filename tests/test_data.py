@@ -219,12 +219,13 @@ def test_collect_config_takes_every_env_task_with_an_instruction():
 
 def test_demos_shift_flag_sets_each_sessions_conditions(monkeypatch, tmp_path, capsys):
     """`irr-jax demos --shift camera`: the sessions' conditions from RQ4's camera shift; an unknown shift refused."""
+    import irr_jax.cli.demos as demos_cli
     import irr_jax.data.collect as collect_mod
     from irr_jax.cli import main
     from irr_jax.envs.randomize_config import SHIFTS
 
-    seen = []
-    monkeypatch.setattr(collect_mod, "collect", lambda cfg, out, overwrite=False: seen.append(cfg) or {"episodes": 0})
+    seen = []  # the command's call of the library's collect (irr_jax.cli.demos holds its own name for it)
+    monkeypatch.setattr(demos_cli, "collect", lambda cfg, out, overwrite=False: seen.append(cfg) or {"episodes": 0})
     assert main(["demos", "--out", str(tmp_path / "d"), "--shift", "camera"]) == 0
     assert seen[0].session_randomization == SHIFTS["camera"] != collect_mod.CollectConfig().session_randomization
     assert main(["demos", "--out", str(tmp_path / "d")]) == 0

@@ -145,9 +145,9 @@ def test_runtime_imports_no_jax():
 
 
 def test_export_cli_from_checkpoint(trained, tmp_path):
-    """checkpoint -> `python -m irr_jax.export` -> runtime agrees with the JAX actor; sim-only is refused."""
+    """checkpoint -> `irr-jax export` -> runtime agrees with the JAX actor; sim-only is refused."""
     from irr_jax.agents.checkpoint import Checkpoints
-    from irr_jax.export import main as export_main
+    from irr_jax.cli.export import main as export_main
 
     sac, ts = trained
     mgr = Checkpoints(tmp_path / "ckpt", save_replay=False)

@@ -1,4 +1,4 @@
-"""DAgger rows (`irr_jax.data.relabel`): the expert's labels on a policy's own states, the file, and training on
+"""DAgger rows (`irr_jax.imitation.relabel`): the expert's labels on a policy's own states, the file, and training on
 them beside the demos (`train(..., relabelled=, init=)`)."""
 
 from __future__ import annotations
@@ -11,7 +11,10 @@ import pytest
 from _tiny_visual import TINY, tiny_visual_policy
 
 from irr_jax.data import DatasetWriter, EpisodeRecord
-from irr_jax.data.relabel import (
+from irr_jax.envs import kinematics as kin
+from irr_jax.envs.config import TABLE_HEIGHT
+from irr_jax.envs.termination import CUBE_HALF
+from irr_jax.imitation.relabel import (
     RelabelConfig,
     expert_chunk,
     load_relabelled,
@@ -20,11 +23,8 @@ from irr_jax.data.relabel import (
     save_relabelled,
     tcp_yaw_of_grasp,
 )
-from irr_jax.envs import kinematics as kin
-from irr_jax.envs.config import TABLE_HEIGHT
-from irr_jax.envs.termination import CUBE_HALF
+from irr_jax.imitation.train import TrainConfig, tcp_yaw, train
 from irr_jax.policies.scripted import R_DOWN, ScriptConfig
-from irr_jax.policies.train import TrainConfig, tcp_yaw, train
 from irr_jax.policies.visual import GOAL_OFFSET_SCALE, VisualPolicy
 
 CFG = RelabelConfig(episodes=3, batch=2, episode_time_s=1.6, expert_fraction=0.5, seed=4)

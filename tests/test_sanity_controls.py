@@ -12,7 +12,8 @@ from irr_jax.envs import TerminationCause
 from irr_jax.envs.config import TABLE_HEIGHT
 from irr_jax.envs.termination import CUBE_HALF
 
-CFG = NearMissConfig(per_category=3, categories=("correct", "absent", "elsewhere"), image_size=48, batch=8)
+# the config of tests/test_object_control.py: one compiled rollout and render serve both (the persistent XLA cache)
+CFG = NearMissConfig(per_category=3, categories=("correct", "absent", "elsewhere"), camera="wrist", batch=9)
 
 
 @pytest.fixture(scope="module")
@@ -31,9 +32,9 @@ def test_controls_are_the_correct_windows_with_the_cube_moved(windows):
     np.testing.assert_allclose(a["cube_height_m"], HIDDEN_Z - TABLE_HEIGHT - CUBE_HALF, atol=1e-5)
     assert np.all((e["cube_offset_m"] > 0.08) & (e["cube_offset_m"] <= CFG.elsewhere_distance_m[1] + 1e-6))
     np.testing.assert_allclose(e["cube_height_m"], 0.0, atol=1e-5)  # resting on the table
-    # only the cube's pixels change: a few of the 48 x 48, in every frame, and never elsewhere in the scene
+    # only the cube's pixels change: from the wrist, over the container, a few hundred of the 96 x 96 in every frame
     changed = (np.abs(c["images"].astype(int) - a["images"]).sum(-1) > 30).sum(axis=(2, 3))
-    assert np.all(changed >= 2) and np.all(changed < 60), changed
+    assert np.all(changed >= 100) and np.all(changed < 0.25 * 96 * 96), changed
 
 
 def test_controls_write_and_read_back_with_their_pairs(windows, tmp_path):

@@ -10,7 +10,7 @@ import sys
 import numpy as np
 import pytest
 
-from irr_jax.perf.multiprocess_check import compare, max_difference
+from irr_jax.cli.bench.multiprocess import compare, max_difference
 from irr_jax.perf.scaling import device_counts, meets_targets, scaling_efficiency
 
 
@@ -59,7 +59,7 @@ def test_two_distributed_processes_agree_with_one_process_on_two_devices(tmp_pat
     """jax.distributed.initialize with two CPU processes (gloo), one device each: the sharded SAC run's
     parameters equal the one-process two-device run's, and both processes hold the same replicated copy."""
     out = tmp_path / "mp.json"
-    res = subprocess.run([sys.executable, "-m", "irr_jax.perf.multiprocess_check", "--processes", "2",
+    res = subprocess.run([sys.executable, "-m", "irr_jax.cli.bench.multiprocess", "--processes", "2",
                           "--platform", "cpu", "--epochs", "1", "--timeout", "300", "--out", str(out)],
                          capture_output=True, text=True)
     assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]

@@ -14,7 +14,7 @@ from _tiny_visual import TINY, tiny_visual_policy
 
 from irr_jax.data import DatasetWriter, EpisodeRecord
 from irr_jax.data.memory import InMemoryDemos
-from irr_jax.policies.train import TrainConfig, chunk_targets, goal_offset_targets, train
+from irr_jax.imitation.train import TrainConfig, chunk_targets, goal_offset_targets, train
 from irr_jax.policies.visual import (
     VisualPolicy,
     VisualPolicyConfig,

@@ -119,7 +119,7 @@ def test_both_cameras_record_one_episode_in_two_views(tmp_path):
     from irr_jax.data import DemoDataset
     from irr_jax.data.collect import CollectConfig, collect, episode_records
     from irr_jax.data.lerobot_format import DatasetWriter, EpisodeRecord, camera_key
-    from irr_jax.policies.training_rows import wrist_source
+    from irr_jax.imitation.training_rows import wrist_source
 
     cfg = CollectConfig(sessions=1, per_session=2, image_size=32, seed=5, episode_time_s=30.0)  # test_data's compile
     collect(dataclasses.replace(cfg, both_cameras=True), tmp_path / "both", progress=False)

@@ -1,7 +1,7 @@
 """Export a trained residual for the physical controller: safetensors weights, ONNX actor, manifest.json.
 
     export_residual(sac, ts, "exported/", encoder_spec=spec)        # from a live ResidualSAC + TrainState
-    python -m irr_jax.export runs/x/ckpt exported/ [--best]          # from a checkpoint (see irr_jax.export)
+    irr-jax export runs/x/ckpt exported/ [--best]          # from a checkpoint (see irr_jax.export)
 
 The directory holds
 - `actor.safetensors`: the deterministic actor's layers (float32, flax names such as `mlp/dense_0/kernel`);

@@ -32,6 +32,7 @@ renders, writes and scores the windows):
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import jax
@@ -177,8 +178,27 @@ def _swap_targets(priv: jax.Array) -> jax.Array:
     return priv.at[10:13].set(priv[13:16]).at[13:16].set(priv[10:13])
 
 
+def _what_runs(cfg: NearMissConfig) -> NearMissConfig:
+    """cfg without the fields that change neither a category's env nor its policy (how many windows, which
+    categories, the sitting the windows are rendered in, the render batch): one env and one policy per rest, so
+    their compiled rollouts and renders are shared by every generation that differs only in those."""
+    return dataclasses.replace(cfg, per_category=1, sizes=(), categories=("correct",), sitting=-1, batch=1)
+
+
 def category_policy(category: str, cfg: NearMissConfig):
-    """(obs, rng) -> chunk: the expert deviating as the category says (see the module docstring)."""
+    """(obs, rng) -> chunk: the expert deviating as the category says (see the module docstring); the same object
+    for configs that differ only in what `_what_runs` drops."""
+    return _category_policy(category, _what_runs(cfg))
+
+
+def category_env(category: str, cfg: NearMissConfig):
+    """The env a category runs in (see `_category_env`); the same object for configs that differ only in what
+    `_what_runs` drops."""
+    return _category_env(category, _what_runs(cfg))
+
+
+@functools.lru_cache(maxsize=64)
+def _category_policy(category: str, cfg: NearMissConfig):
     def policy(obs, rng):
         priv, prop = obs["privileged"], obs["proprio"]
         if category in ("correct", "correct_target", "correct_fixture", "transient", "absent", "elsewhere"):
@@ -211,7 +231,8 @@ def category_policy(category: str, cfg: NearMissConfig):
     return policy
 
 
-def category_env(category: str, cfg: NearMissConfig):
+@functools.lru_cache(maxsize=64)
+def _category_env(category: str, cfg: NearMissConfig):
     """The env a category runs in: its task's cell, rendering on demand, the appearance shift, its deviations'
     settings (a short deadline, the distractor, no retreat, the transient's kick inside the window)."""
     task = ("cube_to_target_container" if category in TASK2 else "cube_to_fixture" if category in TASK3

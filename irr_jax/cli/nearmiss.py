@@ -100,7 +100,7 @@ def main(argv: list[str] | None = None) -> int:
             if not (args.policy or args.vip):
                 raise ValueError("--from scores an existing dataset: it needs --policy and --bank, or --vip")
             if any(pathlib.Path(args.out).resolve() == pathlib.Path(p).resolve() for p in args.source):
-                raise ValueError(f"--out {args.out} is a --from dataset: its summary.json (the generation's) "
+                raise ValueError(f"--out {args.out} is the --from dataset: its summary.json (the generation's) "
                                  "would be overwritten; give another directory")
             views = {}
             for path in args.source:

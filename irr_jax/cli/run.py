@@ -205,7 +205,7 @@ def _check_stages(stages: dict[str, list[str]]) -> None:
     error printed)."""
     import importlib
 
-    from irr_jax.cli.main import COMMANDS
+    from irr_jax.cli.commands import COMMANDS
     from irr_jax.cli.run_record import check_args
 
     for name, argv in stages.items():

@@ -225,7 +225,7 @@ def parse_args(ap: argparse.ArgumentParser, argv: list[str] | None, command: str
     path = None if "-h" in argv or "--help" in argv else _config_arg(argv)
     if path is not None:
         try:
-            from irr_jax.cli.main import COMMANDS
+            from irr_jax.cli.commands import COMMANDS
 
             values, replay = load_config(path, command, set(COMMANDS))
             from_file = apply_config(ap, values, f"--config {path} [{command}]", replay)

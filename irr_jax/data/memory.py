@@ -3,7 +3,7 @@
     demos, summary = collect_in_memory(CollectConfig())      # irr_jax.data.collect
     demos.episodes[0]["session"], demos.episode(0)["frames"]  # as DemoDataset: rows, per-frame arrays, "meta"
 
-`irr_jax.policies.train` and the bank builders take either. The frames are the renderer's raw uint8 images (no
+`irr_jax.imitation.train` and the bank builders take either. The frames are the renderer's raw uint8 images (no
 video compression), so a policy trained from them sees what the env renders at evaluation.
 """
 

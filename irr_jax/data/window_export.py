@@ -14,15 +14,12 @@ window states were added load as before; asking them for `window_states` is an e
 
 from __future__ import annotations
 
-import argparse
 import json
 import pathlib
-import sys
 
 import numpy as np
 
 from irr_jax.data.lerobot_format import DatasetError
-from irr_jax.envs.config import CAMERAS
 
 FORMAT = "irr_jax.DemoWindows/1"
 ROW_KEYS = ("episode_index", "session", "success", "env_task_id", "cause", "task_index", "tasks", "seed")
@@ -124,28 +121,3 @@ def load_demos(path):
     from irr_jax.data.dataset import DemoDataset
 
     return DemoDataset(p)
-
-
-def main(argv: list[str] | None = None) -> int:
-    from irr_jax.cli.run_record import parse_args
-    from irr_jax.cli_support import run_json
-
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--data", required=True, help="demo dataset directory (the project's LeRobot layout)")
-    ap.add_argument("--out", required=True, help="export path: writes OUT.npz and OUT.json")
-    ap.add_argument("--camera", choices=CAMERAS, help="the camera whose frames to export, of a dataset that recorded "
-                    "several (irr-jax demos --camera both); default: the dataset's first")
-    args = parse_args(ap, argv, "windows")
-
-    def run() -> dict:
-        from irr_jax.data.dataset import DemoDataset
-        from irr_jax.data.lerobot_format import camera_key
-
-        return export_windows(DemoDataset(args.data, camera=camera_key(args.camera) if args.camera else None),
-                              args.out)
-
-    return run_json(run)
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -49,7 +49,7 @@ PRESETS: dict[str, tuple[tuple[str, ViTConfig, tuple, tuple], ...]] = {
                        ("siglip", _siglip(1152, 27, 16, 4304), SIGLIP_MEAN, SIGLIP_STD)),
     # the visual base policy's own encoder (phi of the simulated cell): a small DINOv2-style ViT (CLS + 4 registers)
     # at 96 px with 12 px patches (an 8 x 8 grid, so the 2 x 2 and 4 x 4 poolings apply), trained from
-    # scratch on the project's demonstrations by `python -m irr_jax.policies.train` (141 samples/s of training on
+    # scratch on the project's demonstrations by `irr-jax train-base` (141 samples/s of training on
     # the 2-core CPU, against 50 with 8 px patches)
     "vit_cell96_p12": (("dino", _cell(128, 6, 4, 256), DINO_MEAN, DINO_STD),),
     "vit_cell96_p12_small": (("dino", _cell(64, 4, 2, 128), DINO_MEAN, DINO_STD),),

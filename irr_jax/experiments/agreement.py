@@ -30,11 +30,9 @@ r_T and termination cause; the same attempts' indices in the JSON (`disagreement
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import pathlib
-import sys
 import time
 
 import jax
@@ -43,48 +41,17 @@ import numpy as np
 
 from irr_jax.agents.rewards import irr_bank_reward
 from irr_jax.benchmarks import render_windows, rollout_windows
-from irr_jax.cli_support import BAD_INPUT, emit_summary
 from irr_jax.envs import TerminationCause, make
 from irr_jax.envs.assets import load_layouts
 from irr_jax.envs.config import NUM_TASK_IDS
 from irr_jax.envs.layouts import sample_layout
 from irr_jax.experiments.reward_preparation import read_bank_report
-from irr_jax.policies.base_choice import BASE_KINDS, load_base, merge_env_overrides
+from irr_jax.policies.base_choice import load_base, merge_env_overrides
 from irr_jax.policies.visual import VisualPolicy
 from irr_jax.rewards import ReferenceBank
 from irr_jax.rewards.calibration import threshold_calibrated, threshold_unsupervised
 from irr_jax.rewards.demo_bank import bank_camera
 from irr_jax.rewards.metrics import acceptance, auc
-
-
-def main(argv: list[str] | None = None) -> int:
-    from irr_jax.cli.run_record import parse_args
-
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--policy", required=True, help="visual policy directory (phi)")
-    ap.add_argument("--bank", required=True, help="reference bank path (with tau and eta)")
-    ap.add_argument("--base", default="imperfect", choices=BASE_KINDS, help="whose attempts are labelled")
-    ap.add_argument("--base-checkpoint", help="--base visual: its policy directory (default: the shipped pi_0)")
-    ap.add_argument("--residual", metavar="CKPT", help="label a trained combined controller's attempts: the ckpt/ "
-                    "of an irr-jax train run (its best-so-far checkpoint; the base is the checkpoint's)")
-    ap.add_argument("--split", default="validation", choices=["validation", "evaluation"])
-    ap.add_argument("--sampled", type=int, default=0, help="instead: this many sampled training layouts")
-    ap.add_argument("--k", type=int, default=5)
-    ap.add_argument("--pooling", default=None, help="eq. 1's pooling (default: the bank's)")
-    ap.add_argument("--calibrate", help="write the bank with eta calibrated on these attempts here")
-    ap.add_argument("--target-sensitivity", type=float, default=0.9, help="--calibrate: sensitivity kept")
-    ap.add_argument("--eta-rule", default="calibrated", choices=["calibrated", "unsupervised"],
-                    help="--calibrate: eta from the labelled attempts (calibrated) or their scores alone")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--gallery", help="write the disagreements (y-hat != verified success) as a PNG here")
-    ap.add_argument("--gallery-max", type=int, default=16, help="--gallery: attempts shown per kind")
-    ap.add_argument("--out", help="also write the JSON summary here (its run record goes beside it)")
-    args = parse_args(ap, argv, "calibrate")
-    try:
-        return _agreement(args)
-    except BAD_INPUT as e:  # a missing policy or bank, a refused option: one line, exit 2
-        print(f"error: {e}", file=sys.stderr)
-        return 2
 
 
 def write_gallery(path, last_frames: np.ndarray, r: np.ndarray, cause: np.ndarray, disagreements: dict,
@@ -115,7 +82,9 @@ def write_gallery(path, last_frames: np.ndarray, r: np.ndarray, cause: np.ndarra
     return str(path)
 
 
-def _agreement(args) -> int:
+def agreement(args) -> dict:
+    """The command's work from its parsed flags (`irr-jax calibrate --help`): the summary, also written to
+    args.out, and with args.calibrate the bank with the eta those attempts choose."""
     if args.eta_rule != "calibrated" and not args.calibrate:
         raise ValueError(f"--eta-rule {args.eta_rule} chooses the eta that --calibrate OUT writes: give --calibrate")
     if args.gallery and args.gallery_max < 1:
@@ -125,7 +94,7 @@ def _agreement(args) -> int:
     t0 = time.perf_counter()
     trained = None
     if args.residual:  # the selected (best-so-far) residual with its base: `irr-jax eval`'s loader
-        from irr_jax.cli.evaluate import load_trained_residual
+        from irr_jax.agents.trained import load_trained_residual
 
         trained = load_trained_residual(args.residual, best=True)
     base = trained.base if trained else load_base(args.base, args.base_checkpoint)  # refuses a checkpoint for imperfect
@@ -207,9 +176,4 @@ def _agreement(args) -> int:
     if args.out:
         pathlib.Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         pathlib.Path(args.out).write_text(json.dumps(out, indent=2) + "\n")
-    emit_summary(out)
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+    return out

@@ -1,6 +1,6 @@
 """A trained residual's export against the training code, on the run's own closed-loop observations, as JSON.
 
-    python -m irr_jax.experiments.export_parity runs/rq2v_img_dec/ckpt --best --out runs/rq2v_img_dec/parity.json
+    irr-jax export-parity runs/rq2v_img_dec/ckpt --best --out runs/rq2v_img_dec/parity.json
 
 Rebuilds what `irr-jax eval` rebuilds from the checkpoint (`load_trained_residual`: the env, the base it trained over,
 phi for z_t), exports the policy (`irr_jax.export`), then drives the combined controller in JAX on the first --layouts
@@ -12,19 +12,15 @@ command (before S, as the learner's) and how many steps it refused. The seed's b
 
 from __future__ import annotations
 
-import argparse
 import pathlib
-import sys
 import tempfile
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from irr_jax.agents.checkpoint import CheckpointError
 from irr_jax.agents.sac import ResidualSAC
-from irr_jax.cli.evaluate import load_trained_residual
-from irr_jax.cli_support import BAD_INPUT, emit_summary
+from irr_jax.agents.trained import load_trained_residual
 from irr_jax.envs.assets import load_layouts
 
 BOUND = 1e-5  # the seed's parity bound for the exported runtime
@@ -73,27 +69,11 @@ def runtime_differences(rows: list[dict], runtimes: list, spec: dict | None, env
     return worst, refused, moved
 
 
-def main(argv: list[str] | None = None) -> int:
-    from irr_jax.cli.run_record import parse_args
-
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("checkpoint", help="the ckpt/ directory of a training run on z_t (exportable features)")
-    ap.add_argument("--best", action="store_true", help="the best-so-far checkpoint (default: newest)")
-    ap.add_argument("--layouts", type=int, default=4, help="validation layouts driven (the first N)")
-    ap.add_argument("--steps", type=int, default=40, help="control steps per layout")
-    ap.add_argument("--phi", help="as `irr-jax eval --phi`")
-    ap.add_argument("--export-dir", help="where the export goes (default: a temporary directory)")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--out", help="also write the JSON here")
-    args = parse_args(ap, argv, "export-parity")
-    try:
-        return _parity(args)
-    except (*BAD_INPUT, CheckpointError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
 
 
-def _parity(args) -> int:
+def parity(args) -> dict:
+    """The command's work from its parsed flags (`irr-jax export-parity --help`): the summary (also in args.out);
+    `within_bound` and `refused_count` say whether it passed."""
     import json
 
     from irr_jax.export import export_checkpoint
@@ -122,9 +102,4 @@ def _parity(args) -> int:
            "max_residual_correction": moved, "device": str(jax.devices()[0].device_kind)}
     if args.out:
         pathlib.Path(args.out).write_text(json.dumps(out, indent=2) + "\n")
-    emit_summary(out)
-    return 0 if out["within_bound"] and not refused else 1
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+    return out

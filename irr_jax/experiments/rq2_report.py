@@ -1,6 +1,6 @@
 """RQ2's report from the residual runs' own logs: learning curves, the gain over the base, IRR's agreement.
 
-    python -m irr_jax.experiments.rq2_report --run oracle=runs/cpu --run irr=runs/irr_cpu --out docs/results/rq2_cpu
+    irr-jax report --run oracle=runs/cpu --run irr=runs/irr_cpu --out docs/results/rq2_cpu
 
 Each --run is NAME=DIR (an `irr-jax train --out` directory: progress.jsonl and summary.json) or
 NAME=FILE.jsonl (a progress log; a summary.json of the same stem, `X_progress.jsonl` -> `X_summary.json`, is read if
@@ -23,11 +23,9 @@ IRR the eq. 6 decisions ŷ = [r_T >= eta] against verified success (false positi
 
 from __future__ import annotations
 
-import argparse
 import collections
 import json
 import pathlib
-import sys
 
 import numpy as np
 
@@ -323,7 +321,7 @@ def _pct(ev):
 
 
 def _markdown(table, out, conds=()) -> str:
-    lines = ["# RQ2: residual learning from each reward (written by `python -m irr_jax.experiments.rq2_report`)", "",
+    lines = ["# RQ2: residual learning from each reward (written by `irr-jax report`)", "",
              "Combined controller (base + residual). Validation: 50 layouts, one seed, logged during training;",
              "evaluation layouts: each run's one final report, pooled over its seeds.", "",
              "Each run's gain and reward cost are against the oracle run with the same residual inputs (and learner "
@@ -376,18 +374,3 @@ def _markdown(table, out, conds=()) -> str:
     if (out / "agreement.png").exists():
         lines += ["", "![agreement](agreement.png)"]
     return "\n".join(lines) + "\n"
-
-
-def main(argv: list[str] | None = None) -> int:
-    from irr_jax.cli.run_record import parse_args
-    from irr_jax.cli_support import run_json
-
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--run", action="append", required=True, help="NAME=DIR or NAME=progress.jsonl (repeat)")
-    ap.add_argument("--out", required=True, help="report directory")
-    args = parse_args(ap, argv, "report")
-    return run_json(lambda: report([load_run(s) for s in args.run], pathlib.Path(args.out)))
-
-
-if __name__ == "__main__":
-    sys.exit(main())

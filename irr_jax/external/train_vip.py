@@ -11,14 +11,11 @@ loss curve, wall clock, held-out check) and the summary goes to standard output 
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import pathlib
-import sys
 
 import jax
 import numpy as np
 
-from irr_jax.external.vip import VIPConfig, train_vip
+from irr_jax.external.vip import VIPConfig
 
 
 def load_demo_videos(data, stride: int, image_size: int) -> tuple[np.ndarray, np.ndarray, dict]:
@@ -71,40 +68,3 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--progress", action="store_true", help="a progress bar on stderr")
     return ap
-
-
-def main(argv: list[str] | None = None) -> int:
-    from irr_jax.cli.run_record import parse_args
-    from irr_jax.cli_support import run_json
-
-    args = parse_args(_parser(), argv, "train-vip")
-
-    def go() -> dict:
-        if args.stride < 1:
-            raise ValueError(f"--stride must be >= 1, got {args.stride}")
-        cfg = VIPConfig(image_size=args.image_size, dim=args.dim, learning_rate=args.lr, gamma=args.gamma,
-                        batch_size=args.batch, steps=args.steps)
-        videos, lengths, counts = load_demo_videos(args.data, args.stride, cfg.image_size)
-        bar = None
-        if args.progress:
-            from tqdm import tqdm
-
-            bar = tqdm(total=cfg.steps, desc="train-vip", unit="step", file=sys.stderr)
-        show = (lambda n, row: (bar.update(n - bar.n), bar.set_postfix(loss=f"{row['loss']:.3f}"))) if bar else None
-        enc = train_vip(videos, lengths, cfg, jax.random.PRNGKey(args.seed), progress=show)
-        if bar:
-            bar.close()
-        enc = dataclasses.replace(enc, report={**enc.report, **counts, "data": str(args.data),
-                                               "stride": args.stride, "seed": args.seed})
-        out = enc.save(pathlib.Path(args.out))
-        r = enc.report
-        return {"out": str(out), "successful_demos": counts["successful"], "frames": r["frames"],
-                "steps": r["steps"], "train_wall_s": r["train_wall_s"], "final_loss": r["curve"][-1]["loss"],
-                "heldout": r["heldout"], "d_start": r["d_start"],
-                "d_final_to_goal_median": r["d_final_to_goal_median"]}
-
-    return run_json(go)
-
-
-if __name__ == "__main__":
-    sys.exit(main())

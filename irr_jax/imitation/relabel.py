@@ -1,7 +1,7 @@
 """DAgger: roll a learned base policy out, and have the operator's law label every state it visits.
 
-    python -m irr_jax.data.relabel --policy runs/pi0/policy --out runs/pi0_dagger1.npz --episodes 98 --seed 1
-    python -m irr_jax.policies.train --data data/demos ... --relabelled runs/pi0_dagger1.npz   # train on both
+    irr-jax relabel --policy runs/pi0/policy --out runs/pi0_dagger1.npz --episodes 98 --seed 1
+    irr-jax train-base --data data/demos ... --relabelled runs/pi0_dagger1.npz   # train on both
 
 Imitation from demonstrations compounds its errors: a policy a few centimetres off the operator's path sees states
 no demonstration visited, and nothing taught it how to come back (Ross, Gordon and Bagnell 2011). DART pushes at
@@ -10,7 +10,7 @@ each query a rollout executes the policy's chunk, or with probability `expert_fr
 expert's, so that episodes still reach the grasp and the carry; at every state it visits, the label is what the
 operator's law would command there (`irr_jax.policies.scripted`, at a teleoperation speed): a chunk of actions
 rolled forward from the state, and the goal offsets that the demos' hindsight labels give
-(`irr_jax.policies.training_rows.goal_offset_targets`): where the grasp and the release are, relative to the TCP.
+(`irr_jax.imitation.training_rows.goal_offset_targets`): where the grasp and the release are, relative to the TCP.
 
 The labeller reads the simulator's privileged poses: it stands in for the operator who, on a real robot, watches
 the policy and says what they would have done (or takes over: HG-DAgger). The policy trained on these rows still
@@ -21,25 +21,22 @@ spread. Everything is a function of the seed. The rows go to one `.npz` (uint8 f
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import pathlib
-import sys
 import time
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from irr_jax.cli_support import run_json
 from irr_jax.envs import TerminationCause, make
 from irr_jax.envs.config import TABLE_HEIGHT
 from irr_jax.envs.layouts import sample_layout
 from irr_jax.envs.randomize import sample_params
 from irr_jax.envs.wrappers import where_done
+from irr_jax.imitation.training_rows import FIELDS as ROW_FIELDS
+from irr_jax.imitation.training_rows import tcp_yaw
 from irr_jax.policies.scripted import ScriptConfig, _chunk, _grasp_yaw, _unpack, holding_cube
-from irr_jax.policies.training_rows import FIELDS as ROW_FIELDS
-from irr_jax.policies.training_rows import tcp_yaw
 from irr_jax.policies.visual import GOAL_OFFSET_SCALE, TCP_POS, TCP_QUAT
 
 FORMAT = "irr_jax.relabelled/1"  # the .npz's "format" entry
@@ -237,7 +234,7 @@ def load_relabelled(path, wrist: bool = False, task_dim: int | None = None) -> d
     policy reads the wrist view), all with one row count."""
     path = pathlib.Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"{path}: no relabelled rollouts there (python -m irr_jax.data.relabel writes them)")
+        raise FileNotFoundError(f"{path}: no relabelled rollouts there (irr-jax relabel writes them)")
     with np.load(path) as z:
         if "format" not in z.files or str(z["format"]) != FORMAT:
             raise ValueError(f"{path}: not a relabelled-rollouts file (format {FORMAT!r} expected)")
@@ -253,40 +250,3 @@ def load_relabelled(path, wrist: bool = False, task_dim: int | None = None) -> d
     if task_dim is not None and rows["task"].shape[1] != task_dim:
         raise ValueError(f"{path}: task one-hot of {rows['task'].shape[1]}, the policy's is {task_dim}")
     return rows
-
-
-def main(argv: list[str] | None = None) -> int:
-    from irr_jax.cli.run_record import parse_args
-    from irr_jax.policies.visual import VisualPolicy
-
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--policy", required=True, help="a visual policy directory (a run's OUT/policy)")
-    ap.add_argument("--out", required=True, help="the .npz to write")
-    ap.add_argument("--episodes", type=int, default=RelabelConfig.episodes)
-    ap.add_argument("--batch", type=int, default=RelabelConfig.batch, help="envs per compiled rollout")
-    ap.add_argument("--expert-fraction", type=float, default=RelabelConfig.expert_fraction,
-                    help="beta: chance a query executes the expert's chunk instead of the policy's")
-    ap.add_argument("--release-tolerance", type=float, default=RelabelConfig.release_tolerance_m,
-                    help="m: the labeller opens the gripper within this of the container's centre")
-    ap.add_argument("--episode-time", type=float, default=RelabelConfig.episode_time_s, help="s, the deadline")
-    ap.add_argument("--seed", type=int, default=0, help="layouts, scenes and the mixing (use a new one per round)")
-    ap.add_argument("--overwrite", action="store_true")
-    args = parse_args(ap, argv, "relabel")
-
-    def run() -> dict:
-        out = pathlib.Path(args.out)
-        if out.exists() and not args.overwrite:
-            raise FileExistsError(f"{out} exists (pass --overwrite to replace it)")
-        cfg = RelabelConfig(episodes=args.episodes, batch=min(args.batch, args.episodes),
-                            expert_fraction=args.expert_fraction, episode_time_s=args.episode_time,
-                            release_tolerance_m=args.release_tolerance,
-                            seed=args.seed).validate()
-        rows, summary = relabelled_rollouts(VisualPolicy.load(args.policy), cfg)
-        save_relabelled(out, rows, {**summary, "policy": args.policy})
-        return {**summary, "out": str(out), "bytes_on_disk": out.stat().st_size}
-
-    return run_json(run)
-
-
-if __name__ == "__main__":
-    sys.exit(main())

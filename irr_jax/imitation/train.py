@@ -1,8 +1,8 @@
 """Train the visual base policy pi_0 by imitation (L1 on 5-action chunks) from a demonstration dataset.
 
-    python -m irr_jax.policies.train --data data/demos --out runs/pi0                 # ~25 min on the 2-core CPU
-    python -m irr_jax.policies.train --data data/demos --out runs/pi0_50 --max-episodes 50    # data efficiency
-    python -m irr_jax.policies.train ... --resume                                     # continue a stopped run
+    irr-jax train-base --data data/demos --out runs/pi0                 # ~25 min on the 2-core CPU
+    irr-jax train-base --data data/demos --out runs/pi0_50 --max-episodes 50    # data efficiency
+    irr-jax train-base ... --resume                                     # continue a stopped run
 
 Splits by session, as on a robot: the held-out `--val-sessions` give the validation loss that selects the
 checkpoint (`OUT/policy`, the lowest validation loss); the rest train. Successful demonstrations are imitated
@@ -14,7 +14,6 @@ on the 50 evaluation layouts. Writes OUT/summary.json and OUT/progress.jsonl.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import functools
 import json
@@ -27,9 +26,9 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from irr_jax.cli_support import int_list, run_json
 from irr_jax.data import DemoDataset
-from irr_jax.policies.training_rows import (  # noqa: F401  (chunk_targets, goal_offset_targets, tcp_yaw: re-exported)
+from irr_jax.imitation.train_config import TrainConfig  # noqa: F401  (re-exported: train's config)
+from irr_jax.imitation.training_rows import (  # noqa: F401  (chunk_targets, goal_offset_targets, tcp_yaw: re-exported)
     FIELDS,
     GRIPPER,
     WRIST_FIELD,
@@ -42,41 +41,6 @@ from irr_jax.policies.training_rows import (  # noqa: F401  (chunk_targets, goal
 )
 from irr_jax.policies.visual import GOAL_OFFSET_SCALE, Normalization, VisualPolicy, VisualPolicyConfig
 from irr_jax.progress import progress_bar
-
-
-@dataclasses.dataclass(frozen=True)
-class TrainConfig:
-    epochs: int = 40  # upper bound; time_budget_s usually ends the run
-    time_budget_s: float = 1500.0  # stop after the epoch that crosses it (0: no limit)
-    batch_size: int = 64
-    learning_rate: float = 1e-3
-    weight_decay: float = 1e-4
-    warmup_steps: int = 200
-    shift_px: int = 4  # random-shift augmentation
-    offset_weight: float = 1.0  # weight of the goal-offset L1 (units of 0.1 m) beside the action L1
-    gripper_weight: float = 1.0  # the gripper channel's L1 weight in the training loss (its open/close events are
-    #                              rare rows: a release is a step or two per demo)
-    control_noise_m: float = 0.0  # act_on_offsets: control learns from the labels + N(0, this) (m; rad for yaw);
-    #                                 0: from perception's predictions on the training images
-    val_sessions: tuple[int, ...] = (4,)
-    max_episodes: int | None = None  # use only the first N training episodes (data-efficiency curve)
-    val_every: int = 1  # epochs between validation passes (and checkpoints); the last epoch always validates
-    steps: int = 0  # > 0: this many gradient steps whatever the data size (epochs set from it, about 8 validation
-    #                 passes, no time budget): the same budget at every point of a data-efficiency curve
-    successful_only: bool = True
-    seed: int = 0
-
-    def validate(self) -> TrainConfig:
-        if self.batch_size < 1 or self.epochs < 1 or self.val_every < 1:
-            raise ValueError(f"batch_size ({self.batch_size}), epochs ({self.epochs}) and val_every "
-                             f"({self.val_every}) must be >= 1")
-        if not self.gripper_weight > 0:
-            raise ValueError(f"gripper_weight must be > 0, got {self.gripper_weight}")
-        if self.steps < 0:
-            raise ValueError(f"steps must be >= 0 (0: epochs and the time budget decide), got {self.steps}")
-        if self.max_episodes is not None and self.max_episodes < 1:
-            raise ValueError(f"max_episodes must be >= 1, got {self.max_episodes}")
-        return self
 
 
 def _shift(images: jax.Array, key: jax.Array, pad: int) -> jax.Array:
@@ -94,7 +58,7 @@ def train(data, out, cfg: TrainConfig | None = None, pcfg: VisualPolicyConfig | 
           wrist_data=None, relabelled=(), init=None) -> dict:
     """Train, select by validation loss, save OUT/policy, evaluate; returns the summary (also OUT/summary.json).
     With `pcfg.wrist`, the wrist frames come from `data` or `wrist_data` (see `wrist_source`). `relabelled`: .npz
-    files of DAgger rows (`irr_jax.data.relabel`) trained on beside the demos' training rows (the normalization and
+    files of DAgger rows (`irr_jax.imitation.relabel`) trained on beside the demos' training rows (the normalization and
     the validation loss stay the demos'). `init`: a `VisualPolicy` (or its directory) of the same config to start
     from, its normalization kept (a DAgger round fine-tuning the previous round's policy)."""
     import orbax.checkpoint as ocp
@@ -129,7 +93,7 @@ def train(data, out, cfg: TrainConfig | None = None, pcfg: VisualPolicyConfig | 
     provenance = {"relabelled": [str(p) for p in relabelled],
                   "init": None if init is None else str(init) if not isinstance(init, VisualPolicy) else "given"}
     if relabelled:
-        from irr_jax.data.relabel import load_relabelled
+        from irr_jax.imitation.relabel import load_relabelled
 
         extra = [load_relabelled(path, pcfg.wrist, pcfg.task_dim) for path in relabelled]
         for r, path in zip(extra, relabelled, strict=True):
@@ -270,75 +234,4 @@ def _mean_loss(fn, params, rows, batch, fields=FIELDS) -> tuple[float, float]:
 
 def _made(data, cfg: TrainConfig, epoch: int, val: float) -> dict:
     return {"trained_on": str(data), "train_config": dataclasses.asdict(cfg), "epoch": epoch, "val_l1": val,
-            "command": "python -m irr_jax.policies.train " + " ".join(sys.argv[1:])}
-
-
-def main(argv: list[str] | None = None) -> int:
-    from irr_jax.cli.run_record import parse_args
-
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--data", required=True, help="demonstration dataset (LeRobot v3.0 layout)")
-    ap.add_argument("--out", required=True)
-    ap.add_argument("--epochs", type=int, default=TrainConfig.epochs)
-    ap.add_argument("--time-budget", type=float, default=TrainConfig.time_budget_s, help="s (0: no limit)")
-    ap.add_argument("--batch", type=int, default=TrainConfig.batch_size)
-    ap.add_argument("--lr", type=float, default=TrainConfig.learning_rate)
-    ap.add_argument("--val-sessions", default="4", help="comma-separated held-out sessions")
-    ap.add_argument("--max-episodes", type=int, help="train on the first N training episodes only")
-    ap.add_argument("--steps", type=int, default=0, help="gradient steps whatever the data size (epochs from it, "
-                    "no time budget): the same budget at every point of a data-efficiency curve")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--final-eval", action="store_true", help="also evaluate once on the 50 evaluation layouts")
-    ap.add_argument("--encoder", default=VisualPolicyConfig.encoder, help="an irr_jax.encoders preset")
-    ap.add_argument("--token-dim", type=int, default=VisualPolicyConfig.token_dim)
-    ap.add_argument("--keypoints", type=int, default=VisualPolicyConfig.keypoints, help="spatial-softmax keypoints")
-    ap.add_argument("--stem-keypoints", type=int, default=VisualPolicyConfig.stem_keypoints,
-                    help="keypoints over the encoder's convolutional stem map")
-    ap.add_argument("--shift-px", type=int, default=TrainConfig.shift_px, help="random-shift augmentation, px")
-    ap.add_argument("--offset-weight", type=float, default=TrainConfig.offset_weight,
-                    help="weight of the goal-offset loss")
-    ap.add_argument("--no-goal-offsets", action="store_true", help="no goal-offset head (actions alone)")
-    ap.add_argument("--gripper-weight", type=float, default=TrainConfig.gripper_weight,
-                    help="weight of the gripper channel's L1 in the training loss")
-    ap.add_argument("--control-noise", type=float, default=TrainConfig.control_noise_m,
-                    help="m: control learns from the hindsight offsets + this Gaussian noise (0: from predictions)")
-    ap.add_argument("--relative-control", action="store_true", help="control reads the predicted offsets, the TCP "
-                    "height and the gripper width only (VisualPolicyConfig.relative_control)")
-    ap.add_argument("--relative-perception", action="store_true", help="the goal-offset MLP reads the TCP orientation "
-                    "and gripper width of p_t only (VisualPolicyConfig.relative_perception)")
-    ap.add_argument("--world-goals", action="store_true", help="perception predicts the grasp and release points in "
-                    "the robot's frame; the offsets follow from the TCP pose (VisualPolicyConfig.world_goals)")
-    ap.add_argument("--no-velocity", action="store_true", help="hide p_t's joint velocities from the policy "
-                    "(the copycat shortcut: continuing the current motion)")
-    ap.add_argument("--wrist", action="store_true", help="also the wrist camera's view (a second image input)")
-    ap.add_argument("--wrist-data", help="the same episodes recorded by the wrist camera (when --data has no "
-                    "wrist video): e.g. irr-jax demos --camera wrist with the same seed")
-    ap.add_argument("--relabelled", nargs="+", default=[], help="DAgger rows (.npz of python -m "
-                    "irr_jax.data.relabel) to train on beside the demos")
-    ap.add_argument("--init", help="start from this policy directory (same architecture flags; its normalization "
-                    "is kept): a DAgger round fine-tuning the last")
-    ap.add_argument("--resume", action="store_true")
-    args = parse_args(ap, argv, "train-base")
-
-    def run() -> dict:
-        val_sessions = int_list(args.val_sessions, "--val-sessions", nonempty=True)
-        cfg = TrainConfig(epochs=args.epochs, time_budget_s=args.time_budget, batch_size=args.batch,
-                          learning_rate=args.lr, val_sessions=val_sessions,
-                          max_episodes=args.max_episodes, steps=args.steps, seed=args.seed, shift_px=args.shift_px,
-                          offset_weight=args.offset_weight, control_noise_m=args.control_noise,
-                          gripper_weight=args.gripper_weight)
-        layouts = ("validation", "evaluation") if args.final_eval else ("validation",)
-        pcfg = VisualPolicyConfig(encoder=args.encoder, token_dim=args.token_dim, keypoints=args.keypoints,
-                                  stem_keypoints=args.stem_keypoints, goal_offsets=not args.no_goal_offsets,
-                                  wrist=args.wrist or args.wrist_data is not None,
-                                  velocity_input=not args.no_velocity, relative_control=args.relative_control,
-                                  relative_perception=args.relative_perception, world_goals=args.world_goals)
-        return train(args.data, args.out, cfg, pcfg, resume=args.resume, evaluate_layouts=layouts,
-                     wrist_data=args.wrist_data, relabelled=tuple(args.relabelled),
-                     init=args.init)
-
-    return run_json(run)
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+            "command": "irr-jax train-base " + " ".join(sys.argv[1:])}

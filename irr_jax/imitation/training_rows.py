@@ -15,7 +15,7 @@ from irr_jax.data import DemoDataset
 from irr_jax.policies.visual import GOAL_OFFSET_SCALE, TCP_POS, TCP_QUAT
 
 if TYPE_CHECKING:
-    from irr_jax.policies.train import TrainConfig
+    from irr_jax.imitation.train_config import TrainConfig
 
 GRIPPER = 6  # the action's gripper channel (> 0 close, <= 0 open)
 FIELDS = ("frames", "state", "task", "target", "offsets")  # the training rows' columns, the loss's argument order

@@ -9,15 +9,13 @@ plus attention (4 T^2 D per block) up to the feature block, over the bf16 matrix
 
 from __future__ import annotations
 
-import argparse
-import sys
 import time
 
 import jax
 import jax.numpy as jnp
 
 from irr_jax.encoders import create
-from irr_jax.perf.timing import emit, median_seconds
+from irr_jax.perf.timing import median_seconds
 
 
 def flops_per_image(enc) -> float:
@@ -84,38 +82,3 @@ def bench_torch(name: str, batch: int) -> dict:
 def bf16_rate() -> float:
     a = jax.random.normal(jax.random.PRNGKey(0), (4096, 4096), jnp.bfloat16)
     return 2 * 4096**3 / median_seconds(jax.jit(lambda x: x @ x), a)
-
-
-def main(argv: list[str] | None = None) -> int:
-    from irr_jax.cli.run_record import parse_args
-
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--out")
-    args = parse_args(ap, argv, "bench encoder")
-    if args.quick:
-        cases, batches, ref_batch = ["tiny_dinov2", "tiny_dinosiglip"], [2, 4], 4
-    else:
-        cases, batches, ref_batch = (["dinov2_vits14_reg4", "dinov2_vitl14_reg4", "siglip_so400m14_224",
-                                      "dinosiglip_224"], [64, 128, 256, 512], 256)
-    rate = bf16_rate()
-    report = {"device": str(jax.devices()[0].device_kind), "platform": jax.default_backend(),
-              "bf16_matmul_flops_per_s": rate, "encoders": []}
-    for name in cases:
-        enc = create(name)
-        per = {b: bench_flax(name, b) for b in batches}
-        best_b = max(per, key=per.get)
-        floor = rate / flops_per_image(enc)
-        row = {"encoder": name, "flax_images_per_s": per, "flax_at_batch": per.get(ref_batch),
-               "best_batch": best_b, "flax_best_images_per_s": per[best_b], "floor_images_per_s": floor,
-               "fraction_of_floor": per[best_b] / floor, "torch": bench_torch(name, ref_batch)}
-        if row["torch"].get("images_per_s"):
-            row["flax_over_torch"] = row["flax_at_batch"] / row["torch"]["images_per_s"]
-        report["encoders"].append(row)
-        print(row, flush=True)
-    emit(report, args.out)
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,15 +1,12 @@
-"""Shared pieces of the benchmarks: median timing of a jitted call, and the report's tail (JSON on standard output
-when it is piped or IRR_JAX_JSON=1, a table on a terminal; always JSON in --out)."""
+"""Shared pieces of the benchmarks: median and chained best timing of a jitted call (the report's printing is the
+command line's: `irr_jax.cli.bench.emit`)."""
 
 from __future__ import annotations
 
-import json
 import time
 
 import jax
 import numpy as np
-
-from irr_jax.cli_support import emit_summary
 
 
 def median_seconds(f, *args, reps: int = 5) -> float:  # reps: timed calls
@@ -37,10 +34,3 @@ def best_chained_seconds(f, x, reps: int = 3) -> tuple[float, object]:
         best = min(best, time.perf_counter() - t0)
     return best, x
 
-
-def emit(report: dict, out: str | None) -> None:
-    """The benchmark's report: `emit_summary` on standard output, and the JSON into `out` when given."""
-    emit_summary(report)
-    if out:
-        with open(out, "w") as f:
-            f.write(json.dumps(report, indent=2) + "\n")

@@ -10,7 +10,7 @@ commanded TCP motion, as an OFT head predicts several future actions.
   misjudges a given scene the same way each time) plus per-query noise; it hesitates (timing jitter), moves
   slower, and on a few scenes its orientation estimate drifts (wrist driven toward the J5 = 0 singularity).
   Tuned by default to the paper's profile (about 56 % success, failures mostly from not centring on the
-  cube and the time limit, a few safety aborts): `python -m irr_jax.evaluation --policy imperfect` measures it
+  cube and the time limit, a few safety aborts): `irr-jax eval-base --policy imperfect` measures it
   (28/50 on the evaluation layouts).
 """
 

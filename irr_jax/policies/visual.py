@@ -11,7 +11,7 @@ reduced per token and flattened, and summarized by spatial-softmax keypoints (wh
 feature is: the robomimic / diffusion-policy way to make positions easy to read off; optionally also over a
 convolutional stem's finer map). Perception: an MLP on those features, p_t and the task predicts the goal offsets
 (where the demonstration's grasp and release happen relative to the TCP, and the grasp's yaw: labels the demos
-carry in hindsight, `irr_jax.policies.train.goal_offset_targets`); with `relative_perception` it reads, of p_t,
+carry in hindsight, `irr_jax.imitation.train.goal_offset_targets`); with `relative_perception` it reads, of p_t,
 only what does not locate the arm (the TCP's orientation, the gripper width); with `world_goals` it predicts the
 grasp and release points in the robot's frame and the offsets follow from p_t's TCP pose. Control: an MLP on the
 predicted offsets (no gradient back into perception), p_t (with `relative_control` only its TCP height and gripper

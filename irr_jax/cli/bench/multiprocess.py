@@ -26,7 +26,7 @@ import time
 
 import numpy as np
 
-_MODULE = "irr_jax.perf.multiprocess_check"
+_MODULE = "irr_jax.cli.bench.multiprocess"
 _PARAMS = ("actor", "critic", "actor_init")
 
 
@@ -137,8 +137,8 @@ def _wait(procs: list[subprocess.Popen], timeout: float) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli.bench import emit
     from irr_jax.cli.run_record import parse_args
-    from irr_jax.perf.timing import emit
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--processes", type=int, default=2)

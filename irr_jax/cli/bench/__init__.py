@@ -13,18 +13,29 @@ measured numbers and their commands.
 from __future__ import annotations
 
 import importlib
+import json
 import sys
 
-BENCHMARKS = {  # name -> (module, what it measures)
-    "env": ("irr_jax.perf.env_speed", "control and physics steps/s, MJX vs MuJoCo C"),
-    "render": ("irr_jax.perf.render_speed", "renderer frames/s against its counted floor and MuJoCo's renderer"),
-    "render-variants": ("irr_jax.perf.render_variants", "the renderer's looped and unrolled passes side by side"),
-    "reward": ("irr_jax.perf.reward_speed", "kNN reward and ablation-grid throughput against a matmul ceiling"),
-    "encoder": ("irr_jax.perf.encoder_speed", "encoder images/s in bf16, Flax vs timm"),
-    "learner": ("irr_jax.perf.learner_speed", "SAC updates/s and env steps/s of the compiled iteration"),
-    "multiprocess": ("irr_jax.perf.multiprocess_check", "N jax.distributed processes against one process on N devices"),
-    "scaling": ("irr_jax.perf.scaling", "data-parallel efficiency of the env and the learner over 1..n devices"),
+from irr_jax.cli_support import emit_summary, pick_subcommand
+
+BENCHMARKS = {  # name -> (the command's module, what it measures); the measuring code is irr_jax.perf's
+    "env": ("irr_jax.cli.bench.env", "control and physics steps/s, MJX vs MuJoCo C"),
+    "render": ("irr_jax.cli.bench.render", "renderer frames/s against its counted floor and MuJoCo's renderer"),
+    "render-variants": ("irr_jax.cli.bench.render_variants", "the renderer's looped and unrolled passes side by side"),
+    "reward": ("irr_jax.cli.bench.reward", "kNN reward and ablation-grid throughput against a matmul ceiling"),
+    "encoder": ("irr_jax.cli.bench.encoder", "encoder images/s in bf16, Flax vs timm"),
+    "learner": ("irr_jax.cli.bench.learner", "SAC updates/s and env steps/s of the compiled iteration"),
+    "multiprocess": ("irr_jax.cli.bench.multiprocess", "N jax.distributed processes against one process on N devices"),
+    "scaling": ("irr_jax.cli.bench.scaling", "data-parallel efficiency of the env and the learner over 1..n devices"),
 }
+
+
+def emit(report: dict, out: str | None) -> None:
+    """A benchmark's report: `emit_summary` on standard output, and the JSON into `out` when given."""
+    emit_summary(report)
+    if out:
+        with open(out, "w") as f:
+            f.write(json.dumps(report, indent=2) + "\n")
 
 
 def _usage() -> str:
@@ -34,8 +45,6 @@ def _usage() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from irr_jax.cli_support import pick_subcommand
-
     picked = pick_subcommand(list(sys.argv[1:] if argv is None else argv), BENCHMARKS, _usage(), "benchmark")
     if isinstance(picked, int):
         return picked

@@ -1,0 +1,70 @@
+"""`irr-jax eval-base`: the command line of `irr_jax.evaluation`, the library that does the work: the evaluation
+protocol: N fixed layouts, success with a 95 % Wilson interval, termination-cause counts."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from irr_jax.envs import make
+from irr_jax.evaluation import evaluate, summary_text
+from irr_jax.policies import POLICIES
+
+DESCRIPTION = (  # the library's own summary: what --help says first
+    'The evaluation protocol: N fixed layouts, success with a 95 % Wilson interval, termination-cause '
+    'counts.')
+
+
+def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli.run_record import parse_args
+    from irr_jax.cli_support import emit_summary
+
+    ap = argparse.ArgumentParser(description=DESCRIPTION)
+    ap.add_argument("--policy", default="imperfect", choices=sorted(POLICIES) + ["visual"],
+                    help="base policy: a scripted one (privileged poses; imperfect: the paper's 56 %% regime) or the "
+                    "imitation-trained visual pi_0 (the shipped DAgger one: 34 %% on the evaluation layouts, "
+                    "docs/benchmarks.md)")
+    ap.add_argument("--checkpoint", help="visual policy directory (default: assets/policies/visual_pi0_dagger, the "
+                    "project's trained checkpoint)")
+    ap.add_argument("--task", default="cube_to_container")
+    ap.add_argument("--backend", default="mujoco", choices=["mujoco", "mjx"])
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--split", default="evaluation", choices=["evaluation", "validation"],
+                    help="which fixed 50-layout set (validation: for tuning and selection)")
+    ap.add_argument("--execute", type=int, default=2, help="actions executed per chunk (OFT: 2 of 5)")
+    ap.add_argument("--out", help="also write the JSON summary here")
+    args = parse_args(ap, argv, "eval-base")
+    if args.policy == "visual":  # the imitation-trained pi_0: the env renders at its encoder's resolution
+        from irr_jax.policies.base_choice import SHIPPED
+        from irr_jax.policies.visual import VisualPolicy, default_checkpoint
+
+        try:
+            policy = VisualPolicy.load(args.checkpoint or default_checkpoint())
+        except (FileNotFoundError, ValueError) as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        env = make(args.task, backend=args.backend, **policy.env_overrides)
+        checkpoint = {"path": str(args.checkpoint or SHIPPED),
+                      "weights_sha256": policy.meta["weights_sha256"],
+                      "phi": policy.meta["phi"]["spec"]["encoder"] + "@" + policy.meta["phi"]["encoder_params_hash"]}
+    else:
+        policy, env, checkpoint = POLICIES[args.policy], None, None
+    try:
+        summary = evaluate(policy, args.task, args.backend, args.seed, execute=args.execute, split=args.split,
+                           env=env)
+    except (ValueError, FileNotFoundError, NotImplementedError) as e:  # an unknown task, a bad --execute
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    summary["policy"] = args.policy
+    if checkpoint:
+        summary["checkpoint"] = checkpoint
+    if args.out:
+        with open(args.out, "w") as f:
+            f.write(json.dumps(summary, indent=2) + "\n")
+    emit_summary(summary, table=summary_text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
