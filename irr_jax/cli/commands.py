@@ -41,6 +41,6 @@ COMMANDS: dict[str, Command] = {
     "export-parity": Command("irr_jax.cli.export_parity",
                              "the exported runtime against the training code on closed-loop observations", FILE),
     "video": Command("irr_jax.cli.video", "render an episode to MP4 and PNG frame grids"),
-    "bench": Command("irr_jax.cli.bench", "benchmarks: env | render | render-variants | reward | encoder | learner",
-                     FILE),
+    "bench": Command("irr_jax.cli.bench", "benchmarks: env | render | render-variants | reward | encoder | learner | "
+                     "scaling | multiprocess", FILE),
 }
