@@ -32,7 +32,7 @@ import numpy as np
 from irr_jax.benchmarks.nearmiss import score_irr
 from irr_jax.benchmarks.sanity import paired_differences
 from irr_jax.rewards.bank import ReferenceBank
-from irr_jax.rewards.calibration import threshold_calibrated
+from irr_jax.rewards.calibration import threshold_calibrated, threshold_positive_only
 from irr_jax.rewards.demo_bank import DemoBankConfig, build_demo_bank
 from irr_jax.rewards.metrics import acceptance, auc
 from irr_jax.stats import wilson_interval
@@ -121,12 +121,6 @@ def _last(windows: dict, m: int) -> dict:
     return {c: {**w, "images": w["images"][:, -m:], "proprio": w["proprio"][:, -m:]} for c, w in windows.items()}
 
 
-def _eta_at(r: np.ndarray, sensitivity: float) -> float:
-    """The largest eta accepting at least `sensitivity` of the scores r (eq. 6: accept r >= eta)."""
-    r = np.sort(np.asarray(r))[::-1]
-    return float(r[min(len(r) - 1, int(np.ceil(sensitivity * len(r))) - 1)])
-
-
 def detector_ablation(views: dict[str, dict], demos: dict, phi, cfg: AblationConfig = AblationConfig()) -> dict:
     """{"config", "variants": [{row, name, eta, categories: {c: acceptance}, heldout_sensitivity, auc, paired}]}.
 
@@ -192,7 +186,7 @@ def _etas(v: Variant, bank: ReferenceBank, windows: dict, r: dict, bench: list[s
             if ys.any():
                 eta[g] = threshold_calibrated(rs, ys, sensitivity).eta
         elif (ok := np.asarray(held["success"], bool) & (held["task_id"] == g)).any():
-            eta[g] = _eta_at(r[HELDOUT][ok], sensitivity)
+            eta[g] = threshold_positive_only(r[HELDOUT][ok], sensitivity).eta  # the held-out sitting's
     return eta, judged
 
 

@@ -19,9 +19,10 @@ would put a new session's successes far out on eq. 4's tail. eta per task, posit
   sessions it was fitted on: the report says so, `eta_judged_on_its_own_sessions`); or
 - `eta_leave_out="episode"`: the bank's own successful windows, each scored with its own endpoint left out, what a
   success scores under conditions the bank has seen (a simulator's fixed scene, the same sitting on a robot).
-A user with demos from one sitting only has no session to leave out: "session" refuses, "episode" is what is left,
-and its eta says nothing about a new sitting (docs/concepts.md). The held-out sessions' rewards (successes and
-failures) are reported either way.
+With "session" the gates' ranges (below) come from every bank session, the left-out one's included: only the kNN
+leaves it out. A user with demos from one sitting only has no session to leave out: "session" refuses, "episode" is
+what is left, and its eta says nothing about a new sitting (docs/concepts.md). The held-out sessions' rewards
+(successes and failures) are reported either way.
 `proprio_gate` (names of p_t dimensions, e.g. "gripper.width") adds a positive-only proprioceptive gate
 (`irr_jax.rewards.proprio_gate`): the range of those dimensions over the bank's successful windows, widened by
 `proprio_margin`; eta is then chosen on the gated rewards. `stillness` adds the positive-only stillness gate
@@ -59,7 +60,8 @@ class DemoBankConfig:
     eta_leave_out: str = "session"  # eta from: "session": each bank session's successes against the bank without
     #                                  that session; "holdout": the held-out sessions' successes; "episode": the
     #                                  bank's own successes, each without its own endpoint
-    holdout_sessions: tuple[int, ...] = (4,)  # sessions that choose eta and never enter the bank
+    holdout_sessions: tuple[int, ...] = (4,)  # sessions that never enter the bank: they test eta (with
+    #                                            eta_leave_out="holdout" they choose it)
     pooling: str = "mean"  # eq. 1's P
     batch: int = 64  # images per embedding call (one compiled shape)
     proprio_gate: tuple[str, ...] = ()  # p_t dimensions gated to the successes' range (empty: no gate)
