@@ -143,3 +143,17 @@ def test_both_cameras_record_one_episode_in_two_views(tmp_path):
         with pytest.raises(ValueError, match="the dataset's cameras are"):
             w.add_episode(EpisodeRecord(frames=alone[0].frames, state=alone[0].state, action=alone[0].action,
                                         task="t"))
+
+
+def test_a_video_scored_by_a_wrist_bank_must_film_the_wrist(tmp_path, capsys):
+    """irr-jax video --bank: a bank of wrist-camera endpoints scores wrist frames only (one line, exit 2 otherwise)."""
+    import json
+
+    from irr_jax.cli import main
+
+    (tmp_path / "bank.report.json").write_text(json.dumps({"camera": "observation.images.wrist"}))
+    argv = ["video", "--bank", str(tmp_path / "bank"), "--phi", str(tmp_path / "phi"), "--out", str(tmp_path / "v")]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"error: the bank {tmp_path / 'bank'} holds wrist-camera endpoints and the video films the "
+                   "third_person camera: pass --camera wrist"]
