@@ -130,10 +130,13 @@ def detector_ablation(views: dict[str, dict], demos: dict, phi, cfg: AblationCon
     if cfg.camera not in views or cfg.camera not in demos:
         raise ValueError(f"the default recipe's camera {cfg.camera!r} needs its windows and demos; got windows of "
                          f"{sorted(views)} and demos of {sorted(demos)}")
+    cameras = tuple(c for c in views if c in demos)
+    held = {c: heldout_windows(demos[c], cfg.holdout_sessions) for c in cameras}  # read once per camera
     banks: dict = {}
+    scored: dict = {}  # (camera, pooling, single reference, m) -> (windows, r_T): the threshold rows share default's
     out = []
     decisions: dict = {}  # variant name -> {category: accepted [n]} (the views row's fusion needs them)
-    for v in variants(cfg, tuple(c for c in views if c in demos)):
+    for v in variants(cfg, cameras):
         key = (v.camera, v.pooling)
         if key not in banks:
             bank_cfg = DemoBankConfig(k=cfg.k, pooling=v.pooling, proprio_gate=cfg.proprio_gate,
@@ -143,10 +146,13 @@ def detector_ablation(views: dict[str, dict], demos: dict, phi, cfg: AblationCon
         bank = _medoid_bank(bank) if v.single_reference else bank
         known = {c: w for c, w in views[v.camera].items() if np.all(np.isin(w["task_id"], [
             t for t in range(bank.num_tasks) if bank.size(t)]))}  # categories of tasks the bank holds
-        windows = _last({**known, HELDOUT: heldout_windows(demos[v.camera], cfg.holdout_sessions)}, v.window)
-        scores: dict = {}
-        score_irr(windows, phi, {"v": bank}, k=1 if v.single_reference else cfg.k, scores_out=scores)
-        r = {c: s[0] for c, s in scores["v"].items()}
+        how = (v.camera, v.pooling, v.single_reference, v.window)
+        if how not in scored:
+            windows = _last({**known, HELDOUT: held[v.camera]}, v.window)
+            scores: dict = {}
+            score_irr(windows, phi, {"v": bank}, k=1 if v.single_reference else cfg.k, scores_out=scores)
+            scored[how] = windows, {c: s[0] for c, s in scores["v"].items()}
+        windows, r = scored[how]
         eta, judged = _etas(v, bank, windows, r, list(known), cfg.sensitivity)
         accepted = {c: r[c] >= eta[np.asarray(windows[c]["task_id"])] for c in windows}
         decisions[v.name] = accepted
@@ -155,8 +161,7 @@ def detector_ablation(views: dict[str, dict], demos: dict, phi, cfg: AblationCon
         names = [v.name for v in variants(cfg, tuple(views)) if v.row in ("default", "views")]
         fused = {c: np.logical_and.reduce([decisions[n][c] for n in names]) for c in decisions[names[0]]}
         first = views[cfg.camera]
-        windows = {**{c: first[c] for c in fused if c != HELDOUT},
-                   HELDOUT: heldout_windows(demos[cfg.camera], cfg.holdout_sessions)}
+        windows = {**{c: first[c] for c in fused if c != HELDOUT}, HELDOUT: held[cfg.camera]}
         ones = {c: np.ones(len(w["success"]), bool) for c, w in windows.items()}
         out.append(_row(Variant("views", "both views (each must accept)", "+".join(views), "-", cfg.window),
                         np.array([np.nan]), windows, None, fused, ones, None))

@@ -96,7 +96,7 @@ def generate(cfg: NearMissConfig | None = None) -> dict[str, dict]:
         env, _, res = correct_run
         region = (env.config.layout.region_low, env.config.layout.region_high)
         out[c] = derive_windows(c, env, res, out["correct"], cfg.size(c), cfg.seed + CATEGORIES.index(c),
-                                cfg.elsewhere_distance_m, region, lambda e, r: render_windows(e, r, batch=cfg.batch))
+                                cfg.elsewhere_distance_m, region, cfg.batch)
     return {c: out[c] for c in cfg.categories}
 
 

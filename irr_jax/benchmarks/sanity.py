@@ -22,6 +22,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from irr_jax.benchmarks.windows import render_windows
 from irr_jax.envs import TerminationCause
 from irr_jax.envs.config import TABLE_HEIGHT
 from irr_jax.envs.termination import CUBE_HALF, inside_container
@@ -57,10 +58,10 @@ def edited_cube_positions(category: str, final_priv: np.ndarray, seed: int, dist
 
 
 def derive_windows(category: str, env, result, correct: dict, n: int, seed: int, distance_m, region,
-                   render) -> dict:
+                   batch: int) -> dict:
     """The derived category's windows from the correct rollout `result` (its first n episodes): the same fields as
     the benchmark's generated categories, plus `pair_index` [n]. `correct`: the correct windows' dict (its layouts,
-    p_t, task ids); render(env, result) -> uint8 [n, m, H, W, 3]."""
+    p_t, task ids); batch: window frames per render call."""
     ids = env.ids
     take = lambda tree: jax.tree.map(lambda v: v[:n], tree)  # noqa: E731
     sub = dataclasses.replace(result, success=result.success[:n], cause=result.cause[:n],
@@ -78,7 +79,7 @@ def derive_windows(category: str, env, result, correct: dict, n: int, seed: int,
     rel = cube[:, 0:2] - priv[:, 10:12]
     m = qpos.shape[1]
     edited = dataclasses.replace(sub, window_qpos=qpos)
-    return {"images": render(env, edited), "success": success,
+    return {"images": render_windows(env, edited, batch=batch), "success": success,
             "cause": np.where(success, int(TerminationCause.SUCCESS), int(TerminationCause.FAILURE)).astype(np.int32),
             "layouts": correct["layouts"][:n], "proprio": correct["proprio"][:n], "task_id": correct["task_id"][:n],
             "offset_m": np.zeros((n, 2), np.float32), "release_height_m": np.zeros(n, np.float32),
