@@ -5,6 +5,9 @@
 #   bash scripts/gpu_session.sh mini     # a short budget: reward, render and env headline numbers only
 #   bash scripts/gpu_session.sh speed    # learner speed, brax SAC, env speed (no training run)
 #   bash scripts/gpu_session.sh pi0      # the visual pi_0's targets: collect 245 demos, train, 50-layout evaluations
+#   bash scripts/gpu_session.sh backbone # issue 42: pretrain the backbone (runs/bb, kept while warm), its probes
+#   bash scripts/gpu_session.sh pi0bb    # issue 42: pi_0 from the 245 demos alone on the backbone and, beside it,
+#                                        # from random init (the control), both evaluated on validation100 + eval200
 #   RQ2V_RUNS="oracle:0 irr-decision-gate:0 vip:0" RQ2V_PARALLEL=3 bash scripts/gpu_session.sh rq2v   # issue 16
 #   bash scripts/gpu_session.sh wheels     # install carried wheel folders only (.whl_arrow, then .whl_av: past one carry)
 #   bash scripts/gpu_session.sh nearmiss                               # issue 15's benchmark on the GPU machine
@@ -206,6 +209,30 @@ PY
       --out "$OUT/multiprocess.json"
     step multiprocess_mjx 240 python3 -m irr_jax.cli.bench.multiprocess --processes 2 --platform gpu \
       --task cube_to_container --per-device-envs 64 --per-device-batch 256 --out "$OUT/multiprocess_mjx.json"
+    ;;
+  backbone)  # issue 42: the backbone (masked image modelling on rendered scenes), then its linear probes against a
+    # random init and the shipped phi. BB_STEPS / BB_BUDGET (s) / BB_BATCH set the run; the weights land in runs/bb
+    # (kept between warm calls) and are copied into $RESULTS (the results tar leaves safetensors out)
+    step pretrain $((${BB_BUDGET:-300} + 120)) python3 -m irr_jax.cli.main pretrain --out runs/bb \
+      --steps "${BB_STEPS:-6000}" --batch-scenes "${BB_BATCH:-128}" --time-budget "${BB_BUDGET:-300}" --no-progress
+    mkdir -p "$RESULTS/backbone" && cp runs/bb/backbone/* runs/bb/summary.json runs/bb/progress.jsonl "$RESULTS/backbone/"
+    cp runs/bb/summary.json runs/bb/progress.jsonl "$OUT/" 2>/dev/null
+    step probe 150 python3 -m irr_jax.cli.main probe --backbone runs/bb/backbone --train-scenes 4000 \
+      --test-scenes 2000 --out "$OUT/probes.json"
+    ;;
+  pi0bb)  # issue 42: pi_0 from the 245 demos alone (DART 0.04 at collection, no relabelling), two views, the shipped
+    # recipe's round 0 with the gripper weight, on the backbone (runs/bb/backbone) and from random init side by side
+    common=(--both-cameras --perturb-rate 0.04 --encoder vit_cell96_p12_medium --relative-perception --relative-control
+            --control-noise 0.007 --gripper-weight "${PI0_GRIP:-20}" --batch 64 --lr 5e-4 --epochs "${PI0_EPOCHS:-12}"
+            --time-budget "${PI0_BUDGET:-200}" --eval-splits validation100,evaluation200 --no-progress)
+    step pi0bb $((${PI0_BUDGET:-200} + 330)) python3 scripts/pi0_pipeline.py --out runs/pi0bb "${common[@]}" \
+      --backbone runs/bb/backbone --encoder-lr-scale "${PI0_ENC_LR:-0.3}" &
+    step pi0rand $((${PI0_BUDGET:-200} + 330)) python3 scripts/pi0_pipeline.py --out runs/pi0rand "${common[@]}" &
+    wait
+    for r in pi0bb pi0rand; do
+      cp "runs/$r/pipeline.json" "$OUT/$r.json" 2>/dev/null
+      mkdir -p "$RESULTS/$r" && cp -r runs/$r/n*/policy "$RESULTS/$r/" 2>/dev/null
+    done
     ;;
   train)  # replay ratio utd * batch / envs (16 on the CPU run: 2 * 512 / 64); checkpoints without the replay
     step train $((${TRAIN_BUDGET:-420} + 150)) python3 -m irr_jax.cli.main train --backend mjx \

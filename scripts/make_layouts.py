@@ -1,11 +1,12 @@
-"""Write a fixed layout set (50 per task) into assets/racer3/: the evaluation or the validation layouts.
+"""Write a fixed layout set into assets/racer3/: one of irr_jax.envs.layouts.SPLITS (50, 50, 200 or 100 per task).
 
     python scripts/make_layouts.py --split validation     # assets/racer3/validation_layouts.json
 
 Each task's set is written once and is then part of the protocol: the script never rewrites a task already in the
 file (a changed sampler would silently change the set); run on an existing file it adds the tasks the file lacks
-(cube_to_fixture's were added that way) and refuses when there are none. Seeds: irr_jax.envs.layouts.SPLITS
-(evaluation 20260331, validation 20261215); tune and select on validation, report once on evaluation.
+(cube_to_fixture's were added that way) and refuses when there are none. Seeds and sizes: irr_jax.envs.layouts.SPLITS
+(evaluation 20260331, validation 20261215, evaluation200 20261223, validation100 20261224); tune and select on
+validation(100), report once on evaluation(200).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import numpy as np
 
 from irr_jax.envs.assets import ASSET_DIR
 from irr_jax.envs.config import EnvConfig
-from irr_jax.envs.layouts import N_EVAL_LAYOUTS, SPLITS, sample_layout
+from irr_jax.envs.layouts import SPLITS, sample_layout
 
 TASKS = ("cube_to_container", "cube_to_target_container", "cube_to_fixture")  # append only: the index seeds a task
 
@@ -28,7 +29,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--split", required=True, choices=sorted(SPLITS))
     args = ap.parse_args(argv)
-    name, seed = SPLITS[args.split]
+    name, seed, count = SPLITS[args.split]
     path = ASSET_DIR / name
     table = json.loads(path.read_text()) if path.exists() else {}
     missing = [task for task in TASKS if task not in table]
@@ -39,7 +40,7 @@ def main(argv: list[str] | None = None) -> int:
     for task in missing:
         i = TASKS.index(task)  # the task's place in TASKS, never reordered, seeds its draws
         config = EnvConfig(task=task)
-        keys = jax.random.split(jax.random.fold_in(jax.random.PRNGKey(seed), i), N_EVAL_LAYOUTS)
+        keys = jax.random.split(jax.random.fold_in(jax.random.PRNGKey(seed), i), count)
         layouts = np.asarray(jax.vmap(lambda k, c=config: sample_layout(k, c))(keys))
         table[task] = {
             "split": args.split,

@@ -6,6 +6,9 @@
     python scripts/pi0_pipeline.py ... --counts 25,50,100 --time-budget 60                # data efficiency
     python scripts/pi0_pipeline.py --out runs/pi0_curve --data data/demos --wrist-data data/demos_wrist \
         --counts 25,50,100,195 --steps 3272                                               # recorded demos, two views
+    python scripts/pi0_pipeline.py --out $OUT/pi0bb --both-cameras --perturb-rate 0.04 --backbone runs/bb/backbone \
+        --encoder vit_cell96_p12_medium --relative-perception --relative-control --control-noise 0.007 \
+        --gripper-weight 20 --eval-splits validation100,evaluation200     # the 245 demos alone, from a backbone
 
 The demonstrations are collected into memory (`irr_jax.data.collect.collect_in_memory`: the same seeded sessions as
 `irr-jax demos`, without the dataset files, so it runs where pyarrow and PyAV are not installed;
@@ -39,14 +42,20 @@ def pipeline(args) -> dict:
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     pcfg = VisualPolicyConfig(encoder=args.encoder, token_dim=args.token_dim, keypoints=args.keypoints,
-                              stem_keypoints=args.stem_keypoints, wrist=args.wrist_data is not None)
+                              stem_keypoints=args.stem_keypoints,
+                              wrist=args.wrist_data is not None or args.both_cameras,
+                              relative_perception=args.relative_perception, relative_control=args.relative_control)
     if pcfg.image_size != args.image_size:
         raise ValueError(f"--image-size {args.image_size} but encoder {args.encoder} takes {pcfg.image_size} px")
+    from irr_jax.data.perturbation import PerturbationConfig
+
     ccfg = CollectConfig(sessions=args.sessions, per_session=args.per_session, image_size=args.image_size,
-                         seed=args.data_seed)
+                         seed=args.data_seed, both_cameras=args.both_cameras,
+                         perturbation=PerturbationConfig(rate=args.perturb_rate))
     report = {"device": str(jax.devices()[0].device_kind), "backend": jax.default_backend(),
               "collect_config": {"sessions": ccfg.sessions, "per_session": ccfg.per_session,
-                                 "image_size": ccfg.image_size, "seed": ccfg.seed},
+                                 "image_size": ccfg.image_size, "seed": ccfg.seed,
+                                 "both_cameras": ccfg.both_cameras, "perturb_rate": args.perturb_rate},
               "policy_config": dataclasses.asdict(pcfg)}
     if args.data:
         from irr_jax.data import DemoDataset
@@ -66,7 +75,8 @@ def pipeline(args) -> dict:
                 writer.add_episode(rec)
         report["collect"]["write_dataset_s"] = time.perf_counter() - t0
     tcfg = TrainConfig(epochs=args.epochs, time_budget_s=args.time_budget, batch_size=args.batch,
-                       learning_rate=args.lr, seed=args.seed,
+                       learning_rate=args.lr, seed=args.seed, gripper_weight=args.gripper_weight,
+                       control_noise_m=args.control_noise, encoder_lr_scale=args.encoder_lr_scale,
                        val_sessions=tuple(int(v) for v in args.val_sessions.split(",")))
     n_train = len(split(demos, tcfg)[0])
     counts = sorted({min(int(c), n_train) for c in args.counts.split(",")}) if args.counts else [n_train]
@@ -77,18 +87,20 @@ def pipeline(args) -> dict:
             cfg = dataclasses.replace(cfg, steps=args.steps)
         t0 = time.perf_counter()
         summary = train(demos, out / f"n{n}", cfg, pcfg, progress=args.progress, evaluate_layouts=(),
-                        wrist_data=args.wrist_data)
+                        wrist_data=args.wrist_data, backbone=args.backbone)
         train_s = time.perf_counter() - t0
         policy = VisualPolicy.load(out / f"n{n}" / "policy")
         point = {"train_episodes": summary["train_episodes"], "train_frames": summary["train_frames"],
                  "epochs": summary["epochs"], "steps": summary["steps"],
                  "best_val_l1": summary["best_val_l1"], "train_s": train_s}
         layouts = ("validation", "evaluation") if (args.final_eval and n == n_train) else ("validation",)
+        if args.eval_splits:
+            layouts = tuple(x for x in args.eval_splits.split(",") if x)
         for split_name in layouts:
             t0 = time.perf_counter()
             ev = evaluate_policy(policy, split_name)
             point[f"{split_name}_eval"] = {k: ev[k] for k in ("success_rate", "successes", "episodes", "wilson95",
-                                                              "causes") if k in ev}
+                                                              "causes", "outcomes") if k in ev}
             point[f"{split_name}_eval_s"] = time.perf_counter() - t0
         report["points"].append(point)
         print(json.dumps(point), file=sys.stderr, flush=True)
@@ -121,6 +133,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--write-dataset", help="also write the demos as a LeRobot dataset here")
     ap.add_argument("--data", help="train on this recorded dataset instead of collecting (LeRobot v3.0 layout)")
     ap.add_argument("--wrist-data", help="with --data: the same episodes seen by the wrist camera (two views)")
+    ap.add_argument("--both-cameras", action="store_true", help="collect both cameras in memory: a two-view pi_0")
+    ap.add_argument("--perturb-rate", type=float, default=0.0, help="DART pushes at collection (irr-jax demos)")
+    ap.add_argument("--backbone", help="start the encoder from this pretrained backbone directory")
+    ap.add_argument("--encoder-lr-scale", type=float, default=TrainConfig.encoder_lr_scale)
+    ap.add_argument("--gripper-weight", type=float, default=TrainConfig.gripper_weight)
+    ap.add_argument("--control-noise", type=float, default=TrainConfig.control_noise_m, help="m")
+    ap.add_argument("--relative-perception", action="store_true")
+    ap.add_argument("--relative-control", action="store_true")
+    ap.add_argument("--eval-splits", default="", help="comma-separated layout sets (overrides --final-eval's)")
     ap.add_argument("--no-progress", dest="progress", action="store_false")
     return run_json(lambda: pipeline(ap.parse_args(argv)))
 

@@ -11,9 +11,9 @@ import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 # bottom to top; a room may import its own layer and those below (docs/architecture.md draws this)
-LAYERS = (("stats", "progress", "runtime"), ("envs",), ("encoders",), ("policies",), ("evaluation",), ("data",),
-          ("imitation",), ("rewards",), ("agents",), ("export", "external"), ("benchmarks", "experiments", "perf"),
-          ("cli", "cli_support"))
+LAYERS = (("stats", "progress", "runtime"), ("envs",), ("encoders",), ("policies",), ("evaluation",),
+          ("data", "pretraining"), ("imitation",), ("rewards",), ("agents",), ("export", "external"),
+          ("benchmarks", "experiments", "perf"), ("cli", "cli_support"))
 LAYER = {room: i for i, rooms in enumerate(LAYERS) for room in rooms}
 
 

@@ -159,16 +159,23 @@ def test_autoreset_draws_fresh_layout(env):
 
 
 @pytest.mark.parametrize("task", ["cube_to_container", "cube_to_target_container", "cube_to_fixture"])
-def test_validation_and_evaluation_layouts_are_disjoint(task):
-    """Tuning and selection use the validation set; the evaluation set reports once: 50 each, none shared."""
-    from irr_jax.envs.assets import load_layouts
-    from irr_jax.envs.layouts import validate_layouts
+def test_layout_splits_are_disjoint(task):
+    """Tuning and selection use the validation sets; the evaluation sets report once: each its size, no layout shared
+    by any two of the four sets, every one inside the table region."""
+    import itertools
 
-    ev, val = load_layouts(task, "evaluation"), load_layouts(task, "validation")
-    assert ev.shape == val.shape == (50, LAYOUT_SIZE)
-    validate_layouts(val, EnvConfig(task=task))
-    gaps = np.linalg.norm(ev[:, None, :2] - val[None, :, :2], axis=-1)  # cube positions, every pair
-    assert gaps.min() > 1e-4
+    from irr_jax.envs.assets import load_layouts
+    from irr_jax.envs.layouts import SPLITS, validate_layouts
+
+    sets = {name: load_layouts(task, name) for name in SPLITS}
+    assert {name: a.shape for name, a in sets.items()} == {
+        "evaluation": (50, LAYOUT_SIZE), "validation": (50, LAYOUT_SIZE), "evaluation200": (200, LAYOUT_SIZE),
+        "validation100": (100, LAYOUT_SIZE)}
+    for a in sets.values():
+        validate_layouts(a, EnvConfig(task=task))
+    for (na, a), (nb, b) in itertools.combinations(sets.items(), 2):
+        gaps = np.linalg.norm(a[:, None, :2] - b[None, :, :2], axis=-1)  # cube positions, every pair
+        assert gaps.min() > 1e-4, (na, nb)
     with pytest.raises(ValueError, match="unknown layout split"):
         load_layouts(task, "test")
 

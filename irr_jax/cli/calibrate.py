@@ -7,6 +7,7 @@ import argparse
 import sys
 
 from irr_jax.cli_support import BAD_INPUT, emit_summary
+from irr_jax.envs.layouts import SPLITS
 from irr_jax.experiments.agreement import agreement
 from irr_jax.policies.base_choice import BASE_KINDS
 
@@ -24,7 +25,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--base-checkpoint", help="--base visual: its policy directory (default: the shipped pi_0)")
     ap.add_argument("--residual", metavar="CKPT", help="label a trained combined controller's attempts: the ckpt/ "
                     "of an irr-jax train run (its best-so-far checkpoint; the base is the checkpoint's)")
-    ap.add_argument("--split", default="validation", choices=["validation", "evaluation"])
+    ap.add_argument("--split", default="validation", choices=sorted(SPLITS))
     ap.add_argument("--sampled", type=int, default=0, help="instead: this many sampled training layouts")
     ap.add_argument("--k", type=int, default=5)
     ap.add_argument("--pooling", default=None, help="eq. 1's pooling (default: the bank's)")

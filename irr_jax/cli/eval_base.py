@@ -8,6 +8,7 @@ import json
 import sys
 
 from irr_jax.envs import make
+from irr_jax.envs.layouts import SPLITS
 from irr_jax.evaluation import evaluate, summary_text
 from irr_jax.policies import POLICIES
 
@@ -30,8 +31,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--task", default="cube_to_container")
     ap.add_argument("--backend", default="mujoco", choices=["mujoco", "mjx"])
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--split", default="evaluation", choices=["evaluation", "validation"],
-                    help="which fixed 50-layout set (validation: for tuning and selection)")
+    ap.add_argument("--split", default="evaluation", choices=sorted(SPLITS),
+                    help="which fixed layout set: evaluation (50) or evaluation200 (200) report a final policy once; "
+                    "validation (50) and validation100 (100) are for tuning and selection")
     ap.add_argument("--execute", type=int, default=2, help="actions executed per chunk (OFT: 2 of 5)")
     ap.add_argument("--out", help="also write the JSON summary here")
     args = parse_args(ap, argv, "eval-base")

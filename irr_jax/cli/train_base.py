@@ -59,6 +59,12 @@ def main(argv: list[str] | None = None) -> int:
                     "irr_jax.imitation.relabel) to train on beside the demos")
     ap.add_argument("--init", help="start from this policy directory (same architecture flags; its normalization "
                     "is kept): a DAgger round fine-tuning the last")
+    ap.add_argument("--backbone", help="start the encoder from this pretrained backbone directory (irr-jax pretrain; "
+                    "--encoder must be its preset)")
+    ap.add_argument("--encoder-lr-scale", type=float, default=TrainConfig.encoder_lr_scale,
+                    help="the encoder's learning rate as a fraction of the head's (0: frozen)")
+    ap.add_argument("--eval-splits", default=None, help="comma-separated layout sets evaluated at the end (default: "
+                    "validation, and evaluation with --final-eval)")
     ap.add_argument("--resume", action="store_true")
     args = parse_args(ap, argv, "train-base")
 
@@ -68,8 +74,15 @@ def main(argv: list[str] | None = None) -> int:
                           learning_rate=args.lr, val_sessions=val_sessions,
                           max_episodes=args.max_episodes, steps=args.steps, seed=args.seed, shift_px=args.shift_px,
                           offset_weight=args.offset_weight, control_noise_m=args.control_noise,
-                          gripper_weight=args.gripper_weight)
+                          gripper_weight=args.gripper_weight, encoder_lr_scale=args.encoder_lr_scale)
         layouts = ("validation", "evaluation") if args.final_eval else ("validation",)
+        if args.eval_splits is not None:
+            from irr_jax.envs.layouts import SPLITS
+
+            layouts = tuple(s.strip() for s in args.eval_splits.split(",") if s.strip())
+            bad = [s for s in layouts if s not in SPLITS]
+            if bad:
+                raise ValueError(f"--eval-splits: unknown split(s) {bad}; choose from {sorted(SPLITS)}")
         pcfg = VisualPolicyConfig(encoder=args.encoder, token_dim=args.token_dim, keypoints=args.keypoints,
                                   stem_keypoints=args.stem_keypoints, goal_offsets=not args.no_goal_offsets,
                                   wrist=args.wrist or args.wrist_data is not None,
@@ -77,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
                                   relative_perception=args.relative_perception, world_goals=args.world_goals)
         return train(args.data, args.out, cfg, pcfg, resume=args.resume, evaluate_layouts=layouts,
                      wrist_data=args.wrist_data, relabelled=tuple(args.relabelled),
-                     init=args.init)
+                     init=args.init, backbone=args.backbone)
 
     return run_json(run)
 

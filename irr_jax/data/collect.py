@@ -257,15 +257,15 @@ def collect_in_memory(config: CollectConfig, progress: bool = True):
     from irr_jax.data.memory import InMemoryDemos
 
     env = _env(config.validate())
-    if config.both_cameras:
-        raise ValueError("collect_in_memory keeps one camera: collect both_cameras demos to a dataset (collect)")
     t0 = time.perf_counter()
     records = list(episode_records(config, progress))
     demos = InMemoryDemos(records, fps=round(1.0 / env.config.ctrl_dt),
-                          name=f"<in memory: {config.sessions} x {config.per_session} demos, seed {config.seed}>")
+                          name=f"<in memory: {config.sessions} x {config.per_session} demos, seed {config.seed}>",
+                          camera=camera_key(config.camera))
     summary = summarize([_summary_row(r) for r in records], env.config.ctrl_dt, time.perf_counter() - t0,
                         config.sessions)
-    summary["bytes_in_memory"] = int(sum(r.frames.nbytes + r.state.nbytes + r.action.nbytes for r in records))
+    summary["bytes_in_memory"] = int(sum(r.frames.nbytes + r.state.nbytes + r.action.nbytes
+                                         + sum(f.nbytes for f in (r.more_frames or {}).values()) for r in records))
     return demos, summary
 
 

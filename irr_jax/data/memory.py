@@ -17,10 +17,16 @@ from irr_jax.data.lerobot_format import DatasetError, EpisodeRecord
 class InMemoryDemos:
     """`episodes` (per-episode rows, as DemoDataset's), `episode(i)`, `window_frames(i)`, `fps`, `tasks`."""
 
-    def __init__(self, records: list[EpisodeRecord], fps: float, name: str = "<in memory>"):
+    def __init__(self, records: list[EpisodeRecord], fps: float, name: str = "<in memory>",
+                 camera: str = "observation.images.third_person"):
         if not records:
             raise DatasetError(f"{name}: no episodes")
         self.root, self.fps, self.records = name, float(fps), list(records)
+        self.camera = camera  # the video key of `frames`; a record's `more_frames` hold the other cameras
+        more = sorted(records[0].more_frames or {})
+        if any(sorted(r.more_frames or {}) != more for r in records):
+            raise DatasetError(f"{name}: the episodes record different cameras")
+        self.cameras = [camera] + more
         self.tasks = {i: t for i, t in enumerate(dict.fromkeys(r.task for r in self.records))}
         index = {t: i for i, t in self.tasks.items()}
         self.episodes = []
@@ -54,6 +60,14 @@ class InMemoryDemos:
         if images:
             out["frames"] = np.asarray(r.frames, np.uint8)
         return out
+
+    def frames(self, index: int, camera: str | None = None) -> np.ndarray:
+        """uint8 [T, H, W, 3] of one camera (default: `camera`), as DemoDataset.frames."""
+        if camera is None or camera == self.camera:
+            return np.asarray(self.records[index].frames, np.uint8)
+        if camera not in self.cameras:
+            raise DatasetError(f"{self.root}: no camera {camera!r}; cameras: {self.cameras}")
+        return np.asarray(self.records[index].more_frames[camera], np.uint8)
 
     def window_frames(self, index: int) -> np.ndarray:
         frames = self.episode(index)["frames"]

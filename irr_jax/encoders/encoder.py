@@ -58,6 +58,10 @@ PRESETS: dict[str, tuple[tuple[str, ViTConfig, tuple, tuple], ...]] = {
     "vit_cell96_p12_conv_small": (("dino", _cell(64, 4, 2, 128, conv_stem=(24, 48)), DINO_MEAN, DINO_STD),),
     # 96 px with 8 px patches (a 12 x 12 grid): patches of about 8 cm on the table instead of 12
     "vit_cell96_p8_small": (("dino", _cell(64, 4, 2, 128, patch=8), DINO_MEAN, DINO_STD),),
+    # the pretrained backbone's architecture (`irr-jax pretrain`, assets/backbones): DINOv2-reg4 tokens at 96 px with
+    # 12 px patches (pi_0's resolution and grid), 128 wide, 8 blocks: 1.6 M parameters (6.3 MB), as wide as the
+    # repository's size allows (a ViT-S/14's 87 MB of float32 weights exceeds what the device carry holds)
+    "vit_cell96_p12_medium": (("dino", _cell(128, 8, 4, 512), DINO_MEAN, DINO_STD),),
     # 128 px with 8 px patches (a 16 x 16 grid): the cube spans about a patch; a GPU-sized schedule
     "vit_cell128_p8": (("dino", _cell(192, 6, 3, 768, image=128, patch=8), DINO_MEAN, DINO_STD),),
     # tiny configs of the same architectures, for tests; the SigLIP branch is deeper than the DINOv2 one, as in

@@ -120,7 +120,9 @@ class ViT(nn.Module):
     #                                STEM_ONLY: the convolutional stem's output map alone
 
     @nn.compact
-    def __call__(self, pixels):
+    def __call__(self, pixels, mask=None):
+        """mask [B, grid * grid] bool (masked image modelling, `irr_jax.pretraining`): those patches' embeddings are
+        replaced by a learned "mask_token" (a parameter that exists only in params initialized with a mask)."""
         c = self.cfg
         for i, ch in enumerate(c.conv_stem):
             pixels = nn.Conv(ch, (2, 2), (2, 2), padding="VALID", dtype=self.dtype, name=f"stem_conv_{i}")(pixels)
@@ -133,6 +135,9 @@ class ViT(nn.Module):
                     name="patch_embed")(pixels)
         b = x.shape[0]
         x = x.reshape(b, -1, c.width)  # row-major over (H, W), as timm's flatten(2)
+        if mask is not None:
+            token = self.param("mask_token", nn.initializers.normal(0.02), (1, 1, c.width))
+            x = jnp.where(mask[..., None], token.astype(x.dtype), x)
         pos = self.param("pos_embed", nn.initializers.normal(0.02), (1, c.grid * c.grid, c.width))
         x = x + pos.astype(x.dtype)
         prefix = []

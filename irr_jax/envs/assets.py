@@ -193,8 +193,8 @@ def _arm_geoms(model: mujoco.MjModel) -> tuple[int, ...]:
 
 
 def load_layouts(task: str, split: str = "evaluation") -> np.ndarray:
-    """A fixed layout set of `task`: float32 [50, F] (see `irr_jax.envs.layouts`). split "evaluation" (reports a
-    final policy once) or "validation" (tuning and checkpoint selection)."""
+    """A fixed layout set of `task`: float32 [N, F] (see `irr_jax.envs.layouts`). split "evaluation" / "evaluation200"
+    (50 / 200: report a final policy once) or "validation" / "validation100" (50 / 100: tuning and selection)."""
     from irr_jax.envs.layouts import SPLITS
 
     if split not in SPLITS:

@@ -13,10 +13,14 @@ Training layouts: `sample_layout(rng, config)`: cube and container centres unifo
 valid one (a pure function of the key: same seed, same layout). The target container of
 cube_to_target_container is a fair coin.
 
-Fixed layout sets, 50 per task, written once by `scripts/make_layouts.py` from this sampler and never regenerated:
-- evaluation (`assets/racer3/eval_layouts.json`, seed `EVAL_SEED`): reports a final policy, once;
-- validation (`assets/racer3/validation_layouts.json`, seed `VALIDATION_SEED`): tuning and checkpoint selection.
-The two sets share no layout (`tests/test_env.py`).
+Fixed layout sets per task, written once by `scripts/make_layouts.py` from this sampler and never regenerated:
+- evaluation (`assets/racer3/eval_layouts.json`, 50, seed `EVAL_SEED`): reports a final policy, once;
+- validation (`assets/racer3/validation_layouts.json`, 50, seed `VALIDATION_SEED`): tuning and checkpoint selection;
+- evaluation200 (`assets/racer3/eval200_layouts.json`, 200) and validation100
+  (`assets/racer3/validation100_layouts.json`, 100): the larger protocol (a Wilson interval about +-7 points wide
+  at 200 instead of +-14 at 50); the 50-layout sets stay for continuity. Report on evaluation200, tune on
+  validation100.
+No two sets share a layout (`tests/test_env.py`).
 """
 
 from __future__ import annotations
@@ -29,8 +33,15 @@ from irr_jax.envs.config import TASK_IDS, EnvConfig
 LAYOUT_SIZE = 10
 EVAL_SEED = 20260331
 VALIDATION_SEED = 20261215
+EVAL200_SEED = 20261223
+VALIDATION100_SEED = 20261224
 N_EVAL_LAYOUTS = 50
-SPLITS = {"evaluation": ("eval_layouts.json", EVAL_SEED), "validation": ("validation_layouts.json", VALIDATION_SEED)}
+# split -> (file under assets/racer3, sampler seed, layouts per task)
+SPLITS = {"evaluation": ("eval_layouts.json", EVAL_SEED, N_EVAL_LAYOUTS),
+          "validation": ("validation_layouts.json", VALIDATION_SEED, N_EVAL_LAYOUTS),
+          "evaluation200": ("eval200_layouts.json", EVAL200_SEED, 200),
+          "validation100": ("validation100_layouts.json", VALIDATION100_SEED, 100)}
+REPORT_SPLITS = ("evaluation", "evaluation200")  # report once; the others tune and select
 _CANDIDATES = 64
 
 

@@ -55,7 +55,7 @@ def _shift(images: jax.Array, key: jax.Array, pad: int) -> jax.Array:
 
 def train(data, out, cfg: TrainConfig | None = None, pcfg: VisualPolicyConfig | None = None,
           resume: bool = False, progress: bool = True, evaluate_layouts: tuple[str, ...] = ("validation",),
-          wrist_data=None, relabelled=(), init=None) -> dict:
+          wrist_data=None, relabelled=(), init=None, backbone=None) -> dict:
     """Train, select by validation loss, save OUT/policy, evaluate; returns the summary (also OUT/summary.json).
     With `pcfg.wrist`, the wrist frames come from `data` or `wrist_data` (see `wrist_source`). `relabelled`: .npz
     files of DAgger rows (`irr_jax.imitation.relabel`) trained on beside the demos' training rows (the normalization and
@@ -89,9 +89,23 @@ def train(data, out, cfg: TrainConfig | None = None, pcfg: VisualPolicyConfig | 
                     for f in dataclasses.fields(pcfg) if getattr(start.config, f.name) != getattr(pcfg, f.name)}
             raise ValueError(f"init policy's config differs from this run's (field: (init, run)): {diff}")
         norm = start.norm
+    backbone_enc = None
+    if backbone is not None:
+        if start is not None:
+            raise ValueError("give --init or --backbone, not both (an init policy already has its encoder)")
+        from irr_jax.pretraining.masked_modeling import load_backbone
+
+        backbone_enc, backbone_params, backbone_meta = load_backbone(backbone)
+        if backbone_meta["encoder"] != pcfg.encoder:
+            raise ValueError(f"backbone {backbone} is a {backbone_meta['encoder']}; this run's encoder is "
+                             f"{pcfg.encoder} (pass --encoder {backbone_meta['encoder']})")
     demo_rows = len(tr["frames"])
     provenance = {"relabelled": [str(p) for p in relabelled],
-                  "init": None if init is None else str(init) if not isinstance(init, VisualPolicy) else "given"}
+                  "init": None if init is None else str(init) if not isinstance(init, VisualPolicy) else "given",
+                  "backbone": None if backbone is None else {
+                      "path": str(backbone), "encoder_params_hash": backbone_meta["encoder_params_hash"],
+                      "weights_sha256": backbone_meta["weights_sha256"]},
+                  "privileged_relabels": sum(_relabelled_rows(p) for p in relabelled)}
     if relabelled:
         from irr_jax.imitation.relabel import load_relabelled
 
@@ -112,6 +126,10 @@ def train(data, out, cfg: TrainConfig | None = None, pcfg: VisualPolicyConfig | 
     schedule = optax.warmup_cosine_decay_schedule(0.0, cfg.learning_rate, cfg.warmup_steps,
                                                   max(cfg.warmup_steps + 1, cfg.epochs * steps_per_epoch))
     opt = optax.chain(optax.clip_by_global_norm(1.0), optax.adamw(schedule, weight_decay=cfg.weight_decay))
+    if cfg.encoder_lr_scale != 1.0:  # the encoder's updates scaled after Adam's normalization (a slower encoder)
+        opt = optax.chain(opt, optax.masked(optax.scale(cfg.encoder_lr_scale),
+                                            lambda p: {k: jax.tree.map(lambda _, e=(k == "encoder"): e, v)
+                                                       for k, v in p.items()}))
     target_n = lambda t: (t - norm.action_mean) / norm.action_std
 
     def losses(params, images, state, task, target, offsets, wrist_images=None, noise_key=None, weighted=False):
@@ -159,6 +177,8 @@ def train(data, out, cfg: TrainConfig | None = None, pcfg: VisualPolicyConfig | 
     key = jax.random.PRNGKey(cfg.seed)
     params = (VisualPolicy.init_params(pcfg, jax.random.fold_in(key, 1)) if start is None
               else jax.tree.map(jnp.array, start.params))  # a copy: the step donates its parameters
+    if backbone_enc is not None:
+        params["encoder"] = jax.tree.map(jnp.array, backbone_params)
     state = {"params": params, "opt": opt.init(params), "epoch": 0, "best": float("inf")}
     mgr = ocp.CheckpointManager(out / "ckpt", options=ocp.CheckpointManagerOptions(max_to_keep=2, create=True))
     rows = []
@@ -230,6 +250,12 @@ def _mean_loss(fn, params, rows, batch, fields=FIELDS) -> tuple[float, float]:
         raise ValueError(f"validation set of {n} rows is smaller than one batch ({batch})")
     act, off = np.asarray(jnp.stack(vals).mean(0))
     return float(act), float(off)
+
+
+def _relabelled_rows(path) -> int:
+    """How many DAgger rows (states labelled by the privileged expert) a relabelled .npz holds."""
+    with np.load(path) as z:
+        return int(z["state"].shape[0])
 
 
 def _made(data, cfg: TrainConfig, epoch: int, val: float) -> dict:

@@ -24,6 +24,8 @@ class TrainConfig:
     val_every: int = 1  # epochs between validation passes (and checkpoints); the last epoch always validates
     steps: int = 0  # > 0: this many gradient steps whatever the data size (epochs set from it, about 8 validation
     #                 passes, no time budget): the same budget at every point of a data-efficiency curve
+    encoder_lr_scale: float = 1.0  # the encoder's learning rate as a fraction of the head's (a pretrained backbone
+    #                                fine-tuned gently: OFT fine-tunes its backbone too, 0 would freeze it)
     successful_only: bool = True
     seed: int = 0
 
@@ -33,6 +35,8 @@ class TrainConfig:
                              f"({self.val_every}) must be >= 1")
         if not self.gripper_weight > 0:
             raise ValueError(f"gripper_weight must be > 0, got {self.gripper_weight}")
+        if not 0.0 <= self.encoder_lr_scale <= 1.0:
+            raise ValueError(f"encoder_lr_scale must be in [0, 1], got {self.encoder_lr_scale}")
         if self.steps < 0:
             raise ValueError(f"steps must be >= 0 (0: epochs and the time budget decide), got {self.steps}")
         if self.max_episodes is not None and self.max_episodes < 1:

@@ -1,0 +1,159 @@
+"""How hard each fixed layout set is for a base policy, and whether a low score is the layouts, the seed or the policy.
+
+    runs = outcome_runs(policy, env, splits=("evaluation", "validation", "evaluation200"), seeds=(0, 1, 2))
+    report = difficulty_report(runs, {s: load_layouts(task, s) for s in runs})
+
+A base policy on the fixed layouts of a split, once per seed (the seed draws the arm's home-pose noise and the
+scene's randomization; a deterministic policy such as the visual pi_0 differs between seeds only through them),
+gives an outcome matrix [seeds, layouts]. From the matrices of several splits the report separates three causes of a
+split's low rate:
+- seed: the spread of one split's count over seeds, and the chance of a seed's count as low as the one reported
+  given each layout's success probability estimated from the *other* seeds (a Poisson-binomial tail);
+- layouts: each layout's success averaged over seeds; the chance that `reference` (default "evaluation", 50
+  layouts) is drawn as hard from the pool of every other split's layouts (a resampling test: random sets of the
+  same size drawn from the pool, their mean success against the reference's);
+- what makes a layout hard: a logistic fit of success on the layout's geometry (`layout_features`) over the other
+  splits' episodes, and its predicted rate for the reference set against the observed one.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+
+import numpy as np
+
+from irr_jax.evaluation import evaluate
+from irr_jax.stats import wilson_interval
+
+FEATURES = ("cube_reach_m", "cube_lateral_m", "cube_yaw_abs_rad", "container_reach_m", "cube_to_container_m")
+
+
+def outcome_runs(policy: Callable, env, splits: Iterable[str], seeds: Iterable[int],
+                 on_run: Callable[[str, int, dict], None] | None = None) -> dict:
+    """{split: {"seeds": [..], "outcomes": [one "0"/"1" string per seed, layout order], "causes": [per seed]}}:
+    `irr_jax.evaluation.evaluate` of `policy` on each split's fixed layouts once per seed. `on_run(split, seed,
+    summary)` is called after each (progress, or saving as it goes)."""
+    seeds = [int(s) for s in seeds]
+    if not seeds:
+        raise ValueError("outcome_runs needs at least one seed")
+    runs = {}
+    for split in splits:
+        rows = []
+        for seed in seeds:
+            summary = evaluate(policy, env=env, split=split, seed=seed)
+            rows.append(summary)
+            if on_run is not None:
+                on_run(split, seed, summary)
+        runs[split] = {"seeds": seeds, "outcomes": [r["outcomes"] for r in rows],
+                       "causes": [r["causes"] for r in rows]}
+    return runs
+
+
+def layout_features(layouts: np.ndarray) -> np.ndarray:
+    """[N, len(FEATURES)] geometry of each layout (m, rad): the cube's distance from the robot's base axis, its
+    lateral offset |y|, its |yaw|, the container's distance from the base axis, and the cube-container distance."""
+    a = np.asarray(layouts, np.float64)
+    if a.ndim != 2 or a.shape[1] < 6:
+        raise ValueError(f"layouts must be [N, >= 6] (cube x, y, yaw, container x, y, yaw, ...); got {a.shape}")
+    return np.stack([np.hypot(a[:, 0], a[:, 1]), np.abs(a[:, 1]), np.abs(a[:, 2]), np.hypot(a[:, 3], a[:, 4]),
+                     np.hypot(a[:, 0] - a[:, 3], a[:, 1] - a[:, 4])], axis=1)
+
+
+def _matrix(run: dict) -> np.ndarray:
+    m = np.array([[c == "1" for c in s] for s in run["outcomes"]], dtype=bool)
+    if m.ndim != 2 or m.shape[1] == 0:
+        raise ValueError("a run's outcome strings must be non-empty and of equal length")
+    return m
+
+
+def poisson_binomial_cdf(p: np.ndarray, k: int) -> float:
+    """P(sum of independent Bernoulli(p_i) <= k), exactly (dynamic programming over the p_i)."""
+    dist = np.zeros(len(p) + 1)
+    dist[0] = 1.0
+    for q in np.asarray(p, np.float64):
+        dist[1:] = dist[1:] * (1 - q) + dist[:-1] * q
+        dist[0] *= 1 - q
+    return float(dist[: k + 1].sum())
+
+
+def fit_logistic(x: np.ndarray, y: np.ndarray, l2: float = 1e-3, iterations: int = 50) -> np.ndarray:
+    """Weights [1 + F] (intercept first) of a logistic regression of y in {0, 1} on standardized x, by Newton's
+    method with a small L2 penalty (the intercept unpenalized)."""
+    x, y = np.asarray(x, np.float64), np.asarray(y, np.float64)
+    xb = np.hstack([np.ones((len(x), 1)), x])
+    w = np.zeros(xb.shape[1])
+    pen = np.full(xb.shape[1], l2)
+    pen[0] = 0.0
+    for _ in range(iterations):
+        p = 1 / (1 + np.exp(-xb @ w))
+        grad = xb.T @ (p - y) + pen * w
+        hess = (xb * (p * (1 - p))[:, None]).T @ xb + np.diag(pen + 1e-9)
+        w -= np.linalg.solve(hess, grad)
+    return w
+
+
+def _split_summary(m: np.ndarray) -> dict:
+    counts = m.sum(axis=1)
+    k, n = int(m.sum()), int(m.size)
+    per_layout = m.mean(axis=0)
+    return {"layouts": int(m.shape[1]), "seeds": int(m.shape[0]), "per_seed_successes": counts.tolist(),
+            "pooled": {"successes": k, "episodes": n, "success_rate": k / n, "wilson95": list(wilson_interval(k, n))},
+            "seed_range": [int(counts.min()), int(counts.max())],
+            "layouts_that_flip_between_seeds": int(((per_layout > 0) & (per_layout < 1)).sum()),
+            "layouts_never_solved": int((per_layout == 0).sum()), "layouts_always_solved": int((per_layout == 1).sum()),
+            "seeds_identical": bool((m == m[0]).all())}
+
+
+def difficulty_report(runs: dict, layouts: dict, reference: str = "evaluation", reported_seed: int = 0,
+                      draws: int = 20000, seed: int = 0) -> dict:
+    """The report of the module docstring. runs: `outcome_runs`' value; layouts: {split: [N, F]} the same splits'
+    layouts in the same order. `reported_seed`: the seed whose count on `reference` was the reported one."""
+    if reference not in runs:
+        raise ValueError(f"reference split {reference!r} not among the runs {sorted(runs)}")
+    if set(runs) - set(layouts):
+        raise ValueError(f"layouts missing for {sorted(set(runs) - set(layouts))}")
+    mats = {s: _matrix(r) for s, r in runs.items()}
+    for s, m in mats.items():
+        if m.shape[1] != len(layouts[s]):
+            raise ValueError(f"split {s}: {m.shape[1]} outcomes per seed but {len(layouts[s])} layouts")
+    out = {"splits": {s: _split_summary(m) for s, m in mats.items()}, "reference": reference}
+    ref = mats[reference]
+    others = [s for s in mats if s != reference]
+
+    seed_test = None  # is the reported count a low draw of the seed, given the reference layouts?
+    ref_seeds = runs[reference]["seeds"]
+    if reported_seed in ref_seeds and len(ref_seeds) > 1:
+        i = ref_seeds.index(reported_seed)
+        rest = np.delete(ref, i, axis=0).mean(axis=0)
+        k = int(ref[i].sum())
+        seed_test = {"reported_seed": reported_seed, "reported_successes": k,
+                     "expected_from_other_seeds": float(rest.sum()),
+                     "p_at_most_reported": poisson_binomial_cdf(rest, k)}
+    out["seed"] = seed_test
+
+    if others:  # are the reference layouts a hard draw from the pool of every other split's layouts?
+        pool = np.concatenate([mats[s].mean(axis=0) for s in others])
+        rng = np.random.default_rng(seed)
+        n = ref.shape[1]
+        means = pool[rng.integers(0, len(pool), size=(draws, n))].mean(axis=1)
+        ref_mean = float(ref.mean())
+        out["layouts"] = {"reference_mean_success": ref_mean, "pool_layouts": int(len(pool)),
+                          "pool_mean_success": float(pool.mean()),
+                          "p_draw_at_most_reference": float((means <= ref_mean).mean()),
+                          "draws": draws}
+        x = np.concatenate([np.repeat(layout_features(layouts[s]), mats[s].shape[0], axis=0) for s in others])
+        y = np.concatenate([mats[s].reshape(-1) for s in others])
+        mu, sd = x.mean(axis=0), x.std(axis=0) + 1e-12
+        w = fit_logistic((x - mu) / sd, y)
+        xr = (layout_features(layouts[reference]) - mu) / sd
+        pred = 1 / (1 + np.exp(-(w[0] + xr @ w[1:])))
+        pool_pred = 1 / (1 + np.exp(-(w[0] + (x - mu) / sd @ w[1:])))
+        weights = dict(zip(FEATURES, w[1:].tolist(), strict=True))
+        out["geometry"] = {"features": list(FEATURES), "standardized_weights": weights,
+                           "intercept": float(w[0]), "reference_predicted_success": float(pred.mean()),
+                           "reference_observed_success": float(ref.mean()),
+                           "pool_predicted_success": float(pool_pred.mean()),
+                           "reference_feature_means": dict(zip(FEATURES, layout_features(layouts[reference])
+                                                               .mean(axis=0).tolist(), strict=True)),
+                           "pool_feature_means": dict(zip(FEATURES, mu.tolist(), strict=True))}
+    return out

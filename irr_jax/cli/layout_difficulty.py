@@ -1,0 +1,113 @@
+"""`irr-jax layout-difficulty`: the command line of `irr_jax.benchmarks.layout_difficulty`, the library that does the
+work: a base policy on several fixed layout sets, several seeds each, and whether a low score is the layouts, the
+seed or the policy.
+
+    irr-jax layout-difficulty --policy visual --splits evaluation,validation,evaluation200,validation100 \
+        --seeds 0,1,2 --out runs/difficulty
+
+OUT/runs.json grows after each (split, seed) evaluation (a stopped command keeps what it measured; `--resume`
+skips what is there); OUT/report.json is the report.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import sys
+
+from irr_jax.envs.layouts import SPLITS
+
+DESCRIPTION = ("A base policy on several fixed layout sets and seeds: whether a low score is the layouts, the seed or "
+               "the policy.")
+
+
+def _names(text: str, flag: str) -> list[str]:
+    names = [s.strip() for s in text.split(",") if s.strip()]
+    if not names:
+        raise ValueError(f"{flag} is empty; give a comma-separated list")
+    return names
+
+
+def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli.run_record import parse_args
+    from irr_jax.cli_support import emit_summary
+    from irr_jax.policies import POLICIES
+
+    ap = argparse.ArgumentParser(description=DESCRIPTION, formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    ap.add_argument("--policy", default="visual", choices=sorted(POLICIES) + ["visual"],
+                    help="base policy: the visual pi_0 or a scripted one (privileged poses)")
+    ap.add_argument("--checkpoint", help="visual policy directory (default: the shipped pi_0)")
+    ap.add_argument("--splits", default="evaluation,validation,evaluation200,validation100",
+                    help=f"comma-separated layout sets, of {sorted(SPLITS)}")
+    ap.add_argument("--reference", default="evaluation", help="the split whose low score is examined")
+    ap.add_argument("--seeds", default="0,1,2", help="comma-separated seeds (home-pose noise, scene draws)")
+    ap.add_argument("--reported-seed", type=int, default=0, help="the seed of the reference's reported count")
+    ap.add_argument("--home-noise", type=float, default=0.0, help="rad: uniform joint noise of the start pose per "
+                    "seed (0: the protocol's fixed start, where a deterministic policy gives one outcome per layout "
+                    "whatever the seed)")
+    ap.add_argument("--task", default="cube_to_container")
+    ap.add_argument("--backend", default="mujoco", choices=["mujoco", "mjx"])
+    ap.add_argument("--out", required=True, help="output directory (runs.json, report.json)")
+    ap.add_argument("--resume", action="store_true", help="keep the (split, seed) runs already in OUT/runs.json")
+    args = parse_args(ap, argv, "layout-difficulty")
+    try:
+        splits = _names(args.splits, "--splits")
+        seeds = [int(s) for s in _names(args.seeds, "--seeds")]
+        bad = [s for s in splits if s not in SPLITS]
+        if bad:
+            raise ValueError(f"--splits: unknown split(s) {bad}; choose from {sorted(SPLITS)}")
+        if args.reference not in splits:
+            raise ValueError(f"--reference {args.reference!r} is not among --splits {splits}")
+        out = pathlib.Path(args.out)
+        runs_path = out / "runs.json"
+        if runs_path.exists() and not args.resume:
+            raise FileExistsError(f"{runs_path} exists: pass --resume to keep it, or choose another --out")
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except FileExistsError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+
+    from irr_jax.benchmarks.layout_difficulty import difficulty_report
+    from irr_jax.envs import make
+    from irr_jax.envs.assets import load_layouts
+    from irr_jax.evaluation import evaluate
+    from irr_jax.progress import progress_bar
+
+    if args.policy == "visual":
+        from irr_jax.policies.visual import VisualPolicy, default_checkpoint
+
+        try:
+            policy = VisualPolicy.load(args.checkpoint or default_checkpoint())
+        except (FileNotFoundError, ValueError) as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        env = make(args.task, backend=args.backend, home_noise=args.home_noise, **policy.env_overrides)
+    else:
+        policy, env = POLICIES[args.policy], make(args.task, backend=args.backend, home_noise=args.home_noise)
+    out.mkdir(parents=True, exist_ok=True)
+    done = json.loads(runs_path.read_text()) if runs_path.exists() else {}
+    todo = [(s, k) for s in splits for k in seeds if str(k) not in done.get(s, {})]
+    bar = progress_bar(total=len(todo), unit="evaluation")
+    for split, seed in todo:
+        summary = evaluate(policy, env=env, split=split, seed=seed)
+        done.setdefault(split, {})[str(seed)] = {"outcomes": summary["outcomes"], "causes": summary["causes"],
+                                                 "wall_s": summary["wall_s"]}
+        runs_path.write_text(json.dumps(done, indent=1) + "\n")
+        bar(1)
+    bar(None)
+    runs = {s: {"seeds": seeds, "outcomes": [done[s][str(k)]["outcomes"] for k in seeds],
+                "causes": [done[s][str(k)]["causes"] for k in seeds]} for s in splits}
+    report = difficulty_report(runs, {s: load_layouts(args.task, s) for s in splits}, reference=args.reference,
+                               reported_seed=args.reported_seed)
+    report.update({"policy": args.policy, "checkpoint": str(args.checkpoint or "shipped"), "task": args.task,
+                   "backend": args.backend, "home_noise_rad": args.home_noise})
+    (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+    emit_summary(report)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
