@@ -141,7 +141,7 @@ def difficulty_report(runs: dict, layouts: dict, reference: str = "evaluation", 
                           "pool_mean_success": float(pool.mean()),
                           "p_draw_at_most_reference": float((means <= ref_mean).mean()),
                           "draws": draws}
-        x = np.concatenate([np.repeat(layout_features(layouts[s]), mats[s].shape[0], axis=0) for s in others])
+        x = np.concatenate([np.tile(layout_features(layouts[s]), (mats[s].shape[0], 1)) for s in others])  # seed-major
         y = np.concatenate([mats[s].reshape(-1) for s in others])
         mu, sd = x.mean(axis=0), x.std(axis=0) + 1e-12
         w = fit_logistic((x - mu) / sd, y)
