@@ -165,7 +165,11 @@ def _add_reward_cost(cost: dict | None, oracle_cost: dict | None) -> None:
     cost["reward_share_of_epoch"] = extra / cost["epoch_s"]
 
 
-def report(runs: list[tuple[str, list[dict], dict]], out: pathlib.Path) -> dict:
+def report(runs: list[tuple[str, list[dict], dict]], out: pathlib.Path, rates=None) -> dict:
+    """The report of the module docstring, with the human-effort ledger (`irr_jax.experiments.effort_ledger`, at
+    `rates`: OperatorSeconds) as OUT/ledger.json and a table of report.md."""
+    from irr_jax.experiments.effort_ledger import ledger, ledger_markdown
+
     out.mkdir(parents=True, exist_ok=True)
     table = []
     for name, rows, summary in runs:
@@ -216,8 +220,10 @@ def report(runs: list[tuple[str, list[dict], dict]], out: pathlib.Path) -> dict:
         _plot_seed_curves(conds, out / "seeds.png")
     if any(w.get("fpr") is not None for r in table for w in r["training"]):
         _plot_agreement(table, out / "agreement.png")
-    (out / "report.md").write_text(_markdown(table, out, conds))
-    result = {"runs": table, "conditions": conds}
+    effort = ledger(runs, rates)
+    (out / "report.md").write_text(_markdown(table, out, conds) + "\n".join(ledger_markdown(effort)) + "\n")
+    (out / "ledger.json").write_text(json.dumps(effort, indent=2) + "\n")
+    result = {"runs": table, "conditions": conds, "ledger": effort}
     (out / "report.json").write_text(json.dumps(result, indent=2))
     return result
 

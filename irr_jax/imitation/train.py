@@ -106,6 +106,12 @@ def train(data, out, cfg: TrainConfig | None = None, pcfg: VisualPolicyConfig | 
                       "path": str(backbone), "encoder_params_hash": backbone_meta["encoder_params_hash"],
                       "weights_sha256": backbone_meta["weights_sha256"]},
                   "privileged_relabels": sum(_relabelled_rows(p) for p in relabelled)}
+    used = sorted(train_eps + val_eps) if cfg.max_episodes is not None else range(ds.num_episodes)
+    lengths = [int(ds.episodes[e]["length"]) for e in used]
+    provenance["human_effort"] = {  # what a person did for this policy (irr_jax.experiments.effort_ledger)
+        "demonstrations": len(lengths), "demo_mean_s": float(np.mean(lengths)) / float(ds.fps),
+        "relabelled_states": provenance["privileged_relabels"] + _inherited(start, "relabelled_states"),
+        "relabel_rollouts": sum(_relabel_rollouts(p) for p in relabelled) + _inherited(start, "relabel_rollouts")}
     if relabelled:
         from irr_jax.imitation.relabel import load_relabelled
 
@@ -250,6 +256,17 @@ def _mean_loss(fn, params, rows, batch, fields=FIELDS) -> tuple[float, float]:
         raise ValueError(f"validation set of {n} rows is smaller than one batch ({batch})")
     act, off = np.asarray(jnp.stack(vals).mean(0))
     return float(act), float(off)
+
+
+def _inherited(start, key: str) -> int:
+    """The init policy's own count of `key` in its human_effort record (a DAgger round adds to its parent's)."""
+    return int(((start.meta if start is not None else {}).get("human_effort") or {}).get(key, 0))
+
+
+def _relabel_rollouts(path) -> int:
+    """How many of the policy's own rollouts (each a reset of a real cell) a relabelled .npz came from."""
+    with np.load(path) as z:
+        return int(json.loads(str(z["summary"])).get("episodes", 0)) if "summary" in z.files else 0
 
 
 def _relabelled_rows(path) -> int:
