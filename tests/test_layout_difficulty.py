@@ -77,3 +77,15 @@ def test_layout_features_are_geometry():
     np.testing.assert_allclose(layout_features(a)[0], [0.5, 0.4, 0.5, 0.3, 0.4])
     with pytest.raises(ValueError, match="layouts must be"):
         layout_features(np.zeros((3, 2)))
+
+
+def test_start_sensitivity_pairs_the_same_layouts():
+    from irr_jax.benchmarks.layout_difficulty import start_sensitivity
+
+    fixed = {"evaluation": {"seeds": [0], "outcomes": ["110011"]}}
+    perturbed = {"evaluation": {"seeds": [1, 2], "outcomes": ["100011", "110011"]}}
+    r = start_sensitivity(fixed, perturbed)["evaluation"]
+    assert r["fixed_successes"] == 4 and r["perturbed_mean_successes"] == 3.5
+    assert [(x["flipped"], x["worsened"], x["improved"]) for x in r["perturbed"]] == [(1, 1, 0), (0, 0, 0)]
+    with pytest.raises(ValueError, match="perturbed"):
+        start_sensitivity(fixed, {"evaluation": {"seeds": [1], "outcomes": ["10"]}})

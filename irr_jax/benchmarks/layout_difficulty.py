@@ -23,7 +23,7 @@ from collections.abc import Callable, Iterable
 import numpy as np
 
 from irr_jax.evaluation import evaluate
-from irr_jax.stats import wilson_interval
+from irr_jax.stats import paired_exact_test, wilson_interval
 
 FEATURES = ("cube_reach_m", "cube_lateral_m", "cube_yaw_abs_rad", "container_reach_m", "cube_to_container_m")
 
@@ -156,4 +156,23 @@ def difficulty_report(runs: dict, layouts: dict, reference: str = "evaluation", 
                            "reference_feature_means": dict(zip(FEATURES, layout_features(layouts[reference])
                                                                .mean(axis=0).tolist(), strict=True)),
                            "pool_feature_means": dict(zip(FEATURES, mu.tolist(), strict=True))}
+    return out
+
+
+def start_sensitivity(fixed: dict, perturbed: dict) -> dict:
+    """Per split in both: the fixed-start protocol's outcome string (its first seed) against each perturbed-start
+    seed's on the same layouts: the counts, the layouts whose outcome differs, and the exact McNemar test
+    (`irr_jax.stats.paired_exact_test`; improved = solved only with the perturbed start). fixed, perturbed:
+    `outcome_runs`-shaped dicts (e.g. two `irr-jax layout-difficulty` runs.json read back)."""
+    out = {}
+    for split in sorted(set(fixed) & set(perturbed)):
+        base = fixed[split]["outcomes"][0]
+        rows = []
+        for seed, o in zip(perturbed[split]["seeds"], perturbed[split]["outcomes"], strict=True):
+            if len(o) != len(base):
+                raise ValueError(f"split {split}: {len(base)} fixed-start outcomes but {len(o)} perturbed")
+            t = paired_exact_test(base, o)
+            rows.append({"seed": seed, "successes": o.count("1"), "flipped": t["improved"] + t["worsened"], **t})
+        out[split] = {"layouts": len(base), "fixed_successes": base.count("1"), "perturbed": rows,
+                      "perturbed_mean_successes": float(np.mean([r["successes"] for r in rows]))}
     return out

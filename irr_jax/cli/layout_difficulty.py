@@ -46,6 +46,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--home-noise", type=float, default=0.0, help="rad: uniform joint noise of the start pose per "
                     "seed (0: the protocol's fixed start, where a deterministic policy gives one outcome per layout "
                     "whatever the seed)")
+    ap.add_argument("--against", help="another layout-difficulty OUT (e.g. the fixed-start one): each split's outcomes "
+                    "compared layout by layout with this run's seeds (start sensitivity)")
     ap.add_argument("--task", default="cube_to_container")
     ap.add_argument("--backend", default="mujoco", choices=["mujoco", "mjx"])
     ap.add_argument("--out", required=True, help="output directory (runs.json, report.json)")
@@ -102,6 +104,13 @@ def main(argv: list[str] | None = None) -> int:
                 "causes": [done[s][str(k)]["causes"] for k in seeds]} for s in splits}
     report = difficulty_report(runs, {s: load_layouts(args.task, s) for s in splits}, reference=args.reference,
                                reported_seed=args.reported_seed)
+    if args.against:
+        from irr_jax.benchmarks.layout_difficulty import start_sensitivity
+
+        other = json.loads((pathlib.Path(args.against) / "runs.json").read_text())
+        fixed = {s: {"seeds": sorted(v, key=int), "outcomes": [v[k]["outcomes"] for k in sorted(v, key=int)]}
+                 for s, v in other.items()}
+        report["against"] = {"run": str(args.against), "splits": start_sensitivity(fixed, runs)}
     report.update({"policy": args.policy, "checkpoint": str(args.checkpoint or "shipped"), "task": args.task,
                    "backend": args.backend, "home_noise_rad": args.home_noise})
     (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
