@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 
 import mujoco
 import numpy as np
@@ -55,6 +56,21 @@ def test_arm_file_carries_the_gripper_and_gripper_file_compiles_alone():
     assert arm.njnt == 8 and arm.nu == 8 and _named(arm, mujoco.mjtObj.mjOBJ_SITE, "tcp")
     hand = mujoco.MjModel.from_xml_path(str(ASSET_DIR / "hande.xml"))
     assert hand.njnt == 2 and hand.nu == 2
+
+
+SCENE_FILES = ("scene.xml", "scene_two_containers.xml", "scene_fixture.xml")
+
+
+@pytest.mark.parametrize("where", ["repo_root", "elsewhere"])
+def test_scene_files_load_by_relative_path_from_any_folder(where, tmp_path, monkeypatch):
+    """Issue 46 point 8: a relative path (as a user types it) works from the repository root and from another
+    folder; the gripper's actuators stay after the arm's, so ctrl is [joint1..joint6, left_finger, right_finger]."""
+    monkeypatch.chdir(ASSET_DIR.parents[1] if where == "repo_root" else tmp_path)
+    for scene in SCENE_FILES:
+        m = mujoco.MjModel.from_xml_path(os.path.relpath(ASSET_DIR / scene))
+        names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, i) for i in range(m.nu)]
+        assert names == [f"joint{i}" for i in range(1, 7)] + ["left_finger", "right_finger"], (scene, names)
+        assert _named(m, mujoco.mjtObj.mjOBJ_SITE, "tcp"), scene
 
 
 def test_finger_container_contacts_option():

@@ -29,13 +29,13 @@
   </default>
 
   <asset>
-    <!-- The gripper is its own file; `attach` below mounts it with no name prefix, so its names (tcp,
-         left_finger, right_finger, ...) are the model's names. MuJoCo warns once that an empty prefix may not
-         round-trip through mj_saveXML; nothing here saves XML. -->
-    <model name="hande" file="hande.xml"/>
     <material name="racer_white" rgba="0.92 0.92 0.90 1"/>
     <material name="racer_grey" rgba="0.25 0.27 0.30 1"/>
   </asset>
+
+  <!-- The gripper (hande.xml) comes in three parts: its defaults and materials here, its bodies at the flange,
+       its actuators and sensor after the arm's (so ctrl is [joint1..joint6, left_finger, right_finger]). -->
+  <include file="hande_defaults.xml"/>
 
   <worldbody>
     <!-- Frame origin on J1's axis at the mounting plane; x forward, z up. -->
@@ -82,7 +82,7 @@
                   <!-- The Hand-E's frame coincides with the flange site's: origin at the flange face, z along
                        the tool axis. -->
                   <frame name="flange_mount" pos="0.08 0 0" zaxis="1 0 0">
-                    <attach model="hande" body="hande" prefix=""/>
+                    <include file="hande_body.xml"/>
                   </frame>
                 </body>
               </body>
@@ -101,4 +101,5 @@
     <general name="joint5" class="wrist_joint" joint="joint5" ctrlrange="-2.18166 2.18166"/>
     <general name="joint6" class="wrist_joint" joint="joint6" ctrlrange="-6.28319 6.28319"/>
   </actuator>
+  <include file="hande_actuators.xml"/>
 </mujoco>

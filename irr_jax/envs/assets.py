@@ -1,18 +1,18 @@
 """Loading the Racer 3 cell from `assets/racer3/` and naming its parts.
 
-Each scene file is the whole model (MuJoCo Menagerie's convention): `scene.xml` includes `racer3.xml`, which mounts
-`hande.xml` at the flange with MJCF's own `<attach>`, so `mujoco.MjModel.from_xml_path("assets/racer3/scene.xml")`
-and MuJoCo's viewer see the same cell as the env. `load_model` reads that file and only sets what an `EnvConfig`
+Each scene file is the whole model (MuJoCo Menagerie's convention): `scene.xml` includes `racer3.xml`, which
+includes the Hand-E's parts (`hande_defaults.xml`, `hande_body.xml` at the flange, `hande_actuators.xml`; MJCF
+`<include>`, not `<attach>`: a `<model file>` inside an included file resolves against the wrong folder), so
+`mujoco.MjModel.from_xml_path("assets/racer3/scene.xml")` from any working folder and MuJoCo's viewer see the same
+cell as the env. `load_model` reads that file and only sets what an `EnvConfig`
 changes (timestep, solver iterations, impratio, finger-container contacts) before compiling.
 """
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import json
 import pathlib
-import warnings
 
 import mujoco
 import numpy as np
@@ -33,20 +33,6 @@ CONTAINER_WALL_AFFINITY = 4
 FINGER_CONTACT_BIT = 1
 
 
-@contextlib.contextmanager
-def _quiet_mujoco_warnings():
-    """MuJoCo warns on every load that an empty attach prefix may not round-trip through XML (racer3.xml mounts
-    the Hand-E without one so its names stay `tcp`, `left_finger`, ...). Nothing here saves XML: silence that."""
-    previous = mujoco.get_mju_user_warning()
-    mujoco.set_mju_user_warning(lambda msg: None)
-    try:
-        with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", message="Attaching a spec with an empty prefix")
-            yield
-    finally:
-        mujoco.set_mju_user_warning(previous)
-
-
 def scene_path(task: str) -> pathlib.Path:
     """The MJCF file of `task`'s cell."""
     if task not in SCENES:
@@ -60,19 +46,18 @@ def scene_path(task: str) -> pathlib.Path:
 def load_model(config: EnvConfig | None = None) -> mujoco.MjModel:
     """Compile the cell for `config.task` with its timestep, solver iterations and contact options."""
     config = (config or EnvConfig()).validate()
-    with _quiet_mujoco_warnings():
-        spec = mujoco.MjSpec.from_file(str(scene_path(config.task)))
-        spec.option.timestep = config.sim_dt
-        spec.option.iterations = config.solver_iterations
-        spec.option.ls_iterations = config.solver_ls_iterations
-        spec.option.impratio = config.impratio
-        if config.distractor:
-            _add_distractor(spec)
-        if config.finger_container_contacts:
-            for geom in spec.geoms:
-                if geom.conaffinity == CONTAINER_WALL_AFFINITY:
-                    geom.conaffinity = CONTAINER_WALL_AFFINITY | FINGER_CONTACT_BIT
-        model = spec.compile()
+    spec = mujoco.MjSpec.from_file(str(scene_path(config.task)))
+    spec.option.timestep = config.sim_dt
+    spec.option.iterations = config.solver_iterations
+    spec.option.ls_iterations = config.solver_ls_iterations
+    spec.option.impratio = config.impratio
+    if config.distractor:
+        _add_distractor(spec)
+    if config.finger_container_contacts:
+        for geom in spec.geoms:
+            if geom.conaffinity == CONTAINER_WALL_AFFINITY:
+                geom.conaffinity = CONTAINER_WALL_AFFINITY | FINGER_CONTACT_BIT
+    model = spec.compile()
     _add_home(model, config)
     return model
 
