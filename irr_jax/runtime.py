@@ -6,14 +6,17 @@
     a_exec, info = ctrl(z, p, task, a0, stamp, encoder=spec_dict, elapsed=t)   # policies with the time part
 
 It computes delta = tanh(mean(features)), a = a0 + B * delta on the six Cartesian components (gripper from a0),
-then S's Cartesian part (per-step bounds, workspace box around the measured TCP). On a NaN, a stale or repeated
-time stamp, a shape mismatch or an encoder mismatch it returns a0 unchanged with the reason in info.
+then S's Cartesian part (per-step bounds, workspace box around the measured TCP). On a NaN, a stale, repeated or
+future time stamp, a shape mismatch, a task that is not one-hot, an encoder mismatch, or a residual output that is
+not finite or outside S's bounds (corrupted or diverged weights) it returns a0 unchanged with the reason in info.
+`load` refuses weights or normalization statistics that are not finite.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import numbers
 import pathlib
 
 import numpy as np
@@ -40,6 +43,28 @@ def _read_safetensors(path: pathlib.Path) -> dict[str, np.ndarray]:
         a, b = meta["data_offsets"]
         out[name] = np.frombuffer(raw[8 + n + a: 8 + n + b], np.float32).reshape(meta["shape"])
     return out
+
+
+def check_finite(weights: dict, normalizer: dict, where: str) -> None:
+    """Refuse weights or normalization statistics with a NaN or inf (a corrupted or diverged run), or a negative
+    variance: such a residual must never reach the robot."""
+    for name, w in sorted(weights.items()):
+        bad = int(np.size(w) - np.count_nonzero(np.isfinite(w)))
+        if bad:
+            raise ExportError(f"{where}: weight {name} has {bad} non-finite values (NaN or inf); expected all finite")
+    for key in ("mean", "var"):
+        v = np.asarray(normalizer[key], np.float64)
+        if not np.all(np.isfinite(v)):
+            raise ExportError(f"{where}: normalizer {key} has non-finite values; expected all finite")
+    if np.any(np.asarray(normalizer["var"], np.float64) < 0):
+        raise ExportError(f"{where}: normalizer var has negative values; expected all >= 0")
+
+
+def _number(x) -> float | None:
+    """x as a float if it is a real number (not a bool, not a string), else None."""
+    if isinstance(x, bool) or not isinstance(x, (numbers.Real, np.ndarray)) or np.ndim(x) != 0:
+        return None
+    return float(x)
 
 
 class ResidualController:
@@ -94,7 +119,9 @@ class ResidualController:
             import onnxruntime
 
             session = onnxruntime.InferenceSession(str(d / "actor.onnx"), providers=["CPUExecutionProvider"])
-        return cls(manifest, _read_safetensors(d / "actor.safetensors"), session)
+        weights = _read_safetensors(d / "actor.safetensors")
+        check_finite(weights, manifest["normalizer"], str(d))
+        return cls(manifest, weights, session)
 
     def delta(self, features: np.ndarray) -> np.ndarray:
         """The deterministic residual tanh(mean) in [-1, 1]^6 for a raw feature vector."""
@@ -120,6 +147,8 @@ class ResidualController:
         if p.shape != (PROPRIO,) or task.shape != (TASK,) or z.shape != (self.z_dim,):
             return refuse(f"shape: z {z.shape} (want ({self.z_dim},)), p {p.shape} (want ({PROPRIO},)), "
                           f"task {task.shape} (want ({TASK},))")
+        if encoder is not None and not isinstance(encoder, dict):
+            return refuse(f"encoder must be the spec dict of the z's encoder (or None), got {encoder!r}")
         if self.encoder:
             keys = ("encoder", "weights_hash", "pooling", "preprocessing")
             if encoder is None or any(encoder.get(k) != self.encoder[k] for k in keys):
@@ -127,6 +156,8 @@ class ResidualController:
                               f"{ {k: self.encoder[k] for k in keys} }")
         if not (np.all(np.isfinite(z)) and np.all(np.isfinite(p)) and np.all(np.isfinite(task))):
             return refuse("NaN or inf in the observation")
+        if not (np.all((task == 0) | (task == 1)) and task.sum() == 1):
+            return refuse(f"task must be one-hot (one 1, the rest 0), got {task.tolist()}")
         try:
             stamp = float(stamp)
             now = None if now is None else float(now)
@@ -139,11 +170,15 @@ class ResidualController:
             return refuse(f"stale observation: stamp {stamp} not after the previous {self.last_stamp}")
         if now is not None and now - stamp > self.max_age:
             return refuse(f"stale observation: {now - stamp:.3f} s old (limit {self.max_age} s)")
+        if now is not None and stamp - now > self.max_age:  # taken, it would make every real stamp look stale
+            return refuse(f"time stamp {stamp} is {stamp - now:.3f} s after now {now} (at most {self.max_age} s)")
         clock = np.zeros(0)
         if self.time:
-            if elapsed is None or not np.isfinite(elapsed) or elapsed < 0:
-                return refuse(f"this policy needs elapsed (s since the attempt began, finite, >= 0), got {elapsed}")
-            clock = np.array([elapsed / self.episode_time])
+            t = _number(elapsed)
+            if t is None or not np.isfinite(t) or t < 0:
+                return refuse(f"this policy needs elapsed (s since the attempt began, a finite number >= 0), "
+                              f"got {elapsed!r}")
+            clock = np.array([t / self.episode_time])
         self.last_stamp = stamp
         features = np.concatenate([z, p, task, clock, a0])
         cmd = a0.copy()
@@ -154,7 +189,27 @@ class ResidualController:
             step = self.session.run(None, {"features": features[None].astype(np.float32)})[0][0]
             delta = step / self.B
             cmd[:6] += step
-        return self._constrain(cmd, p[12:15]), {"used_residual": True, "reason": "", "delta": delta, "a_cmd": cmd}
+        if not np.all(np.isfinite(delta)) or np.any(np.abs(delta) > 1.0 + 1e-6):
+            return refuse(f"residual output {np.round(delta, 4).tolist()} is not finite or outside [-1, 1] "
+                          f"(corrupted or diverged weights)")
+        a_exec = self._constrain(cmd, p[12:15])
+        why = self._outside_S(a_exec)
+        if why:
+            return refuse(why)
+        return a_exec, {"used_residual": True, "reason": "", "delta": delta, "a_cmd": cmd}
+
+    def _outside_S(self, a: np.ndarray) -> str:
+        """Why the command `a` breaks S's per-step bounds ("" when it keeps them): the last check before the robot."""
+        if not np.all(np.isfinite(a)):
+            return f"command {a.tolist()} is not finite"
+        s = self.m["S"]
+        if s is None:
+            return ""
+        tol = 1e-9
+        if np.any(np.abs(a[:3]) > s["max_translation"] + tol) or np.any(np.abs(a[3:6]) > s["max_rotation"] + tol):
+            return (f"command {np.round(a, 5).tolist()} outside S's per-step bounds (translation "
+                    f"{s['max_translation']} m, rotation {s['max_rotation']} rad)")
+        return ""
 
     def _constrain(self, a: np.ndarray, tcp: np.ndarray) -> np.ndarray:
         """S's Cartesian part: per-step bounds, then the workspace box around the measured TCP, then the per-step
