@@ -66,7 +66,7 @@ def test_dispatcher_lists_commands_and_refuses_unknown_ones(capsys):
     (["bank", "--data", "{tmp}/nodata", "--policy", "{tmp}/nopolicy", "--out", "{tmp}/run/bank"],
      "error: {tmp}/nodata: no meta/info.json"),
     (["eval", "{tmp}/nockpt"], "error: cannot load {tmp}/nockpt: no complete checkpoint"),
-    (["export", "{tmp}/nockpt", "{tmp}/run"], "export failed: no complete checkpoint in {tmp}/nockpt"),
+    (["export", "{tmp}/nockpt", "{tmp}/run"], "error: no complete checkpoint in {tmp}/nockpt"),
     (["video", "--layout", "50", "--out", "{tmp}/run"], "error: --layout must be in 0..49 (got 50)"),
     (["relabel", "--policy", "{tmp}/nopolicy", "--out", "{tmp}/run/r.npz", "--expert-fraction", "1.5"],
      "error: expert_fraction must be a probability in [0, 1], got 1.5"),

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -104,12 +105,14 @@ def test_runtime_refusals_return_base_action(trained, tmp_path):
 
 def test_encoder_mismatch_and_tampering(env, trained, tmp_path):
     sac, ts = trained
-    d = export_residual(sac, ts, tmp_path / "exp", encoder_spec=SPEC)
-    manifest = json.loads((d / "manifest.json").read_text())
+    # a policy exported with an encoder expects z of that encoder's dim: features here had no z, so the export is
+    # inconsistent, the robot's loader refuses it and nothing is written
+    with pytest.raises(ValueError, match="actor input"):
+        export_residual(sac, ts, tmp_path / "exp", encoder_spec=SPEC)
+    assert not (tmp_path / "exp").exists()
+    d = export_residual(sac, ts, tmp_path / "exp")
+    manifest = {**json.loads((d / "manifest.json").read_text()), "encoder": dataclasses.asdict(SPEC)}
     assert manifest["encoder"]["weights_hash"] == "abcd"
-    # a policy exported with an encoder expects z of that encoder's dim: build its controller by hand
-    with pytest.raises(ExportError, match="actor input"):
-        ResidualController.load(d)  # features here had no z: the export is inconsistent and refused
     # a consistent policy with z: the runtime refuses z made by another encoder
     fd = 8 + 31
     rng = np.random.default_rng(2)
@@ -156,14 +159,16 @@ def test_export_cli_from_checkpoint(trained, tmp_path):
     for a, b in zip(jax.tree.leaves(back), jax.tree.leaves(ts), strict=True):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     assert export_main([str(tmp_path / "ckpt"), str(tmp_path / "out"), "--best"]) == 0
+    first = (tmp_path / "out" / "manifest.json").read_bytes()
+    assert export_main([str(tmp_path / "ckpt"), str(tmp_path / "out"), "--best"]) == 2  # an existing export stays
+    assert (tmp_path / "out" / "manifest.json").read_bytes() == first
+    assert export_main([str(tmp_path / "ckpt"), str(tmp_path / "out"), "--best", "--overwrite"]) == 0
     ctrl = ResidualController.load(tmp_path / "out", backend="onnxruntime")
     assert ctrl.m["S"]["max_translation"] == sac.env.config.constraints.max_translation
     _, p, task, a0 = _inputs(np.random.default_rng(3))
     obs = {"proprio": jnp.asarray(p, jnp.float32), "task": jnp.asarray(task, jnp.float32)}
     ref = np.asarray(sac.residual_policy(ts)(obs, jnp.asarray(a0, jnp.float32), None))
     np.testing.assert_allclose(ctrl(None, p, task, a0, stamp=0.0)[1]["a_cmd"], ref, atol=1e-5)
-
-    import dataclasses
 
     sim = Checkpoints(tmp_path / "sim")
     sim.save(1, ts, dataclasses.replace(sac.c, sim_only_features=True))

@@ -137,6 +137,32 @@ def test_reference_bank_roundtrip_task_selection_and_spec(tmp_path):
         ReferenceBank.load(tmp_path / "missing")
 
 
+def test_a_garbled_or_truncated_bank_is_refused_with_one_line(tmp_path):
+    """Issue 46 point 1/5: a bank carries its arrays' SHA-256; 2 kB garbled in place, or the file cut short, is a
+    one-line ValueError at load (not a silent load, not a SafetensorError traceback)."""
+    rng = np.random.default_rng(3)
+    z = np.asarray(normalize(jnp.asarray(rng.normal(size=(300, 16)), jnp.float32)))
+    bank = ReferenceBank.from_endpoints(z, np.arange(300) % 2, [f"ep{i}" for i in range(300)], ["s0"] * 300, SPEC, 2)
+    bank.save(tmp_path / "bank")
+    arrays = tmp_path / "bank.safetensors"
+    good = arrays.read_bytes()
+    assert len(good) > 4096
+    garbled = bytearray(good)
+    garbled[-3000:-1000] = rng.integers(0, 256, 2000, dtype=np.uint8).tobytes()
+    for name, raw in (("garbled", bytes(garbled)), ("truncated", good[: len(good) // 2])):
+        arrays.write_bytes(raw)
+        with pytest.raises(ValueError, match="SHA-256 .* differs") as e:
+            ReferenceBank.load(tmp_path / "bank")
+        assert "\n" not in str(e.value), name
+    # without the hash (a bank written before it existed), a truncated file is still one line, not a traceback
+    meta = tmp_path / "bank.json"
+    meta.write_text(meta.read_text().replace('"weights_sha256"', '"old_sha256"'))
+    with pytest.raises(ValueError, match="unreadable"):
+        ReferenceBank.load(tmp_path / "bank")
+    arrays.write_bytes(good)
+    np.testing.assert_array_equal(ReferenceBank.load(tmp_path / "bank").embeddings, bank.embeddings)
+
+
 def test_splits_are_disjoint_by_session_and_episode():
     eps = [f"ep{i}" for i in range(40)]
     sessions = [f"s{i // 8}" for i in range(40)]

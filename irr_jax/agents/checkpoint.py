@@ -110,7 +110,7 @@ class Checkpoints:
             return mgr.restore(step, args=ocp.args.Composite(**items))
         except Exception as e:  # orbax raises several types for missing / truncated / corrupted files
             raise CheckpointError(f"checkpoint {step} in {mgr.directory} cannot be restored: "
-                                  f"{type(e).__name__}: {e}") from e
+                                  f"{type(e).__name__}: {(str(e).strip().splitlines() or [''])[0][:300]}") from e
 
     def restore(self, like, step: int | None = None, best: bool = False):
         """The state at `step` (default: newest complete) shaped like `like` (a TrainState of the same config).

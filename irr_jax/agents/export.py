@@ -12,6 +12,11 @@ The directory holds
   touches, versions and SHA-256 of every file; `manifest.sha256` guards the manifest itself.
 `irr_jax.runtime.ResidualController` runs it with NumPy only (or onnxruntime). Policies trained on privileged
 simulator poses (`sim_only_features=True`) are refused: the robot has no such observation.
+
+Nothing is written before every weight and normalizer statistic is checked finite; the files go to a temporary
+folder beside `out_dir`, which `ResidualController.load` must accept (format, hashes, shapes) before it is renamed
+to `out_dir`, so a failed export leaves nothing behind. An `out_dir` that exists and is not empty is refused unless
+overwrite=True (then it is replaced whole, never mixed with the new files).
 """
 
 from __future__ import annotations
@@ -20,6 +25,8 @@ import dataclasses
 import hashlib
 import json
 import pathlib
+import shutil
+import tempfile
 
 import jax
 import jax.numpy as jnp
@@ -39,7 +46,8 @@ def _flat(params: dict) -> dict[str, np.ndarray]:
             for p, v in jax.tree_util.tree_flatten_with_path(params)[0]}
 
 
-def export_residual(sac, ts, out_dir, encoder_spec=None, constraints=None, onnx: bool = True) -> pathlib.Path:
+def export_residual(sac, ts, out_dir, encoder_spec=None, constraints=None, onnx: bool = True,
+                    overwrite: bool = False) -> pathlib.Path:
     """Write the residual of `sac` (a `ResidualSAC`) at training state `ts` to `out_dir`; returns it.
 
     encoder_spec: the `EmbeddingSpec` of the z_t the features start with (None only if there is no z_t).
@@ -48,7 +56,7 @@ def export_residual(sac, ts, out_dir, encoder_spec=None, constraints=None, onnx:
     if sac.c.sim_only_features:
         _refuse_sim_only()
     return export_policy(ts.actor, ts.normalizer.mean, ts.normalizer.var, sac.c, getattr(sac.env, "config", None),
-                         out_dir, encoder_spec=encoder_spec, constraints=constraints, onnx=onnx)
+                         out_dir, encoder_spec=encoder_spec, constraints=constraints, onnx=onnx, overwrite=overwrite)
 
 
 def _refuse_sim_only():
@@ -56,11 +64,20 @@ def _refuse_sim_only():
                      "it cannot be exported to the robot")
 
 
+def refuse_existing(out_dir, overwrite: bool) -> None:
+    """Refuse an `out_dir` that exists and holds files (another export, or anything else) unless overwrite."""
+    out = pathlib.Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"{out} exists and is not a folder; expected a new or empty export folder")
+    if not overwrite and out.is_dir() and any(out.iterdir()):
+        raise ValueError(f"{out} already holds files; expected a new or empty export folder (or pass --overwrite)")
+
+
 def export_policy(actor: dict, mean, var, config, env_config, out_dir, encoder_spec=None, constraints=None,
-                  onnx: bool = True) -> pathlib.Path:
+                  onnx: bool = True, overwrite: bool = False) -> pathlib.Path:
     """The export itself, from the policy's parts: actor variables {"params": ...}, normalizer mean/var [F],
     the run's `SACConfig` (or its dict), the env's `EnvConfig` (or its dict, or None)."""
-    from safetensors.numpy import save_file
+    from irr_jax.runtime import ExportError, ResidualController, check_finite
 
     c = config if isinstance(config, dict) else dataclasses.asdict(config)
     if c["sim_only_features"]:
@@ -78,10 +95,37 @@ def export_policy(actor: dict, mean, var, config, env_config, out_dir, encoder_s
                         actor["params"]["mlp"]["out"]["kernel"]).shape[0]
     if fan_in != mean.shape[0]:
         raise ValueError(f"actor input size {fan_in} differs from the normalizer's feature size {mean.shape[0]}")
-
+    weights = _flat(actor["params"])
+    check_finite(weights, {"mean": mean, "var": var}, "the policy to export")  # before anything is written
     out = pathlib.Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    save_file(_flat(actor["params"]), str(out / "actor.safetensors"))
+    refuse_existing(out, overwrite)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = pathlib.Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
+    tmp.chmod(0o755)  # mkdtemp's 0700 would follow the folder through the rename
+    try:
+        _write(tmp, weights, actor, mean, var, c, env, spec, constraints, onnx)
+        ResidualController.load(tmp)  # the robot's own loader must accept it: format, hashes, shapes, finite
+        if out.exists():
+            old = out.with_name(f".{out.name}.old-{tmp.name.rsplit('-', 1)[-1]}")
+            out.rename(old)
+            tmp.rename(out)
+            shutil.rmtree(old)
+        else:
+            tmp.rename(out)
+    except ExportError as e:
+        raise ValueError(f"the export did not verify: {e}") from e
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp)
+    return out
+
+
+def _write(out: pathlib.Path, weights: dict, actor: dict, mean, var, c: dict, env, spec, constraints,
+           onnx: bool) -> None:
+    """Write the export's files into the (new, empty) folder `out`."""
+    from safetensors.numpy import save_file
+
+    save_file(weights, str(out / "actor.safetensors"))
     files = ["actor.safetensors"]
     res = c["residual"]
     scale = np.array([res["translation"]] * 3 + [res["rotation"]] * 3, np.float32)
@@ -110,7 +154,6 @@ def export_policy(actor: dict, mean, var, config, env_config, out_dir, encoder_s
     }
     (out / "manifest.json").write_text(json.dumps(manifest, indent=1))
     (out / "manifest.sha256").write_text(_sha256(out / "manifest.json") + "\n")
-    return out
 
 
 def write_onnx(actor: dict, mean, var, hidden: tuple[int, ...], layer_norm: bool, scale: np.ndarray,
@@ -121,7 +164,7 @@ def write_onnx(actor: dict, mean, var, hidden: tuple[int, ...], layer_norm: bool
         from jax2onnx import to_onnx
     except ImportError as e:
         raise ImportError("ONNX export needs the `export` extra: pip install 'irr_jax[export]' "
-                          "(or pass onnx=False)") from e
+                          "(or export without it: --no-onnx, onnx=False)") from e
     module = Actor(6, hidden, layer_norm)
     consts = jax.tree.map(lambda v: jnp.asarray(np.asarray(v, np.float32)), actor)
     mean, std = jnp.asarray(mean), jnp.sqrt(jnp.asarray(var) + 1e-6)

@@ -25,12 +25,14 @@ def main(argv: list[str] | None = None) -> int:
     pick.add_argument("--best", action="store_true", help="the best-so-far checkpoint")
     ap.add_argument("--encoder-spec", help="JSON file with the EmbeddingSpec that produced z_t")
     ap.add_argument("--no-onnx", action="store_true", help="skip actor.onnx (no jax2onnx needed)")
+    ap.add_argument("--overwrite", action="store_true", help="replace an existing, non-empty OUT folder")
     args = parse_args(ap, argv, "export")
     spec = json.loads(pathlib.Path(args.encoder_spec).read_text()) if args.encoder_spec else None
     try:
-        out = export_checkpoint(args.checkpoint, args.out, args.step, args.best, spec, onnx=not args.no_onnx)
+        out = export_checkpoint(args.checkpoint, args.out, args.step, args.best, spec, onnx=not args.no_onnx,
+                                overwrite=args.overwrite)
     except (CheckpointError, ValueError, ImportError) as e:
-        print(f"export failed: {e}", file=sys.stderr)
+        print(f"error: {e}", file=sys.stderr)
         return 2
     manifest = json.loads((out / "manifest.json").read_text())
     emit_summary({"out": str(out), "feature_dim": manifest["feature_dim"], "encoder": manifest["encoder"],

@@ -6,12 +6,15 @@ selects its bank, so an endpoint valid for one task never rewards another. `Embe
 embeddings were made (encoder, weights hash, pooling, preprocessing, image size, eps); querying with
 embeddings of another spec is an error.
 
-Files: `<path>.safetensors` (arrays) + `<path>.json` (spec, episode and session ids, tau and eta per task).
+Files: `<path>.safetensors` (arrays) + `<path>.json` (spec, episode and session ids, tau and eta per task, and
+`weights_sha256`, the arrays file's SHA-256, checked on load as a visual policy's weights are: a garbled or
+truncated bank is refused with one line; banks written before the hash existed load unchecked).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import pathlib
 
@@ -133,6 +136,7 @@ class ReferenceBank:
             meta["proprio_gate"] = self.proprio_gate.to_json()
         if self.stillness is not None:  # optional key, likewise (NaN written as null)
             meta["stillness"] = [None if np.isnan(d) else d for d in self.stillness]
+        meta["weights_sha256"] = hashlib.sha256(path.with_suffix(".safetensors").read_bytes()).hexdigest()
         path.with_suffix(".json").write_text(json.dumps(meta, indent=1))
 
     @staticmethod
@@ -143,10 +147,26 @@ class ReferenceBank:
         for p in (path.with_suffix(".safetensors"), path.with_suffix(".json")):
             if not p.exists():
                 raise FileNotFoundError(f"reference bank file {p} not found")
-        arrays = load_file(str(path.with_suffix(".safetensors")))
-        meta = json.loads(path.with_suffix(".json").read_text())
-        if meta.get("format") != "irr_jax.ReferenceBank/1":
-            raise ValueError(f"{path}: not an irr_jax reference bank (format {meta.get('format')!r})")
+        arrays_path = path.with_suffix(".safetensors")
+        try:
+            meta = json.loads(path.with_suffix(".json").read_text())
+        except json.JSONDecodeError as e:
+            raise ValueError(f"{path.with_suffix('.json')}: not valid JSON ({e}); expected a bank's metadata") from e
+        if not isinstance(meta, dict) or meta.get("format") != "irr_jax.ReferenceBank/1":
+            got = meta.get("format") if isinstance(meta, dict) else type(meta).__name__
+            raise ValueError(f"{path}: not an irr_jax reference bank (format {got!r})")
+        want = meta.get("weights_sha256")
+        if want is not None:
+            digest = hashlib.sha256(arrays_path.read_bytes()).hexdigest()
+            if digest != want:
+                raise ValueError(f"{arrays_path}: SHA-256 {digest[:12]}... differs from the bank's {want[:12]}... "
+                                 f"(edited or truncated)")
+        try:
+            arrays = load_file(str(arrays_path))
+        except Exception as e:  # safetensors raises its own SafetensorError on a truncated or garbled file
+            raise ValueError(f"{arrays_path}: unreadable ({type(e).__name__}: {e}); expected a bank's arrays") from e
+        if set(arrays) != {"embeddings", "mask"}:
+            raise ValueError(f"{arrays_path}: arrays {sorted(arrays)}, expected ['embeddings', 'mask']")
         emb, mask = arrays["embeddings"], arrays["mask"].astype(bool)
         if emb.shape[:2] != mask.shape:
             raise ValueError(f"{path}: embeddings {emb.shape} and mask {mask.shape} disagree")
