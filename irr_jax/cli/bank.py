@@ -42,9 +42,17 @@ def main(argv: list[str] | None = None) -> int:
                     "whose frames move in phi more than the successful bank windows' do (irr_jax.rewards.stillness)")
     ap.add_argument("--stillness-margin", type=float, default=DemoBankConfig.stillness_margin,
                     help="added to the bank windows' largest motion (phi's embedding distance)")
+    ap.add_argument("--overwrite", action="store_true", help="replace a bank already at OUT")
     args = parse_args(ap, argv, "bank")
 
     def run() -> dict:
+        import pathlib
+
+        from irr_jax.cli.run_folder import guard_files
+
+        out = pathlib.Path(args.out)
+        guard_files([out.with_suffix(".safetensors"), out.with_suffix(".json"), f"{out}.report.json"],
+                    args.overwrite, "a bank")  # before phi or the demos load
         from irr_jax.data.window_export import load_demos
         from irr_jax.policies.visual import VisualPolicy
 

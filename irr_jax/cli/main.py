@@ -73,7 +73,8 @@ def main(argv: list[str] | None = None) -> int:
         finally:
             sys.argv[0] = prog
     status = 0 if status is None else int(status)
-    if record.config is not None:  # parsed: not --help, not a usage error
+    if record.config is not None and status != 2:  # parsed, not --help nor a usage error, and not refused: a
+        # refusal wrote nothing, so it leaves no record either (nor replaces the record of a run already there)
         _write_record(cmd, record, ["irr-jax", name, *rest], started, status)
     return status
 

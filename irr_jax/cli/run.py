@@ -148,7 +148,12 @@ def _parser() -> argparse.ArgumentParser:
                     "where it learned less over 3 seeds: docs/benchmarks.md)")
     ap.add_argument("--seed", type=int, default=0, help="learner seed")
     ap.add_argument("--resume", action="store_true", help="continue the training stage from OUT/train/ckpt")
+    ap.add_argument("--overwrite", action="store_true", help="replace the job already in OUT (its bank, training "
+                    "run, report and summary)")
     return ap
+
+
+JOB_OUTPUTS = ("bank", "train", "report", "summary.json", "command.json")  # what --overwrite removes first
 
 
 def _shown(path) -> str:
@@ -267,8 +272,14 @@ def run(args) -> dict:
         raise ValueError(f"--time-budget must be > 0 s, got {budget}")
     if not (policy / "policy.json").exists():
         raise FileNotFoundError(f"--policy: {policy / 'policy.json'} missing")
+    if args.resume and args.overwrite:
+        raise ValueError("--resume continues the job in --out and --overwrite replaces it: give one of them")
     if args.resume and not (out / "train" / "ckpt").exists():
         raise FileNotFoundError(f"--resume: no checkpoint in {out / 'train' / 'ckpt'}")
+    if not args.resume:  # another job's (or seed's) outputs are never mixed with this one's
+        from irr_jax.cli.run_folder import guard_run_folder
+
+        guard_run_folder(out, args.overwrite, False)
     bank_path = out / "bank" / "bank"
     stages = {
         "bank": ["--data", _shown(demos), "--policy", _shown(policy), *recipe.bank_flags,
@@ -288,6 +299,10 @@ def run(args) -> dict:
     stages = {name: _stage_argv(name, argv, args.config) for name, argv in stages.items()}
     if args.config:
         _check_stages(stages)
+    if args.overwrite:  # every check passed: the old job goes whole
+        from irr_jax.cli.run_folder import clear_run_outputs
+
+        clear_run_outputs(out, JOB_OUTPUTS)
     walls, t0 = {}, time.perf_counter()
     if not (args.resume and pathlib.Path(str(bank_path) + ".json").exists()):
         print(f"[1/3] bank: {_shown(demos)} embedded by phi ({_shown(policy)})", file=sys.stderr)

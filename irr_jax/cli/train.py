@@ -13,7 +13,8 @@ or, with --base visual, an imitation-trained visual pi_0 (`irr-jax train-base`; 
 so the env renders its view(s) at its encoder's resolution every step, and the IRR reward's window frames are those
 same images).
 
-Ctrl-C saves the state after the last logged epoch (exit 130); --resume continues from it.
+Ctrl-C saves the state after the last logged epoch (exit 130); --resume continues from it. An OUT that holds
+another run is refused (exit 2, nothing written) unless --overwrite (replace it whole) or --resume (continue it).
 
 
 Reward: the oracle terminal reward (1 for verified success on the window; stands for the paper's human
@@ -54,6 +55,8 @@ from irr_jax.agents.checkpoint import Checkpoints
 from irr_jax.agents.residual import ResidualConfig
 from irr_jax.agents.rewards import geometric_reward
 from irr_jax.agents.sac import ResidualSAC, SACConfig
+from irr_jax.cli.run_folder import changed_flags, check_at_least, clear_run_outputs, guard_run_folder
+from irr_jax.cli.run_record import flag_name
 from irr_jax.cli_support import BAD_INPUT, emit_summary, int_list
 from irr_jax.envs import make
 from irr_jax.evaluation import evaluate, evaluate_seeds
@@ -120,7 +123,10 @@ def main(argv: list[str] | None = None) -> int:
                     help="seconds: stop after the epoch that crosses it (then evaluate and write the summary)")
     ap.add_argument("--final-seeds", default="0,1,2,3",
                     help="base-policy seeds of the final evaluation (pooled over the 50 layouts each; '' = skip)")
-    ap.add_argument("--resume", action="store_true", help="continue from the newest checkpoint in OUT/ckpt")
+    ap.add_argument("--resume", action="store_true", help="continue the run in OUT from its newest checkpoint (its "
+                    "flags must be the run's own, but for --epochs, --time-budget, --final-seeds and --progress)")
+    ap.add_argument("--overwrite", action="store_true",
+                    help="replace the run already in OUT (its config, log, summary, TensorBoard files, checkpoints)")
     ap.add_argument("--no-replay-ckpt", action="store_true", help="checkpoints without the replay buffer")
     ap.add_argument("--progress", action="store_true",
                     help="a progress bar on stderr (over --time-budget, or the epochs) instead of a JSON line per "
@@ -137,8 +143,35 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
 
+# What a run writes in OUT (--overwrite removes these, and only these, first) and the flags a --resume may change.
+RUN_OUTPUTS = ("config.json", PREPARATION_FILE, "progress.jsonl", "summary.json", "curve.png", "tb", "ckpt",
+               "command.json")
+RESUME_FREE = {"resume", "overwrite", "progress", "config", "epochs", "time_budget", "final_seeds"}
+
+
+def _check_flags(args, out: pathlib.Path) -> RunSchedule:
+    """Every refusal that needs no input loaded, before anything is loaded, compiled or written: numbers out of
+    range, a folder that holds another run (without --overwrite or --resume), a --resume that is not this run."""
+    check_at_least(args, {"envs": 1, "epochs": 1, "iterations": 1, "utd": 1, "batch": 1, "eval_every": 1,
+                          "buffer": 1, "n_step": 1, "k": 1, "devices": 0, "time_budget": 0})
+    schedule = RunSchedule(args.epochs, args.eval_every, args.time_budget)
+    previous = guard_run_folder(out, args.overwrite, args.resume)
+    if previous is not None:
+        changed = changed_flags(previous.get("flags", {}), vars(args), RESUME_FREE)
+        if changed:
+            dest, (was, now) = next(iter(changed.items()))
+            raise ValueError(f"--resume: {flag_name(dest)} was {was!r} in the run in {out}, got {now!r}; a resumed "
+                             f"run keeps its flags (only {', '.join(sorted(map(flag_name, RESUME_FREE)))} may change)")
+        ckpt = out / "ckpt"
+        if not (ckpt.is_dir() and any(p.name.isdigit() for p in ckpt.iterdir())):
+            raise ValueError(f"--resume: the run in {out} has no checkpoint yet ({ckpt}); start it again with "
+                             f"--overwrite")
+    return schedule
+
+
 def _train(args) -> int:
     out = pathlib.Path(args.out)
+    schedule = _check_flags(args, out)
     hidden = int_list(args.hidden, "--hidden", minimum=1, nonempty=True)
     seeds = list(int_list(args.final_seeds, "--final-seeds", minimum=0))
     reward, encoder, embed = None, None, None  # None: the env's own oracle reward; no image features
@@ -206,6 +239,8 @@ def _train(args) -> int:
     shared = shared_encoder_pass(base, phi, args.feature_pooling) if embed is not None else None
     sac = ResidualSAC(env, base.policy, cfg, reward=reward, embed=embed,
                       base_with_embedding=shared)  # refuses a bad config
+    if args.overwrite:  # the old run goes whole: its checkpoints never sit beside the new config
+        clear_run_outputs(out, RUN_OUTPUTS)
     out.mkdir(parents=True, exist_ok=True)  # after the inputs loaded: a refused run leaves no directory
     (out / "config.json").write_text(json.dumps({"flags": vars(args), "learner": dataclasses.asdict(cfg)},
                                                  indent=2, default=str) + "\n")
@@ -227,11 +262,10 @@ def _train(args) -> int:
                                                      **combined(params)))
     report = (lambda params: evaluate_seeds(base.policy, seeds, env=env, **combined(params))["pooled"]) \
         if seeds else None
-    schedule = RunSchedule(args.epochs, args.eval_every, args.time_budget)
     tb = TensorBoardLog(out / "tb")  # tensorboard --logdir runs/ shows the run as it goes
     show = _progress(args) if args.progress else (lambda row: print(json.dumps(row), flush=True))
     rows, ts = train_with_selection(sac, epoch, ts, validate, ckpt, schedule, out / "progress.jsonl", cfg, meta,
-                                    resume=args.resume and ckpt.latest_step() is not None,
+                                    resume=args.resume,
                                     echo=lambda row: (show(row), tb(row)))
     tb.close()
     show(None)
