@@ -112,3 +112,27 @@ def test_best_so_far_and_replay_optional(tmp_path):
     policy, config, meta = mgr.restore_policy(best=True)
     assert meta["metrics"]["success"] == 0.7 and meta["env_config"]["ctrl_dt"] == 0.2
     np.testing.assert_array_equal(np.asarray(policy["normalizer"]["mean"]), np.asarray(states[1].normalizer.mean))
+
+
+def test_a_checkpoint_with_non_finite_weights_is_refused_with_one_line(tmp_path, capsys):
+    """Issue 46 point 1: `irr-jax eval` (and export-parity, calibrate --residual) refuse a corrupted or diverged
+    checkpoint (a NaN weight) with one line and exit 2, instead of 50/50 INVALID episodes."""
+    sys.path.insert(0, str(HERE))
+    from _resume_helper import CFG
+    from test_agents import _biased_base, _ToyReach
+
+    from irr_jax.agents.sac import ResidualSAC
+    from irr_jax.agents.trained import TrainedResidualError, load_trained_residual
+    from irr_jax.cli.main import main
+
+    sac = ResidualSAC(_ToyReach(), _biased_base, CFG)
+    ts = jax.jit(sac.init)(jax.random.PRNGKey(0))
+    mlp = ts.actor["params"]["mlp"]
+    out = {**mlp["out"], "kernel": mlp["out"]["kernel"].at[0, 0].set(float("nan"))}
+    ts = ts.replace(actor={"params": {"mlp": {**mlp, "out": out}}})
+    Checkpoints(tmp_path / "ckpt", save_replay=False).save(1, ts, CFG)
+    with pytest.raises(TrainedResidualError, match="actor/params/mlp/out/kernel has non-finite values"):
+        load_trained_residual(tmp_path / "ckpt")
+    assert main(["eval", str(tmp_path / "ckpt")]) == 2
+    err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert len(err) == 1 and "non-finite" in err[0], err

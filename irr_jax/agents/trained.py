@@ -34,6 +34,18 @@ def z_t_embedding(cfg, meta: dict, phi_dir=None):
     return lambda img: phi.embed(img[None], pooling)[0]
 
 
+def non_finite_leaf(tree) -> str:
+    """The path ('actor/params/mlp/out/kernel') of the first floating leaf of `tree` with a NaN or inf, or ''."""
+    import jax
+    import numpy as np
+
+    for path, leaf in jax.tree_util.tree_flatten_with_path(tree)[0]:
+        a = np.asarray(leaf)
+        if a.dtype.kind == "f" and not np.all(np.isfinite(a)):
+            return "/".join(str(getattr(k, "key", k)) for k in path)
+    return ""
+
+
 class TrainedResidualError(ValueError):
     """A checkpoint that cannot be put back on its base: the message names the checkpoint and the stage."""
 
@@ -61,6 +73,10 @@ def load_trained_residual(checkpoint, step: int | None = None, best: bool = Fals
         cfg = config_from_dict(config)
     except (CheckpointError, ValueError, TypeError, FileNotFoundError) as e:
         raise TrainedResidualError(f"cannot load {checkpoint}: {e}") from e
+    bad = non_finite_leaf(policy)
+    if bad:  # corrupted or diverged: every episode would end INVALID, and it must never be exported
+        raise TrainedResidualError(f"cannot load {checkpoint}: policy {bad} has non-finite values (NaN or inf; a "
+                                   f"corrupted or diverged checkpoint); expected all finite")
     try:
         base = base_from_record(meta.get("base_policy"))
     except (ValueError, FileNotFoundError) as e:
