@@ -73,8 +73,12 @@ def test_a_residual_that_beats_the_base_is_selected_and_resume_continues(toy, tm
     rows, ts = train_with_selection(sac, epoch, init(jax.random.PRNGKey(0)), validate, ckpt,
                                     RunSchedule(epochs=2, eval_every=1), tmp_path / "log.jsonl", CFG)
     assert [r["best"] for r in rows] == [True, False, True]
-    rows2, ts2 = train_with_selection(sac, epoch, init(jax.random.PRNGKey(0)), validate, ckpt,
+    # --epochs is the run's total: the finished 2-epoch run resumed with 2 runs nothing more; with 4, two more
+    rows1, ts1 = train_with_selection(sac, epoch, init(jax.random.PRNGKey(0)), validate, ckpt,
                                       RunSchedule(epochs=2, eval_every=1), tmp_path / "log.jsonl", CFG, resume=True)
+    assert int(ts1.env_steps) == int(ts.env_steps) and len(rows1) == 3
+    rows2, ts2 = train_with_selection(sac, epoch, init(jax.random.PRNGKey(0)), validate, ckpt,
+                                      RunSchedule(epochs=4, eval_every=1), tmp_path / "log.jsonl", CFG, resume=True)
     assert int(ts2.env_steps) == 2 * int(ts.env_steps) and len(rows2) == 5
     summary = final_report(sac, ts2, ckpt, None)
     assert summary["residual_beats_base"] and summary["best_step"] == int(ts.env_steps)
@@ -120,13 +124,40 @@ def test_ctrl_c_checkpoints_the_last_logged_epoch_and_resume_finishes_the_run(to
     rows = [json.loads(line) for line in log.read_text().splitlines()]
     assert [r["env_steps"] for r in rows] == [0, per_epoch, 2 * per_epoch]  # the log matches the checkpoint
     assert ckpt.latest_step(best=True) == 0  # the interrupt's checkpoint is no selection candidate
-    rows2, ts2 = train_with_selection(sac, epoch, ts0, validate, ckpt, RunSchedule(epochs=2, eval_every=2), log, CFG,
+    rows2, ts2 = train_with_selection(sac, epoch, ts0, validate, ckpt, RunSchedule(epochs=4, eval_every=4), log, CFG,
                                       resume=True)
     assert int(ts2.env_steps) == 4 * per_epoch and [r["env_steps"] for r in rows2][-2:] == [3 * per_epoch,
                                                                                             4 * per_epoch]
+    # the same total and the same evaluation schedule: the 4th epoch is the one evaluated, as without the stop
+    assert ["success" in r for r in rows2] == [True, False, False, False, True]
     # the same four epochs without the interruption give the same learner state
     ts = ts0
     for _ in range(4):
         ts, _ = epoch(ts)
     for a, b in zip(jax.tree.leaves(ts2.actor), jax.tree.leaves(ts.actor), strict=True):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_resume_after_a_kill_cuts_the_log_back_and_falls_back_past_a_truncated_checkpoint(toy, tmp_path, capsys):
+    """Issue 46 point 3: a process killed after epoch 4's checkpoint was torn (its files garbled) and its log row
+    written: --resume restores epoch 2's checkpoint, drops the orphan rows, and redoes epochs 3-4 on the same
+    schedule to the same total, ending in the state of an uninterrupted run."""
+    sac, init, epoch = toy
+    validate, _ = _fake_validation([0.6] * 8)
+    ckpt, log = Checkpoints(tmp_path / "ckpt"), tmp_path / "log.jsonl"
+    ts0 = init(jax.random.PRNGKey(0))
+    rows, ts = train_with_selection(sac, epoch, ts0, validate, ckpt, RunSchedule(epochs=4, eval_every=2), log, CFG)
+    per_epoch = CFG.num_envs * CFG.iterations_per_epoch
+    assert ckpt.latest_step() == 4 * per_epoch
+    for f in (tmp_path / "ckpt" / str(4 * per_epoch)).rglob("*"):
+        if f.is_file() and f.stat().st_size > 100:
+            f.write_bytes(f.read_bytes()[: f.stat().st_size // 2])  # truncated
+    rows2, ts2 = train_with_selection(sac, epoch, ts0, validate, Checkpoints(tmp_path / "ckpt"),
+                                      RunSchedule(epochs=4, eval_every=2), log, CFG, resume=True)
+    assert "skipped a checkpoint that does not restore" in capsys.readouterr().err
+    logged = [json.loads(line)["env_steps"] for line in log.read_text().splitlines()]
+    assert logged == [0, per_epoch, 2 * per_epoch, 3 * per_epoch, 4 * per_epoch]  # no orphan or repeated rows
+    assert ["success" in r for r in rows2] == [True, False, True, False, True]
+    for a, b in zip(jax.tree.leaves(ts2.actor), jax.tree.leaves(ts.actor), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    assert Checkpoints(tmp_path / "ckpt").latest_step() == 4 * per_epoch  # saved again, intact

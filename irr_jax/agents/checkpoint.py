@@ -112,6 +112,26 @@ class Checkpoints:
             raise CheckpointError(f"checkpoint {step} in {mgr.directory} cannot be restored: "
                                   f"{type(e).__name__}: {(str(e).strip().splitlines() or [''])[0][:300]}") from e
 
+    def restore_intact(self, like) -> tuple[object, int, list[str]]:
+        """(state, step, why each newer one was skipped): the newest periodic checkpoint that restores, so a
+        truncated or corrupted newest one falls back to the one before it. CheckpointError when none restores."""
+        skipped = []
+        for step in sorted(self.mgr.all_steps(), reverse=True):
+            try:
+                return self.restore(like, step=step), step, skipped
+            except CheckpointError as e:
+                skipped.append(str(e))
+        raise CheckpointError(skipped[-1] if skipped else f"no complete checkpoint in {self.mgr.directory}")
+
+    def drop_after(self, step: int) -> list[int]:
+        """Delete the periodic and best-so-far checkpoints after `step` (a resumed run redoes those epochs: they
+        must not stay beside it); returns the periodic steps deleted."""
+        gone = [s for s in self.mgr.all_steps() if s > step]
+        for mgr in (self.mgr, self.best):
+            for s in [s for s in mgr.all_steps() if s > step]:
+                mgr.delete(s)
+        return sorted(gone)
+
     def restore(self, like, step: int | None = None, best: bool = False):
         """The state at `step` (default: newest complete) shaped like `like` (a TrainState of the same config).
 

@@ -53,26 +53,38 @@ def train_with_selection(sac, epoch: Callable, ts, validate: Callable, ckpt: Che
                          echo: Callable[[dict], None] | None = None) -> tuple[list[dict], object]:
     """Run epochs, validate and checkpoint every `eval_every` (and at the end); returns (rows, final state).
 
-    Row 0 of the log (`log_path`, JSON lines) is the base alone on validation; with `resume`, the newest
-    checkpoint and the existing log continue (wall clock included). Ctrl-C (KeyboardInterrupt) mid-run saves the
-    state of the last logged epoch and raises `TrainingInterrupted`; a partly run epoch is dropped."""
+    Row 0 of the log (`log_path`, JSON lines) is the base alone on validation; with `resume`, the run continues as
+    if it had not stopped: from the newest checkpoint that restores (a truncated newest one falls back to the one
+    before), with the log cut back to that checkpoint's step (rows a killed process logged after it go), to the same
+    total of `schedule.epochs` epochs on the same evaluation schedule, the wall clock counted from the restored
+    row's. Ctrl-C (KeyboardInterrupt) mid-run saves the state of the last logged epoch and raises
+    `TrainingInterrupted`; a partly run epoch is dropped."""
     log_path = pathlib.Path(log_path)
     start = time.perf_counter()
     if resume:
         if ckpt.latest_step() is None or not log_path.exists():
             raise FileNotFoundError(f"nothing to resume: no checkpoint in {ckpt.dir} or no log {log_path}")
-        ts = ckpt.restore(like=ts)
+        ts, step, skipped = ckpt.restore_intact(like=ts)
+        for why in skipped:
+            print(f"skipped a checkpoint that does not restore: {why}", file=sys.stderr)
+        ckpt.drop_after(step)  # the epochs after it run again: their old checkpoints go
         rows = [json.loads(line) for line in log_path.read_text().splitlines() if line.strip()]
+        rows = [r for r in rows if r["env_steps"] <= step]
+        if not rows or rows[-1]["env_steps"] != step:
+            raise FileNotFoundError(f"cannot resume: the log {log_path} has no row at the restored step {step}")
         start -= rows[-1]["wall_s"]
     else:
         rows = [{"env_steps": 0, "wall_s": 0.0, **_validation_row(validate(None))}]
         rows[0]["best"] = ckpt.save(0, ts, config, meta=meta, metrics={"success": rows[0]["success"]})
-    with open(log_path, "a" if resume else "w") as log:
-        if not resume:
-            log.write(json.dumps(rows[0]) + "\n")
-            if echo is not None:  # the base alone: the curve's first point
-                echo(rows[0])
-        for e in range(schedule.epochs):
+    done = len(rows) - 1  # epochs run so far (row 0 is the base alone, then one row per epoch)
+    if 0 < schedule.time_budget_s < rows[-1]["wall_s"]:
+        done = schedule.epochs  # the budget was spent before the stop: nothing is left to run
+    with open(log_path, "w") as log:
+        log.writelines(json.dumps(r) + "\n" for r in rows)  # a resumed log: cut back to the restored step
+        log.flush()
+        if not resume and echo is not None:  # the base alone: the curve's first point
+            echo(rows[0])
+        for e in range(done, schedule.epochs):
             try:
                 new, info = epoch(ts)
                 row = {"env_steps": int(new.env_steps), "wall_s": time.perf_counter() - start,
