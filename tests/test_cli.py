@@ -135,8 +135,9 @@ def test_train_progress_bar_follows_the_budget_and_validation(capsys):
     err = capsys.readouterr().err
     assert "20/20 s" in err and "env_steps=12800" in err and "validation=0.5" in err
     show = _progress(argparse.Namespace(time_budget=0.0, epochs=3))  # no budget: one tick per training epoch
+    # (train_with_selection logs one row per epoch, an evaluated epoch's validation merged into its row)
     for row in ({"env_steps": 0, "wall_s": 0.0, "success": 0.48}, {"env_steps": 64, "wall_s": 1.0},
-                {"env_steps": 128, "wall_s": 2.0}, {"env_steps": 128, "wall_s": 2.5, "success": 0.5}):
+                {"env_steps": 128, "wall_s": 2.0}):
         show(row)
     show(None)
     assert "2/3" in capsys.readouterr().err

@@ -22,10 +22,12 @@ def main(argv: list[str] | None = None) -> int:
                     "layout) or a window export (irr-jax windows); repeat to pool sources (e.g. two tasks' demos)")
     ap.add_argument("--policy", required=True, help="a visual policy directory: its frozen encoder is phi")
     ap.add_argument("--out", required=True, help="bank path (writes OUT.safetensors, OUT.json, OUT.report.json)")
-    ap.add_argument("--k", type=int, default=DemoBankConfig.k)
-    ap.add_argument("--acceptance", type=float, default=DemoBankConfig.acceptance)
+    ap.add_argument("--k", type=int, default=DemoBankConfig.k, help="neighbours of eq. 3")
+    ap.add_argument("--acceptance", type=float, default=DemoBankConfig.acceptance,
+                    help="fraction of held-out successes the positive-only eta accepts (eq. 6)")
     ap.add_argument("--holdout-sessions", default="4", help="comma-separated sessions that choose eta")
-    ap.add_argument("--pooling", default=DemoBankConfig.pooling)
+    ap.add_argument("--pooling", default=DemoBankConfig.pooling,
+                    help="eq. 1's pooling of phi's tokens (mean, max, grid2x2, grid4x4, ...)")
     ap.add_argument("--tau-quantile", type=float, default=DemoBankConfig.tau_quantile,
                     help="the leave-one-out distance quantile that scores 0.5 (eq. 4)")
     ap.add_argument("--tau-leave-out", choices=("session", "episode"), default=DemoBankConfig.tau_leave_out,

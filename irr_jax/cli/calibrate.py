@@ -24,15 +24,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--base-checkpoint", help="--base visual: its policy directory (default: the shipped pi_0)")
     ap.add_argument("--residual", metavar="CKPT", help="label a trained combined controller's attempts: the ckpt/ "
                     "of an irr-jax train run (its best-so-far checkpoint; the base is the checkpoint's)")
-    ap.add_argument("--split", default="validation", choices=["validation", "evaluation"])
+    ap.add_argument("--split", default="validation", choices=["validation", "evaluation"],
+                    help="the 50 fixed layouts whose attempts are labelled")
     ap.add_argument("--sampled", type=int, default=0, help="instead: this many sampled training layouts")
-    ap.add_argument("--k", type=int, default=5)
+    ap.add_argument("--k", type=int, default=5, help="neighbours of eq. 3")
     ap.add_argument("--pooling", default=None, help="eq. 1's pooling (default: the bank's)")
     ap.add_argument("--calibrate", help="write the bank with eta calibrated on these attempts here")
     ap.add_argument("--target-sensitivity", type=float, default=0.9, help="--calibrate: sensitivity kept")
     ap.add_argument("--eta-rule", default="calibrated", choices=["calibrated", "unsupervised"],
                     help="--calibrate: eta from the labelled attempts (calibrated) or their scores alone")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seed", type=int, default=0, help="the base's noise (and the sampled layouts)")
     ap.add_argument("--gallery", help="write the disagreements (y-hat != verified success) as a PNG here")
     ap.add_argument("--gallery-max", type=int, default=16, help="--gallery: attempts shown per kind")
     ap.add_argument("--out", help="also write the JSON summary here (its run record goes beside it)")

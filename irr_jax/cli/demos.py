@@ -22,15 +22,15 @@ def main(argv: list[str] | None = None) -> int:
 
     ap = argparse.ArgumentParser(description=DESCRIPTION)
     ap.add_argument("--out", required=True, help="dataset directory (LeRobot v3.0 layout)")
-    ap.add_argument("--task", default="cube_to_container", choices=sorted(INSTRUCTIONS))
-    ap.add_argument("--sessions", type=int, default=5)
-    ap.add_argument("--per-session", type=int, default=49)
+    ap.add_argument("--task", default="cube_to_container", choices=sorted(INSTRUCTIONS), help="the task demonstrated")
+    ap.add_argument("--sessions", type=int, default=5, help="collection sittings (scene, operator noise)")
+    ap.add_argument("--per-session", type=int, default=49, help="demos per sitting")
     ap.add_argument("--image-size", type=int, default=96, help="px, square")
     ap.add_argument("--camera", default="third_person", choices=(*CAMERAS, "both"), help="the camera recorded: the "
                     "policy's third-person view, or the wrist camera (a second view for a bank; the same demos, seed "
                     "for seed), or both at the very same steps (two video features of one recording: the two-view "
                     "pi_0's training data, with nothing for a second run to disagree on)")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seed", type=int, default=0, help="layouts, scenes and operator noise")
     ap.add_argument("--episode-time", type=float, default=CollectConfig.episode_time_s,
                     help="s, each attempt's deadline (a demo still running then is kept, labelled timeout)")
     ap.add_argument("--overwrite", action="store_true", help="replace an existing dataset at --out")

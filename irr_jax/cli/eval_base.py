@@ -27,9 +27,9 @@ def main(argv: list[str] | None = None) -> int:
                     "docs/benchmarks.md)")
     ap.add_argument("--checkpoint", help="visual policy directory (default: assets/policies/visual_pi0_dagger, the "
                     "project's trained checkpoint)")
-    ap.add_argument("--task", default="cube_to_container")
-    ap.add_argument("--backend", default="mujoco", choices=["mujoco", "mjx"])
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--task", default="cube_to_container", help="the env (task) evaluated")
+    ap.add_argument("--backend", default="mujoco", choices=["mujoco", "mjx"], help="physics: MuJoCo C or MJX")
+    ap.add_argument("--seed", type=int, default=0, help="the base's noise")
     ap.add_argument("--split", default="evaluation", choices=["evaluation", "validation"],
                     help="which fixed 50-layout set (validation: for tuning and selection)")
     ap.add_argument("--execute", type=int, default=2, help="actions executed per chunk (OFT: 2 of 5)")

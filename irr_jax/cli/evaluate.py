@@ -51,7 +51,7 @@ def main(argv: list[str] | None = None) -> int:
     pick.add_argument("--step", type=int, help="checkpoint step (default: newest)")
     pick.add_argument("--best", action="store_true", help="the best-so-far checkpoint")
     ap.add_argument("--seeds", default="0,1,2", help="comma-separated base-policy seeds")
-    ap.add_argument("--backend", default="mujoco", choices=["mujoco", "mjx"])
+    ap.add_argument("--backend", default="mujoco", choices=["mujoco", "mjx"], help="physics: MuJoCo C or MJX")
     ap.add_argument("--no-base", action="store_true", help="skip the base policy's evaluation")
     ap.add_argument("--phi", help="a residual on z_t: the visual policy whose encoder made it (default: the one the "
                     "checkpoint's meta names); its spec must equal the one the residual trained on")

@@ -22,7 +22,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, default=40, help="control steps per layout")
     ap.add_argument("--phi", help="as `irr-jax eval --phi`")
     ap.add_argument("--export-dir", help="where the export goes (default: a temporary directory)")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seed", type=int, default=0, help="the base's noise on the driven layouts")
     ap.add_argument("--out", help="also write the JSON here")
     args = parse_args(ap, argv, "export-parity")
     try:

@@ -41,7 +41,8 @@ from irr_jax.cli.run_record import record_path, recording
 def _usage() -> str:
     width = max(map(len, COMMANDS))
     rows = "\n".join(f"  {name:<{width}}  {c.summary}" for name, c in COMMANDS.items())
-    return f"usage: irr-jax COMMAND [ARGS] (irr-jax COMMAND --help for its flags)\n\ncommands:\n{rows}\n"
+    return (f"usage: irr-jax COMMAND [ARGS] (irr-jax COMMAND --help for its flags; irr-jax --version)\n\n"
+            f"commands:\n{rows}\n")
 
 
 def _version() -> str:
@@ -57,7 +58,11 @@ def main(argv: list[str] | None = None) -> int:
     """Dispatch `irr-jax COMMAND ARGS` to the command's module; returns its exit status."""
     from irr_jax.cli_support import pick_subcommand
 
-    picked = pick_subcommand(list(sys.argv[1:] if argv is None else argv), COMMANDS, _usage(), "command")
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] in (["--version"], ["-V"]):
+        print(f"irr-jax {_version()}")
+        return 0
+    picked = pick_subcommand(argv, COMMANDS, _usage(), "command")
     if isinstance(picked, int):
         return picked
     name, rest = picked

@@ -41,12 +41,12 @@ def main(argv: list[str] | None = None) -> int:
                     "dataset (written by this command; repeat with one per camera, the same episodes: each bank is "
                     "scored on the view its endpoints were seen by, all in one table) "
                     "instead of generating one; the generation flags are then ignored")
-    ap.add_argument("--per-category", type=int, default=NearMissConfig.per_category)
+    ap.add_argument("--per-category", type=int, default=NearMissConfig.per_category, help="windows per category")
     ap.add_argument("--size", action="append", default=[], metavar="CATEGORY=N", help="windows of one category "
                     "instead of --per-category (repeat), e.g. correct=200 for more successes")
-    ap.add_argument("--categories", default=",".join(CATEGORIES))
+    ap.add_argument("--categories", default=",".join(CATEGORIES), help="comma-separated categories to generate")
     ap.add_argument("--image-size", type=int, default=NearMissConfig.image_size, help="px, square")
-    ap.add_argument("--seed", type=int, default=NearMissConfig.seed)
+    ap.add_argument("--seed", type=int, default=NearMissConfig.seed, help="layouts and perturbations")
     ap.add_argument("--shift", default="none", choices=list(SHIFTS), help="RQ4: every window under this appearance "
                     "shift (light, camera pose, colours; per window), the physics and labels unchanged")
     ap.add_argument("--sitting", type=int, default=NearMissConfig.sitting, help="render every window in the scene "
@@ -56,10 +56,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--camera", default="third_person", choices=CAMERAS, help="the camera that sees the windows: "
                     "the policy's third-person view or the wrist camera (a second view; score it with a bank of "
                     "wrist-camera demos)")
-    ap.add_argument("--overwrite", action="store_true")
+    ap.add_argument("--overwrite", action="store_true", help="replace an existing dataset at --out")
     ap.add_argument("--policy", help="score with IRR: the visual policy whose frozen encoder is phi")
     ap.add_argument("--bank", action="append", default=[], help="NAME=PATH of a bank with tau and eta (repeat)")
-    ap.add_argument("--k", type=int, default=5)
+    ap.add_argument("--k", type=int, default=5, help="neighbours of eq. 3")
     ap.add_argument("--ablation-inputs", help="also write the reward ablation's input (.npz; "
                     "scripts/reward_ablation.py --data) for phi's poolings, with --demos")
     ap.add_argument("--demos", help="--ablation-inputs: the demos whose successful endpoints form each bank")

@@ -21,7 +21,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=DESCRIPTION)
     ap.add_argument("--policy", required=True, help="a visual policy directory (a run's OUT/policy)")
     ap.add_argument("--out", required=True, help="the .npz to write")
-    ap.add_argument("--episodes", type=int, default=RelabelConfig.episodes)
+    ap.add_argument("--episodes", type=int, default=RelabelConfig.episodes, help="attempts rolled out and relabelled")
     ap.add_argument("--batch", type=int, default=RelabelConfig.batch, help="envs per compiled rollout")
     ap.add_argument("--expert-fraction", type=float, default=RelabelConfig.expert_fraction,
                     help="beta: chance a query executes the expert's chunk instead of the policy's")
@@ -29,7 +29,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="m: the labeller opens the gripper within this of the container's centre")
     ap.add_argument("--episode-time", type=float, default=RelabelConfig.episode_time_s, help="s, the deadline")
     ap.add_argument("--seed", type=int, default=0, help="layouts, scenes and the mixing (use a new one per round)")
-    ap.add_argument("--overwrite", action="store_true")
+    ap.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
     args = parse_args(ap, argv, "relabel")
 
     def run() -> dict:

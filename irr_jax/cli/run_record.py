@@ -216,9 +216,29 @@ def _config_arg(argv: list[str]) -> str | None:
     return None
 
 
+class DefaultsHelpFormatter(argparse.HelpFormatter):
+    """--help with each flag's default after its help ("(default: 64)"); flags whose default says nothing (None, a
+    switch's False) show none."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if "%(default)" in text or not action.option_strings or action.default in (None, False, argparse.SUPPRESS) \
+                or action.default == []:
+            return text
+        return f"{text} (default: %(default)s)"
+
+
+class RawDescriptionDefaultsHelpFormatter(DefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """`DefaultsHelpFormatter` with the description kept as written (the commands whose --help is a docstring)."""
+
+
 def parse_args(ap: argparse.ArgumentParser, argv: list[str] | None, command: str) -> argparse.Namespace:
     """`ap.parse_args(argv)` with `--config FILE` (see the module's docstring) and the resolved flags recorded for
-    the running command's run record. A bad config file: one line on stderr and exit 2 (SystemExit)."""
+    the running command's run record; --help shows every flag's default. A bad config file: one line on stderr and
+    exit 2 (SystemExit)."""
+    ap.formatter_class = {argparse.HelpFormatter: DefaultsHelpFormatter,
+                          argparse.RawDescriptionHelpFormatter: RawDescriptionDefaultsHelpFormatter}.get(
+        ap.formatter_class, ap.formatter_class)
     ap.add_argument("--config", metavar="FILE", help="flags from a TOML or JSON file's [COMMAND] table, or a run "
                     "record (command.json) of this command to replay; flags on the command line win")
     argv = list(sys.argv[1:] if argv is None else argv)

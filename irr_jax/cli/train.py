@@ -57,7 +57,7 @@ from irr_jax.agents.rewards import geometric_reward
 from irr_jax.agents.sac import ResidualSAC, SACConfig
 from irr_jax.cli.run_folder import changed_flags, check_at_least, clear_run_outputs, guard_run_folder
 from irr_jax.cli.run_record import flag_name
-from irr_jax.cli_support import BAD_INPUT, emit_summary, int_list
+from irr_jax.cli_support import BAD_INPUT, emit_summary, int_list, wants_json
 from irr_jax.envs import make
 from irr_jax.evaluation import evaluate, evaluate_seeds
 from irr_jax.experiments import RunSchedule, TrainingInterrupted, final_report, train_with_selection
@@ -72,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
     from irr_jax.cli.run_record import parse_args
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--backend", default="mujoco", choices=["mujoco", "mjx"])
+    ap.add_argument("--backend", default="mujoco", choices=["mujoco", "mjx"], help="physics: MuJoCo C or MJX")
     ap.add_argument("--base", default="imperfect", choices=BASE_KINDS,
                     help="base policy pi_0: the imperfect scripted one (privileged poses) or a visual pi_0")
     ap.add_argument("--base-checkpoint", help="--base visual: its policy directory (default: "
@@ -263,7 +263,7 @@ def _train(args) -> int:
     report = (lambda params: evaluate_seeds(base.policy, seeds, env=env, **combined(params))["pooled"]) \
         if seeds else None
     tb = TensorBoardLog(out / "tb")  # tensorboard --logdir runs/ shows the run as it goes
-    show = _progress(args) if args.progress else (lambda row: print(json.dumps(row), flush=True))
+    show = _progress(args) if args.progress else _row_printer()
     rows, ts = train_with_selection(sac, epoch, ts, validate, ckpt, schedule, out / "progress.jsonl", cfg, meta,
                                     resume=args.resume,
                                     echo=lambda row: (show(row), tb(row)))
@@ -288,6 +288,18 @@ def _train(args) -> int:
     return 0
 
 
+def _row_printer():
+    """echo(row) for a JSON line per epoch: on stdout at a terminal; on stderr when stdout is piped, so that stdout
+    is one JSON document (the summary). echo(None), the end, prints nothing."""
+    stream = sys.stderr if wants_json() else sys.stdout
+
+    def show(row):
+        if row is not None:
+            print(json.dumps(row), file=stream, flush=True)
+
+    return show
+
+
 def _progress(args):
     """echo(row) for a tqdm bar over the time budget (s) or the epochs, with env steps and validation success."""
     from tqdm import tqdm
@@ -304,7 +316,8 @@ def _progress(args):
             return
         if "success" in row:
             last["success"] = row["success"]
-        bar.update((min(int(row["wall_s"]), bar.total) - bar.n) if timed else int("success" not in row))
+        bar.update((min(int(row["wall_s"]), bar.total) - bar.n) if timed else int(row["env_steps"] > 0))  # row 0:
+        # the base alone, before any epoch; every later row is one epoch, evaluated or not
         bar.set_postfix(env_steps=row["env_steps"], validation=last["success"], refresh=False)
 
     return show

@@ -20,19 +20,19 @@ def main(argv: list[str] | None = None) -> int:
 
     ap = argparse.ArgumentParser(description=DESCRIPTION)
     ap.add_argument("--data", required=True, help="demonstration dataset (LeRobot v3.0 layout)")
-    ap.add_argument("--out", required=True)
-    ap.add_argument("--epochs", type=int, default=TrainConfig.epochs)
+    ap.add_argument("--out", required=True, help="run directory (the policy goes to OUT/policy)")
+    ap.add_argument("--epochs", type=int, default=TrainConfig.epochs, help="passes over the training episodes")
     ap.add_argument("--time-budget", type=float, default=TrainConfig.time_budget_s, help="s (0: no limit)")
-    ap.add_argument("--batch", type=int, default=TrainConfig.batch_size)
-    ap.add_argument("--lr", type=float, default=TrainConfig.learning_rate)
+    ap.add_argument("--batch", type=int, default=TrainConfig.batch_size, help="samples per gradient step")
+    ap.add_argument("--lr", type=float, default=TrainConfig.learning_rate, help="Adam's learning rate")
     ap.add_argument("--val-sessions", default="4", help="comma-separated held-out sessions")
     ap.add_argument("--max-episodes", type=int, help="train on the first N training episodes only")
     ap.add_argument("--steps", type=int, default=0, help="gradient steps whatever the data size (epochs from it, "
                     "no time budget): the same budget at every point of a data-efficiency curve")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seed", type=int, default=0, help="initialisation, batches and augmentation")
     ap.add_argument("--final-eval", action="store_true", help="also evaluate once on the 50 evaluation layouts")
     ap.add_argument("--encoder", default=VisualPolicyConfig.encoder, help="an irr_jax.encoders preset")
-    ap.add_argument("--token-dim", type=int, default=VisualPolicyConfig.token_dim)
+    ap.add_argument("--token-dim", type=int, default=VisualPolicyConfig.token_dim, help="width of the encoder's tokens")
     ap.add_argument("--keypoints", type=int, default=VisualPolicyConfig.keypoints, help="spatial-softmax keypoints")
     ap.add_argument("--stem-keypoints", type=int, default=VisualPolicyConfig.stem_keypoints,
                     help="keypoints over the encoder's convolutional stem map")
@@ -59,7 +59,7 @@ def main(argv: list[str] | None = None) -> int:
                     "irr_jax.imitation.relabel) to train on beside the demos")
     ap.add_argument("--init", help="start from this policy directory (same architecture flags; its normalization "
                     "is kept): a DAgger round fine-tuning the last")
-    ap.add_argument("--resume", action="store_true")
+    ap.add_argument("--resume", action="store_true", help="continue the run in OUT from its last checkpoint")
     args = parse_args(ap, argv, "train-base")
 
     def run() -> dict:

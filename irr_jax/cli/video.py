@@ -40,7 +40,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--size", type=int, default=224, help="image side, px")
     ap.add_argument("--layout", type=int, default=0, help="index into the 50 evaluation layouts")
     ap.add_argument("--policy", default="expert", choices=sorted(POLICIES), help="scripted base policy")
-    ap.add_argument("--task", default="cube_to_container", choices=list(registered()))
+    ap.add_argument("--task", default="cube_to_container", choices=list(registered()), help="the env rendered")
     ap.add_argument("--camera", default="third_person", choices=CAMERAS, help="the camera that films the episode")
     ap.add_argument("--bank", help="draw IRR's score against this reference bank (needs --phi)")
     ap.add_argument("--phi", help="the visual policy directory whose frozen encoder made the bank")

@@ -65,6 +65,6 @@ def _parser() -> argparse.ArgumentParser:
                     "demo at 3)")
     ap.add_argument("--lr", type=float, default=d.learning_rate, help="Adam learning rate")
     ap.add_argument("--gamma", type=float, default=d.gamma, help="VIP's discount per kept frame")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seed", type=int, default=0, help="initialisation and batches")
     ap.add_argument("--progress", action="store_true", help="a progress bar on stderr")
     return ap

@@ -4,6 +4,7 @@ throughput in bf16: Flax vs timm (PyTorch, SDPA, torch.compile where it works), 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 
 import jax
@@ -17,8 +18,8 @@ def main(argv: list[str] | None = None) -> int:
     from irr_jax.cli.run_record import parse_args
 
     ap = argparse.ArgumentParser()
-    ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--out")
+    ap.add_argument("--quick", action="store_true", help="small shapes: a smoke run with the same keys in seconds")
+    ap.add_argument("--out", help="also write the JSON here")
     args = parse_args(ap, argv, "bench encoder")
     if args.quick:
         cases, batches, ref_batch = ["tiny_dinov2", "tiny_dinosiglip"], [2, 4], 4
@@ -39,7 +40,7 @@ def main(argv: list[str] | None = None) -> int:
         if row["torch"].get("images_per_s"):
             row["flax_over_torch"] = row["flax_at_batch"] / row["torch"]["images_per_s"]
         report["encoders"].append(row)
-        print(row, flush=True)
+        print(json.dumps(row, default=str), file=sys.stderr, flush=True)  # progress: one row per encoder
     emit(report, args.out)
     return 0
 

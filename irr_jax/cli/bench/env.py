@@ -19,8 +19,8 @@ def main(argv: list[str] | None = None) -> int:
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="tiny CPU run with the same JSON keys")
-    ap.add_argument("--envs", default="1024,4096,8192,16384")
-    ap.add_argument("--mujoco-envs", default="1024,4096")
+    ap.add_argument("--envs", default="1024,4096,8192,16384", help="MJX batch sizes, comma-separated")
+    ap.add_argument("--mujoco-envs", default="1024,4096", help="MuJoCo C batch sizes, comma-separated")
     ap.add_argument("--steps", type=int, default=20, help="control steps timed per run")
     ap.add_argument("--variants", action="store_true", help="also sweep solver iterations / sim_dt at 4096")
     ap.add_argument("--out", help="write the JSON here too")

@@ -21,11 +21,11 @@ def main(argv: list[str] | None = None) -> int:
     from irr_jax.cli.run_record import parse_args
 
     ap = argparse.ArgumentParser()
-    ap.add_argument("--backend", default="mujoco", choices=["mujoco", "mjx"])
-    ap.add_argument("--envs", type=int, default=2048)
-    ap.add_argument("--batches", default="4096,8192")
-    ap.add_argument("--updates", type=int, default=200)
-    ap.add_argument("--iterations", type=int, default=20)
+    ap.add_argument("--backend", default="mujoco", choices=["mujoco", "mjx"], help="physics: MuJoCo C or MJX")
+    ap.add_argument("--envs", type=int, default=2048, help="parallel envs of the iteration")
+    ap.add_argument("--batches", default="4096,8192", help="update batch sizes timed, comma-separated")
+    ap.add_argument("--updates", type=int, default=200, help="gradient updates timed per batch size")
+    ap.add_argument("--iterations", type=int, default=20, help="iterations per timed epoch")
     ap.add_argument("--utd", type=int, default=2, help="gradient updates per iteration (all envs stepped once)")
     ap.add_argument("--base", default="imperfect", choices=["imperfect", "visual"], help="the base policy")
     ap.add_argument("--base-checkpoint", help="--base visual: its policy directory (default: the shipped pi_0)")
@@ -39,8 +39,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--warm-epochs", type=int, default=0,
                     help="untimed epochs before the iteration is timed (episodes end and resets run)")
     ap.add_argument("--skip-updates", action="store_true", help="time the whole iteration only")
-    ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--out")
+    ap.add_argument("--quick", action="store_true", help="small shapes: a smoke run with the same keys in seconds")
+    ap.add_argument("--out", help="also write the JSON here")
     args = parse_args(ap, argv, "bench learner")
     batches = [int(b) for b in args.batches.split(",")]
     if args.quick:

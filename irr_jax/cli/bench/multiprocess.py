@@ -141,14 +141,14 @@ def main(argv: list[str] | None = None) -> int:
     from irr_jax.cli.run_record import parse_args
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--processes", type=int, default=2)
+    ap.add_argument("--processes", type=int, default=2, help="processes, one device each")
     ap.add_argument("--platform", default="gpu", choices=["gpu", "cpu"],
                     help="gpu: process k sees GPU k (CUDA_VISIBLE_DEVICES); cpu: one CPU device each, gloo")
     ap.add_argument("--task", default="toy-reach", help="toy-reach, or an env name (MJX physics)")
-    ap.add_argument("--epochs", type=int, default=2)
-    ap.add_argument("--per-device-envs", type=int, default=8)
-    ap.add_argument("--per-device-batch", type=int, default=16)
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--epochs", type=int, default=2, help="learner epochs each way")
+    ap.add_argument("--per-device-envs", type=int, default=8, help="envs per device")
+    ap.add_argument("--per-device-batch", type=int, default=16, help="update batch per device")
+    ap.add_argument("--seed", type=int, default=0, help="learner seed")
     ap.add_argument("--atol", type=float, default=1e-4, help="largest parameter difference that still agrees")
     ap.add_argument("--timeout", type=float, default=600.0, help="seconds for each stage's processes")
     ap.add_argument("--out", help="write the JSON here too")

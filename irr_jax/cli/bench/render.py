@@ -26,7 +26,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sizes", default="64,96,128,224", help="square image sizes, px")
     ap.add_argument("--envs", default="16", help="batch sizes (envs rendered per call)")
     ap.add_argument("--reps", type=int, default=7, help="timed calls per case (median)")
-    ap.add_argument("--mujoco-frames", type=int, default=100)
+    ap.add_argument("--mujoco-frames", type=int, default=100, help="frames MuJoCo's own renderer draws (its rate)")
     ap.add_argument("--out", help="also write the JSON here")
     args = parse_args(ap, argv, "bench render")
     sizes = [32] if args.quick else [int(s) for s in args.sizes.split(",")]

@@ -4,6 +4,7 @@ the renderer's two pass structures side by side on one device: geoms in lax.fori
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 
@@ -24,10 +25,10 @@ def main(argv: list[str] | None = None) -> int:
     from irr_jax.cli.run_record import parse_args
 
     ap = argparse.ArgumentParser(description=DESCRIPTION)
-    ap.add_argument("--envs", type=int, default=16)
-    ap.add_argument("--sizes", default="64,224")
-    ap.add_argument("--reps", type=int, default=5)
-    ap.add_argument("--out")
+    ap.add_argument("--envs", type=int, default=16, help="envs rendered per call")
+    ap.add_argument("--sizes", default="64,224", help="square image sizes, px, comma-separated")
+    ap.add_argument("--reps", type=int, default=5, help="timed calls per case (median)")
+    ap.add_argument("--out", help="also write the JSON here")
     args = parse_args(ap, argv, "bench render-variants")
     env = make("cube_to_container")
     data = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), args.envs)).pipeline_state.data
@@ -42,7 +43,7 @@ def main(argv: list[str] | None = None) -> int:
             t = median_seconds(f, data, reps=args.reps)
             rows.append({"size": size, "envs": args.envs, "unroll": unroll, "frames_per_s": args.envs / t,
                          "compile_s": compile_s})
-            print(rows[-1], flush=True)
+            print(json.dumps(rows[-1]), file=sys.stderr, flush=True)  # progress: one row per case
         rows[-1]["segmentation_agreement_with_loops"] = float(
             (outs[True]["segmentation"] == outs[False]["segmentation"]).mean())
     emit({"device": str(jax.devices()[0].device_kind), "rows": rows}, args.out)

@@ -19,8 +19,8 @@ def main(argv: list[str] | None = None) -> int:
     from irr_jax.cli.run_record import parse_args
 
     ap = argparse.ArgumentParser()
-    ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--out")
+    ap.add_argument("--quick", action="store_true", help="small shapes: a smoke run with the same keys in seconds")
+    ap.add_argument("--out", help="also write the JSON here")
     args = parse_args(ap, argv, "bench reward")
     if args.quick:
         cases = [(64, 256, 64, 5, None), (256, 1024, 32, 5, 256)]
