@@ -113,6 +113,27 @@ def test_corrupted_and_truncated_files_are_clear_errors(tmp_path):
         DemoDataset(root)
 
 
+@pytest.mark.parametrize("column, values, message", [
+    ("observation.state", lambda n: [[0.0] * 19] * n, r"observation.state rows have shape \[19\]; .* declares \[20\]"),
+    ("observation.state", lambda n: [[0.0] * (19 + i % 2) for i in range(n)], "observation.state rows have"),
+    ("action", lambda n: [["a"] * 7] * n, "action holds .* values; meta/info.json declares float32"),
+])
+def test_columns_that_break_their_declared_feature_are_refused(column, values, message, tmp_path):
+    """Issue 46 point 7: a file whose observation.state has 19 values where 20 are declared, or whose actions are
+    strings, is a DatasetError naming the file and the feature (it used to pass the reader)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    write_synthetic(tmp_path / "ds", 2, other_task=-1)
+    path = tmp_path / "ds" / "data/chunk-000/file-000.parquet"
+    table = pq.read_table(path)
+    i = table.column_names.index(column)
+    pq.write_table(table.set_column(i, column, pa.array(values(table.num_rows))), path)
+    with pytest.raises(DatasetError, match=message) as e:
+        DemoDataset(tmp_path / "ds").episode(0, images=False)
+    assert "file-000.parquet" in str(e.value)
+
+
 def test_collect_sessions_on_the_cell(tmp_path):
     """Collection on the real rendering env: per-step records, sessions with their own conditions, failures kept,
     the window frames labelled, the same seed giving the same demonstrations."""

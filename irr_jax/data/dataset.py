@@ -8,8 +8,8 @@
 
 Videos are decoded with PyAV (any codec FFmpeg reads) and frames matched to rows by time stamp (nearest frame
 within 1e-4 s of from_timestamp + timestamp, as LeRobot requires). Only the files an episode needs are read.
-Every inconsistency (missing file, wrong version, undeclared column, row counts, truncated video) is a
-`DatasetError` naming the file.
+Every inconsistency (missing file, wrong version, undeclared column, row counts, a column whose values are not of
+the declared dtype or shape, truncated video) is a `DatasetError` naming the file.
 """
 
 from __future__ import annotations
@@ -46,6 +46,29 @@ def _column(col) -> np.ndarray:
     if pa.types.is_list(col.type) or pa.types.is_large_list(col.type):
         return np.asarray(col.to_pylist())
     return np.asarray(col.to_numpy(zero_copy_only=False))
+
+
+_KINDS = (("float", "fiu"), ("uint", "u"), ("int", "iu"), ("bool", "b"))  # declared dtype -> numpy kinds read
+
+
+def _checked_column(name: str, col, spec: dict, where) -> np.ndarray:
+    """`_column(col)`, refused (DatasetError naming the file, the feature, what it holds and what meta/info.json
+    declares) when its values are not of the declared kind (strings for float32 actions) or its rows not of the
+    declared shape (19 state values where 20 are declared, or rows of different lengths)."""
+    try:
+        arr = _column(col)
+    except ValueError as e:  # numpy refuses ragged lists
+        raise DatasetError(f"{where}: {name} rows have different lengths ({e}); meta/info.json declares shape "
+                           f"{spec.get('shape')}") from e
+    dtype = str(spec.get("dtype", ""))
+    kinds = next((k for prefix, k in _KINDS if dtype.startswith(prefix)), None)
+    if kinds is not None and arr.dtype.kind not in kinds:
+        raise DatasetError(f"{where}: {name} holds {arr.dtype} values; meta/info.json declares {dtype}")
+    shape = tuple(spec.get("shape") or ())
+    if shape and arr.shape[1:] != shape and not (shape == (1,) and arr.shape[1:] == ()):
+        raise DatasetError(f"{where}: {name} rows have shape {list(arr.shape[1:])}; meta/info.json declares "
+                           f"{list(shape)}")
+    return arr
 
 
 def video_features(info: dict) -> list[str]:
@@ -167,7 +190,10 @@ class DemoDataset:
             raise DatasetError(f"episode {index}: {len(sel)} data rows, the episodes table says "
                                f"{row['dataset_to_index'] - row['dataset_from_index']}")
         part = table.take(sel)
-        out = {name: _column(part.column(name).combine_chunks()) for name in part.column_names}
+        where = self.root / self.info.get("data_path", "").format(chunk_index=row["data/chunk_index"],
+                                                                   file_index=row["data/file_index"])
+        out = {name: _checked_column(name, part.column(name).combine_chunks(), self.features[name], where)
+               for name in part.column_names}
         if images and self.camera is not None:
             out["frames"] = self.frames(index)
         out["meta"] = row
