@@ -100,3 +100,80 @@ def test_eval_rebuilds_z_t_from_the_phi_the_residual_trained_on(saved):
         z_t_embedding(cfg, {"encoder": spec, "phi": str(saved[0])}, saved[1])
     with pytest.raises(ValueError, match="pass --phi"):
         z_t_embedding(cfg, {"encoder": spec})
+
+
+def _z_t_checkpoint(ckpt_dir, phi_dir, base_record, phi_record):
+    """A checkpoint as `irr-jax train --features image` saves it (a toy learner's weights: only the records and
+    the config matter to the loader)."""
+    import dataclasses
+    import pathlib
+    import sys
+
+    import jax
+
+    sys.path.insert(0, str(pathlib.Path(__file__).parent))
+    from _resume_helper import CFG
+    from test_agents import _biased_base, _ToyReach
+
+    from irr_jax.agents.checkpoint import Checkpoints
+    from irr_jax.agents.sac import ResidualSAC
+    from irr_jax.policies.visual import VisualPolicy
+
+    cfg = dataclasses.replace(CFG, sim_only_features=False)
+    ts = jax.jit(ResidualSAC(_ToyReach(), _biased_base, CFG).init)(jax.random.PRNGKey(0))
+    spec = dataclasses.asdict(VisualPolicy.load(phi_dir).embedding_spec("mean"))
+    Checkpoints(ckpt_dir, save_replay=False).save(1, ts, cfg, meta={"base_policy": base_record, "encoder": spec,
+                                                                     "phi": phi_record["path"], "phi_ref": phi_record})
+
+
+def test_a_z_t_checkpoint_over_the_scripted_base_renders_for_eval(saved, tmp_path):
+    """Issue 46 point 4: the quickstart's exportable recipe (--features image over the default scripted base) is
+    evaluated with the env rendering phi's images (it was refused: "z_t needs camera images")."""
+    from irr_jax.agents.trained import load_trained_residual, path_record
+
+    ckpt = tmp_path / "run" / "ckpt"
+    _z_t_checkpoint(ckpt, saved[0], {"kind": "imperfect"}, path_record(saved[0], ckpt))
+    trained = load_trained_residual(ckpt)
+    assert trained.env.config.render and trained.env.config.render_size == 56
+    assert trained.sac.embed is not None
+
+
+def test_base_and_phi_are_found_relative_to_the_checkpoint_from_another_folder(saved, tmp_path, monkeypatch):
+    """Issue 46 point 4: a run trained with relative paths (from its own working folder), evaluated from another
+    one, finds its visual base and phi through their paths relative to the checkpoint; the weights hash still
+    decides."""
+    import os
+    import shutil
+
+    from irr_jax.agents.trained import TrainedResidualError, load_trained_residual, path_record
+
+    work = tmp_path / "work"
+    shutil.copytree(saved[0].parent, work / "bases")
+    monkeypatch.chdir(work)
+    ckpt = work / "runs" / "r" / "ckpt"
+    rel = os.path.join("bases", saved[0].name)  # as typed in the training's working folder
+    base = load_base("visual", rel)
+    base_record = {**base.record, "from_checkpoint": path_record(rel, ckpt)["from_checkpoint"]}
+    _z_t_checkpoint(ckpt, rel, base_record, {**path_record(rel, ckpt), "weights_sha256": base.record[
+        "weights_sha256"]})
+    monkeypatch.chdir(tmp_path)  # elsewhere: "bases/p0" does not exist from here
+    assert not os.path.exists(rel)
+    trained = load_trained_residual(ckpt)
+    assert trained.base.record["weights_sha256"] == base.record["weights_sha256"] and trained.sac.embed is not None
+    shutil.rmtree(work / "bases" / saved[0].name)
+    shutil.copytree(saved[1], work / "bases" / saved[0].name)  # other weights at the recorded place: refused
+    with pytest.raises(TrainedResidualError, match="trained on"):
+        load_trained_residual(ckpt)
+
+
+def test_export_parity_refuses_a_zero_residual(saved, tmp_path, capsys):
+    """Issue 46 point 4: export-parity on an untrained (zero) residual reported 0.0 difference, a check that cannot
+    fail there; it is refused with one line and exit 2."""
+    from irr_jax.agents.trained import path_record
+    from irr_jax.cli.main import main
+
+    ckpt = tmp_path / "ckpt"
+    _z_t_checkpoint(ckpt, saved[0], {"kind": "imperfect"}, path_record(saved[0], ckpt))  # init: a zero output layer
+    assert main(["export-parity", str(ckpt), "--layouts", "1", "--steps", "1"]) == 2
+    err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert len(err) == 1 and "exactly zero" in err[0], err

@@ -68,3 +68,14 @@ def test_an_existing_export_is_kept_unless_overwrite(tmp_path):
     empty = tmp_path / "empty"
     empty.mkdir()
     ResidualController.load(_export(_actor(2), empty))  # an empty folder (a fresh temporary one) is fine
+
+
+def test_without_the_onnx_tools_export_names_the_flag_and_leaves_nothing(tmp_path, monkeypatch):
+    """Issue 46 point 4: on the plain install (no jax2onnx) the refusal names --no-onnx (not the Python name alone)
+    and no half-written folder is left."""
+    import sys
+
+    monkeypatch.setitem(sys.modules, "jax2onnx", None)  # `import jax2onnx` raises ImportError
+    with pytest.raises(ImportError, match="--no-onnx"):
+        export_policy(_actor(), np.zeros(FD), np.ones(FD), CONFIG, None, tmp_path / "exp", onnx=True)
+    assert sorted(p.name for p in tmp_path.iterdir()) == []

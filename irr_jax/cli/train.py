@@ -55,6 +55,7 @@ from irr_jax.agents.checkpoint import Checkpoints
 from irr_jax.agents.residual import ResidualConfig
 from irr_jax.agents.rewards import geometric_reward
 from irr_jax.agents.sac import ResidualSAC, SACConfig
+from irr_jax.agents.trained import path_record
 from irr_jax.cli.run_folder import changed_flags, check_at_least, clear_run_outputs, guard_run_folder
 from irr_jax.cli.run_record import flag_name
 from irr_jax.cli_support import BAD_INPUT, emit_summary, int_list, wants_json
@@ -250,8 +251,13 @@ def _train(args) -> int:
     init, epoch = sac.compiled()
     ts = init(jax.random.PRNGKey(cfg.seed))
     ckpt = Checkpoints(out / "ckpt", save_replay=not args.no_replay_ckpt)
-    meta = {"env_config": env.config, "env": "cube_to_container", "base_policy": base.record,
-            "reward": args.reward, "encoder": encoder, "bank": args.bank, "phi": args.phi,
+    # base and phi by content hash and by a path relative to the checkpoint (found from any working folder)
+    base_record = ({**base.record, "from_checkpoint": path_record(base.record["checkpoint"], ckpt.dir)[
+        "from_checkpoint"]} if base.record.get("checkpoint") else base.record)
+    phi_ref = ({**path_record(args.phi, ckpt.dir), "weights_sha256": phi.meta.get("weights_sha256")}
+               if phi is not None else None)
+    meta = {"env_config": env.config, "env": "cube_to_container", "base_policy": base_record,
+            "reward": args.reward, "encoder": encoder, "bank": args.bank, "phi": args.phi, "phi_ref": phi_ref,
             "selection_layouts": "validation"}
     # the base alone runs as the combined controller with the initial residual, exactly zero (its output layer starts
     # at zero weight and bias: a0 + B * tanh(0) = a0), so base and residual evaluations share one compiled rollout

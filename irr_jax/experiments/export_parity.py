@@ -7,7 +7,9 @@ phi for z_t), exports the policy (`irr_jax.export`), then drives the combined co
 validation layouts for --steps control steps, recording each step's z_t, p_t, task, clock, a0 and the command a0 + B *
 tanh(mean). The NumPy runtime (`irr_jax.runtime.ResidualController`, what the robot PC runs) then gets the same
 inputs, one fresh controller per env with increasing time stamps, and the JSON gives the largest |difference| of its
-command (before S, as the learner's) and how many steps it refused. The seed's bound for the runtime is 1e-5.
+command (before S, as the learner's) and how many steps it refused. The seed's bound for the runtime is 1e-5. A
+residual that is exactly zero (untrained) is refused, and `within_bound` also needs the residual to have moved the
+command (`max_residual_correction` > 0): a comparison that cannot fail is no check.
 """
 
 from __future__ import annotations
@@ -82,6 +84,11 @@ def parity(args) -> dict:
     if not 1 <= args.layouts <= 50 or args.steps < 1:
         raise ValueError(f"--layouts must be in 1..50 and --steps >= 1, got {args.layouts} and {args.steps}")
     trained = load_trained_residual(args.checkpoint, best=args.best, phi_dir=args.phi)
+    out = trained.params["actor"]["params"]["mlp"]["out"]  # its first 6 outputs are the mean (then log std)
+    if not (np.any(np.asarray(out["kernel"])[:, :6]) or np.any(np.asarray(out["bias"])[:6])):
+        raise ValueError(f"{args.checkpoint}: the residual is exactly zero (untrained: its output layer starts at "
+                         "zero), so the runtime's command is a0 whatever it computes and parity cannot fail there; "
+                         "check a trained checkpoint")
     cfg, meta, base, env, sac, params = (trained.config, trained.meta, trained.base, trained.env, trained.sac,
                                          trained.params)
     if cfg.sim_only_features:
@@ -98,7 +105,8 @@ def parity(args) -> dict:
     out = {"checkpoint": args.checkpoint, "which": "best" if args.best else "newest",
            "base_policy": base.record, "encoder": spec, "layouts": args.layouts, "steps": args.steps,
            "compared": args.layouts * args.steps - len(refused), "refused": refused[:10],
-           "refused_count": len(refused), "max_abs_diff": worst, "bound": BOUND, "within_bound": worst <= BOUND,
+           "refused_count": len(refused), "max_abs_diff": worst, "bound": BOUND,
+           "within_bound": worst <= BOUND and moved > 0,
            "max_residual_correction": moved, "device": str(jax.devices()[0].device_kind)}
     if args.out:
         pathlib.Path(args.out).write_text(json.dumps(out, indent=2) + "\n")

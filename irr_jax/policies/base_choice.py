@@ -54,16 +54,21 @@ def load_base(kind: str = "imperfect", checkpoint: str | pathlib.Path | None = N
     return BaseChoice("visual", policy, dict(policy.env_overrides), record)
 
 
-def base_from_record(record) -> BaseChoice:
+def base_from_record(record, checkpoint_dir=None) -> BaseChoice:
     """Rebuild the base a checkpoint's meta names (older runs stored the string "imperfect_policy"). A visual base's
     weights must hash as they did when the residual trained on them: a different pi_0 under the same residual is
     refused. The shipped default is found where the package keeps it (a checkout's assets/ or an installed
-    wheel's), whatever the working directory."""
+    wheel's), whatever the working directory; another checkpoint where its recorded path exists from here, else at
+    its path relative to `checkpoint_dir` (the record's "from_checkpoint")."""
     if record in (None, "imperfect_policy") or (isinstance(record, dict) and record.get("kind") == "imperfect"):
         return load_base("imperfect")
     if not isinstance(record, dict) or record.get("kind") != "visual":
         raise ValueError(f"unknown base-policy record {record!r}")
     path = pathlib.Path(record["checkpoint"])
+    rel = record.get("from_checkpoint")
+    if not path.exists() and rel is not None and checkpoint_dir is not None \
+            and (pathlib.Path(checkpoint_dir) / rel).exists():
+        path = pathlib.Path(checkpoint_dir) / rel
     if record["checkpoint"] == SHIPPED and not path.exists():
         path = None  # load_base's default: the shipped checkpoint
     base = load_base("visual", path)
