@@ -136,3 +136,45 @@ def test_a_checkpoint_with_non_finite_weights_is_refused_with_one_line(tmp_path,
     assert main(["eval", str(tmp_path / "ckpt")]) == 2
     err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
     assert len(err) == 1 and "non-finite" in err[0], err
+
+
+def test_garbled_policy_bytes_are_refused_at_export_with_one_line(tmp_path, capsys):
+    """Issue 46 point 1: a checkpoint's policy bytes changed on disk are refused, with one line and exit 2 from
+    `irr-jax export`, nothing written. 2 kB garbled in place in the largest file may trip orbax's decompression or
+    decode to finite nonsense (weights of 1e38, depending on where it lands); a policy item that decodes cleanly but
+    is not the one saved (here another checkpoint's) is refused by the SHA-256 saved beside it."""
+    sys.path.insert(0, str(HERE))
+    import dataclasses
+    import shutil
+
+    from _resume_helper import CFG
+    from test_agents import _biased_base, _ToyReach
+
+    from irr_jax.agents.sac import ResidualSAC
+    from irr_jax.cli.main import main
+
+    cfg = dataclasses.replace(CFG, hidden=(256, 256), sim_only_features=False)
+    ts = jax.jit(ResidualSAC(_ToyReach(), _biased_base, cfg).init)(jax.random.PRNGKey(0))
+    mgr = Checkpoints(tmp_path / "ckpt", save_replay=False)
+    mgr.save(40, ts, cfg)
+    mlp = ts.actor["params"]["mlp"]
+    mgr.save(80, ts.replace(actor={"params": {"mlp": {**mlp, "out": {**mlp["out"], "kernel": mlp["out"]["kernel"]
+                                                                      + 0.1}}}}), cfg)
+    mgr.restore_policy(step=40)  # intact: its hash matches
+    policy = lambda step: tmp_path / "ckpt" / str(step) / "policy"  # noqa: E731
+    shutil.rmtree(policy(40))
+    shutil.copytree(policy(80), policy(40))  # decodes cleanly, but these are not checkpoint 40's weights
+    with pytest.raises(CheckpointError, match="differ from the SHA-256"):
+        Checkpoints(tmp_path / "ckpt").restore_policy(step=40)
+    data = policy(80) / "ocdbt.process_0" / "d"
+    big = max(data.iterdir(), key=lambda f: f.stat().st_size)
+    raw = bytearray(big.read_bytes())
+    mid = len(raw) // 2
+    raw[mid:mid + 2048] = np.random.default_rng(0).integers(0, 256, 2048, dtype=np.uint8).tobytes()
+    big.write_bytes(bytes(raw))
+    for step in (40, 80):
+        out = tmp_path / f"out{step}"
+        assert main(["export", str(tmp_path / "ckpt"), str(out), "--no-onnx", "--step", str(step)]) == 2
+        err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+        assert len(err) == 1 and err[0].startswith(f"error: checkpoint {step} in "), err
+        assert not out.exists()

@@ -8,7 +8,8 @@
 
 Each step directory holds the items `state` (networks, targets, optimizer states, temperature, normalizer,
 replay buffer unless save_replay=False, env state, rng, counters), `policy` (actor variables, normalizer
-mean/var/count), `config` (the `SACConfig` as JSON) and `meta` (JSON: env config, encoder spec, metrics). Orbax
+mean/var/count), `config` (the `SACConfig` as JSON) and `meta` (JSON: env config, encoder spec, metrics, and the
+policy arrays' SHA-256, checked by `restore_policy`: garbled weights never reach an export or an evaluation). Orbax
 writes into a temporary directory and renames it when complete, so a process killed mid-save leaves only an
 unfinished `*.orbax-checkpoint-tmp-*` directory that is ignored. Best-so-far checkpoints live in `best/`.
 """
@@ -46,6 +47,21 @@ def _restore_empty(restored, like):
     return jax.tree.map(lambda r, v: v if getattr(v, "size", 1) == 0 else r, restored, like)
 
 
+def policy_digest(policy) -> str:
+    """SHA-256 over the policy's arrays (each leaf's path, dtype, shape and bytes): saved in meta, checked when the
+    policy is restored, so bytes garbled on disk are refused instead of decoding to (finite) nonsense weights."""
+    import hashlib
+
+    import numpy as np
+
+    h = hashlib.sha256()
+    for path, leaf in jax.tree_util.tree_flatten_with_path(policy)[0]:
+        a = np.ascontiguousarray(np.asarray(leaf))
+        h.update(f"{jax.tree_util.keystr(path)}|{a.dtype.str}|{a.shape}|".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
 def _policy(ts) -> dict:
     n = ts.normalizer
     return {"actor": ts.actor, "normalizer": {"mean": n.mean, "var": n.var, "count": n.count}}
@@ -78,9 +94,11 @@ class Checkpoints:
         Returns whether it became the best. Blocks until the files are complete."""
         state = ts if self.save_replay else ts.replace(replay=None)
         metrics = {k: float(v) for k, v in (metrics or {}).items()}
-        items = {"state": ocp.args.StandardSave(_fill_empty(state)), "policy": ocp.args.StandardSave(_policy(ts)),
+        policy = jax.device_get(_policy(ts))
+        items = {"state": ocp.args.StandardSave(_fill_empty(state)), "policy": ocp.args.StandardSave(policy),
                  "config": ocp.args.JsonSave(_json(config)),
-                 "meta": ocp.args.JsonSave({**_json(meta), "metrics": metrics, "replay_saved": self.save_replay})}
+                 "meta": ocp.args.JsonSave({**_json(meta), "metrics": metrics, "replay_saved": self.save_replay,
+                                            "policy_sha256": policy_digest(policy)})}
         self.mgr.save(step, args=ocp.args.Composite(**items))
         self.mgr.wait_until_finished()
         value = metrics.get(self.best_metric)
@@ -148,6 +166,10 @@ class Checkpoints:
         mgr, step = self._step(best, step)
         out = self._restore(mgr, step, policy=ocp.args.StandardRestore(), config=ocp.args.JsonRestore(),
                             meta=ocp.args.JsonRestore())
+        want = out["meta"].get("policy_sha256")  # checkpoints saved before the hash existed are not checked
+        if want is not None and policy_digest(out["policy"]) != want:
+            raise CheckpointError(f"checkpoint {step} in {mgr.directory}: its policy arrays differ from the "
+                                  f"SHA-256 saved with them (garbled or truncated on disk)")
         return out["policy"], out["config"], out["meta"]
 
     def _read_meta(self, mgr, step) -> dict:
