@@ -161,3 +161,34 @@ def test_resume_after_a_kill_cuts_the_log_back_and_falls_back_past_a_truncated_c
     for a, b in zip(jax.tree.leaves(ts2.actor), jax.tree.leaves(ts.actor), strict=True):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     assert Checkpoints(tmp_path / "ckpt").latest_step() == 4 * per_epoch  # saved again, intact
+
+
+def test_resume_does_not_charge_the_recompilation_to_the_time_budget(toy, tmp_path):
+    """Issue 46 point 3: a jitted epoch is compiled before the resumed clock starts (here a compilation that takes
+    1 s): the first resumed epoch's row is not 1 s later than the restored one."""
+    import time
+
+    sac, init, epoch = toy
+    validate, _ = _fake_validation([0.6] * 8)
+    ckpt, log = Checkpoints(tmp_path / "ckpt"), tmp_path / "log.jsonl"
+    ts0 = init(jax.random.PRNGKey(0))
+    train_with_selection(sac, epoch, ts0, validate, ckpt, RunSchedule(epochs=1, eval_every=1), log, CFG)
+
+    class SlowToCompile:
+        """A jitted epoch whose compilation takes 1 s."""
+
+        def __call__(self, ts):
+            return self.lower(ts).compile()(ts)
+
+        def lower(self, ts):
+            lowered = epoch.lower(ts)
+
+            class Lowered:
+                def compile(self):
+                    time.sleep(1.0)
+                    return lowered.compile()
+            return Lowered()
+
+    rows, _ = train_with_selection(sac, SlowToCompile(), ts0, validate, ckpt, RunSchedule(epochs=2, eval_every=1),
+                                   log, CFG, resume=True)
+    assert len(rows) == 3 and rows[2]["wall_s"] - rows[1]["wall_s"] < 0.5, [r["wall_s"] for r in rows]

@@ -57,8 +57,9 @@ def train_with_selection(sac, epoch: Callable, ts, validate: Callable, ckpt: Che
     if it had not stopped: from the newest checkpoint that restores (a truncated newest one falls back to the one
     before), with the log cut back to that checkpoint's step (rows a killed process logged after it go), to the same
     total of `schedule.epochs` epochs on the same evaluation schedule, the wall clock counted from the restored
-    row's. Ctrl-C (KeyboardInterrupt) mid-run saves the state of the last logged epoch and raises
-    `TrainingInterrupted`; a partly run epoch is dropped."""
+    row's (a jitted `epoch` is compiled before it restarts: the budget pays for one compilation per run). Ctrl-C
+    (KeyboardInterrupt) mid-run saves the state of the last logged epoch and raises `TrainingInterrupted`; a partly
+    run epoch is dropped."""
     log_path = pathlib.Path(log_path)
     start = time.perf_counter()
     if resume:
@@ -72,7 +73,9 @@ def train_with_selection(sac, epoch: Callable, ts, validate: Callable, ckpt: Che
         rows = [r for r in rows if r["env_steps"] <= step]
         if not rows or rows[-1]["env_steps"] != step:
             raise FileNotFoundError(f"cannot resume: the log {log_path} has no row at the restored step {step}")
-        start -= rows[-1]["wall_s"]
+        if hasattr(epoch, "lower"):  # a jitted epoch: compile it before the clock restarts, so the time budget is
+            epoch = epoch.lower(ts).compile()  # not charged a second compilation (the first run's paid for one)
+        start = time.perf_counter() - rows[-1]["wall_s"]
     else:
         rows = [{"env_steps": 0, "wall_s": 0.0, **_validation_row(validate(None))}]
         rows[0]["best"] = ckpt.save(0, ts, config, meta=meta, metrics={"success": rows[0]["success"]})
