@@ -161,6 +161,15 @@ def test_resume_after_a_kill_cuts_the_log_back_and_falls_back_past_a_truncated_c
     for a, b in zip(jax.tree.leaves(ts2.actor), jax.tree.leaves(ts.actor), strict=True):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     assert Checkpoints(tmp_path / "ckpt").latest_step() == 4 * per_epoch  # saved again, intact
+    for step in Checkpoints(tmp_path / "ckpt").mgr.all_steps():  # none restores: a clear error, no traceback
+        for f in (tmp_path / "ckpt" / str(step)).rglob("*"):
+            if f.is_file() and f.stat().st_size > 100:
+                f.write_bytes(b"\0" * 16)
+    from irr_jax.agents.checkpoint import CheckpointError
+
+    with pytest.raises(CheckpointError, match="cannot be restored"):
+        train_with_selection(sac, epoch, ts0, validate, Checkpoints(tmp_path / "ckpt"),
+                             RunSchedule(epochs=4, eval_every=2), log, CFG, resume=True)
 
 
 def test_resume_does_not_charge_the_recompilation_to_the_time_budget(toy, tmp_path):

@@ -51,7 +51,7 @@ import time
 
 import jax
 
-from irr_jax.agents.checkpoint import Checkpoints
+from irr_jax.agents.checkpoint import CheckpointError, Checkpoints
 from irr_jax.agents.residual import ResidualConfig
 from irr_jax.agents.rewards import geometric_reward
 from irr_jax.agents.sac import ResidualSAC, SACConfig
@@ -139,8 +139,8 @@ def main(argv: list[str] | None = None) -> int:
     except TrainingInterrupted as e:  # Ctrl-C: the last logged epoch is checkpointed
         print(e, file=sys.stderr)
         return 130
-    except BAD_INPUT as e:  # a missing bank or policy, a refused config: one line, exit 2
-        print(f"error: {e}", file=sys.stderr)
+    except (*BAD_INPUT, CheckpointError) as e:  # a missing bank or policy, a refused config, --resume of a run
+        print(f"error: {e}", file=sys.stderr)  # no checkpoint of which restores: one line, exit 2
         return 2
 
 
