@@ -96,3 +96,32 @@ def test_a_bank_over_another_bank_is_refused(tmp_path, capsys):
     assert main(["bank", "--data", str(tmp_path / "nodata"), "--policy", "p", "--out", str(tmp_path / "b"),
                  "--overwrite"]) == 2  # past the guard: the missing demos are what stops it now
     assert "nodata" in _one_error_line(capsys)
+
+
+@pytest.mark.parametrize("argv, existing, what", [
+    (["windows", "--data", "{tmp}/nodata", "--out", "{tmp}/w"], "w.npz", "a window export"),
+    (["train-vip", "--data", "{tmp}/nodata", "--out", "{tmp}/vip"], "vip/vip.json", "a VIP encoder"),
+    (["calibrate", "--policy", "{tmp}/nopolicy", "--bank", "{tmp}/b", "--calibrate", "{tmp}/cal"], "cal.json",
+     "a bank"),
+])
+def test_other_outputs_are_not_replaced_without_overwrite(argv, existing, what, tmp_path, capsys):
+    target = tmp_path / existing
+    target.parent.mkdir(parents=True, exist_ok=True)
+    target.write_text("{}")
+    argv = [a.format(tmp=tmp_path) for a in argv]
+    assert main(argv) == 2
+    assert _one_error_line(capsys) == f"error: {target} already exists ({what}); pass --overwrite to replace it"
+    assert target.read_text() == "{}"
+    assert main([*argv, "--overwrite"]) == 2  # past the guard: the missing inputs stop it now
+    assert "already exists" not in _one_error_line(capsys)
+
+
+def test_train_base_into_another_run_is_refused(tmp_path, capsys):
+    run = tmp_path / "pi0"
+    run.mkdir()
+    (run / "progress.jsonl").write_text("{}\n")
+    assert main(["train-base", "--data", str(tmp_path / "nodata"), "--out", str(run)]) == 2
+    assert "already holds a run" in _one_error_line(capsys)
+    assert main(["train-base", "--data", str(tmp_path / "nodata"), "--out", str(tmp_path / "new"), "--resume"]) == 2
+    assert "holds no run to continue" in _one_error_line(capsys)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["pi0"]

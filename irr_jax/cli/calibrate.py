@@ -37,8 +37,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--gallery", help="write the disagreements (y-hat != verified success) as a PNG here")
     ap.add_argument("--gallery-max", type=int, default=16, help="--gallery: attempts shown per kind")
     ap.add_argument("--out", help="also write the JSON summary here (its run record goes beside it)")
+    ap.add_argument("--overwrite", action="store_true", help="--calibrate: replace a bank already there")
     args = parse_args(ap, argv, "calibrate")
     try:
+        if args.calibrate:
+            import pathlib
+
+            from irr_jax.cli.run_folder import guard_files
+
+            cal = pathlib.Path(args.calibrate)
+            guard_files([cal.with_suffix(".safetensors"), cal.with_suffix(".json"), f"{cal}.report.json"],
+                        args.overwrite, "a bank")  # before the policy, the bank or the env load
         emit_summary(agreement(args))
         return 0
     except BAD_INPUT as e:  # a missing policy or bank, a refused option: one line, exit 2

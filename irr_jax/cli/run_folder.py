@@ -48,6 +48,8 @@ def guard_run_folder(out, overwrite: bool, resume: bool, marker: str = "config.j
     if resume:
         if marker not in names:
             raise ValueError(f"--resume: {out} holds no run to continue (no {marker}); drop --resume to start one")
+        if not marker.endswith(".json"):
+            return {}
         try:
             return json.loads((out / marker).read_text())
         except json.JSONDecodeError as e:

@@ -60,9 +60,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--init", help="start from this policy directory (same architecture flags; its normalization "
                     "is kept): a DAgger round fine-tuning the last")
     ap.add_argument("--resume", action="store_true", help="continue the run in OUT from its last checkpoint")
+    ap.add_argument("--overwrite", action="store_true", help="replace the run already in OUT")
     args = parse_args(ap, argv, "train-base")
 
     def run() -> dict:
+        from irr_jax.cli.run_folder import clear_run_outputs, guard_run_folder
+
+        guard_run_folder(args.out, args.overwrite, args.resume, marker="progress.jsonl")  # before anything loads
+        if args.overwrite:
+            clear_run_outputs(args.out, ("ckpt", "progress.jsonl", "policy", "summary.json", "command.json"))
         val_sessions = int_list(args.val_sessions, "--val-sessions", nonempty=True)
         cfg = TrainConfig(epochs=args.epochs, time_budget_s=args.time_budget, batch_size=args.batch,
                           learning_rate=args.lr, val_sessions=val_sessions,

@@ -20,6 +20,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(_parser(), argv, "train-vip")
 
     def go() -> dict:
+        from irr_jax.cli.run_folder import guard_files
+
+        out = pathlib.Path(args.out)
+        guard_files([out / "vip.safetensors", out / "vip.json"], args.overwrite, "a VIP encoder")
         if args.stride < 1:
             raise ValueError(f"--stride must be >= 1, got {args.stride}")
         cfg = VIPConfig(image_size=args.image_size, dim=args.dim, learning_rate=args.lr, gamma=args.gamma,

@@ -23,9 +23,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", required=True, help="export path: writes OUT.npz and OUT.json")
     ap.add_argument("--camera", choices=CAMERAS, help="the camera whose frames to export, of a dataset that recorded "
                     "several (irr-jax demos --camera both); default: the dataset's first")
+    ap.add_argument("--overwrite", action="store_true", help="replace a window export already at OUT")
     args = parse_args(ap, argv, "windows")
 
     def run() -> dict:
+        from irr_jax.cli.run_folder import guard_files
+        from irr_jax.data.window_export import _paths
+
+        guard_files(_paths(args.out), args.overwrite, "a window export")
         from irr_jax.data.dataset import DemoDataset
         from irr_jax.data.lerobot_format import camera_key
 

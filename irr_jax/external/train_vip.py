@@ -67,4 +67,5 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--gamma", type=float, default=d.gamma, help="VIP's discount per kept frame")
     ap.add_argument("--seed", type=int, default=0, help="initialisation and batches")
     ap.add_argument("--progress", action="store_true", help="a progress bar on stderr")
+    ap.add_argument("--overwrite", action="store_true", help="replace an encoder already in OUT")
     return ap
