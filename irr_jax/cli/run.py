@@ -4,6 +4,7 @@
     irr-jax run --base imperfect                   # the fast privileged setting: the scripted base, ~14 min
     irr-jax run --scale full --out runs/main_full  # 1024 envs: for a GPU (not yet run on one)
     irr-jax run --resume                           # continue a stopped run (Ctrl-C checkpoints first)
+    irr-jax run --seed 1 --overwrite               # replace the job in OUT (refused without: nothing is mixed)
     irr-jax run --config pipeline.toml             # [run] sets the job's flags, [bank]/[train]/[report] its stages'
 
 Stages, each into the run directory (default runs/main):
