@@ -42,6 +42,13 @@ def test_dispatcher_lists_commands_and_refuses_unknown_ones(capsys):
     (["train", "--features", "image", "--out", "{tmp}/run"], "error: --features image needs --phi"),
     (["train", "--init-alpha", "0", "--out", "{tmp}/run"], "error: init_alpha must be > 0"),
     (["train", "--tau", "1.5", "--out", "{tmp}/run"], "error: tau must be in (0, 1]"),
+    (["train", "--envs", "0", "--out", "{tmp}/run"], "error: --envs must be >= 1, got 0"),
+    (["train", "--envs", "-4", "--out", "{tmp}/run"], "error: --envs must be >= 1, got -4"),
+    (["train", "--batch", "0", "--out", "{tmp}/run"], "error: --batch must be >= 1, got 0"),
+    (["train", "--eval-every", "0", "--out", "{tmp}/run"], "error: --eval-every must be >= 1, got 0"),
+    (["train", "--time-budget", "-1", "--out", "{tmp}/run"], "error: --time-budget must be >= 0, got -1.0"),
+    (["train", "--time-budget", "nan", "--out", "{tmp}/run"], "error: --time-budget must be >= 0, got nan"),
+    (["train", "--resume", "--out", "{tmp}/run"], "error: --resume: {tmp}/run holds no run to continue"),
     (["train", "--hidden", "256,x", "--out", "{tmp}/run"],
      "error: --hidden must be comma-separated integers (e.g. 0,1), got '256,x': 'x' is not one"),
     (["train", "--final-seeds", "0,-1", "--out", "{tmp}/run"], "error: --final-seeds must be integers >= 0"),
@@ -66,7 +73,7 @@ def test_dispatcher_lists_commands_and_refuses_unknown_ones(capsys):
     (["bank", "--data", "{tmp}/nodata", "--policy", "{tmp}/nopolicy", "--out", "{tmp}/run/bank"],
      "error: {tmp}/nodata: no meta/info.json"),
     (["eval", "{tmp}/nockpt"], "error: cannot load {tmp}/nockpt: no complete checkpoint"),
-    (["export", "{tmp}/nockpt", "{tmp}/run"], "export failed: no complete checkpoint in {tmp}/nockpt"),
+    (["export", "{tmp}/nockpt", "{tmp}/run"], "error: no complete checkpoint in {tmp}/nockpt"),
     (["video", "--layout", "50", "--out", "{tmp}/run"], "error: --layout must be in 0..49 (got 50)"),
     (["relabel", "--policy", "{tmp}/nopolicy", "--out", "{tmp}/run/r.npz", "--expert-fraction", "1.5"],
      "error: expert_fraction must be a probability in [0, 1], got 1.5"),
@@ -128,8 +135,9 @@ def test_train_progress_bar_follows_the_budget_and_validation(capsys):
     err = capsys.readouterr().err
     assert "20/20 s" in err and "env_steps=12800" in err and "validation=0.5" in err
     show = _progress(argparse.Namespace(time_budget=0.0, epochs=3))  # no budget: one tick per training epoch
+    # (train_with_selection logs one row per epoch, an evaluated epoch's validation merged into its row)
     for row in ({"env_steps": 0, "wall_s": 0.0, "success": 0.48}, {"env_steps": 64, "wall_s": 1.0},
-                {"env_steps": 128, "wall_s": 2.0}, {"env_steps": 128, "wall_s": 2.5, "success": 0.5}):
+                {"env_steps": 128, "wall_s": 2.0}):
         show(row)
     show(None)
     assert "2/3" in capsys.readouterr().err

@@ -28,9 +28,10 @@ def main(argv: list[str] | None = None) -> int:
                     "docs/benchmarks.md)")
     ap.add_argument("--checkpoint", help="visual policy directory (default: assets/policies/visual_pi0_dagger, the "
                     "project's trained checkpoint)")
-    ap.add_argument("--task", default="cube_to_container")
-    ap.add_argument("--backend", default="mujoco", choices=["mujoco", "mjx"])
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--task", default="cube_to_container", help="the env (task) evaluated")
+    ap.add_argument("--backend", default="mujoco", choices=["mujoco", "mjx"], help="physics: MuJoCo C or MJX")
+    ap.add_argument("--seed", type=int, default=0, help="the base's noise (none for a deterministic pi_0 at the "
+                    "fixed start: every seed gives the same episodes)")
     ap.add_argument("--split", default="evaluation", choices=sorted(SPLITS),
                     help="which fixed layout set: evaluation (50) or evaluation200 (200) report a final policy once; "
                     "validation (50) and validation100 (100) are for tuning and selection")

@@ -13,7 +13,8 @@ or, with --base visual, an imitation-trained visual pi_0 (`irr-jax train-base`; 
 so the env renders its view(s) at its encoder's resolution every step, and the IRR reward's window frames are those
 same images).
 
-Ctrl-C saves the state after the last logged epoch (exit 130); --resume continues from it.
+Ctrl-C saves the state after the last logged epoch (exit 130); --resume continues from it. An OUT that holds
+another run is refused (exit 2, nothing written) unless --overwrite (replace it whole) or --resume (continue it).
 
 
 Reward: the oracle terminal reward (1 for verified success on the window; stands for the paper's human
@@ -50,11 +51,14 @@ import time
 
 import jax
 
-from irr_jax.agents.checkpoint import Checkpoints
+from irr_jax.agents.checkpoint import CheckpointError, Checkpoints
 from irr_jax.agents.residual import ResidualConfig
 from irr_jax.agents.rewards import geometric_reward
 from irr_jax.agents.sac import ResidualSAC, SACConfig
-from irr_jax.cli_support import BAD_INPUT, emit_summary, int_list
+from irr_jax.agents.trained import path_record
+from irr_jax.cli.run_folder import changed_flags, check_at_least, clear_run_outputs, guard_run_folder
+from irr_jax.cli.run_record import flag_name
+from irr_jax.cli_support import BAD_INPUT, emit_summary, int_list, wants_json
 from irr_jax.envs import make
 from irr_jax.evaluation import evaluate, evaluate_seeds
 from irr_jax.experiments import RunSchedule, TrainingInterrupted, final_report, train_with_selection
@@ -69,7 +73,7 @@ def main(argv: list[str] | None = None) -> int:
     from irr_jax.cli.run_record import parse_args
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--backend", default="mujoco", choices=["mujoco", "mjx"])
+    ap.add_argument("--backend", default="mujoco", choices=["mujoco", "mjx"], help="physics: MuJoCo C or MJX")
     ap.add_argument("--base", default="imperfect", choices=BASE_KINDS,
                     help="base policy pi_0: the imperfect scripted one (privileged poses) or a visual pi_0")
     ap.add_argument("--base-checkpoint", help="--base visual: its policy directory (default: "
@@ -120,7 +124,10 @@ def main(argv: list[str] | None = None) -> int:
                     help="seconds: stop after the epoch that crosses it (then evaluate and write the summary)")
     ap.add_argument("--final-seeds", default="0,1,2,3",
                     help="base-policy seeds of the final evaluation (pooled over the 50 layouts each; '' = skip)")
-    ap.add_argument("--resume", action="store_true", help="continue from the newest checkpoint in OUT/ckpt")
+    ap.add_argument("--resume", action="store_true", help="continue the run in OUT from its newest checkpoint (its "
+                    "flags must be the run's own, but for --epochs, --time-budget, --final-seeds and --progress)")
+    ap.add_argument("--overwrite", action="store_true",
+                    help="replace the run already in OUT (its config, log, summary, TensorBoard files, checkpoints)")
     ap.add_argument("--no-replay-ckpt", action="store_true", help="checkpoints without the replay buffer")
     ap.add_argument("--progress", action="store_true",
                     help="a progress bar on stderr (over --time-budget, or the epochs) instead of a JSON line per "
@@ -132,13 +139,40 @@ def main(argv: list[str] | None = None) -> int:
     except TrainingInterrupted as e:  # Ctrl-C: the last logged epoch is checkpointed
         print(e, file=sys.stderr)
         return 130
-    except BAD_INPUT as e:  # a missing bank or policy, a refused config: one line, exit 2
-        print(f"error: {e}", file=sys.stderr)
+    except (*BAD_INPUT, CheckpointError) as e:  # a missing bank or policy, a refused config, --resume of a run
+        print(f"error: {e}", file=sys.stderr)  # no checkpoint of which restores: one line, exit 2
         return 2
+
+
+# What a run writes in OUT (--overwrite removes these, and only these, first) and the flags a --resume may change.
+RUN_OUTPUTS = ("config.json", PREPARATION_FILE, "progress.jsonl", "summary.json", "curve.png", "tb", "ckpt",
+               "command.json")
+RESUME_FREE = {"resume", "overwrite", "progress", "config", "epochs", "time_budget", "final_seeds"}
+
+
+def _check_flags(args, out: pathlib.Path) -> RunSchedule:
+    """Every refusal that needs no input loaded, before anything is loaded, compiled or written: numbers out of
+    range, a folder that holds another run (without --overwrite or --resume), a --resume that is not this run."""
+    check_at_least(args, {"envs": 1, "epochs": 1, "iterations": 1, "utd": 1, "batch": 1, "eval_every": 1,
+                          "buffer": 1, "n_step": 1, "k": 1, "devices": 0, "time_budget": 0})
+    schedule = RunSchedule(args.epochs, args.eval_every, args.time_budget)
+    previous = guard_run_folder(out, args.overwrite, args.resume)
+    if previous is not None:
+        changed = changed_flags(previous.get("flags", {}), vars(args), RESUME_FREE)
+        if changed:
+            dest, (was, now) = next(iter(changed.items()))
+            raise ValueError(f"--resume: {flag_name(dest)} was {was!r} in the run in {out}, got {now!r}; a resumed "
+                             f"run keeps its flags (only {', '.join(sorted(map(flag_name, RESUME_FREE)))} may change)")
+        ckpt = out / "ckpt"
+        if not (ckpt.is_dir() and any(p.name.isdigit() for p in ckpt.iterdir())):
+            raise ValueError(f"--resume: the run in {out} has no checkpoint yet ({ckpt}); start it again with "
+                             f"--overwrite")
+    return schedule
 
 
 def _train(args) -> int:
     out = pathlib.Path(args.out)
+    schedule = _check_flags(args, out)
     hidden = int_list(args.hidden, "--hidden", minimum=1, nonempty=True)
     seeds = list(int_list(args.final_seeds, "--final-seeds", minimum=0))
     reward, encoder, embed = None, None, None  # None: the env's own oracle reward; no image features
@@ -206,6 +240,8 @@ def _train(args) -> int:
     shared = shared_encoder_pass(base, phi, args.feature_pooling) if embed is not None else None
     sac = ResidualSAC(env, base.policy, cfg, reward=reward, embed=embed,
                       base_with_embedding=shared)  # refuses a bad config
+    if args.overwrite:  # the old run goes whole: its checkpoints never sit beside the new config
+        clear_run_outputs(out, RUN_OUTPUTS)
     out.mkdir(parents=True, exist_ok=True)  # after the inputs loaded: a refused run leaves no directory
     (out / "config.json").write_text(json.dumps({"flags": vars(args), "learner": dataclasses.asdict(cfg)},
                                                  indent=2, default=str) + "\n")
@@ -215,8 +251,13 @@ def _train(args) -> int:
     init, epoch = sac.compiled()
     ts = init(jax.random.PRNGKey(cfg.seed))
     ckpt = Checkpoints(out / "ckpt", save_replay=not args.no_replay_ckpt)
-    meta = {"env_config": env.config, "env": "cube_to_container", "base_policy": base.record,
-            "reward": args.reward, "encoder": encoder, "bank": args.bank, "phi": args.phi,
+    # base and phi by content hash and by a path relative to the checkpoint (found from any working folder)
+    base_record = ({**base.record, "from_checkpoint": path_record(base.record["checkpoint"], ckpt.dir)[
+        "from_checkpoint"]} if base.record.get("checkpoint") else base.record)
+    phi_ref = ({**path_record(args.phi, ckpt.dir), "weights_sha256": phi.meta.get("weights_sha256")}
+               if phi is not None else None)
+    meta = {"env_config": env.config, "env": "cube_to_container", "base_policy": base_record,
+            "reward": args.reward, "encoder": encoder, "bank": args.bank, "phi": args.phi, "phi_ref": phi_ref,
             "selection_layouts": "validation"}
     # the base alone runs as the combined controller with the initial residual, exactly zero (its output layer starts
     # at zero weight and bias: a0 + B * tanh(0) = a0), so base and residual evaluations share one compiled rollout
@@ -227,11 +268,10 @@ def _train(args) -> int:
                                                      **combined(params)))
     report = (lambda params: evaluate_seeds(base.policy, seeds, env=env, **combined(params))["pooled"]) \
         if seeds else None
-    schedule = RunSchedule(args.epochs, args.eval_every, args.time_budget)
     tb = TensorBoardLog(out / "tb")  # tensorboard --logdir runs/ shows the run as it goes
-    show = _progress(args) if args.progress else (lambda row: print(json.dumps(row), flush=True))
+    show = _progress(args) if args.progress else _row_printer()
     rows, ts = train_with_selection(sac, epoch, ts, validate, ckpt, schedule, out / "progress.jsonl", cfg, meta,
-                                    resume=args.resume and ckpt.latest_step() is not None,
+                                    resume=args.resume,
                                     echo=lambda row: (show(row), tb(row)))
     tb.close()
     show(None)
@@ -254,6 +294,18 @@ def _train(args) -> int:
     return 0
 
 
+def _row_printer():
+    """echo(row) for a JSON line per epoch: on stdout at a terminal; on stderr when stdout is piped, so that stdout
+    is one JSON document (the summary). echo(None), the end, prints nothing."""
+    stream = sys.stderr if wants_json() else sys.stdout
+
+    def show(row):
+        if row is not None:
+            print(json.dumps(row), file=stream, flush=True)
+
+    return show
+
+
 def _progress(args):
     """echo(row) for a tqdm bar over the time budget (s) or the epochs, with env steps and validation success."""
     from tqdm import tqdm
@@ -270,7 +322,8 @@ def _progress(args):
             return
         if "success" in row:
             last["success"] = row["success"]
-        bar.update((min(int(row["wall_s"]), bar.total) - bar.n) if timed else int("success" not in row))
+        bar.update((min(int(row["wall_s"]), bar.total) - bar.n) if timed else int(row["env_steps"] > 0))  # row 0:
+        # the base alone, before any epoch; every later row is one epoch, evaluated or not
         bar.set_postfix(env_steps=row["env_steps"], validation=last["success"], refresh=False)
 
     return show

@@ -20,19 +20,19 @@ def main(argv: list[str] | None = None) -> int:
 
     ap = argparse.ArgumentParser(description=DESCRIPTION)
     ap.add_argument("--data", required=True, help="demonstration dataset (LeRobot v3.0 layout)")
-    ap.add_argument("--out", required=True)
-    ap.add_argument("--epochs", type=int, default=TrainConfig.epochs)
+    ap.add_argument("--out", required=True, help="run directory (the policy goes to OUT/policy)")
+    ap.add_argument("--epochs", type=int, default=TrainConfig.epochs, help="passes over the training episodes")
     ap.add_argument("--time-budget", type=float, default=TrainConfig.time_budget_s, help="s (0: no limit)")
-    ap.add_argument("--batch", type=int, default=TrainConfig.batch_size)
-    ap.add_argument("--lr", type=float, default=TrainConfig.learning_rate)
+    ap.add_argument("--batch", type=int, default=TrainConfig.batch_size, help="samples per gradient step")
+    ap.add_argument("--lr", type=float, default=TrainConfig.learning_rate, help="Adam's learning rate")
     ap.add_argument("--val-sessions", default="4", help="comma-separated held-out sessions")
     ap.add_argument("--max-episodes", type=int, help="train on the first N training episodes only")
     ap.add_argument("--steps", type=int, default=0, help="gradient steps whatever the data size (epochs from it, "
                     "no time budget): the same budget at every point of a data-efficiency curve")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seed", type=int, default=0, help="initialisation, batches and augmentation")
     ap.add_argument("--final-eval", action="store_true", help="also evaluate once on the 50 evaluation layouts")
     ap.add_argument("--encoder", default=VisualPolicyConfig.encoder, help="an irr_jax.encoders preset")
-    ap.add_argument("--token-dim", type=int, default=VisualPolicyConfig.token_dim)
+    ap.add_argument("--token-dim", type=int, default=VisualPolicyConfig.token_dim, help="width of the encoder's tokens")
     ap.add_argument("--keypoints", type=int, default=VisualPolicyConfig.keypoints, help="spatial-softmax keypoints")
     ap.add_argument("--stem-keypoints", type=int, default=VisualPolicyConfig.stem_keypoints,
                     help="keypoints over the encoder's convolutional stem map")
@@ -65,10 +65,16 @@ def main(argv: list[str] | None = None) -> int:
                     help="the encoder's learning rate as a fraction of the head's (0: frozen)")
     ap.add_argument("--eval-splits", default=None, help="comma-separated layout sets evaluated at the end (default: "
                     "validation, and evaluation with --final-eval)")
-    ap.add_argument("--resume", action="store_true")
+    ap.add_argument("--resume", action="store_true", help="continue the run in OUT from its last checkpoint")
+    ap.add_argument("--overwrite", action="store_true", help="replace the run already in OUT")
     args = parse_args(ap, argv, "train-base")
 
     def run() -> dict:
+        from irr_jax.cli.run_folder import clear_run_outputs, guard_run_folder
+
+        guard_run_folder(args.out, args.overwrite, args.resume, marker="progress.jsonl")  # before anything loads
+        if args.overwrite:
+            clear_run_outputs(args.out, ("ckpt", "progress.jsonl", "policy", "summary.json", "command.json"))
         val_sessions = int_list(args.val_sessions, "--val-sessions", nonempty=True)
         cfg = TrainConfig(epochs=args.epochs, time_budget_s=args.time_budget, batch_size=args.batch,
                           learning_rate=args.lr, val_sessions=val_sessions,
