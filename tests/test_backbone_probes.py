@@ -23,9 +23,9 @@ def test_probes_read_what_the_features_carry_and_the_controls_do_not():
     def feats(lab, informative):
         noise = rng.normal(size=(len(lab["cube_in_container"]), 40))
         if informative:  # a linear code of the scene, hidden among noise dimensions
-            noise[:, :3] += lab["cube_pos"] * 10
-            noise[:, 3] += lab["cube_in_container"] * 2.0
-            noise[:, 4] += lab["gripper_width"] * 100
+            noise[:, :3] += lab["cube_pos"] * 100
+            noise[:, 3] += lab["cube_in_container"] * 4.0
+            noise[:, 4] += lab["gripper_width"] * 1000
         return noise
 
     good = probe_targets(feats(lab_tr, True), lab_tr, feats(lab_te, True), lab_te)

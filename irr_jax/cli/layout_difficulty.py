@@ -48,8 +48,8 @@ def main(argv: list[str] | None = None) -> int:
                     "whatever the seed)")
     ap.add_argument("--against", help="another layout-difficulty OUT (e.g. the fixed-start one): each split's outcomes "
                     "compared layout by layout with this run's seeds (start sensitivity)")
-    ap.add_argument("--task", default="cube_to_container")
-    ap.add_argument("--backend", default="mujoco", choices=["mujoco", "mjx"])
+    ap.add_argument("--task", default="cube_to_container", help="the env (task) evaluated")
+    ap.add_argument("--backend", default="mujoco", choices=["mujoco", "mjx"], help="physics: MuJoCo C or MJX")
     ap.add_argument("--out", required=True, help="output directory (runs.json, report.json)")
     ap.add_argument("--resume", action="store_true", help="keep the (split, seed) runs already in OUT/runs.json")
     args = parse_args(ap, argv, "layout-difficulty")

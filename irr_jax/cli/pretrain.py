@@ -31,15 +31,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, default=d.steps, help="optimizer steps")
     ap.add_argument("--batch-scenes", type=int, default=d.batch_scenes, help="scenes per step (an image per camera)")
     ap.add_argument("--lr", type=float, default=d.learning_rate, help="peak learning rate")
-    ap.add_argument("--warmup-steps", type=int, default=d.warmup_steps)
+    ap.add_argument("--warmup-steps", type=int, default=d.warmup_steps, help="linear warm-up steps")
     ap.add_argument("--mask-ratio", type=float, default=d.mask_ratio, help="fraction of patches hidden")
     ap.add_argument("--time-budget", type=float, default=d.time_budget_s, help="s (0: no limit)")
     ap.add_argument("--log-every", type=int, default=d.log_every, help="steps between progress rows and saves")
     ap.add_argument("--image-size", type=int, default=s.image_size, help="px: the rendered images (pi_0's)")
     ap.add_argument("--cameras", default=",".join(s.cameras), help="comma-separated: third_person, wrist")
     ap.add_argument("--no-shadows", action="store_true", help="render without shadow rays (faster, for tests)")
-    ap.add_argument("--seed", type=int, default=d.seed)
-    ap.add_argument("--no-progress", dest="progress", action="store_false")
+    ap.add_argument("--seed", type=int, default=d.seed, help="the scenes' and the initialization's seed")
+    ap.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bar")
     args = parse_args(ap, argv, "pretrain")
 
     def run() -> dict:

@@ -26,10 +26,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--backbone", required=True, help="a backbone directory (irr-jax pretrain's OUT/backbone)")
     ap.add_argument("--phi", default="shipped", help="a visual policy directory whose encoder is compared "
                     "('shipped': the default pi_0's; 'none': leave it out)")
-    ap.add_argument("--train-scenes", type=int, default=3000)
-    ap.add_argument("--test-scenes", type=int, default=1500)
+    ap.add_argument("--train-scenes", type=int, default=3000, help="fresh scenes the probes are fitted on")
+    ap.add_argument("--test-scenes", type=int, default=1500, help="other fresh scenes they are scored on")
     ap.add_argument("--image-size", type=int, default=96, help="px: the rendered images")
-    ap.add_argument("--no-shadows", action="store_true")
+    ap.add_argument("--no-shadows", action="store_true", help="render without shadow rays (faster)")
     ap.add_argument("--seed", type=int, default=1, help="the scenes' seed (the test scenes use seed + 1)")
     ap.add_argument("--out", help="also write the report here (JSON)")
     args = parse_args(ap, argv, "probe")

@@ -27,13 +27,13 @@ def main(argv: list[str] | None = None) -> int:
                     help="s a person takes per demonstration (default: the demos' own mean duration)")
     ap.add_argument("--seconds-per-label", type=float, default=rates.per_outcome_label,
                     help="s per outcome label (the oracle's reward: one per training episode) and per calibration "
-                    "label (default %(default)s)")
+                    "label")
     ap.add_argument("--seconds-per-relabel", type=float, default=rates.per_relabelled_state,
-                    help="s per relabelled state (a correction of the policy's own state; default %(default)s)")
+                    help="s per relabelled state (a correction of the policy's own state)")
     ap.add_argument("--seconds-per-audit", type=float, default=rates.per_audit,
-                    help="s per verified validation episode used for selection (default %(default)s)")
+                    help="s per verified validation episode used for selection")
     ap.add_argument("--seconds-per-reset", type=float, default=rates.per_reset,
-                    help="s per reset of the cell (every real episode; default %(default)s)")
+                    help="s per reset of the cell (every real episode)")
     args = parse_args(ap, argv, "report")
     return run_json(lambda: report([load_run(s) for s in args.run], pathlib.Path(args.out), OperatorSeconds(
         per_demonstration=args.seconds_per_demo, per_relabelled_state=args.seconds_per_relabel,
