@@ -24,8 +24,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=DESCRIPTION)
     ap.add_argument("--policy", default="imperfect", choices=sorted(POLICIES) + ["visual"],
                     help="base policy: a scripted one (privileged poses; imperfect: the paper's 56 %% regime) or the "
-                    "imitation-trained visual pi_0 (the shipped DAgger one: 34 %% on the evaluation layouts, "
-                    "docs/benchmarks.md)")
+                    "imitation-trained visual pi_0 (the shipped DAgger one: 56.5 %% on the 200 evaluation layouts "
+                    "at the fixed start, 43.5 %% with a perturbed start: docs/benchmarks.md)")
     ap.add_argument("--checkpoint", help="visual policy directory (default: assets/policies/visual_pi0_dagger, the "
                     "project's trained checkpoint)")
     ap.add_argument("--task", default="cube_to_container", help="the env (task) evaluated")
