@@ -125,3 +125,60 @@ def test_train_base_into_another_run_is_refused(tmp_path, capsys):
     assert main(["train-base", "--data", str(tmp_path / "nodata"), "--out", str(tmp_path / "new"), "--resume"]) == 2
     assert "holds no run to continue" in _one_error_line(capsys)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["pi0"]
+
+
+# (argv, the output already there, how the refusal names it, flags that stop the command right past the guard)
+TAKEN = [
+    (["report", "--run", "a={tmp}/norun", "--out", "{tmp}/rep"], "rep/report.md", "dir", []),
+    (["video", "--out", "{tmp}/vid"], "vid/episode.mp4", "dir", ["--layout", "99"]),
+    (["ablation", "--from", "{tmp}/nods", "--demos", "wrist={tmp}/nodemos", "--policy", "{tmp}/nopolicy", "--out",
+      "{tmp}/abl"], "abl/ablation.json", "dir", []),
+    (["eval", "{tmp}/nockpt", "--out", "{tmp}/e.json"], "e.json", "an evaluation", []),
+    (["eval-base", "--policy", "visual", "--checkpoint", "{tmp}/nopolicy", "--out", "{tmp}/eb.json"], "eb.json",
+     "an evaluation", []),
+    (["probe", "--backbone", "{tmp}/nobb", "--out", "{tmp}/p.json"], "p.json", "a probe report",
+     ["--train-scenes", "5"]),
+    (["bench", "reward", "--quick", "--out", "{tmp}/r.json"], "r.json", "a benchmark report", None),
+    (["bench", "env", "--out", "{tmp}/env.json"], "env.json", "a benchmark report", None),
+    (["layout-difficulty", "--policy", "visual", "--checkpoint", "{tmp}/nopolicy", "--out", "{tmp}/ld"],
+     "ld/notes.txt", "dir", []),
+]
+
+
+@pytest.mark.parametrize("argv, existing, what, past", TAKEN, ids=[t[0][0] + (" " + t[0][1] if t[0][0] == "bench"
+                                                                                   else "") for t in TAKEN])
+def test_outputs_of_the_other_commands_are_not_replaced_without_overwrite(argv, existing, what, past, tmp_path,
+                                                                          capsys):
+    """report/video/ablation (a folder) and eval/eval-base/probe/bench --out (a file) refuse an output that is
+    there already, one line and exit 2 before anything loads, and leave it as it was, with no run record."""
+    target = tmp_path / existing
+    target.parent.mkdir(parents=True, exist_ok=True)
+    target.write_text("{}")
+    before = _snapshot(tmp_path)
+    argv = [a.format(tmp=tmp_path) for a in argv]
+    assert main(argv) == 2
+    line = _one_error_line(capsys)
+    if what == "dir":
+        out = target.parent
+        assert line.startswith(f"error: --out {out} already holds a run or other files ({target.name}); pass "
+                               "--overwrite to replace them"), line  # layout-difficulty adds "or --resume ..."
+    else:
+        assert line == f"error: {target} already exists ({what}); pass --overwrite to replace it", line
+    assert _snapshot(tmp_path) == before
+    if past is not None:  # past the guard: a missing input or a bad flag stops it now
+        assert main([*argv, "--overwrite", *past]) == 2
+        assert "already" not in _one_error_line(capsys)
+
+
+def test_layout_difficulty_resume_needs_its_runs(tmp_path, capsys):
+    """--resume of a folder without runs.json is refused (no fresh run by surprise); runs.json without --resume too."""
+    argv = ["layout-difficulty", "--policy", "visual", "--checkpoint", str(tmp_path / "nopolicy")]
+    assert main([*argv, "--out", str(tmp_path / "new"), "--resume"]) == 2
+    assert "holds no run to continue (no runs.json)" in _one_error_line(capsys)
+    (tmp_path / "ld").mkdir()
+    (tmp_path / "ld" / "runs.json").write_text("{}")
+    assert main([*argv, "--out", str(tmp_path / "ld")]) == 2
+    assert "pass --overwrite to replace them or --resume" in _one_error_line(capsys)
+    assert main([*argv, "--out", str(tmp_path / "ld"), "--resume"]) == 2  # past the guard: the missing policy
+    assert "nopolicy" in _one_error_line(capsys)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ld"]

@@ -10,7 +10,6 @@ only reads the flags and the files, and writes OUT/ablation.{json,md,png}.
 from __future__ import annotations
 
 import argparse
-import pathlib
 import sys
 
 from irr_jax.benchmarks.detector_ablation import AblationConfig
@@ -30,6 +29,7 @@ def _demos(spec: str):
 
 
 def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli.run_folder import OVERWRITE_HELP, refused_output
     from irr_jax.cli.run_record import parse_args
     from irr_jax.cli_support import name_list, run_json
 
@@ -41,6 +41,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="the demos of one camera whose endpoints form the banks (repeat per camera)")
     ap.add_argument("--policy", required=True, help="the visual policy whose frozen encoder is phi")
     ap.add_argument("--out", required=True, help="directory for ablation.json, ablation.md and ablation.png")
+    ap.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     ap.add_argument("--camera", choices=CAMERAS, default=d.camera,
                     help="the default recipe's view (default: %(default)s)")
     ap.add_argument("--pooling", default=d.pooling, help="the default recipe's pooling (default: %(default)s)")
@@ -53,6 +54,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sensitivity", type=float, default=d.sensitivity, help="the operating point: share of the "
                     "held-out sitting's successful demo windows accepted (default: %(default)s)")
     args = parse_args(ap, argv, "ablation")
+    if refused_output(args.out, args.overwrite, "dir", "an ablation"):  # before the datasets, demos or phi load
+        return 2
 
     def run() -> dict:
         from irr_jax.benchmarks.detector_ablation import detector_ablation, write_ablation
@@ -69,8 +72,6 @@ def main(argv: list[str] | None = None) -> int:
                 raise ValueError(f"two --from datasets were rendered by the {cam} camera; give one per camera")
             views[cam] = read_dataset(src)
         demos = dict(_demos(s) for s in args.demos)
-        if pathlib.Path(args.out).exists() and any(pathlib.Path(args.out).iterdir()):
-            raise FileExistsError(f"--out {args.out} is not empty: give a new directory")
         result = detector_ablation(views, demos, VisualPolicy.load(args.policy), cfg)
         command = "irr-jax ablation " + " ".join(sys.argv[1:] if argv is None else argv)
         files = write_ablation(result, args.out, command=command)

@@ -18,6 +18,7 @@ DESCRIPTION = (  # the library's own summary: what --help says first
 
 
 def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli.run_folder import OVERWRITE_HELP, refused_output
     from irr_jax.cli.run_record import parse_args
     from irr_jax.cli_support import emit_summary
 
@@ -37,7 +38,10 @@ def main(argv: list[str] | None = None) -> int:
                     "validation (50) and validation100 (100) are for tuning and selection")
     ap.add_argument("--execute", type=int, default=2, help="actions executed per chunk (OFT: 2 of 5)")
     ap.add_argument("--out", help="also write the JSON summary here")
+    ap.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     args = parse_args(ap, argv, "eval-base")
+    if refused_output(args.out, args.overwrite, "file", "an evaluation"):
+        return 2
     if args.policy == "visual":  # the imitation-trained pi_0: the env renders at its encoder's resolution
         from irr_jax.policies.base_choice import SHIPPED
         from irr_jax.policies.visual import VisualPolicy, default_checkpoint

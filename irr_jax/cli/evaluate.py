@@ -43,6 +43,7 @@ def _table(out: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli.run_folder import OVERWRITE_HELP, refused_output
     from irr_jax.cli.run_record import parse_args
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -56,7 +57,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--phi", help="a residual on z_t: the visual policy whose encoder made it (default: the one the "
                     "checkpoint's meta names); its spec must equal the one the residual trained on")
     ap.add_argument("--out", help="also write the JSON here")
+    ap.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     args = parse_args(ap, argv, "eval")
+    if refused_output(args.out, args.overwrite, "file", "an evaluation"):
+        return 2
     try:
         seeds = list(int_list(args.seeds, "--seeds", minimum=0, nonempty=True))
     except ValueError as e:

@@ -30,6 +30,7 @@ def _names(text: str, flag: str) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli.run_folder import clear_run_outputs, guard_run_folder
     from irr_jax.cli.run_record import parse_args
     from irr_jax.cli_support import emit_summary
     from irr_jax.policies import POLICIES
@@ -52,6 +53,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--backend", default="mujoco", choices=["mujoco", "mjx"], help="physics: MuJoCo C or MJX")
     ap.add_argument("--out", required=True, help="output directory (runs.json, report.json)")
     ap.add_argument("--resume", action="store_true", help="keep the (split, seed) runs already in OUT/runs.json")
+    ap.add_argument("--overwrite", action="store_true", help="replace what OUT holds already (default: refuse a "
+                    "folder that is not empty, unless --resume of the run in it)")
     args = parse_args(ap, argv, "layout-difficulty")
     try:
         splits = _names(args.splits, "--splits")
@@ -63,12 +66,8 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"--reference {args.reference!r} is not among --splits {splits}")
         out = pathlib.Path(args.out)
         runs_path = out / "runs.json"
-        if runs_path.exists() and not args.resume:
-            raise FileExistsError(f"{runs_path} exists: pass --resume to keep it, or choose another --out")
+        guard_run_folder(out, args.overwrite, args.resume, marker="runs.json")  # another run, or nothing to resume
     except ValueError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    except FileExistsError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
 
@@ -89,6 +88,8 @@ def main(argv: list[str] | None = None) -> int:
         env = make(args.task, backend=args.backend, home_noise=args.home_noise, **policy.env_overrides)
     else:
         policy, env = POLICIES[args.policy], make(args.task, backend=args.backend, home_noise=args.home_noise)
+    if args.overwrite:
+        clear_run_outputs(out, ("runs.json", "report.json", "command.json"))
     out.mkdir(parents=True, exist_ok=True)
     done = json.loads(runs_path.read_text()) if runs_path.exists() else {}
     todo = [(s, k) for s in splits for k in seeds if str(k) not in done.get(s, {})]

@@ -20,6 +20,7 @@ DESCRIPTION = ("Linear probes of what frozen encoders encode (cube position, cub
 
 
 def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli.run_folder import OVERWRITE_HELP, refused_output
     from irr_jax.cli.run_record import parse_args
 
     ap = argparse.ArgumentParser(description=DESCRIPTION, formatter_class=argparse.ArgumentDefaultsHelpFormatter)
@@ -32,7 +33,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-shadows", action="store_true", help="render without shadow rays (faster)")
     ap.add_argument("--seed", type=int, default=1, help="the scenes' seed (the test scenes use seed + 1)")
     ap.add_argument("--out", help="also write the report here (JSON)")
+    ap.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     args = parse_args(ap, argv, "probe")
+    if refused_output(args.out, args.overwrite, "file", "a probe report"):
+        return 2
 
     def run() -> dict:
         import dataclasses

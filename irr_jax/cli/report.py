@@ -16,12 +16,14 @@ DESCRIPTION = (  # the library's own summary: what --help says first
 
 
 def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli.run_folder import OVERWRITE_HELP, refused_output
     from irr_jax.cli.run_record import parse_args
     from irr_jax.cli_support import run_json
 
     ap = argparse.ArgumentParser(description=DESCRIPTION)
     ap.add_argument("--run", action="append", required=True, help="NAME=DIR or NAME=progress.jsonl (repeat)")
     ap.add_argument("--out", required=True, help="report directory")
+    ap.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     rates = OperatorSeconds()
     ap.add_argument("--seconds-per-demo", type=float, default=None,
                     help="s a person takes per demonstration (default: the demos' own mean duration)")
@@ -35,6 +37,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seconds-per-reset", type=float, default=rates.per_reset,
                     help="s per reset of the cell (every real episode)")
     args = parse_args(ap, argv, "report")
+    if refused_output(args.out, args.overwrite, "dir", "a report"):  # only the report's own files are replaced
+        return 2
     return run_json(lambda: report([load_run(s) for s in args.run], pathlib.Path(args.out), OperatorSeconds(
         per_demonstration=args.seconds_per_demo, per_relabelled_state=args.seconds_per_relabel,
         per_outcome_label=args.seconds_per_label, per_calibration_label=args.seconds_per_label,

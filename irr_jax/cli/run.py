@@ -295,7 +295,8 @@ def run(args) -> dict:
                   "--bank", str(bank_path), "--phi", _shown(policy), "--seed", str(args.seed),
                   "--no-replay-ckpt", "--progress", "--out", str(out / "train"),
                   *(["--resume"] if args.resume else [])],
-        "report": ["--run", f"irr={out / 'train'}", "--out", str(out / "report")],
+        "report": ["--run", f"irr={out / 'train'}", "--out", str(out / "report"),
+                   *(["--overwrite"] if args.resume else [])],  # resumed: this job's own report is redone
     }
     stages = {name: _stage_argv(name, argv, args.config) for name, argv in stages.items()}
     if args.config:

@@ -35,10 +35,12 @@ def run_files(out: pathlib.Path) -> list[str]:
     return sorted(p.name for p in out.iterdir()) if out.is_dir() else []
 
 
-def guard_run_folder(out, overwrite: bool, resume: bool, marker: str = "config.json") -> dict | None:
+def guard_run_folder(out, overwrite: bool, resume: bool, marker: str = "config.json",
+                     resumable: bool = True) -> dict | None:
     """Refuse writing into `out` when it holds another run, unless overwrite or resume; refuse resume of a folder
     without a run (`marker`, the run's config file, absent). Returns the previous run's config (the marker's JSON)
-    when resuming, else None. Nothing is written."""
+    when resuming, else None. Nothing is written. `resumable=False`: a command without --resume (the refusal
+    names --overwrite alone)."""
     out = pathlib.Path(out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {out} is a file; expected a run folder")
@@ -56,8 +58,9 @@ def guard_run_folder(out, overwrite: bool, resume: bool, marker: str = "config.j
             raise ValueError(f"--resume: {out / marker} is not valid JSON ({e}); expected the run's config") from e
     if names and not overwrite:
         shown = ", ".join(names[:4]) + (", ..." if len(names) > 4 else "")
+        hint = " or --resume to continue that run" if resumable else ""
         raise ValueError(f"--out {out} already holds a run or other files ({shown}); pass --overwrite to replace "
-                         f"them or --resume to continue that run")
+                         f"them{hint}")
     return None
 
 
@@ -78,6 +81,32 @@ def guard_files(paths, overwrite: bool, what: str) -> None:
     taken = [str(p) for p in paths if pathlib.Path(p).exists()]
     if taken and not overwrite:
         raise ValueError(f"{taken[0]} already exists ({what}); pass --overwrite to replace it")
+
+
+def refused_output(out, overwrite: bool, kind: str, what: str) -> bool:
+    """The guard of a command's `--out` (kind 'dir': a folder that holds anything; 'file': a file that exists) for
+    commands that print their refusal themselves: True, after one line `error: ...` on stderr, when `out` is taken
+    and not overwrite (the command then returns 2 before anything loads); False when it may write (no `out`)."""
+    import sys
+
+    if not out:
+        return False
+    try:
+        if kind == "dir":
+            guard_run_folder(out, overwrite, False, resumable=False)
+        elif kind == "file":
+            if pathlib.Path(out).is_dir():
+                raise ValueError(f"--out {out} is a folder; expected a file")
+            guard_files([out], overwrite, what)
+        else:
+            raise ValueError(f"kind must be dir or file, got {kind!r}")
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return True
+    return False
+
+
+OVERWRITE_HELP = "replace what --out holds already (default: refuse, exit 2, before anything loads)"
 
 
 def changed_flags(previous: dict, current: dict, free: set[str]) -> dict[str, tuple]:

@@ -23,6 +23,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from irr_jax.cli.run_folder import clear_run_outputs
 from irr_jax.cli_support import BAD_INPUT, emit_summary
 from irr_jax.envs import TerminationCause, make, registered
 from irr_jax.envs.assets import load_eval_layouts
@@ -31,12 +32,16 @@ from irr_jax.envs.rollout import rollout_episodes
 from irr_jax.envs.video import annotate_frames, image_grid, write_mp4, write_png
 from irr_jax.policies import POLICIES
 
+VIDEO_OUTPUTS = ("episode.mp4", "frames.png", "window.png", "reward.json", "command.json")  # what a video writes
+
 
 def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli.run_folder import OVERWRITE_HELP, refused_output
     from irr_jax.cli.run_record import parse_args
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default="runs/render", help="output directory")
+    ap.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     ap.add_argument("--size", type=int, default=224, help="image side, px")
     ap.add_argument("--layout", type=int, default=0, help="index into the 50 evaluation layouts")
     ap.add_argument("--policy", default="expert", choices=sorted(POLICIES), help="scripted base policy")
@@ -47,6 +52,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--k", type=int, default=5, help="neighbours of eq. 3")
     ap.add_argument("--scale", type=int, default=0, help="enlargement of annotated frames (0: to >= 256 px)")
     args = parse_args(ap, argv, "video")
+    if refused_output(args.out, args.overwrite, "dir", "a video"):
+        return 2
     if not 0 <= args.layout < 50 or args.size < 8:
         print(f"error: --layout must be in 0..49 (got {args.layout}) and --size >= 8 px (got {args.size})",
               file=sys.stderr)
@@ -69,6 +76,7 @@ def main(argv: list[str] | None = None) -> int:
     frames = np.asarray(r.trajectory["obs"]["image"][:steps, 0])
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    clear_run_outputs(out, VIDEO_OUTPUTS)  # --overwrite: an old reward.json or window.png never outlives its video
     write_mp4(out / "episode.mp4", frames)
     pick = np.linspace(0, steps - 1, min(16, steps)).astype(int)
     write_png(out / "frames.png", image_grid(frames[pick], cols=8))

@@ -4,4 +4,4 @@
 G=docs/results/rq2_unsupervised_gate_gpu_scale
 args="--run oracle-zt=$G/oracle_s0"
 for s in 0 1 2; do args="$args --run irr-unsupervised-gate-zt=$G/irr-unsupervised-gate_s$s"; done
-irr-jax report $args --out $G
+irr-jax report $args --out $G --overwrite  # regenerates the committed report

@@ -10,4 +10,4 @@ EXTRA=${EXTRA-"irr-calibrated-gate-zt=$Z/irr-calibrated-gate_s0 irr-calibrated-g
  irr-calibrated-gate-zt=$Z/irr-calibrated-gate_s2 vip-zt=$Z/vip_s0 vip-zt=$Z/vip_s1 vip-zt=$Z/vip_s2 irr-graded-gate-zt=$Z/irr-graded-gate_s0 \
  irr-unsupervised-gate-zt=$Z/irr-unsupervised-gate_s0 irr-unsupervised-gate-zt=$Z/irr-unsupervised-gate_s1"}
 for extra in $EXTRA; do args="$args --run $extra"; done
-irr-jax report $args --out $Z
+irr-jax report $args --out $Z --overwrite  # regenerates the committed report

@@ -7,4 +7,4 @@ for s in 0 1 2; do
   args="$args --run irr-decision-zt=$G/irr-decision_s$s --run irr-calibrated-gate-zt=$G/irr-calibrated-gate_s$s"
   args="$args --run vip-zt=$G/vip_s$s --run irr-graded-gate-zt=$G/irr-graded-gate_s$s"
 done
-irr-jax report $args --out $G
+irr-jax report $args --out $G --overwrite  # regenerates the committed report

@@ -6,4 +6,4 @@ for s in 0 1 2; do
   args="$args --run oracle-zt=$G/oracle_s$s --run irr-decision-gate-zt=$G/irr-decision-gate_s$s --run vip-zt=$G/vip_s$s"
 done
 args="$args --run irr-decision-zt=$G/irr-decision_s0 --run irr-calibrated-gate-zt=$G/irr-calibrated-gate_s0"
-irr-jax report $args --out $G
+irr-jax report $args --out $G --overwrite  # regenerates the committed report

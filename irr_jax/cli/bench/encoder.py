@@ -15,12 +15,16 @@ from irr_jax.perf.encoder_speed import bench_flax, bench_torch, bf16_rate, flops
 
 
 def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli.run_folder import OVERWRITE_HELP, refused_output
     from irr_jax.cli.run_record import parse_args
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="small shapes: a smoke run with the same keys in seconds")
     ap.add_argument("--out", help="also write the JSON here")
+    ap.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     args = parse_args(ap, argv, "bench encoder")
+    if refused_output(args.out, args.overwrite, "file", "a benchmark report"):
+        return 2
     if args.quick:
         cases, batches, ref_batch = ["tiny_dinov2", "tiny_dinosiglip"], [2, 4], 4
     else:

@@ -15,6 +15,7 @@ from irr_jax.perf.env_speed import bench, device_ceilings, peak_memory_bytes, st
 
 
 def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli.run_folder import OVERWRITE_HELP, refused_output
     from irr_jax.cli.run_record import parse_args
 
     ap = argparse.ArgumentParser()
@@ -24,7 +25,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, default=20, help="control steps timed per run")
     ap.add_argument("--variants", action="store_true", help="also sweep solver iterations / sim_dt at 4096")
     ap.add_argument("--out", help="write the JSON here too")
+    ap.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     args = parse_args(ap, argv, "bench env")
+    if refused_output(args.out, args.overwrite, "file", "a benchmark report"):
+        return 2
     if args.quick:
         envs, mj_envs, steps = [4], [4], 2
     else:

@@ -18,6 +18,7 @@ from irr_jax.policies.base_choice import load_base, shared_encoder_pass
 
 
 def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli.run_folder import OVERWRITE_HELP, refused_output
     from irr_jax.cli.run_record import parse_args
 
     ap = argparse.ArgumentParser()
@@ -41,7 +42,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--skip-updates", action="store_true", help="time the whole iteration only")
     ap.add_argument("--quick", action="store_true", help="small shapes: a smoke run with the same keys in seconds")
     ap.add_argument("--out", help="also write the JSON here")
+    ap.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     args = parse_args(ap, argv, "bench learner")
+    if refused_output(args.out, args.overwrite, "file", "a benchmark report"):
+        return 2
     batches = [int(b) for b in args.batches.split(",")]
     if args.quick:
         args.envs, batches, args.updates, args.iterations = 8, [64], 10, 4

@@ -138,6 +138,7 @@ def _wait(procs: list[subprocess.Popen], timeout: float) -> list[str]:
 
 def main(argv: list[str] | None = None) -> int:
     from irr_jax.cli.bench import emit
+    from irr_jax.cli.run_folder import OVERWRITE_HELP, refused_output
     from irr_jax.cli.run_record import parse_args
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -152,11 +153,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--atol", type=float, default=1e-4, help="largest parameter difference that still agrees")
     ap.add_argument("--timeout", type=float, default=600.0, help="seconds for each stage's processes")
     ap.add_argument("--out", help="write the JSON here too")
+    ap.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     ap.add_argument("--process-id", type=int, help=argparse.SUPPRESS)  # internal: one process of the check
     ap.add_argument("--coordinator", help=argparse.SUPPRESS)
     ap.add_argument("--reference", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--save", help=argparse.SUPPRESS)
     args = parse_args(ap, argv, "bench multiprocess")
+    top = args.process_id is None and not args.reference  # the command as typed, not one of its processes
+    if top and refused_output(args.out, args.overwrite, "file", "a benchmark report"):
+        return 2
     if args.processes < 2 or args.epochs < 1 or args.per_device_envs < 1 or args.per_device_batch < 1:
         raise ValueError(f"--processes >= 2, --epochs, --per-device-envs and --per-device-batch >= 1 expected, got "
                          f"{args.processes}, {args.epochs}, {args.per_device_envs}, {args.per_device_batch}")

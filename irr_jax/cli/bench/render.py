@@ -19,6 +19,7 @@ DESCRIPTION = (  # the library's own summary: what --help says first
 
 
 def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli.run_folder import OVERWRITE_HELP, refused_output
     from irr_jax.cli.run_record import parse_args
 
     ap = argparse.ArgumentParser(description=DESCRIPTION)
@@ -28,7 +29,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--reps", type=int, default=7, help="timed calls per case (median)")
     ap.add_argument("--mujoco-frames", type=int, default=100, help="frames MuJoCo's own renderer draws (its rate)")
     ap.add_argument("--out", help="also write the JSON here")
+    ap.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     args = parse_args(ap, argv, "bench render")
+    if refused_output(args.out, args.overwrite, "file", "a benchmark report"):
+        return 2
     sizes = [32] if args.quick else [int(s) for s in args.sizes.split(",")]
     envs = [4] if args.quick else [int(s) for s in args.envs.split(",")]
     reps, mj_frames = (3, 5) if args.quick else (args.reps, args.mujoco_frames)

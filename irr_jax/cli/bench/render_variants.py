@@ -22,6 +22,7 @@ DESCRIPTION = (  # the library's own summary: what --help says first
 
 
 def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli.run_folder import OVERWRITE_HELP, refused_output
     from irr_jax.cli.run_record import parse_args
 
     ap = argparse.ArgumentParser(description=DESCRIPTION)
@@ -29,7 +30,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sizes", default="64,224", help="square image sizes, px, comma-separated")
     ap.add_argument("--reps", type=int, default=5, help="timed calls per case (median)")
     ap.add_argument("--out", help="also write the JSON here")
+    ap.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     args = parse_args(ap, argv, "bench render-variants")
+    if refused_output(args.out, args.overwrite, "file", "a benchmark report"):
+        return 2
     env = make("cube_to_container")
     data = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), args.envs)).pipeline_state.data
     rows = []

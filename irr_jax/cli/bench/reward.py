@@ -16,12 +16,16 @@ from irr_jax.rewards import AblationGrid
 
 
 def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli.run_folder import OVERWRITE_HELP, refused_output
     from irr_jax.cli.run_record import parse_args
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="small shapes: a smoke run with the same keys in seconds")
     ap.add_argument("--out", help="also write the JSON here")
+    ap.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     args = parse_args(ap, argv, "bench reward")
+    if refused_output(args.out, args.overwrite, "file", "a benchmark report"):
+        return 2
     if args.quick:
         cases = [(64, 256, 64, 5, None), (256, 1024, 32, 5, 256)]
         abl = (200, 64, 32, AblationGrid(ks=(1, 3), taus=(0.1, 0.2), ms=(1, 3), bank_sizes=(1, 0)))

@@ -25,6 +25,7 @@ from irr_jax.perf.scaling import (
 
 
 def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli.run_folder import OVERWRITE_HELP, refused_output
     from irr_jax.cli.run_record import parse_args
 
     ap = argparse.ArgumentParser(description=library.__doc__.split("\n\n")[0])
@@ -39,7 +40,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--hidden", default="256,256", help="hidden widths of the actor and critic MLPs")
     ap.add_argument("--quick", action="store_true", help="tiny shapes on the toy task: the JSON's keys in seconds")
     ap.add_argument("--out", help="write the JSON here too")
+    ap.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     args = parse_args(ap, argv, "bench scaling")
+    if refused_output(args.out, args.overwrite, "file", "a benchmark report"):
+        return 2
     if args.quick:
         args.task, args.per_device_envs, args.per_device_batch, args.iterations = "toy-reach", 8, 16, 4
         args.hidden, args.env_steps = "16", 0
