@@ -136,6 +136,7 @@ TAKEN = [
     (["eval", "{tmp}/nockpt", "--out", "{tmp}/e.json"], "e.json", "an evaluation", []),
     (["eval-base", "--policy", "visual", "--checkpoint", "{tmp}/nopolicy", "--out", "{tmp}/eb.json"], "eb.json",
      "an evaluation", []),
+    (["export-parity", "{tmp}/nockpt", "--out", "{tmp}/ep.json"], "ep.json", "a parity report", []),
     (["probe", "--backbone", "{tmp}/nobb", "--out", "{tmp}/p.json"], "p.json", "a probe report",
      ["--train-scenes", "5"]),
     (["bench", "reward", "--quick", "--out", "{tmp}/r.json"], "r.json", "a benchmark report", None),
@@ -149,7 +150,8 @@ TAKEN = [
                                                                                    else "") for t in TAKEN])
 def test_outputs_of_the_other_commands_are_not_replaced_without_overwrite(argv, existing, what, past, tmp_path,
                                                                           capsys):
-    """report/video/ablation (a folder) and eval/eval-base/probe/bench --out (a file) refuse an output that is
+    """report/video/ablation/layout-difficulty (a folder) and eval/eval-base/export-parity/probe/bench --out (a
+    file) refuse an output that is
     there already, one line and exit 2 before anything loads, and leave it as it was, with no run record."""
     target = tmp_path / existing
     target.parent.mkdir(parents=True, exist_ok=True)

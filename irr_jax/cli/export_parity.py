@@ -13,6 +13,7 @@ from irr_jax.experiments.export_parity import parity
 
 
 def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli.run_folder import OVERWRITE_HELP, refused_output
     from irr_jax.cli.run_record import parse_args
 
     ap = argparse.ArgumentParser(description=library.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -24,7 +25,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--export-dir", help="where the export goes (default: a temporary directory)")
     ap.add_argument("--seed", type=int, default=0, help="the base's noise on the driven layouts")
     ap.add_argument("--out", help="also write the JSON here")
+    ap.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     args = parse_args(ap, argv, "export-parity")
+    if refused_output(args.out, args.overwrite, "file", "a parity report"):
+        return 2
     try:
         out = parity(args)
         emit_summary(out)
