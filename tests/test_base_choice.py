@@ -177,3 +177,33 @@ def test_export_parity_refuses_a_zero_residual(saved, tmp_path, capsys):
     assert main(["export-parity", str(ckpt), "--layouts", "1", "--steps", "1"]) == 2
     err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
     assert len(err) == 1 and "exactly zero" in err[0], err
+
+
+def test_export_parity_on_a_residual_that_moves_the_command(saved, tmp_path, capsys):
+    """Issue 46 point 4: `irr-jax export-parity` on the quickstart's exportable recipe (a z_t residual over the
+    scripted base) whose output layer is not zero: the runtime matches the training code's command to the bound,
+    and the residual moved that command (a parity over an exactly-zero residual could not fail)."""
+    import json
+
+    import jax
+
+    from irr_jax.agents.checkpoint import Checkpoints
+    from irr_jax.agents.trained import load_trained_residual, path_record
+    from irr_jax.cli.main import main
+
+    ckpt = tmp_path / "run" / "ckpt"
+    _z_t_checkpoint(ckpt, saved[0], {"kind": "imperfect"}, path_record(saved[0], ckpt))
+    trained = load_trained_residual(ckpt)  # the cube env's learner on z_t, as eval and export-parity build it
+    ts = jax.jit(trained.sac.init)(jax.random.PRNGKey(0))
+    mlp = ts.actor["params"]["mlp"]
+    out = mlp["out"]  # deterministic weights in the zero-initialised output layer
+    out = {**out, "kernel": out["kernel"] + 0.5 * jax.random.normal(jax.random.PRNGKey(1), out["kernel"].shape)}
+    ts = ts.replace(actor={"params": {**ts.actor["params"], "mlp": {**mlp, "out": out}}})
+    meta = {k: trained.meta[k] for k in ("base_policy", "encoder", "phi", "phi_ref")}  # the records step 1 holds
+    Checkpoints(ckpt, save_replay=False).save(2, ts, trained.config, meta=meta)  # the newest: what parity checks
+    capsys.readouterr()
+    assert main(["export-parity", str(ckpt), "--layouts", "1", "--steps", "3"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["within_bound"] and report["refused_count"] == 0 and report["compared"] == 3
+    assert report["max_abs_diff"] <= report["bound"] <= 1e-4
+    assert report["max_residual_correction"] > 1e-3  # the residual moved the command
