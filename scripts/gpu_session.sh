@@ -213,7 +213,7 @@ PY
   backbone)  # issue 42: the backbone (masked image modelling on rendered scenes), then its linear probes against a
     # random init and the shipped phi. BB_STEPS / BB_BUDGET (s) / BB_BATCH set the run; the weights land in runs/bb
     # (kept between warm calls) and are copied into $RESULTS (the results tar leaves safetensors out)
-    step pretrain $((${BB_BUDGET:-300} + 120)) python3 -m irr_jax.cli.main pretrain --out runs/bb \
+    step pretrain $((${BB_BUDGET:-300} + 120)) python3 -m irr_jax.cli.main pretrain --out runs/bb --overwrite \
       --steps "${BB_STEPS:-6000}" --batch-scenes "${BB_BATCH:-128}" --time-budget "${BB_BUDGET:-300}" --no-progress
     mkdir -p "$RESULTS/backbone" && cp runs/bb/backbone/* runs/bb/summary.json runs/bb/progress.jsonl "$RESULTS/backbone/"
     cp runs/bb/summary.json runs/bb/progress.jsonl "$OUT/" 2>/dev/null

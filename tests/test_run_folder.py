@@ -143,6 +143,7 @@ TAKEN = [
     (["bench", "env", "--out", "{tmp}/env.json"], "env.json", "a benchmark report", None),
     (["layout-difficulty", "--policy", "visual", "--checkpoint", "{tmp}/nopolicy", "--out", "{tmp}/ld"],
      "ld/notes.txt", "dir", []),
+    (["pretrain", "--out", "{tmp}/bb"], "bb/summary.json", "dir", ["--cameras", "bogus"]),
 ]
 
 

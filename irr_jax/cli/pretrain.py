@@ -22,6 +22,7 @@ DESCRIPTION = "Pretrain a visual backbone self-supervised (masked image modellin
 
 
 def main(argv: list[str] | None = None) -> int:
+    from irr_jax.cli.run_folder import OVERWRITE_HELP, refused_output
     from irr_jax.cli.run_record import parse_args
 
     d, s = PretrainConfig(), SceneSamplerConfig()
@@ -40,7 +41,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-shadows", action="store_true", help="render without shadow rays (faster, for tests)")
     ap.add_argument("--seed", type=int, default=d.seed, help="the scenes' and the initialization's seed")
     ap.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bar")
+    ap.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     args = parse_args(ap, argv, "pretrain")
+    if refused_output(args.out, args.overwrite, "dir", "a pretraining run"):
+        return 2
 
     def run() -> dict:
         from irr_jax.pretraining.masked_modeling import pretrain
