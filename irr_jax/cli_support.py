@@ -86,6 +86,18 @@ def name_list(text: str) -> tuple[str, ...]:
     return () if text.strip().lower() == "none" else tuple(t.strip() for t in text.split(",") if t.strip())
 
 
+def split_names(text: str, flag: str) -> tuple[str, ...]:
+    """Comma-separated layout-set names of option `flag`, each one of `irr_jax.envs.layouts.SPLITS` (ValueError
+    naming the flag and the unknown ones; an empty list too)."""
+    from irr_jax.envs.layouts import SPLITS
+
+    names = name_list(text)
+    bad = [n for n in names if n not in SPLITS]
+    if bad or not names:
+        raise ValueError(f"{flag}: unknown or no layout set(s) {bad or [text]}; choose from {sorted(SPLITS)}")
+    return names
+
+
 def pick_subcommand(argv: list[str], names, usage: str, kind: str) -> tuple[str, list[str]] | int:
     """`PROG NAME ARGS` -> (NAME, ARGS); or the exit status when there is nothing to run: --help (the usage on
     standard output, 0), no NAME (the usage on stderr, 2), an unknown NAME (one line naming the choices, 2)."""

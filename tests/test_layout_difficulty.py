@@ -89,3 +89,13 @@ def test_start_sensitivity_pairs_the_same_layouts():
     assert [(x["flipped"], x["worsened"], x["improved"]) for x in r["perturbed"]] == [(1, 1, 0), (0, 0, 0)]
     with pytest.raises(ValueError, match="perturbed"):
         start_sensitivity(fixed, {"evaluation": {"seeds": [1], "outcomes": ["10"]}})
+
+
+def test_outcome_runs_keeps_what_was_measured_and_the_record_reads_back():
+    from irr_jax.benchmarks.layout_difficulty import outcome_runs, runs_from_record
+
+    record = {"evaluation": {"2": {"outcomes": "01", "causes": {}}, "0": {"outcomes": "11", "causes": {}}}}
+    # every (split, seed) is there: nothing is evaluated (no policy or env is touched)
+    assert outcome_runs(None, None, ["evaluation"], [0, 2], done=record) is record
+    assert runs_from_record(record)["evaluation"]["seeds"] == [0, 2]
+    assert runs_from_record(record, seeds=[2])["evaluation"]["outcomes"] == ["01"]

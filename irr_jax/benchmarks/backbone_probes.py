@@ -16,6 +16,8 @@ permuted training labels), which must score at chance.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from irr_jax.rewards.metrics import auc, auc_interval
@@ -28,7 +30,7 @@ def probe_scenes(sampler, n: int, seed: int, batch: int = 256) -> dict[str, np.n
     """n scenes drawn from keys no pretraining step uses (`seed` folded with a probe tag), as NumPy arrays."""
     import jax
 
-    fn = jax.jit(sampler.sample)
+    fn = sampler.jitted_sample
     base = jax.random.fold_in(jax.random.PRNGKey(seed), 0x5C0BE)
     parts = []
     for i in range(0, n, batch):
@@ -37,11 +39,18 @@ def probe_scenes(sampler, n: int, seed: int, batch: int = 256) -> dict[str, np.n
     return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
 
-def encoder_features(enc, params, images: np.ndarray, batch: int = 256) -> np.ndarray:
-    """Flattened patch features [N, tokens * D] of uint8 images [N, H, W, 3] (block depth - 2)."""
+@functools.lru_cache(maxsize=8)
+def _jitted_features(enc):
+    """One compiled feature pass per encoder (train and test scenes, both cameras share it)."""
     import jax
 
-    fn = jax.jit(lambda p, x: enc.features(p, enc.preprocess(x)))
+    return jax.jit(lambda p, x: enc.features(p, enc.preprocess(x)))
+
+
+def encoder_features(enc, params, images: np.ndarray, batch: int = 256) -> np.ndarray:
+    """Flattened patch features [N, tokens * D] of uint8 images [N, H, W, 3] (block depth - 2)."""
+
+    fn = _jitted_features(enc)
     out = [np.asarray(fn(params, images[i:i + batch])) for i in range(0, len(images), batch)]
     feats = np.concatenate(out)
     return feats.reshape(len(feats), -1)

@@ -1,6 +1,7 @@
 """How hard each fixed layout set is for a base policy, and whether a low score is the layouts, the seed or the policy.
 
-    runs = outcome_runs(policy, env, splits=("evaluation", "validation", "evaluation200"), seeds=(0, 1, 2))
+    record = outcome_runs(policy, env, splits=("evaluation", "validation", "evaluation200"), seeds=(0, 1, 2))
+    runs = runs_from_record(record)
     report = difficulty_report(runs, {s: load_layouts(task, s) for s in runs})
 
 A base policy on the fixed layouts of a split, once per seed (the seed draws the arm's home-pose noise and the
@@ -28,25 +29,36 @@ from irr_jax.stats import paired_exact_test, wilson_interval
 FEATURES = ("cube_reach_m", "cube_lateral_m", "cube_yaw_abs_rad", "container_reach_m", "cube_to_container_m")
 
 
-def outcome_runs(policy: Callable, env, splits: Iterable[str], seeds: Iterable[int],
+def outcome_runs(policy: Callable, env, splits: Iterable[str], seeds: Iterable[int], done: dict | None = None,
                  on_run: Callable[[str, int, dict], None] | None = None) -> dict:
-    """{split: {"seeds": [..], "outcomes": [one "0"/"1" string per seed, layout order], "causes": [per seed]}}:
-    `irr_jax.evaluation.evaluate` of `policy` on each split's fixed layouts once per seed. `on_run(split, seed,
-    summary)` is called after each (progress, or saving as it goes)."""
+    """`irr_jax.evaluation.evaluate` of `policy` on each split's fixed layouts once per seed, as the record
+    {split: {str(seed): {"outcomes": one "0"/"1" per layout, "causes", "wall_s"}}} (`runs_from_record` reads it).
+    `done`: a record measured before; its (split, seed) entries are kept, the missing ones added to it in place.
+    `on_run(split, seed, record)` is called after each new evaluation (progress, or saving as it goes)."""
     seeds = [int(s) for s in seeds]
     if not seeds:
         raise ValueError("outcome_runs needs at least one seed")
-    runs = {}
+    record = {} if done is None else done
     for split in splits:
-        rows = []
         for seed in seeds:
+            if str(seed) in record.get(split, {}):
+                continue
             summary = evaluate(policy, env=env, split=split, seed=seed)
-            rows.append(summary)
+            record.setdefault(split, {})[str(seed)] = {k: summary[k] for k in ("outcomes", "causes", "wall_s")}
             if on_run is not None:
-                on_run(split, seed, summary)
-        runs[split] = {"seeds": seeds, "outcomes": [r["outcomes"] for r in rows],
-                       "causes": [r["causes"] for r in rows]}
-    return runs
+                on_run(split, seed, record)
+    return record
+
+
+def runs_from_record(record: dict, splits: Iterable[str] | None = None, seeds: Iterable[int] | None = None) -> dict:
+    """{split: {"seeds", "outcomes": [per seed], "causes": [per seed]}} (what the reports take) of an
+    `outcome_runs` record: the given splits and seeds (default: every split, each with all its seeds in order)."""
+    out = {}
+    for split in (record if splits is None else splits):
+        keys = sorted(record[split], key=int) if seeds is None else [str(int(k)) for k in seeds]
+        out[split] = {"seeds": [int(k) for k in keys], "outcomes": [record[split][k]["outcomes"] for k in keys],
+                      "causes": [record[split][k].get("causes") for k in keys]}
+    return out
 
 
 def layout_features(layouts: np.ndarray) -> np.ndarray:

@@ -22,17 +22,10 @@ DESCRIPTION = ("A base policy on several fixed layout sets and seeds: whether a 
                "the policy.")
 
 
-def _names(text: str, flag: str) -> list[str]:
-    names = [s.strip() for s in text.split(",") if s.strip()]
-    if not names:
-        raise ValueError(f"{flag} is empty; give a comma-separated list")
-    return names
-
-
 def main(argv: list[str] | None = None) -> int:
     from irr_jax.cli.run_folder import clear_run_outputs, guard_run_folder
     from irr_jax.cli.run_record import parse_args
-    from irr_jax.cli_support import emit_summary
+    from irr_jax.cli_support import emit_summary, int_list, split_names
     from irr_jax.policies import POLICIES
 
     ap = argparse.ArgumentParser(description=DESCRIPTION, formatter_class=argparse.ArgumentDefaultsHelpFormatter)
@@ -57,11 +50,8 @@ def main(argv: list[str] | None = None) -> int:
                     "folder that is not empty, unless --resume of the run in it)")
     args = parse_args(ap, argv, "layout-difficulty")
     try:
-        splits = _names(args.splits, "--splits")
-        seeds = [int(s) for s in _names(args.seeds, "--seeds")]
-        bad = [s for s in splits if s not in SPLITS]
-        if bad:
-            raise ValueError(f"--splits: unknown split(s) {bad}; choose from {sorted(SPLITS)}")
+        splits = list(split_names(args.splits, "--splits"))
+        seeds = list(int_list(args.seeds, "--seeds", nonempty=True))
         if args.reference not in splits:
             raise ValueError(f"--reference {args.reference!r} is not among --splits {splits}")
         out = pathlib.Path(args.out)
@@ -71,10 +61,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
 
-    from irr_jax.benchmarks.layout_difficulty import difficulty_report
+    from irr_jax.benchmarks.layout_difficulty import difficulty_report, outcome_runs, runs_from_record
     from irr_jax.envs import make
     from irr_jax.envs.assets import load_layouts
-    from irr_jax.evaluation import evaluate
     from irr_jax.progress import progress_bar
 
     if args.policy == "visual":
@@ -92,25 +81,21 @@ def main(argv: list[str] | None = None) -> int:
         clear_run_outputs(out, ("runs.json", "report.json", "command.json"))
     out.mkdir(parents=True, exist_ok=True)
     done = json.loads(runs_path.read_text()) if runs_path.exists() else {}
-    todo = [(s, k) for s in splits for k in seeds if str(k) not in done.get(s, {})]
-    bar = progress_bar(total=len(todo), unit="evaluation")
-    for split, seed in todo:
-        summary = evaluate(policy, env=env, split=split, seed=seed)
-        done.setdefault(split, {})[str(seed)] = {"outcomes": summary["outcomes"], "causes": summary["causes"],
-                                                 "wall_s": summary["wall_s"]}
-        runs_path.write_text(json.dumps(done, indent=1) + "\n")
+    todo = sum(str(k) not in done.get(sp, {}) for sp in splits for k in seeds)
+    bar = progress_bar(total=todo, unit="evaluation")
+
+    def saved(split, seed, record):  # nothing measured is lost when the command stops
+        runs_path.write_text(json.dumps(record, indent=1) + "\n")
         bar(1)
+
+    runs = runs_from_record(outcome_runs(policy, env, splits, seeds, done=done, on_run=saved), splits, seeds)
     bar(None)
-    runs = {s: {"seeds": seeds, "outcomes": [done[s][str(k)]["outcomes"] for k in seeds],
-                "causes": [done[s][str(k)]["causes"] for k in seeds]} for s in splits}
     report = difficulty_report(runs, {s: load_layouts(args.task, s) for s in splits}, reference=args.reference,
                                reported_seed=args.reported_seed)
     if args.against:
         from irr_jax.benchmarks.layout_difficulty import start_sensitivity
 
-        other = json.loads((pathlib.Path(args.against) / "runs.json").read_text())
-        fixed = {s: {"seeds": sorted(v, key=int), "outcomes": [v[k]["outcomes"] for k in sorted(v, key=int)]}
-                 for s, v in other.items()}
+        fixed = runs_from_record(json.loads((pathlib.Path(args.against) / "runs.json").read_text()))
         report["against"] = {"run": str(args.against), "splits": start_sensitivity(fixed, runs)}
     report.update({"policy": args.policy, "checkpoint": str(args.checkpoint or "shipped"), "task": args.task,
                    "backend": args.backend, "home_noise_rad": args.home_noise})

@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from irr_jax.cli_support import int_list, run_json
+from irr_jax.cli_support import int_list, run_json, split_names
 from irr_jax.imitation.train import train
 from irr_jax.imitation.train_config import TrainConfig
 from irr_jax.policies.visual import VisualPolicyConfig
@@ -83,12 +83,7 @@ def main(argv: list[str] | None = None) -> int:
                           gripper_weight=args.gripper_weight, encoder_lr_scale=args.encoder_lr_scale)
         layouts = ("validation", "evaluation") if args.final_eval else ("validation",)
         if args.eval_splits is not None:
-            from irr_jax.envs.layouts import SPLITS
-
-            layouts = tuple(s.strip() for s in args.eval_splits.split(",") if s.strip())
-            bad = [s for s in layouts if s not in SPLITS]
-            if bad:
-                raise ValueError(f"--eval-splits: unknown split(s) {bad}; choose from {sorted(SPLITS)}")
+            layouts = split_names(args.eval_splits, "--eval-splits")
         pcfg = VisualPolicyConfig(encoder=args.encoder, token_dim=args.token_dim, keypoints=args.keypoints,
                                   stem_keypoints=args.stem_keypoints, goal_offsets=not args.no_goal_offsets,
                                   wrist=args.wrist or args.wrist_data is not None,

@@ -18,6 +18,7 @@ cube's mode.
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -170,6 +171,11 @@ class SceneSampler:
         return (qpos, mocap_pos, mocap_quat, scene), {
             "cube_pos": cube_pos, "cube_in_container": in_container, "gripper_width": width, "tcp_pos": tcp_pos,
             "cube_mode": mode, "cube_visible": cube_pos[2] > 0}
+
+    @functools.cached_property
+    def jitted_sample(self):
+        """`sample` compiled once per sampler (every batch of one size reuses it)."""
+        return jax.jit(self.sample)
 
     def sample(self, keys: jax.Array) -> dict[str, jax.Array]:
         """keys [B, 2] -> {camera: uint8 [B, H, W, 3] for each of `cameras`, and the labels [B, ...]}."""
