@@ -49,10 +49,10 @@ def test_bench_prints_one_document_and_its_rows_go_to_stderr(tmp_path, capsys):
 
 def test_demos_and_eval_base_print_one_document(tmp_path, monkeypatch, capsys):
     """The command line's own printing, the library's work stubbed (collecting demos or 50 episodes: not seconds)."""
+    import irr_jax.cli.demos as demos_cli  # stub the name the command calls, bound when irr_jax.cli.demos loaded
     import irr_jax.cli.eval_base as eval_base
-    import irr_jax.data.collect as collect_mod
 
-    monkeypatch.setattr(collect_mod, "collect", lambda cfg, out, overwrite=False: {"episodes": 0, "out": str(out)})
+    monkeypatch.setattr(demos_cli, "collect", lambda cfg, out, overwrite=False: {"episodes": 0, "out": str(out)})
     assert main(["demos", "--out", str(tmp_path / "d")]) == 0
     assert _one_document(capsys.readouterr().out) == {"episodes": 0, "out": str(tmp_path / "d")}
     monkeypatch.setattr(eval_base, "evaluate", lambda *a, **k: {"episodes": 1, "successes": 1, "success_rate": 1.0})

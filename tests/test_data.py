@@ -195,11 +195,12 @@ def test_dart_pushes_move_the_arm_and_leave_the_label_the_operators():
 
 
 def test_demos_perturb_rate_flag(monkeypatch, tmp_path):
+    import irr_jax.cli.demos as demos_cli  # the name the command calls (bound at its import)
     import irr_jax.data.collect as collect_mod
     from irr_jax.cli import main
 
     seen = []
-    monkeypatch.setattr(collect_mod, "collect", lambda cfg, out, overwrite=False: seen.append(cfg) or {"episodes": 0})
+    monkeypatch.setattr(demos_cli, "collect", lambda cfg, out, overwrite=False: seen.append(cfg) or {"episodes": 0})
     assert main(["demos", "--out", str(tmp_path / "d"), "--perturb-rate", "0.04"]) == 0
     assert seen[0].perturbation.rate == 0.04 and not collect_mod.CollectConfig().perturbation.enabled
     assert main(["demos", "--out", str(tmp_path / "d"), "--perturb-rate", "2"]) != 0  # refused: not a probability
