@@ -286,7 +286,7 @@ def test_config_round_trips_through_checkpoint_json():
     import dataclasses
 
     from irr_jax.agents.checkpoint import _json
-    from irr_jax.agents.sac import SACConfig, config_from_dict
+    from irr_jax.agents.sac_config import SACConfig, config_from_dict
 
     cfg = SACConfig(num_envs=8, hidden=(32, 16), residual=ResidualConfig(0.02, 0.2), time_feature=True, n_step=7)
     assert config_from_dict(json.loads(json.dumps(_json(cfg)))) == cfg
@@ -314,8 +314,8 @@ def test_multi_device_matches_single_device():
 
 def test_terminal_reward_slot_writes_r_T_at_episode_end():
     """A pluggable window reward replaces the env's: 0 before the end, window(records) at the end."""
-    from irr_jax.agents.rewards import TerminalReward
     from irr_jax.agents.sac import ResidualSAC, SACConfig
+    from irr_jax.rewards.terminal import TerminalReward
 
     # toy: every state is a "window frame"; r_T = the last frame's -|p - g|^2 (the env's own last reward)
     reward = TerminalReward("toy", frame=lambda o: -jnp.sum((o["proprio"] - o["privileged"]) ** 2),
@@ -339,9 +339,9 @@ def test_terminal_reward_slot_writes_r_T_at_episode_end():
 
 
 def test_window_rewards_oracle_geometric():
-    from irr_jax.agents.rewards import geometric_reward, irr_reward, oracle_reward
     from irr_jax.envs.config import TABLE_HEIGHT
     from irr_jax.envs.termination import CUBE_HALF, TerminationCause
+    from irr_jax.rewards.terminal import geometric_reward, irr_reward, oracle_reward
 
     priv = jnp.zeros(17).at[0:3].set(jnp.array([0.4, 0.1, TABLE_HEIGHT + CUBE_HALF])).at[10:12].set(
         jnp.array([0.4, 0.1]))

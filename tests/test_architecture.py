@@ -12,7 +12,7 @@ import pytest
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 # bottom to top; a room may import its own layer and those below (docs/architecture.md draws this)
 LAYERS = (("stats", "progress", "runtime"), ("envs",), ("encoders",), ("policies",), ("evaluation",),
-          ("data", "pretraining"), ("imitation",), ("rewards",), ("agents",), ("export", "external"),
+          ("data", "pretraining"), ("imitation",), ("rewards",), ("agents",), ("external",),
           ("benchmarks", "experiments", "perf"), ("cli", "cli_support"))
 LAYER = {room: i for i, rooms in enumerate(LAYERS) for room in rooms}
 

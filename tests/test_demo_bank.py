@@ -194,9 +194,9 @@ def test_learner_reward_selects_the_task_bank_and_decides_with_eta():
     """`irr_bank_reward` (the learner's IRR reward): the episode's task id picks its bank and tau inside the jitted
     window reward (checked against float64 NumPy), a task without references and an aborted attempt get 0,
     decision=True gives eq. 6's y-hat with the task's eta, and a bank of another encoder or pooling is refused."""
-    from irr_jax.agents.rewards import irr_bank_reward
     from irr_jax.envs import TerminationCause
     from irr_jax.envs.config import NUM_TASK_IDS
+    from irr_jax.rewards.terminal import irr_bank_reward
 
     rng = np.random.default_rng(3)
     phi = _phi()

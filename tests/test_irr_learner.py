@@ -14,7 +14,6 @@ from _tiny_visual import tiny_visual_policy
 
 from irr_jax.agents.export import export_residual
 from irr_jax.agents.residual import residual_action
-from irr_jax.agents.rewards import irr_reward
 from irr_jax.agents.sac import ResidualSAC, SACConfig
 from irr_jax.agents.window_frames import default_chunk, window_frame_records
 from irr_jax.encoders import EmbeddingSpec
@@ -24,6 +23,7 @@ from irr_jax.evaluation import evaluate
 from irr_jax.experiments.export_parity import closed_loop_inputs, runtime_differences
 from irr_jax.policies import imperfect_policy
 from irr_jax.rewards import terminal_reward
+from irr_jax.rewards.terminal import irr_reward
 from irr_jax.runtime import ResidualController
 
 D = 16

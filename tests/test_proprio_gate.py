@@ -82,13 +82,13 @@ def test_builder_fits_the_gate_and_the_learner_reward_zeroes_a_closed_gripper(tm
     import jax
     from test_demo_bank import _phi, _records
 
-    from irr_jax.agents.rewards import irr_bank_reward
     from irr_jax.data import DatasetError
     from irr_jax.data.memory import InMemoryDemos
     from irr_jax.data.window_export import export_windows, load_demos
     from irr_jax.envs import TerminationCause
     from irr_jax.envs.config import NUM_TASK_IDS
     from irr_jax.rewards.demo_bank import DemoBankConfig, build_demo_bank
+    from irr_jax.rewards.terminal import irr_bank_reward
 
     rng = np.random.default_rng(4)
     records = _records(rng)

@@ -55,11 +55,11 @@ def test_builder_fits_the_limit_and_the_learner_reward_zeroes_a_moving_window():
     import jax
     from test_demo_bank import _phi, _records
 
-    from irr_jax.agents.rewards import irr_bank_reward
     from irr_jax.data.memory import InMemoryDemos
     from irr_jax.envs import TerminationCause
     from irr_jax.envs.config import NUM_TASK_IDS
     from irr_jax.rewards.demo_bank import DemoBankConfig, build_demo_bank
+    from irr_jax.rewards.terminal import irr_bank_reward
 
     records = _records(np.random.default_rng(4))
     demos = InMemoryDemos(records, fps=5)

@@ -1,7 +1,7 @@
 """Export a trained residual for the physical controller: safetensors weights, ONNX actor, manifest.json.
 
     export_residual(sac, ts, "exported/", encoder_spec=spec)        # from a live ResidualSAC + TrainState
-    irr-jax export runs/x/ckpt exported/ [--best]          # from a checkpoint (see irr_jax.export)
+    export_checkpoint("runs/x/ckpt", "exported/", best=True)         # from a checkpoint (`irr-jax export`)
 
 The directory holds
 - `actor.safetensors`: the deterministic actor's layers (float32, flax names such as `mlp/dense_0/kernel`);
@@ -32,6 +32,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from irr_jax.agents.checkpoint import CheckpointError, Checkpoints
 from irr_jax.agents.networks import Actor
 
 FORMAT = "irr_jax.residual/1"
@@ -57,6 +58,21 @@ def export_residual(sac, ts, out_dir, encoder_spec=None, constraints=None, onnx:
         _refuse_sim_only()
     return export_policy(ts.actor, ts.normalizer.mean, ts.normalizer.var, sac.c, getattr(sac.env, "config", None),
                          out_dir, encoder_spec=encoder_spec, constraints=constraints, onnx=onnx, overwrite=overwrite)
+
+
+def export_checkpoint(checkpoint_dir, out_dir, step: int | None = None, best: bool = False,
+                      encoder_spec: dict | None = None, onnx: bool = True, overwrite: bool = False) -> pathlib.Path:
+    """Export the policy of checkpoint `step` (newest by default; best-so-far with best=True) from its `policy`,
+    `config` and `meta` items alone (no env or base policy is built). The encoder spec is the checkpoint's
+    (`meta["encoder"]`) unless `encoder_spec` gives one."""
+    refuse_existing(out_dir, overwrite)  # before the checkpoint is read
+    policy, config, meta = Checkpoints(checkpoint_dir).restore_policy(step=step, best=best)
+    if not config:
+        raise CheckpointError(f"{checkpoint_dir}: the checkpoint has no config saved beside it")
+    spec = encoder_spec if encoder_spec is not None else meta.get("encoder") or None
+    norm = policy["normalizer"]
+    return export_policy(policy["actor"], norm["mean"], norm["var"], config, meta.get("env_config") or None,
+                         out_dir, encoder_spec=spec, onnx=onnx, overwrite=overwrite)
 
 
 def _refuse_sim_only():

@@ -11,7 +11,8 @@ the executed action, a0, whether S clipped, whether the env intervened (automati
 command was not executed), the env time stamp, the termination cause, the reward and the terminal flag
 (time-limit truncations, info["truncation"], bootstrap). Python only loops over epochs.
 Rewards: the env's own (oracle) reward, or a pluggable `TerminalReward` of the terminal observation window
-(`irr_jax.agents.rewards`: oracle, geometric, IRR), kept per env while the window's frames arrive.
+(`irr_jax.rewards.terminal`: oracle, geometric, IRR), kept per env while the window's frames arrive.
+`SACConfig` (its checks and its reading back from a checkpoint's JSON) is `irr_jax.agents.sac_config`.
 With `embed` given and sim_only_features=False, z_t = embed(image) [d] leads the features (the env renders); with
 `base_with_embedding` as well (a visual base whose encoder is phi), the base's query and z_t share one encoder pass.
 Only the envs whose episode ended are reset (and rendered), a few rows at a time (`irr_jax.agents.row_gather`).
@@ -20,7 +21,6 @@ Targets use n-step returns (`n_step`); `devices` > 1 shards envs and batches (`i
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable
 
 import jax
@@ -34,56 +34,14 @@ from irr_jax.agents.losses import actor_loss, alpha_loss, critic_loss
 from irr_jax.agents.networks import Actor, DoubleCritic, deterministic, tanh_gaussian_sample
 from irr_jax.agents.observation_features import Normalizer, features
 from irr_jax.agents.replay import ReplayState, replay_init, replay_insert, replay_ready, replay_sample
-from irr_jax.agents.residual import ResidualConfig, residual_action
-from irr_jax.agents.rewards import TerminalReward
+from irr_jax.agents.residual import residual_action
 from irr_jax.agents.row_gather import replace_rows
+from irr_jax.agents.sac_config import SACConfig, check_config
 from irr_jax.agents.sharding import constrain, data_mesh, state_shardings
 from irr_jax.agents.window_frames import window_frame_records
 from irr_jax.envs.termination import Phase
 from irr_jax.rewards.knn import success_decision
-
-
-@dataclasses.dataclass(frozen=True)
-class SACConfig:
-    num_envs: int = 64
-    epochs: int = 10
-    iterations_per_epoch: int = 50  # env steps (all envs) per compiled call
-    updates_per_iteration: int = 1  # update-to-data ratio (gradient steps per batched env step)
-    batch_size: int = 256  # a multiple of num_envs, or a divisor of it
-    buffer_capacity: int = 100_000  # transitions (rounded down to a multiple of num_envs)
-    n_step: int = 1  # n of the n-step return targets
-    bf16_features: bool = False  # store obs / next_obs in bfloat16 in the replay buffer
-    actor_warmup_updates: int = 1000  # critic-only updates first: an untrained critic must not steer the residual
-    gamma: float = 0.99
-    tau: float = 0.005
-    learning_rate: float = 3e-4
-    hidden: tuple[int, ...] = (256, 256)
-    layer_norm: bool = True
-    init_alpha: float = 0.1
-    residual_l2: float = 0.0  # lambda of the actor's |delta|^2 penalty (0 = plain SAC)
-    init_log_std: float = -1.0  # pre-tanh exploration std exp(.) at the start (precise tasks want less)
-    execute: int = 2  # base-policy chunk actions executed per query
-    residual: ResidualConfig = ResidualConfig()
-    sim_only_features: bool = True  # privileged poses stand in for z_t: such a policy must not be exported
-    time_feature: bool = False  # append obs["time"] (attempt clock / deadline): the critic can see the deadline
-    reset_chunk: int = 0  # envs reset per loop iteration when episodes end (0: N/32; N: one reset of all N, the
-    #                       cost of resetting every env whenever any finishes)
-    devices: int = 1  # data-parallel devices (0 = all of jax.devices()); num_envs and batch_size divide by it
-    seed: int = 0
-
-
-def config_from_dict(d: dict) -> SACConfig:
-    """The `SACConfig` a checkpoint saved as JSON; fields this version lacks are an error (another wrote it)."""
-    fields = {f.name for f in dataclasses.fields(SACConfig)}
-    unknown = sorted(set(d) - fields)
-    if unknown:
-        raise ValueError(f"config has fields {unknown} that this SACConfig lacks (it has {sorted(fields)})")
-    d = dict(d)
-    if isinstance(d.get("residual"), dict):
-        d["residual"] = ResidualConfig(**d["residual"])
-    if "hidden" in d:
-        d["hidden"] = tuple(d["hidden"])
-    return SACConfig(**d)
+from irr_jax.rewards.terminal import TerminalReward
 
 
 @struct.dataclass
@@ -118,22 +76,7 @@ class ResidualSAC:
         (obs, rng) -> (chunk, z_t) for one env, the base policy and `embed` from one encoder pass (a visual base
         whose encoder is phi: `VisualPolicy.chunk_and_embedding`); it must agree with base_policy and embed, which
         still serve the terminal states and evaluation."""
-        c = config
-        if c.batch_size > c.buffer_capacity:
-            raise ValueError(f"batch_size {c.batch_size} exceeds buffer_capacity {c.buffer_capacity}")
-        if c.buffer_capacity < c.num_envs * max(2, c.n_step):
-            raise ValueError(f"buffer_capacity {c.buffer_capacity} must hold at least max(2, n_step) = "
-                             f"{max(2, c.n_step)} steps of {c.num_envs} envs")
-        if c.batch_size % c.num_envs and c.num_envs % c.batch_size:
-            raise ValueError(f"batch_size {c.batch_size} must be a multiple or a divisor of num_envs {c.num_envs}")
-        if not 0 <= c.reset_chunk <= c.num_envs:
-            raise ValueError(f"reset_chunk must be in 0..num_envs ({c.num_envs}; 0 = N/32), got {c.reset_chunk}")
-        if c.n_step < 1:
-            raise ValueError(f"n_step must be >= 1, got {c.n_step}")
-        if not 0 < c.tau <= 1:
-            raise ValueError(f"tau must be in (0, 1] (the target's Polyak rate per update), got {c.tau}")
-        if not c.init_alpha > 0:
-            raise ValueError(f"init_alpha must be > 0 (the temperature is learned in log space), got {c.init_alpha}")
+        c = check_config(config)
         env_cfg = getattr(env, "config", None)
         renders = getattr(env_cfg, "render", False)
         if embed is not None and not renders:
@@ -404,10 +347,11 @@ class ResidualSAC:
                 jax.jit(self.epoch, in_shardings=(shard,), out_shardings=(shard, rep)))
 
 
-def train(env, base_policy: Callable, config: SACConfig = SACConfig(),
+def train(env, base_policy: Callable, config: SACConfig | None = None,
           progress_fn: Callable[[int, dict], None] | None = None, reward: TerminalReward | None = None,
           embed: Callable[[jax.Array], jax.Array] | None = None) -> tuple[ResidualSAC, TrainState]:
-    """Run config.epochs compiled epochs; progress_fn(env_steps, metrics) after each."""
+    """Run config.epochs compiled epochs (config None: `SACConfig()`); progress_fn(env_steps, metrics) after each."""
+    config = SACConfig() if config is None else config
     sac = ResidualSAC(env, base_policy, config, reward=reward, embed=embed)
     init, epoch = sac.compiled()
     ts = init(jax.random.PRNGKey(config.seed))

@@ -9,7 +9,8 @@ import os
 import pathlib
 
 from irr_jax.agents.checkpoint import CheckpointError, Checkpoints
-from irr_jax.agents.sac import Normalizer, ResidualSAC, config_from_dict
+from irr_jax.agents.sac import Normalizer, ResidualSAC
+from irr_jax.agents.sac_config import config_from_dict
 from irr_jax.envs import make
 from irr_jax.policies.base_choice import base_from_record, merge_env_overrides
 

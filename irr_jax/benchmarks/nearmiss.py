@@ -124,9 +124,9 @@ def score_irr(windows: dict[str, dict], phi, banks: dict, k: int = 5, scores_out
 
     banks: {name: ReferenceBank} (e.g. positive-only and calibrated eta; one embedding pass serves all that
     share phi's pooling). scores_out, when given, receives {bank: {category: (r_T [n], eta [n])}} (the report's)."""
-    from irr_jax.agents.rewards import irr_bank_reward
     from irr_jax.envs.config import NUM_TASK_IDS
     from irr_jax.rewards.metrics import acceptance, auc, auc_by_task, auc_interval
+    from irr_jax.rewards.terminal import irr_bank_reward
 
     rewards = {b: irr_bank_reward(phi, bank, k=k) for b, bank in banks.items()}
     windows_fn = {b: jax.jit(jax.vmap(rw.window)) for b, rw in rewards.items()}

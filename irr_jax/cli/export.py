@@ -1,5 +1,15 @@
-"""`irr-jax export`: the command line of `irr_jax.export`, the library that does the work: export a residual from a
-training checkpoint for the robot (CLI around `irr_jax.agents.export`)."""
+"""Export a residual from a training checkpoint for the robot (`irr_jax.agents.export.export_checkpoint`).
+
+    irr-jax export runs/residual/ckpt exported/ [--best | --step N] [--encoder-spec spec.json]
+                                                          [--no-onnx] [--overwrite]
+
+Reads the checkpoint's `policy`, `config` and `meta` items (no env or base policy is built), writes the
+directory described in `irr_jax.agents.export` and prints its manifest summary as JSON. The encoder spec is
+the checkpoint's (`meta["encoder"]`) unless --encoder-spec gives one. Policies trained on privileged poses are
+refused with exit status 2, like any other export error. The weights are checked finite and the written folder is
+verified by the robot's loader before it is renamed into place; an existing, non-empty `exported/` is refused
+unless --overwrite.
+"""
 
 from __future__ import annotations
 
@@ -8,16 +18,15 @@ import json
 import pathlib
 import sys
 
-from irr_jax import export as library  # its docstring is the command's --help
 from irr_jax.agents.checkpoint import CheckpointError
-from irr_jax.export import export_checkpoint
+from irr_jax.agents.export import export_checkpoint
 
 
 def main(argv: list[str] | None = None) -> int:
     from irr_jax.cli.run_record import parse_args
     from irr_jax.cli_support import emit_summary
 
-    ap = argparse.ArgumentParser(description=library.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("checkpoint", help="the Checkpoints directory of a training run")
     ap.add_argument("out", help="directory to write the export into")
     pick = ap.add_mutually_exclusive_group()

@@ -53,7 +53,6 @@ import jax
 
 from irr_jax.agents.checkpoint import CheckpointError, Checkpoints
 from irr_jax.agents.residual import ResidualConfig
-from irr_jax.agents.rewards import geometric_reward
 from irr_jax.agents.sac import ResidualSAC, SACConfig
 from irr_jax.agents.trained import path_record
 from irr_jax.cli.run_folder import changed_flags, check_at_least, clear_run_outputs, guard_run_folder
@@ -67,6 +66,7 @@ from irr_jax.experiments.reward_preparation import read_bank_report, reward_prep
 from irr_jax.experiments.tensorboard_log import TensorBoardLog
 from irr_jax.policies.base_choice import BASE_KINDS, load_base, merge_env_overrides, shared_encoder_pass
 from irr_jax.rewards.demo_bank import bank_camera  # noqa: F401  (the reward's view: re-exported)
+from irr_jax.rewards.terminal import geometric_reward
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -189,8 +189,8 @@ def _train(args) -> int:
     if args.reward in ("irr", "irr-decision", "irr-calibrated"):
         if not (args.bank and args.phi):
             raise ValueError(f"--reward {args.reward} needs --bank and --phi")
-        from irr_jax.agents.rewards import irr_bank_reward
         from irr_jax.rewards import ReferenceBank
+        from irr_jax.rewards.terminal import irr_bank_reward
 
         bank = ReferenceBank.load(args.bank)
         rep = read_bank_report(args.bank)

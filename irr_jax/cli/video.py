@@ -108,11 +108,11 @@ def _irr_scorer(args) -> dict:
 
     r_T is the learner's own reward (`irr_bank_reward`: eq. 5 over the window frames, 0 for an aborted attempt),
     so the video shows what training would have been paid."""
-    from irr_jax.agents.rewards import irr_bank_reward
     from irr_jax.experiments.reward_preparation import read_bank_report
     from irr_jax.policies.visual import VisualPolicy
     from irr_jax.rewards import ReferenceBank
     from irr_jax.rewards.demo_bank import bank_camera
+    from irr_jax.rewards.terminal import irr_bank_reward
 
     if (camera := bank_camera(read_bank_report(args.bank), args.bank)) != args.camera:
         raise ValueError(f"the bank {args.bank} holds {camera}-camera endpoints and the video films the "

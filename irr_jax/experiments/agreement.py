@@ -39,7 +39,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from irr_jax.agents.rewards import irr_bank_reward
 from irr_jax.benchmarks import render_windows, rollout_windows
 from irr_jax.envs import TerminationCause, make
 from irr_jax.envs.assets import load_layouts
@@ -52,6 +51,7 @@ from irr_jax.rewards import ReferenceBank
 from irr_jax.rewards.calibration import threshold_calibrated, threshold_unsupervised
 from irr_jax.rewards.demo_bank import bank_camera
 from irr_jax.rewards.metrics import acceptance, auc
+from irr_jax.rewards.terminal import irr_bank_reward
 
 
 def write_gallery(path, last_frames: np.ndarray, r: np.ndarray, cause: np.ndarray, disagreements: dict,

@@ -3,13 +3,13 @@
     irr-jax export-parity runs/rq2v_img_dec/ckpt --best --out runs/rq2v_img_dec/parity.json
 
 Rebuilds what `irr-jax eval` rebuilds from the checkpoint (`load_trained_residual`: the env, the base it trained over,
-phi for z_t), exports the policy (`irr_jax.export`), then drives the combined controller in JAX on the first --layouts
-validation layouts for --steps control steps, recording each step's z_t, p_t, task, clock, a0 and the command a0 + B *
-tanh(mean). The NumPy runtime (`irr_jax.runtime.ResidualController`, what the robot PC runs) then gets the same
-inputs, one fresh controller per env with increasing time stamps, and the JSON gives the largest |difference| of its
-command (before S, as the learner's) and how many steps it refused. The seed's bound for the runtime is 1e-5. A
-residual that is exactly zero (untrained) is refused, and `within_bound` also needs the residual to have moved the
-command (`max_residual_correction` > 0): a comparison that cannot fail is no check.
+phi for z_t), exports the policy (`irr_jax.agents.export.export_checkpoint`), then drives the combined controller in
+JAX on the first --layouts validation layouts for --steps control steps, recording each step's z_t, p_t, task, clock,
+a0 and the command a0 + B * tanh(mean). The NumPy runtime (`irr_jax.runtime.ResidualController`, what the robot PC
+runs) then gets the same inputs, one fresh controller per env with increasing time stamps, and the JSON gives the
+largest |difference| of its command (before S, as the learner's) and how many steps it refused. The seed's bound for
+the runtime is 1e-5. A residual that is exactly zero (untrained) is refused, and `within_bound` also needs the
+residual to have moved the command (`max_residual_correction` > 0): a comparison that cannot fail is no check.
 """
 
 from __future__ import annotations
@@ -78,7 +78,7 @@ def parity(args) -> dict:
     `within_bound` and `refused_count` say whether it passed."""
     import json
 
-    from irr_jax.export import export_checkpoint
+    from irr_jax.agents.export import export_checkpoint
     from irr_jax.runtime import ResidualController
 
     if not 1 <= args.layouts <= 50 or args.steps < 1:

@@ -264,9 +264,9 @@ def vip_score(encoder: VIPEncoder, emb: jax.Array) -> jax.Array:
 
 
 def vip_terminal_reward(encoder: VIPEncoder):
-    """The learner's r_T (`irr_jax.agents.rewards.TerminalReward`): `vip_score` of the episode's last window frame,
+    """The learner's r_T (`irr_jax.rewards.terminal.TerminalReward`): `vip_score` of the episode's last window frame,
     0 after an abort or with a missing frame."""
-    from irr_jax.agents.rewards import TerminalReward, aborted
+    from irr_jax.rewards.terminal import TerminalReward, aborted
 
     def window(rec, valid, cause):
         last = jnp.maximum(jnp.sum(valid.astype(jnp.int32)) - 1, 0)

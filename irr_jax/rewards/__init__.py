@@ -1,4 +1,5 @@
-"""The IRR reward: eq. 1-6 of the seed paper, reference banks, calibration, metrics and ablations."""
+"""The IRR reward: eq. 1-6 of the seed paper, reference banks, calibration, metrics and ablations; the learner's
+pluggable terminal rewards r_T (oracle, geometric, IRR) are `irr_jax.rewards.terminal`."""
 
 from irr_jax.rewards.ablation import AblationGrid, run_ablation
 from irr_jax.rewards.bank import EmbeddingSpec, ReferenceBank, check_disjoint, split_episodes
