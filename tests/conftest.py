@@ -9,7 +9,8 @@ import shutil
 import tempfile
 
 # torch's triton must load its LLVM before MuJoCo's OSMesa (Mesa llvmpipe) loads another one, or the process
-# segfaults at the first triton import; preload it when torch is installed (the encoder tests use it).
+# segfaults at the first triton import; preload it when torch is installed (the parity extra's tests,
+# `pytest -m parity`, use it; the default tests need no torch).
 with contextlib.suppress(ImportError):
     import torch  # noqa: F401
     import triton.runtime.autotuner  # noqa: F401

@@ -1,89 +1,79 @@
-"""Flax encoder vs timm (random init, LayerScale randomised): parity per naming scheme, loaders, errors."""
+"""Flax encoder vs timm and transformers: parity per naming scheme, loaders, errors; no torch, timm or transformers.
+
+The references are stored in tests/data/encoder_references.npz (`tests/_encoder_refs.py` reads it): the state
+dicts of tiny random-init timm / transformers models (LayerScale, tokens and position embeddings randomised,
+weights rounded to bfloat16), their input, their features at each block compared, and timm's parameter counts of
+the full-size models. `tests/make_encoder_references.py` writes the file (it needs the `parity` extra:
+torch, timm, transformers); `pytest -m parity tests/test_encoder_references.py` rebuilds it in memory and checks it
+equals the stored one.
+"""
 
 from __future__ import annotations
 
 import dataclasses
 import json
-import warnings
+import sys
 
 import jax
 import jax.numpy as jnp
+import ml_dtypes
 import numpy as np
 import pytest
+from _encoder_refs import (
+    FULL_DEPTH,
+    FULL_TOKENS,
+    References,
+    assert_parity,
+    digest,
+    full_size_image,
+    full_size_state,
+)
 
-torch = pytest.importorskip("torch", reason="torch is in the test extra")  # installed by .ci/run
-timm = pytest.importorskip("timm", reason="timm is in the test extra")
-from timm.models.vision_transformer import VisionTransformer  # noqa: E402
-
-from irr_jax.encoders import CheckpointError, create, params_hash  # noqa: E402
-from irr_jax.encoders.encoder import Encoder  # noqa: E402
-
-warnings.filterwarnings("ignore", category=FutureWarning)
+from irr_jax.encoders import CheckpointError, create, params_hash
+from irr_jax.encoders.encoder import Encoder
 
 
 @pytest.fixture(autouse=True, scope="module")
 def highest_precision():
     with jax.default_matmul_precision("highest"):
-        torch.backends.cuda.matmul.allow_tf32 = False
         yield
 
 
-def _randomise(m, seed=0):
-    g = torch.Generator().manual_seed(seed)
-    with torch.no_grad():
-        for n, p in m.named_parameters():
-            if any(s in n for s in ("gamma", "token", "pos_embed", "latent")):
-                p.copy_(0.2 * torch.randn(p.shape, generator=g))
-    return m.eval()
+@pytest.fixture(scope="module")
+def refs():
+    return References()
 
 
-def tiny_timm(kind: str, seed=0):
-    torch.manual_seed(seed)
-    if kind == "dino":
-        m = VisionTransformer(img_size=56, patch_size=14, embed_dim=32, depth=4, num_heads=2, mlp_ratio=2,
-                              init_values=1e-5, reg_tokens=4, no_embed_class=True, num_classes=0)
-    else:
-        m = VisionTransformer(img_size=56, patch_size=14, embed_dim=48, depth=5, num_heads=4, mlp_ratio=2,
-                              class_token=False, global_pool="map", num_classes=0)
-    return _randomise(m, seed)
-
-
-def ref_features(m, x: np.ndarray, block: int) -> np.ndarray:
-    with torch.no_grad():
-        return m.get_intermediate_layers(torch.from_numpy(x).permute(0, 3, 1, 2), n=[block])[0].numpy()
-
-
-def assert_parity(ref, got):
-    cos = (ref * got).sum(-1) / (np.linalg.norm(ref, axis=-1) * np.linalg.norm(got, axis=-1))
-    assert cos.min() >= 0.99999
-    assert np.abs(ref - got).max() / np.abs(ref).max() <= 1e-4
-
-
-def sd(m):
-    return {k: v.detach().numpy() for k, v in m.state_dict().items()}
+@pytest.fixture
+def no_torch(monkeypatch):
+    """`import torch` (and timm, transformers) fails inside the test, whether or not they are installed."""
+    for name in ("torch", "timm", "transformers"):
+        monkeypatch.setitem(sys.modules, name, None)
 
 
 @pytest.mark.parametrize("kind, preset", [("dino", "tiny_dinov2"), ("siglip", "tiny_siglip")])
-def test_tiny_parity_timm_naming_every_block(kind, preset):
-    m, enc = tiny_timm(kind), create(preset)
-    params = enc.load(sd(m), naming="timm")
-    x = np.random.default_rng(1).normal(size=(2, 56, 56, 3)).astype(np.float32)
+def test_tiny_parity_timm_naming_every_block(refs, kind, preset):
+    enc = create(preset)
+    params = enc.load(refs.state(f"timm_{kind}"), naming="timm")
+    x = refs["x"]
     (tap,) = enc.taps
     assert tap == {"dino": 2, "siglip": 3}[kind]  # depth - 2 of 4 and 5 blocks
     for block in (0, tap, 3):
-        assert_parity(ref_features(m, x, block), np.asarray(enc.features(params, jnp.asarray(x), block=block)))
+        assert_parity(refs[f"ref/timm_{kind}/block{block}"],
+                      np.asarray(enc.features(params, jnp.asarray(x), block=block)))
 
 
-def _openvla_dir(tmp_path, dino, siglip):
+def _openvla_dir(tmp_path, refs):
     """A checkpoint directory in the OpenVLA layout: bf16 shards + index, LayerScale renamed scale_factor."""
-    from safetensors.torch import save_file
+    from safetensors.numpy import save_file
 
     tensors = {}
-    for prefix, m in (("vision_backbone.featurizer.", dino), ("vision_backbone.fused_featurizer.", siglip)):
-        for k, v in m.state_dict().items():
-            tensors[prefix + k.replace(".gamma", ".scale_factor")] = v.to(torch.bfloat16).contiguous()
-    tensors["language_model.model.embed_tokens.weight"] = torch.zeros(4, 8, dtype=torch.bfloat16)
-    tensors["vision_backbone.projector.fc1.weight"] = torch.zeros(8, 8, dtype=torch.bfloat16)
+    for prefix, model in (("vision_backbone.featurizer.", "timm_dino"),
+                          ("vision_backbone.fused_featurizer.", "timm_siglip")):
+        for k, v in refs.bf16_state(model).items():
+            tensors[prefix + k.replace(".gamma", ".scale_factor")] = np.ascontiguousarray(v)
+    tensors["language_model.model.embed_tokens.weight"] = np.zeros((4, 8), ml_dtypes.bfloat16)
+    tensors["vision_backbone.projector.fc1.weight"] = np.zeros((8, 8), ml_dtypes.bfloat16)
     names = sorted(tensors)
     shards = {"model-00001-of-00002.safetensors": names[::2], "model-00002-of-00002.safetensors": names[1::2]}
     weight_map = {}
@@ -91,29 +81,66 @@ def _openvla_dir(tmp_path, dino, siglip):
         save_file({k: tensors[k] for k in ks}, str(tmp_path / f))
         weight_map.update({k: f for k in ks})
     (tmp_path / "model.safetensors.index.json").write_text(json.dumps({"metadata": {}, "weight_map": weight_map}))
+    raw = (tmp_path / f).read_bytes()
+    header = json.loads(raw[8:8 + int.from_bytes(raw[:8], "little")])
+    assert {v["dtype"] for k, v in header.items() if k != "__metadata__"} == {"BF16"}  # what OpenVLA ships
     return tmp_path
 
 
-def test_fused_openvla_directory_bf16(tmp_path):
-    dino, siglip = tiny_timm("dino", 0), tiny_timm("siglip", 1)
-    path = _openvla_dir(tmp_path, dino, siglip)
-    # the bf16 weights are the truth the loader must reproduce: round the references the same way
-    for m in (dino, siglip):
-        with torch.no_grad():
-            for p in m.parameters():
-                p.copy_(p.to(torch.bfloat16).float())
+def test_fused_openvla_directory_bf16(tmp_path, refs, no_torch):
+    """The bf16 shards are read with NumPy and ml_dtypes alone (`no_torch`); the stored weights are bf16-exact, so
+    the references are those of the same weights."""
+    path = _openvla_dir(tmp_path, refs)
     enc = create("tiny_dinosiglip")
     params = enc.load(str(path), naming="openvla")
-    x = np.random.default_rng(2).normal(size=(2, 56, 56, 3)).astype(np.float32)
+    x = refs["x"]
     feats = np.asarray(enc.features(params, jnp.asarray(np.concatenate([x, x], -1))))
     # each backbone's own second-to-last block: DINOv2 block 2 of 4, SigLIP block 3 of 5 (OpenVLA's featurizer)
     assert enc.taps == (2, 3)
     assert feats.shape == (2, 16, 32 + 48)
-    assert_parity(ref_features(dino, x, 2), feats[..., :32])
-    assert_parity(ref_features(siglip, x, 3), feats[..., 32:])
+    assert_parity(refs["ref/timm_dino/block2"], feats[..., :32])
+    assert_parity(refs["ref/timm_siglip/block3"], feats[..., 32:])
     enc.save(params, tmp_path / "native.safetensors")  # native reload
     again = enc.load(str(tmp_path / "native.safetensors"), naming="native")
     assert params_hash(again) == params_hash(params)
+
+
+def test_safetensors_read_without_torch(tmp_path, no_torch):
+    """The loader's own safetensors reader: bf16, f16, f32 and f64 tensors to float32 exactly; a dtype it does not
+    read, a truncated file and a file that is no safetensors are errors naming the file."""
+    from safetensors.numpy import save_file
+
+    from irr_jax.encoders.loading import _Source
+
+    rng = np.random.default_rng(0)
+    want = {"a.bf16": rng.normal(size=(3, 5)).astype(ml_dtypes.bfloat16), "b.f16": rng.normal(size=7).astype(
+        np.float16), "c.f32": rng.normal(size=(2, 2, 2)).astype(np.float32), "d.f64": rng.normal(size=4)}
+    save_file(want, str(tmp_path / "w.safetensors"), metadata={"format": "pt"})
+    src = _Source(str(tmp_path / "w.safetensors"))
+    assert src.keys() == set(want)
+    for k, v in want.items():
+        got = src.get(k)
+        assert got.dtype == np.float32 and got.shape == v.shape
+        np.testing.assert_array_equal(got, v.astype(np.float32))
+    save_file({"i": np.arange(3, dtype=np.int8)}, str(tmp_path / "int.safetensors"))
+    with pytest.raises(CheckpointError, match=r"int\.safetensors: tensor i is I8"):
+        _Source(str(tmp_path / "int.safetensors")).get("i")
+    (tmp_path / "cut.safetensors").write_bytes((tmp_path / "w.safetensors").read_bytes()[:-8])
+    with pytest.raises(CheckpointError, match=r"cut\.safetensors: tensor .* past the end"):
+        src = _Source(str(tmp_path / "cut.safetensors"))
+        for k in sorted(src.keys()):
+            src.get(k)
+    (tmp_path / "junk.safetensors").write_bytes(b"\x10" + b"\x00" * 7 + b"not a json header")
+    with pytest.raises(CheckpointError, match=r"junk\.safetensors: not a safetensors file"):
+        _Source(str(tmp_path / "junk.safetensors"))
+
+
+def test_torch_state_dict_without_torch_is_a_clear_error(tmp_path, no_torch):
+    path = tmp_path / "dino.pt"
+    path.write_bytes(b"not read")
+    with pytest.raises(CheckpointError, match=r"dino\.pt: a torch state dict; reading it needs torch "
+                                              r"\(pip install torch\)"):
+        create("tiny_dinov2").load(str(path), naming="timm")
 
 
 def test_fused_halves_equal_each_branch_alone():
@@ -135,10 +162,9 @@ def test_fused_halves_equal_each_branch_alone():
         fused.features(params, jnp.concatenate([x, x], -1), block=4)  # DINOv2 has blocks 0..3
 
 
-def test_bad_checkpoints_list_every_problem():
-    m = tiny_timm("dino")
+def test_bad_checkpoints_list_every_problem(refs):
     enc = create("tiny_dinov2")
-    state = sd(m)
+    state = refs.state("timm_dino")
     broken = dict(state)
     del broken["blocks.0.attn.qkv.weight"]
     broken["blocks.1.mlp.fc1.weight"] = np.zeros((3, 3), np.float32)
@@ -149,15 +175,16 @@ def test_bad_checkpoints_list_every_problem():
     assert "missing: blocks.0.attn.qkv.weight" in msg and "blocks.1.mlp.fc1.weight" in msg
     assert "unexpected: blocks.9.extra" in msg
     with pytest.raises(CheckpointError, match="missing"):  # the wrong model: SigLIP weights into DINOv2
-        enc.load(sd(tiny_timm("siglip")), naming="timm")
+        enc.load(refs.state("timm_siglip"), naming="timm")
     with pytest.raises(ValueError, match="naming"):
         enc.load(state, naming="pytorch")
 
 
-def test_position_embedding_resampled():
-    m = VisionTransformer(img_size=84, patch_size=14, embed_dim=32, depth=4, num_heads=2, mlp_ratio=2,
-                          init_values=1e-5, reg_tokens=4, no_embed_class=True, num_classes=0)
-    params = create("tiny_dinov2").load(sd(_randomise(m)), naming="timm")  # 6x6 grid -> 4x4
+def test_position_embedding_resampled(refs):
+    """timm's DINOv2 built at 84 px (its position embedding stored; the rest is timm_dino's, the same shapes)."""
+    state = {**refs.state("timm_dino"), **refs.state("timm_dino_84")}
+    assert state["pos_embed"].shape == (1, 36, 32)
+    params = create("tiny_dinov2").load(state, naming="timm")  # 6x6 grid -> 4x4
     assert params["dino"]["pos_embed"].shape == (1, 16, 32)
 
 
@@ -202,9 +229,9 @@ def test_resize_close_to_pil_bicubic():
     assert np.abs(ours - pil).mean() < 2.0  # grey levels out of 255 (measured 0.17: see README)
 
 
-def test_bf16_features_bounded():
-    m, enc = tiny_timm("dino"), create("tiny_dinov2")
-    params = enc.load(sd(m), naming="timm")
+def test_bf16_features_bounded(refs):
+    enc = create("tiny_dinov2")
+    params = enc.load(refs.state("timm_dino"), naming="timm")
     x = jnp.asarray(np.random.default_rng(4).normal(size=(2, 56, 56, 3)), jnp.float32)
     f32 = np.asarray(enc.features(params, x))
     bf = create("tiny_dinov2", dtype=jnp.bfloat16)
@@ -212,47 +239,35 @@ def test_bf16_features_bounded():
     assert np.linalg.norm(f16 - f32) / np.linalg.norm(f32) < 3e-2
 
 
-def test_hf_transformers_naming():
-    transformers = pytest.importorskip("transformers", reason="transformers is in the test extra")
-    x = np.random.default_rng(5).normal(size=(2, 56, 56, 3)).astype(np.float32)
-    torch.manual_seed(0)
-    dcfg = transformers.Dinov2WithRegistersConfig(
-        hidden_size=32, num_hidden_layers=4, num_attention_heads=2, mlp_ratio=2, image_size=56,
-        patch_size=14, num_register_tokens=4, layerscale_value=0.3, hidden_act="gelu")
-    scfg = transformers.SiglipVisionConfig(hidden_size=48, num_hidden_layers=5, num_attention_heads=4,
-                                           intermediate_size=96, image_size=56, patch_size=14, hidden_act="gelu")
-    for model, preset, prefix in ((transformers.Dinov2WithRegistersModel(dcfg), "tiny_dinov2", 5),
-                                  (transformers.SiglipVisionModel(scfg), "tiny_siglip", 0)):
-        model = _randomise(model).eval()
-        with torch.no_grad():
-            for n, p in model.named_parameters():
-                if "lambda1" in n or "position" in n or "probe" in n:
-                    p.copy_(0.3 * torch.randn_like(p))
-        enc = create(preset)
-        params = enc.load(sd(model), naming="hf")
-        with torch.no_grad():
-            hs = model(pixel_values=torch.from_numpy(x).permute(0, 3, 1, 2), output_hidden_states=True)
-        ref = hs.hidden_states[enc.taps[0] + 1][:, prefix:].numpy()
-        assert_parity(ref, np.asarray(enc.features(params, jnp.asarray(x))))
+@pytest.mark.parametrize("model, preset", [("hf_dino", "tiny_dinov2"), ("hf_siglip", "tiny_siglip")])
+def test_hf_transformers_naming(refs, model, preset):
+    """transformers' Dinov2WithRegistersModel / SiglipVisionModel names (q, k, v apart; DINOv2's position embedding
+    over [CLS, patches]); the reference is hidden_states[tap + 1] without the prefix tokens."""
+    enc = create(preset)
+    params = enc.load(refs.state(model), naming="hf")
+    assert_parity(refs[f"ref/{model}"], np.asarray(enc.features(params, jnp.asarray(refs["x"]))))
 
 
 @pytest.mark.parametrize("timm_name, preset", [("vit_large_patch14_reg4_dinov2", "dinov2_vitl14_reg4"),
                                                ("vit_so400m_patch14_siglip_224", "siglip_so400m14_224")])
-def test_full_size_parity(timm_name, preset):
-    """The full-size presets: every parameter of timm's full model is in the port (counted exactly: timm's
-    count is linear in depth, so two shallow models give it), and the features agree at full width, heads,
-    patch size, tokens and resolution with the depth cut to 4 blocks (depth only repeats the block)."""
+def test_full_size_parity(refs, timm_name, preset):
+    """The full-size presets: every parameter of timm's full model is in the port (timm's count, stored, is exact:
+    linear in depth, two shallow models give it), and the features agree at full width, heads, patch size, tokens
+    and resolution with the depth cut to 4 blocks (depth only repeats the block): timm's output at a few tokens
+    is stored for weights that NumPy defines (`_encoder_refs.full_size_state`)."""
     enc = create(preset)
     (name, cfg, mean, std), = enc.branches
-    counts = [sum(p.numel() for p in timm.create_model(timm_name, pretrained=False, num_classes=0, img_size=224,
-                                                        depth=d).parameters()) for d in (2, 3)]
-    timm_full = counts[0] + (cfg.depth - 2) * (counts[1] - counts[0])
+    full = refs.meta["full_size"][timm_name]
+    assert cfg.depth == full["depth"]
     port_full = sum(int(np.prod(v.shape)) for v in jax.tree.leaves(jax.eval_shape(enc.init, jax.random.PRNGKey(0))))
-    assert port_full == timm_full
-    m = _randomise(timm.create_model(timm_name, pretrained=False, num_classes=0, img_size=224, depth=4))
-    short = Encoder(preset, ((name, dataclasses.replace(cfg, depth=4), mean, std),))
-    params = short.load(sd(m), naming="timm")
-    x = np.random.default_rng(6).normal(size=(1, 224, 224, 3)).astype(np.float32)
+    assert port_full == full["params"]
+    layout = [(k, tuple(s)) for k, s in full["layout"]]
+    state, x = full_size_state(layout, full["seed"]), full_size_image()
+    assert digest([x, *(state[k] for k, _ in layout)]) == full["digest"], \
+        "NumPy's generator gave other values than when the references were written: rerun make_encoder_references.py"
+    short = Encoder(preset, ((name, dataclasses.replace(cfg, depth=FULL_DEPTH), mean, std),))
+    params = short.load(state, naming="timm")
+    del state
     got = np.asarray(jax.jit(short.features)(params, jnp.asarray(x)))
-    assert got.shape == (1, 256, enc.dim) and short.taps == (2,)
-    assert_parity(ref_features(m, x, short.taps[0]), got)
+    assert got.shape == (1, 256, enc.dim) and short.taps == (FULL_DEPTH - 2,)
+    assert_parity(refs[f"ref/full/{timm_name}"], got[:, FULL_TOKENS])

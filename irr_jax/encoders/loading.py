@@ -6,8 +6,9 @@
   naming: "openvla" (`vision_backbone.featurizer.*` = DINOv2, `vision_backbone.fused_featurizer.*` = SigLIP,
           LayerScale `scale_factor`), "timm" (`gamma`; a DINOv2 position grid of another size is resampled
           bicubically to the model's grid), "hf" (transformers `Dinov2Model` / `SiglipVisionModel`).
-Only the tensors the encoder needs are read (safetensors opens lazily); bf16 becomes float32. Missing keys,
-unexpected keys (within the branch's prefix) and shape mismatches are reported together in one error.
+Only the tensors the encoder needs are read (a safetensors file's header first, then each tensor's bytes); bf16,
+f16 and f64 become float32, through NumPy and ml_dtypes alone (torch is needed only for `.pt`/`.bin` files).
+Missing keys, unexpected keys (within the branch's prefix) and shape mismatches are reported together in one error.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import pathlib
 from collections.abc import Callable, Mapping
 
 import jax
+import ml_dtypes
 import numpy as np
 
 OPENVLA_PREFIX = {"dino": "vision_backbone.featurizer.", "siglip": "vision_backbone.fused_featurizer."}
@@ -26,12 +28,54 @@ class CheckpointError(ValueError):
     pass
 
 
+# safetensors dtype -> NumPy dtype (little-endian, as the format stores them); weights of other dtypes are refused
+_SAFETENSORS_DTYPES = {"F32": np.dtype("<f4"), "F16": np.dtype("<f2"), "F64": np.dtype("<f8"),
+                       "BF16": np.dtype(ml_dtypes.bfloat16)}
+
+
+class _SafetensorsFile:
+    """One .safetensors file read without a framework: the JSON header (8-byte little-endian length, then the
+    table name -> dtype, shape, byte offsets) once, then a tensor's bytes on request, viewed as its dtype."""
+
+    def __init__(self, path: pathlib.Path):
+        self.path = path
+        with open(path, "rb") as f:
+            n = int.from_bytes(f.read(8), "little")
+            size = path.stat().st_size
+            if n <= 0 or 8 + n > size:
+                raise CheckpointError(f"{path}: not a safetensors file (header length {n} of a {size}-byte file)")
+            try:
+                header = json.loads(f.read(n))
+            except ValueError as e:
+                raise CheckpointError(f"{path}: not a safetensors file (header is not JSON: {e})") from None
+        header.pop("__metadata__", None)
+        self.tensors: dict[str, dict] = header
+        self._data_start = 8 + n
+
+    def get(self, key: str) -> np.ndarray:
+        info = self.tensors[key]
+        dtype = _SAFETENSORS_DTYPES.get(info["dtype"])
+        if dtype is None:
+            raise CheckpointError(f"{self.path}: tensor {key} is {info['dtype']}; the encoder reads "
+                                  f"{', '.join(_SAFETENSORS_DTYPES)} weights")
+        start, end = info["data_offsets"]
+        shape = tuple(info["shape"])
+        if end - start != dtype.itemsize * int(np.prod(shape)):
+            raise CheckpointError(f"{self.path}: tensor {key}: {end - start} bytes for {info['dtype']} {shape}")
+        with open(self.path, "rb") as f:
+            f.seek(self._data_start + start)
+            raw = f.read(end - start)
+        if len(raw) != end - start:
+            raise CheckpointError(f"{self.path}: tensor {key} runs past the end of the file (truncated?)")
+        return np.frombuffer(raw, dtype).reshape(shape).astype(np.float32)
+
+
 class _Source:
     """Lazy name -> float32 array access over the supported checkpoint forms."""
 
     def __init__(self, source):
         self._mapping: Mapping | None = None
-        self._files: dict[str, pathlib.Path] = {}
+        self._files: dict[str, _SafetensorsFile] = {}
         if isinstance(source, Mapping):
             self._mapping = source
             return
@@ -40,7 +84,8 @@ class _Source:
             index = path / "model.safetensors.index.json"
             if index.exists():
                 wm = json.loads(index.read_text())["weight_map"]
-                self._files = {k: path / v for k, v in wm.items()}
+                shards = {name: _SafetensorsFile(path / name) for name in sorted(set(wm.values()))}
+                self._files = {k: shards[v] for k, v in wm.items()}
             else:
                 for f in sorted(path.glob("*.safetensors")):
                     self._add_file(f)
@@ -49,7 +94,11 @@ class _Source:
         elif path.suffix == ".safetensors":
             self._add_file(path)
         elif path.suffix in (".pt", ".pth", ".bin"):
-            import torch
+            try:
+                import torch
+            except ImportError:
+                raise CheckpointError(f"{path}: a torch state dict; reading it needs torch (pip install torch), "
+                                      "or save it as .safetensors, which needs none") from None
 
             sd = torch.load(str(path), map_location="cpu", weights_only=True)
             self._mapping = {k: v.float().numpy() for k, v in sd.items()}
@@ -57,11 +106,9 @@ class _Source:
             raise CheckpointError(f"{path}: not a checkpoint directory, .safetensors or torch state dict")
 
     def _add_file(self, f: pathlib.Path):
-        from safetensors import safe_open
-
-        with safe_open(str(f), "np") as h:
-            for k in h.keys():
-                self._files[k] = f
+        st = _SafetensorsFile(f)
+        for k in st.tensors:
+            self._files[k] = st
 
     def keys(self) -> set[str]:
         return set(self._mapping) if self._mapping is not None else set(self._files)
@@ -70,14 +117,7 @@ class _Source:
         if self._mapping is not None:
             v = self._mapping[key]
             return np.asarray(v.float().numpy() if hasattr(v, "float") else v, np.float32)
-        from safetensors import safe_open
-
-        try:
-            with safe_open(str(self._files[key]), "np") as h:
-                return np.asarray(h.get_tensor(key), np.float32)
-        except TypeError:  # bf16 tensors: numpy has no bfloat16, read through torch
-            with safe_open(str(self._files[key]), "pt") as h:
-                return h.get_tensor(key).float().numpy()
+        return self._files[key].get(key)
 
 
 def _resample_pos(pos: np.ndarray, grid: int) -> np.ndarray:

@@ -38,9 +38,10 @@ def bench_flax(name: str, batch: int) -> float:
 def bench_torch(name: str, batch: int) -> dict:
     try:
         import torch
-    except ImportError as e:
-        return {"images_per_s": None, "error": str(e)}
-    from timm.models.vision_transformer import VisionTransformer
+        from timm.models.vision_transformer import VisionTransformer
+    except ImportError as e:  # the Flax columns still come; the torch one names what to install
+        return {"images_per_s": None, "error": f"{e} (the torch column needs the parity extra: "
+                                               "pip install -e \".[parity]\")"}
 
     dev = "cuda" if torch.cuda.is_available() else "cpu"
 
