@@ -57,6 +57,12 @@ def test_irr_reward_and_image_features_over_a_visual_base_through_learner_and_ex
     init, epoch = sac.compiled()
     ts0 = init(jax.random.PRNGKey(0))
     ts, _ = epoch(ts0)
+    # the same run twice is the same run: the MuJoCo C envs step on host threads inside the compiled epoch, and
+    # the replay, the learner's weights and its optimizer state come out bit for bit the same
+    again, _ = epoch(ts0)
+    leaves, leaves_again = jax.tree.leaves(ts), jax.tree.leaves(again)
+    assert len(leaves) == len(leaves_again) and all(
+        np.array_equal(np.asarray(a), np.asarray(b)) for a, b in zip(leaves, leaves_again))
     assert ts.normalizer.mean.shape == (D + 20 + 4 + 7,)
     d = jax.tree.map(np.asarray, ts.replay.data)
     # the first command of each env is the visual base's own first action on its first rendered observation
@@ -102,6 +108,10 @@ def test_irr_reward_and_image_features_over_a_visual_base_through_learner_and_ex
                        residual_params=sac.policy_params(ts))
     assert summary["episodes"] == 2 and summary["controller"].startswith("combined")
     assert sum(summary["causes"].values()) == 2
+    rerun = evaluate(base, env=env, layouts=layouts, residual=sac.residual_apply,
+                     residual_params=sac.policy_params(ts))
+    assert len(summary["outcomes"]) == 2 and rerun["outcomes"] == summary["outcomes"]
+    assert rerun["causes"] == summary["causes"]
 
     spec = EmbeddingSpec("stand_in", "0" * 8, "mean", "none", size, 1e-6, D)
     ctrl = ResidualController.load(export_residual(sac, ts, tmp_path / "exp", encoder_spec=spec, onnx=False))
