@@ -25,9 +25,10 @@ if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
     atexit.register(shutil.rmtree, os.environ["JAX_COMPILATION_CACHE_DIR"], True)
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
 # The suite is dominated by XLA compiles of small shapes, not by running them: LLVM's optimisation level 0 compiles
-# the CPU programs a third faster (same semantics; the programs users run keep the default level). A caller's own
-# XLA_FLAGS win (the multi-device test's subprocess sets its own).
-os.environ.setdefault("XLA_FLAGS", "--xla_backend_optimization_level=0")
+# the CPU programs a third faster, and leaving out LLVM's expensive passes takes another ~17 % off a compile-bound
+# test (tests/test_wrist_camera.py's two-view recording: 52.8 -> 43.7 s on the 2-core CPU); same semantics, and the
+# programs users run keep the defaults. A caller's own XLA_FLAGS win (the multi-device test's subprocess sets its own).
+os.environ.setdefault("XLA_FLAGS", "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true")
 
 import jax
 import jax.numpy as jnp

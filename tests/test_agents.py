@@ -302,7 +302,8 @@ def test_multi_device_matches_single_device():
     import subprocess
     import sys
 
-    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=2", "JAX_PLATFORMS": "cpu"}
+    flags = f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count=2".strip()  # + conftest's
+    env = {**os.environ, "XLA_FLAGS": flags, "JAX_PLATFORMS": "cpu"}
     helper = pathlib.Path(__file__).parent / "_multidevice_helper.py"
     res = subprocess.run([sys.executable, str(helper)], env=env, capture_output=True, text=True, check=True)
     out = json.loads(res.stdout.strip().splitlines()[-1])

@@ -62,7 +62,7 @@ def test_irr_reward_and_image_features_over_a_visual_base_through_learner_and_ex
     again, _ = epoch(ts0)
     leaves, leaves_again = jax.tree.leaves(ts), jax.tree.leaves(again)
     assert len(leaves) == len(leaves_again) and all(
-        np.array_equal(np.asarray(a), np.asarray(b)) for a, b in zip(leaves, leaves_again))
+        np.array_equal(np.asarray(a), np.asarray(b)) for a, b in zip(leaves, leaves_again, strict=True))
     assert ts.normalizer.mean.shape == (D + 20 + 4 + 7,)
     d = jax.tree.map(np.asarray, ts.replay.data)
     # the first command of each env is the visual base's own first action on its first rendered observation

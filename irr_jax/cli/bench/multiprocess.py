@@ -173,7 +173,15 @@ def main(argv: list[str] | None = None) -> int:
 
         _save(args.save, {**_train(args, devices=args.processes), "platform": jax.default_backend()})
         return 0
-    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS" or args.platform != "cpu"}
+    env = dict(os.environ)
+    # the caller's XLA flags (compile options) pass on; a forced CPU device count does not: each process of the
+    # distributed run owns one device, the reference one process owns all of them
+    kept = " ".join(f for f in env.get("XLA_FLAGS", "").split()
+                    if not f.startswith("--xla_force_host_platform_device_count"))
+    if args.platform == "cpu":
+        env.pop("XLA_FLAGS", None)
+        if kept:
+            env["XLA_FLAGS"] = kept
     if args.platform == "gpu":  # NVLink multicast off unless the caller chose otherwise (shared hosts: KINDS.md)
         env.setdefault("NCCL_NVLS_ENABLE", "0")
     with tempfile.TemporaryDirectory() as tmp:
@@ -186,7 +194,7 @@ def main(argv: list[str] | None = None) -> int:
         _wait(procs, args.timeout)
         multi_wall = time.perf_counter() - t0
         forced = f"--xla_force_host_platform_device_count={args.processes}"  # one process, N CPU devices
-        e = env if args.platform == "gpu" else {**env, "JAX_PLATFORMS": "cpu", "XLA_FLAGS": forced}
+        e = env if args.platform == "gpu" else {**env, "JAX_PLATFORMS": "cpu", "XLA_FLAGS": f"{kept} {forced}".strip()}
         _wait([_spawn(args, ["--reference", "--processes", str(args.processes), "--save", f"{tmp}/ref.npz"], e)],
               args.timeout)
         runs = [_load(pathlib.Path(tmp, f"p{k}.npz")) for k in range(args.processes)]
