@@ -4,8 +4,9 @@ shuffled-label control and features without it sit at chance."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
-from irr_jax.benchmarks.backbone_probes import fit_probe, probe_targets
+from irr_jax.benchmarks.backbone_probes import fit_probe, pixel_features, probe_encoders, probe_targets
 
 
 def _labels(rng, n):
@@ -44,3 +45,31 @@ def test_fit_probe_picks_a_penalty_and_handles_wide_features():
     y = x[:, :1] * 2.0
     pred, lam = fit_probe(x[:80], y[:80], x[80:])
     assert pred.shape == (20, 1) and lam > 0
+
+
+def test_the_pixel_control_reads_an_object_the_pixels_show():
+    """The control without an encoder is a working instrument: a bright square drawn where the labels say is found
+    by the linear readout of the pixels; with the square left out of the images it is not."""
+    rng = np.random.default_rng(2)
+
+    def scenes(n, draw):
+        lab = _labels(rng, n)
+        lab["cube_visible"][:] = True
+        img = rng.integers(0, 40, (n, 48, 48, 3), dtype=np.uint8)
+        rows = ((lab["cube_pos"][:, 0] + 0.3) / 0.6 * 40).astype(int)
+        cols = ((lab["cube_pos"][:, 1] + 0.3) / 0.6 * 40).astype(int)
+        for i in range(n):
+            if draw:
+                img[i, rows[i]:rows[i] + 8, cols[i]:cols[i] + 8, 1] = 250
+        return {"third_person": img, **lab}
+
+    train, test = scenes(500, True), scenes(250, True)
+    seen = probe_encoders({"raw_pixels": pixel_features}, train, test, cameras=("third_person",), controls=False)
+    r2 = seen["raw_pixels"]["third_person"]["cube_position"]["r2_xyz"]
+    assert min(r2[:2]) > 0.6  # the square's row and column
+    empty = probe_encoders({"raw_pixels": pixel_features}, scenes(500, False), scenes(250, False),
+                           cameras=("third_person",), controls=False)
+    assert max(empty["raw_pixels"]["third_person"]["cube_position"]["r2_xyz"][:2]) < 0.2
+    assert pixel_features(train["third_person"][:3]).shape == (3, 24 * 24 * 3)
+    with pytest.raises(ValueError, match="multiple of 24"):
+        pixel_features(np.zeros((1, 50, 50, 3), np.uint8))

@@ -10,8 +10,10 @@ scenes and scored on held-out scenes with their own layouts. Targets, per camera
 - cube in the container (the success check's footprint and height; every scene): AUC, with a bootstrap 95 %
   interval over held-out scenes;
 - gripper width (m): R^2 and median error (mm).
-Controls: a randomly initialized encoder of the same architecture, and the shuffled-label probe (the same fit on
-permuted training labels), which must score at chance.
+Controls: a randomly initialized encoder of the same architecture; the shuffled-label probe (the same fit on
+permuted training labels), which must score at chance; and the raw pixels (`pixel_features`: the images
+area-averaged to 24 x 24, no encoder at all), which says what the linear readout reaches from the image itself, so
+an encoder below it has lost what the pixels hold and one above it has made it linear.
 """
 
 from __future__ import annotations
@@ -54,6 +56,16 @@ def encoder_features(enc, params, images: np.ndarray, batch: int = 256) -> np.nd
     out = [np.asarray(fn(params, images[i:i + batch])) for i in range(0, len(images), batch)]
     feats = np.concatenate(out)
     return feats.reshape(len(feats), -1)
+
+
+def pixel_features(images: np.ndarray, size: int = 24) -> np.ndarray:
+    """The control without an encoder: uint8 images [N, H, W, 3] area-averaged to [N, size * size * 3] in [0, 1]
+    (H and W multiples of `size`)."""
+    n, h, w, c = images.shape
+    if h % size or w % size:
+        raise ValueError(f"pixel_features: image size {h}x{w} is not a multiple of {size}")
+    x = images.reshape(n, size, h // size, size, w // size, c).astype(np.float32).mean((2, 4)) / 255.0
+    return x.reshape(n, -1)
 
 
 def _ridge(x: np.ndarray, y: np.ndarray, lam: float) -> np.ndarray:
@@ -109,14 +121,16 @@ def probe_targets(x_tr, lab_tr: dict, x_te, lab_te: dict, shuffle: bool = False,
 def probe_encoders(encoders: dict, train: dict, test: dict, cameras=("third_person", "wrist"),
                    controls: bool = True) -> dict:
     """{encoder name: {camera: probes}} (and the shuffled-label control of each encoder's third-person probe).
-    encoders: name -> (Encoder, params)."""
+    encoders: name -> (Encoder, params), or name -> a function of uint8 images [N, H, W, 3] -> features [N, F]
+    (`pixel_features`)."""
     labels = ("cube_pos", "cube_in_container", "gripper_width", "cube_visible")
     lab_tr, lab_te = ({k: d[k] for k in labels} for d in (train, test))
     report = {}
-    for name, (enc, params) in encoders.items():
+    for name, features in encoders.items():
         rows = {}
         for cam in cameras:
-            x_tr, x_te = encoder_features(enc, params, train[cam]), encoder_features(enc, params, test[cam])
+            x_tr, x_te = (features(train[cam]), features(test[cam])) if callable(features) else (
+                encoder_features(*features, train[cam]), encoder_features(*features, test[cam]))
             rows[cam] = probe_targets(x_tr, lab_tr, x_te, lab_te)
             if controls and cam == cameras[0]:
                 rows[f"{cam}_shuffled_labels"] = probe_targets(x_tr, lab_tr, x_te, lab_te, shuffle=True)

@@ -4,7 +4,8 @@ probes of what frozen encoders encode (cube position, cube in the container, gri
     irr-jax probe --backbone runs/backbone/backbone --out probes.json     # backbone vs random init vs the shipped phi
 
 Three encoders by default: the backbone, a random initialization of its architecture (the control: what the
-architecture and the probe alone reach), and phi, the encoder of the shipped pi_0 (`--phi`, a policy directory).
+architecture and the probe alone reach), and phi, the encoder of the shipped pi_0 (`--phi`, a policy directory);
+and the raw pixels, 24 x 24 (the control without an encoder: what a linear readout of the image itself reaches).
 """
 
 from __future__ import annotations
@@ -43,7 +44,7 @@ def main(argv: list[str] | None = None) -> int:
 
         import jax
 
-        from irr_jax.benchmarks.backbone_probes import probe_encoders, probe_scenes
+        from irr_jax.benchmarks.backbone_probes import pixel_features, probe_encoders, probe_scenes
         from irr_jax.pretraining.masked_modeling import load_backbone
         from irr_jax.pretraining.scenes import SceneSampler, SceneSamplerConfig
 
@@ -51,7 +52,8 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"--train-scenes ({args.train_scenes}) and --test-scenes ({args.test_scenes}) must be "
                              ">= 20")
         enc, params, meta = load_backbone(args.backbone)
-        encoders = {"backbone": (enc, params), "random_init": (enc, enc.init(jax.random.PRNGKey(args.seed)))}
+        encoders = {"backbone": (enc, params), "random_init": (enc, enc.init(jax.random.PRNGKey(args.seed))),
+                    "raw_pixels": pixel_features}
         if args.phi != "none":
             from irr_jax.policies.visual import VisualPolicy, default_checkpoint
 
