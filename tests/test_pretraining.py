@@ -80,6 +80,23 @@ def test_the_cube_is_in_the_images_it_is_said_to_be_in(sampler):
     assert not (seg[absent] == cube_geom).any()
 
 
+def test_the_wrist_camera_is_bolted_to_the_gripper(sampler, scenes):
+    """As in the env (`Racer3PickPlace._wrist_rgb`), the sitting's camera jitter moves the third-person camera and
+    not the wrist camera: the scenes' wrist images are their scenes rendered without the jitter, which would have
+    moved them (the wrist camera once took the jitter here, so its fingers fell anywhere in the view, or out of it,
+    and no pixel of 1,200 scenes told the gripper's width)."""
+    from irr_jax.pretraining.scenes import _Pose
+
+    keys = jax.random.split(jax.random.PRNGKey(0), 64)  # the `scenes` fixture's keys
+    (qpos, mocap_pos, mocap_quat, scene), _ = jax.vmap(sampler._one)(keys)
+    wrist = sampler.renderers["wrist"]
+    render = jax.jit(jax.vmap(lambda q, mp, mq, p: wrist(_Pose(q, mp, mq), p)["rgb"]))
+    rigid = np.asarray(render(qpos, mocap_pos, mocap_quat, scene.rigid_camera()))
+    np.testing.assert_array_equal(scenes[0]["wrist"], rigid)
+    jittered = np.asarray(render(qpos, mocap_pos, mocap_quat, scene))
+    assert np.abs(rigid.astype(int) - jittered).mean() > 1.0  # the jitter is there to remove
+
+
 def test_masks_patches_and_the_pixel_loss():
     m = np.asarray(random_mask(jax.random.PRNGKey(0), 5, 16, 0.6))
     assert m.shape == (5, 16) and (m.sum(1) == 10).all() and len({tuple(r) for r in m}) > 1

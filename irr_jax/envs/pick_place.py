@@ -317,9 +317,7 @@ class Racer3PickPlace(Env):
     def _wrist_rgb(self, cs: CellState) -> jax.Array:
         """The wrist camera's rgb [H, W, 3]: bolted to the gripper, so the scene's camera-pose jitter does not move
         it (light and colours apply)."""
-        rigid = cs.scene.replace(cam_offset=jnp.zeros_like(cs.scene.cam_offset),
-                                 cam_rotvec=jnp.zeros_like(cs.scene.cam_rotvec))
-        return self.wrist_renderer(cs.data, rigid)["rgb"]
+        return self.wrist_renderer(cs.data, cs.scene.rigid_camera())["rgb"]
 
     def render(self, state: State) -> dict[str, jax.Array]:
         """Camera frame of `state` (e.g. the post-attempt window): rgb uint8 [H, W, 3], depth, segmentation."""

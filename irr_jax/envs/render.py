@@ -40,6 +40,12 @@ class SceneParams:
     cam_offset: jax.Array  # [3] m, camera position offset (world)
     cam_rotvec: jax.Array  # [3] rad, camera orientation perturbation (camera frame)
 
+    def rigid_camera(self) -> SceneParams:
+        """These params with the camera-pose jitter removed (light and colours kept): a camera bolted to a body,
+        such as the wrist camera on the gripper, does not move with the sitting's camera jitter. Batched params
+        stay batched."""
+        return self.replace(cam_offset=jnp.zeros_like(self.cam_offset), cam_rotvec=jnp.zeros_like(self.cam_rotvec))
+
 
 def _geom_colors(m: mujoco.MjModel) -> np.ndarray:
     rgba = m.geom_rgba.copy()

@@ -183,7 +183,10 @@ class SceneSampler:
         state = _Pose(qpos, mocap_pos, mocap_quat)
         out = dict(labels)
         for cam, renderer in self.renderers.items():
-            out[cam] = jax.vmap(lambda d, p, r=renderer: r(d, p)["rgb"])(state, scene)
+            # the wrist camera is bolted to the gripper: the sitting's camera jitter moves the third-person camera
+            # only, as in the env (`Racer3PickPlace._wrist_rgb`); light and colours apply to both
+            params = scene.rigid_camera() if cam == "wrist" else scene
+            out[cam] = jax.vmap(lambda d, p, r=renderer: r(d, p)["rgb"])(state, params)
         return out
 
 
