@@ -127,10 +127,10 @@ def probe_encoders(encoders: dict, train: dict, test: dict, cameras=("third_pers
     lab_tr, lab_te = ({k: d[k] for k in labels} for d in (train, test))
     report = {}
     for name, features in encoders.items():
+        featurize = features if callable(features) else functools.partial(encoder_features, *features)
         rows = {}
         for cam in cameras:
-            x_tr, x_te = (features(train[cam]), features(test[cam])) if callable(features) else (
-                encoder_features(*features, train[cam]), encoder_features(*features, test[cam]))
+            x_tr, x_te = featurize(train[cam]), featurize(test[cam])
             rows[cam] = probe_targets(x_tr, lab_tr, x_te, lab_te)
             if controls and cam == cameras[0]:
                 rows[f"{cam}_shuffled_labels"] = probe_targets(x_tr, lab_tr, x_te, lab_te, shuffle=True)

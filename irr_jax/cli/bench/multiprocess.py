@@ -174,14 +174,10 @@ def main(argv: list[str] | None = None) -> int:
         _save(args.save, {**_train(args, devices=args.processes), "platform": jax.default_backend()})
         return 0
     env = dict(os.environ)
-    # the caller's XLA flags (compile options) pass on; a forced CPU device count does not: each process of the
-    # distributed run owns one device, the reference one process owns all of them
-    kept = " ".join(f for f in env.get("XLA_FLAGS", "").split()
-                    if not f.startswith("--xla_force_host_platform_device_count"))
-    if args.platform == "cpu":
-        env.pop("XLA_FLAGS", None)
-        if kept:
-            env["XLA_FLAGS"] = kept
+    if args.platform == "cpu":  # the caller's XLA flags (compile options) pass on; a forced CPU device count does
+        # not: each process of the distributed run owns one device, the reference one process owns all of them
+        env["XLA_FLAGS"] = " ".join(f for f in env.get("XLA_FLAGS", "").split()
+                                    if not f.startswith("--xla_force_host_platform_device_count"))
     if args.platform == "gpu":  # NVLink multicast off unless the caller chose otherwise (shared hosts: KINDS.md)
         env.setdefault("NCCL_NVLS_ENABLE", "0")
     with tempfile.TemporaryDirectory() as tmp:
@@ -194,7 +190,8 @@ def main(argv: list[str] | None = None) -> int:
         _wait(procs, args.timeout)
         multi_wall = time.perf_counter() - t0
         forced = f"--xla_force_host_platform_device_count={args.processes}"  # one process, N CPU devices
-        e = env if args.platform == "gpu" else {**env, "JAX_PLATFORMS": "cpu", "XLA_FLAGS": f"{kept} {forced}".strip()}
+        e = env if args.platform == "gpu" else {**env, "JAX_PLATFORMS": "cpu",
+                                                "XLA_FLAGS": f"{env['XLA_FLAGS']} {forced}".strip()}
         _wait([_spawn(args, ["--reference", "--processes", str(args.processes), "--save", f"{tmp}/ref.npz"], e)],
               args.timeout)
         runs = [_load(pathlib.Path(tmp, f"p{k}.npz")) for k in range(args.processes)]
