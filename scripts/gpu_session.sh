@@ -225,9 +225,11 @@ PY
     common=(--both-cameras --perturb-rate 0.04 --encoder vit_cell96_p12_medium --relative-perception --relative-control
             --control-noise 0.007 --gripper-weight "${PI0_GRIP:-20}" --batch 64 --lr 5e-4 --epochs "${PI0_EPOCHS:-12}"
             --time-budget "${PI0_BUDGET:-200}" --eval-splits validation100,evaluation200 --no-progress)
-    step pi0bb $((${PI0_BUDGET:-200} + 330)) python3 scripts/pi0_pipeline.py --out runs/pi0bb "${common[@]}" \
-      --backbone runs/bb/backbone --encoder-lr-scale "${PI0_ENC_LR:-0.3}" &
-    step pi0rand $((${PI0_BUDGET:-200} + 330)) python3 scripts/pi0_pipeline.py --out runs/pi0rand "${common[@]}" &
+    # PI0_BACKBONE: another backbone directory (e.g. a carried CPU-pretrained one); PI0_LIMIT: each run's limit (s)
+    limit=${PI0_LIMIT:-$((${PI0_BUDGET:-200} + 330))}
+    step pi0bb "$limit" python3 scripts/pi0_pipeline.py --out runs/pi0bb "${common[@]}" \
+      --backbone "${PI0_BACKBONE:-runs/bb/backbone}" --encoder-lr-scale "${PI0_ENC_LR:-0.3}" &
+    step pi0rand "$limit" python3 scripts/pi0_pipeline.py --out runs/pi0rand "${common[@]}" &
     wait
     for r in pi0bb pi0rand; do
       cp "runs/$r/pipeline.json" "$OUT/$r.json" 2>/dev/null

@@ -102,6 +102,8 @@ def pipeline(args) -> dict:
             point[f"{split_name}_eval"] = {k: ev[k] for k in ("success_rate", "successes", "episodes", "wilson95",
                                                               "causes", "outcomes") if k in ev}
             point[f"{split_name}_eval_s"] = time.perf_counter() - t0
+            # written after every split: a run cut by a time limit keeps the evaluations it finished
+            (out / "pipeline.json").write_text(json.dumps({**report, "points": [*report["points"], point]}, indent=2))
         report["points"].append(point)
         print(json.dumps(point), file=sys.stderr, flush=True)
         (out / "pipeline.json").write_text(json.dumps(report, indent=2))
