@@ -28,9 +28,10 @@ os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
 # the CPU programs a third faster, and leaving out LLVM's expensive passes takes another ~17 % off a compile-bound
 # test (tests/test_wrist_camera.py's two-view recording: 52.8 -> 43.7 s on the 2-core CPU). XLA's CPU fusion
 # emitters (its MLIR code generator) cost most of what remains: with the classic emitters a one-op program compiles
-# in ~20 ms instead of ~35 (the suite compiles ~6,000 of them) and MJX's step in ~11 s instead of ~17, and runs
-# faster too. Same semantics; the programs users run keep the defaults. A caller's own XLA_FLAGS win (the
-# multi-device test's subprocess sets its own).
+# in ~20 ms instead of ~35 (the suite compiles ~6,000 of them), MJX's step in ~11 s instead of ~17, and the suite
+# takes 543 s instead of 786. Same semantics. The programs users run keep XLA's defaults: there, the classic emitters
+# made the main job's first three epochs 2x slower (5 min 39 s -> 11 min 57 s, 2026-12-24, 2-core CPU). A caller's
+# own XLA_FLAGS win (the multi-device test's subprocess sets its own).
 os.environ.setdefault("XLA_FLAGS", "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true "
                       "--xla_cpu_use_fusion_emitters=false")
 
