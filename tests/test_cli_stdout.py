@@ -70,6 +70,8 @@ REFUSED = {  # one refused invocation of every command: exit 2, one line on stde
     "probe": ["probe", "--backbone", "{tmp}/nobb", "--train-scenes", "5"],
     "train-base": ["train-base", "--data", "d", "--out", "{tmp}/run", "--val-sessions", ""],
     "train-vip": ["train-vip", "--data", "{tmp}/nodata", "--out", "{tmp}/run"],
+    "ship-policy": ["ship-policy", "--run", "{tmp}/norun", "--dest", "{tmp}/run"],
+    "random-phi": ["random-phi", "--policy", "{tmp}/nopolicy", "--out", "{tmp}/run"],
     "bank": ["bank", "--data", "{tmp}/nodata", "--policy", "{tmp}/nopolicy", "--out", "{tmp}/run/bank"],
     "calibrate": ["calibrate", "--policy", "{tmp}/nopolicy", "--bank", "{tmp}/nobank"],
     "train": ["train", "--envs", "0", "--out", "{tmp}/run"],

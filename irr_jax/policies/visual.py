@@ -45,7 +45,7 @@ FORMAT = "irr_jax.visual_policy/1"
 
 def default_checkpoint() -> pathlib.Path:
     """The shipped checkpoint, `assets/policies/visual_pi0_dagger` (the DAgger pi_0, made by the commands of its
-    README and `scripts/ship_pi0.py`; the first pi_0, `visual_pi0`, stays beside it)."""
+    README and `irr-jax ship-policy`; the first pi_0, `visual_pi0`, stays beside it)."""
     from irr_jax.envs.assets import ASSET_DIR
 
     return ASSET_DIR.parent / "policies" / "visual_pi0_dagger"

@@ -1,22 +1,27 @@
-"""Ship a trained visual policy as the embedded default: copy it to assets/policies/visual_pi0 with a README.
+"""Shipping a trained visual policy as a checkpoint under `assets/`, and RQ1's control encoder.
 
-    python scripts/ship_pi0.py --run runs/pi0_act10 [--evaluation runs/pi0_act10/evaluation.json]
-
-Copies RUN/policy (policy.json + policy.safetensors, verified by `VisualPolicy.load`) and writes README.md beside
-it: the training command, seed, data, epoch and validation loss (from policy.json), the weights' SHA-256 and phi's
-spec, the validation result of RUN/summary.json and, if given, the one evaluation-layout report.
+- `ship_policy`: copy a training run's policy (policy.json + policy.safetensors, verified by `VisualPolicy.load`)
+  to a destination and write the README beside it: the training command, seed, data, selected epoch and validation
+  loss (from policy.json), the weights' SHA-256, phi's spec, the run's validation result and, if given, the one
+  evaluation-layout report.
+- `random_init_copy`: a visual policy of a trained one's architecture and normalization with freshly initialized
+  weights (`VisualPolicy.init_params`). Whatever the trained phi separates beyond this one is what imitation taught
+  its encoder (the seed's claim that the policy's own encoder is the right feature space). It acts at random; only
+  its encoder is meant to be used.
 """
 
 from __future__ import annotations
 
-import argparse
 import hashlib
 import json
 import pathlib
 import shutil
-import sys
+
+import jax
 
 from irr_jax.policies.visual import VisualPolicy, default_checkpoint
+
+SHIP_COMMAND = "irr-jax ship-policy"
 
 
 def _result(ev: dict) -> str:
@@ -26,14 +31,22 @@ def _result(ev: dict) -> str:
             f"{100 * hi:.1f} %; {causes})")
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--run", required=True, help="a training run directory (OUT of irr_jax.imitation.train)")
-    ap.add_argument("--evaluation", help="JSON of the one evaluation-layout run (irr-jax eval-base)")
-    ap.add_argument("--dest", default=str(default_checkpoint()))
-    ap.add_argument("--note", default="", help="a paragraph for the README: what this checkpoint is for")
-    args = ap.parse_args(argv)
-    run, dest = pathlib.Path(args.run), pathlib.Path(args.dest)
+def ship_policy(run: str | pathlib.Path, dest: str | pathlib.Path | None = None,
+                evaluation: dict | None = None, note: str = "") -> dict:
+    """Copy RUN/policy to DEST (default: the embedded default checkpoint) with its README; returns what was shipped.
+
+    `run` is a training run directory (`irr-jax train-base --out RUN`: RUN/policy and RUN/summary.json);
+    `evaluation` the report of its one evaluation-layout run (`irr-jax eval-base`), if any."""
+    run = pathlib.Path(run)
+    dest = pathlib.Path(dest) if dest is not None else default_checkpoint()
+    for need in (run / "policy", run / "summary.json"):
+        if not need.exists():
+            raise FileNotFoundError(f"{need}: not there; --run must be a training run directory "
+                                    "(irr-jax train-base --out RUN writes RUN/policy and RUN/summary.json)")
+    if evaluation is not None:
+        missing = [k for k in ("successes", "episodes", "success_rate", "wilson95", "causes") if k not in evaluation]
+        if missing:
+            raise ValueError(f"the evaluation report lacks {', '.join(missing)}: expected irr-jax eval-base's JSON")
     policy = VisualPolicy.load(run / "policy")  # refuses a tampered or incomplete checkpoint
     summary = json.loads((run / "summary.json").read_text())
     dest.mkdir(parents=True, exist_ok=True)
@@ -49,7 +62,7 @@ def main(argv: list[str] | None = None) -> int:
     lines = [
         f"# π0: the imitation-trained visual base policy of the simulated cell ({title})", "",
         f"- made by: `{m['command']}` (training seed {m['train_config']['seed']}), then "
-        f"`python scripts/ship_pi0.py --run {args.run}{dest_flag}`",
+        f"`{SHIP_COMMAND} --run {run}{dest_flag}`",
         f"- data: {summary['train_episodes']} training demonstrations ({summary['train_frames']} frames), "
         f"{summary['val_episodes']} held out (sessions {m['train_config']['val_sessions']}) for the validation loss",
         f"- selected: epoch {m['epoch']} of {summary['epochs']} by held-out L1 {m['val_l1']:.4f}; "
@@ -62,9 +75,8 @@ def main(argv: list[str] | None = None) -> int:
     ]
     if "validation_eval" in summary:
         lines.append(f"- 50 validation layouts: {_result(summary['validation_eval'])}")
-    if args.evaluation:
-        report = json.loads(pathlib.Path(args.evaluation).read_text())
-        lines.append(f"- 50 evaluation layouts (reported once): {_result(report)}")
+    if evaluation is not None:
+        lines.append(f"- 50 evaluation layouts (reported once): {_result(evaluation)}")
     lines += ["", f"The demonstrations: `irr-jax demos --out {m['trained_on']}` with the seed its "
               "meta/info.json records (the default collection is seed 0).",
               "", f"Load it with `VisualPolicy.load(\"{shown}\")`; `irr-jax eval-base --policy visual"
@@ -73,12 +85,12 @@ def main(argv: list[str] | None = None) -> int:
     if policy.config.wrist:
         lines.insert(-2, "It sees the wrist camera too: the wrist frames were the same episodes recorded by the "
                      "wrist camera (`irr-jax demos --camera wrist` with the same seed), paired by `--wrist-data`.")
-    if args.note:
-        lines += ["", args.note]
+    if note:
+        lines += ["", note]
     (dest / "README.md").write_text("\n".join(lines) + "\n")
-    print(json.dumps({"dest": str(dest), "weights_sha256": digest, "spec": spec.__dict__}, indent=2))
-    return 0
+    return {"dest": str(dest), "weights_sha256": digest, "spec": spec.__dict__}
 
 
-if __name__ == "__main__":
-    sys.exit(main())
+def random_init_copy(trained: VisualPolicy, key: jax.Array) -> VisualPolicy:
+    """`trained`'s config and normalization with weights freshly drawn from `key` (RQ1's control encoder)."""
+    return VisualPolicy(trained.config, VisualPolicy.init_params(trained.config, key), trained.norm)
