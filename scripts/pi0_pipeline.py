@@ -93,6 +93,7 @@ def pipeline(args) -> dict:
         point = {"train_episodes": summary["train_episodes"], "train_frames": summary["train_frames"],
                  "epochs": summary["epochs"], "steps": summary["steps"],
                  "best_val_l1": summary["best_val_l1"], "train_s": train_s}
+        report["points"].append(point)  # filled in below, the file written after every split's evaluation
         layouts = ("validation", "evaluation") if (args.final_eval and n == n_train) else ("validation",)
         if args.eval_splits:
             layouts = tuple(x for x in args.eval_splits.split(",") if x)
@@ -102,9 +103,8 @@ def pipeline(args) -> dict:
             point[f"{split_name}_eval"] = {k: ev[k] for k in ("success_rate", "successes", "episodes", "wilson95",
                                                               "causes", "outcomes") if k in ev}
             point[f"{split_name}_eval_s"] = time.perf_counter() - t0
-            # written after every split: a run cut by a time limit keeps the evaluations it finished
-            (out / "pipeline.json").write_text(json.dumps({**report, "points": [*report["points"], point]}, indent=2))
-        report["points"].append(point)
+            # a run cut by a time limit keeps the evaluations it finished
+            (out / "pipeline.json").write_text(json.dumps(report, indent=2))
         print(json.dumps(point), file=sys.stderr, flush=True)
         (out / "pipeline.json").write_text(json.dumps(report, indent=2))
     return report
